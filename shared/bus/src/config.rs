@@ -1,0 +1,135 @@
+//! Which iceoryx2 "domain" the processes meet in: file prefix and root path.
+
+use crate::BusError;
+use iceoryx2::config::Config;
+use iceoryx2::prelude::{FileName, Path, SemanticString};
+use std::sync::atomic::{AtomicU32, Ordering};
+
+/// Environment variable that overrides the iceoryx2 file prefix (default `trolley_`).
+pub const ENV_PREFIX: &str = "TROLLEY_BUS_PREFIX";
+/// Environment variable that overrides the iceoryx2 root path (default: iceoryx2's own,
+/// `/tmp/iceoryx2/`). Keep it short: listener socket paths must fit in 108 bytes.
+pub const ENV_ROOT: &str = "TROLLEY_BUS_ROOT";
+
+/// The iceoryx2 domain: processes with the same prefix and root see each other, others do not.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct BusConfig {
+    /// Prefix of every iceoryx2 file (shared memory and sockets).
+    pub prefix: String,
+    /// Root path for node, service and socket files; `None` = iceoryx2's default.
+    pub root: Option<String>,
+}
+
+impl Default for BusConfig {
+    fn default() -> Self {
+        BusConfig {
+            prefix: "trolley_".into(),
+            root: None,
+        }
+    }
+}
+
+impl BusConfig {
+    /// The default domain, overridden by `TROLLEY_BUS_PREFIX` / `TROLLEY_BUS_ROOT`.
+    pub fn from_env() -> Self {
+        let mut cfg = BusConfig::default();
+        if let Ok(p) = std::env::var(ENV_PREFIX)
+            && !p.is_empty()
+        {
+            cfg.prefix = p;
+        }
+        if let Ok(r) = std::env::var(ENV_ROOT)
+            && !r.is_empty()
+        {
+            cfg.root = Some(r);
+        }
+        cfg
+    }
+
+    /// A fresh domain for one test: a unique prefix (pid + counter) and a short root path, so
+    /// tests run in parallel (threads or processes) without seeing each other.
+    pub fn isolated() -> Self {
+        static COUNTER: AtomicU32 = AtomicU32::new(0);
+        let n = COUNTER.fetch_add(1, Ordering::Relaxed);
+        BusConfig {
+            prefix: format!("tt{}_{}_", std::process::id(), n),
+            root: Some("/tmp/trolley-t/".into()),
+        }
+    }
+
+    /// Sets the environment of a child process so that it joins this domain.
+    pub fn apply_to(&self, cmd: &mut std::process::Command) {
+        cmd.env(ENV_PREFIX, &self.prefix);
+        match &self.root {
+            Some(r) => cmd.env(ENV_ROOT, r),
+            None => cmd.env_remove(ENV_ROOT),
+        };
+    }
+
+    /// The iceoryx2 configuration of this domain (built-in defaults plus prefix and root; no
+    /// config file is read, so the working directory never changes behaviour).
+    pub fn iceoryx2(&self) -> Result<Config, BusError> {
+        let mut c = Config::default();
+        c.global.prefix = FileName::new(self.prefix.as_bytes())
+            .map_err(|e| BusError::new(format!("bus prefix {:?}", self.prefix), e))?;
+        if let Some(root) = &self.root {
+            let mut r = root.clone();
+            if !r.ends_with('/') {
+                r.push('/');
+            }
+            let path =
+                Path::new(r.as_bytes()).map_err(|e| BusError::new(format!("bus root {r:?}"), e))?;
+            c.global.set_root_path(&path);
+        }
+        Ok(c)
+    }
+
+    /// The files of this domain under /dev/shm and the root path (for leak checks in tests).
+    pub fn resource_files(&self) -> Vec<std::path::PathBuf> {
+        let mut out = Vec::new();
+        let root = self.root.clone().unwrap_or_else(|| "/tmp/iceoryx2/".into());
+        for dir in ["/dev/shm".to_string(), root] {
+            collect_prefixed(std::path::Path::new(&dir), &self.prefix, &mut out);
+        }
+        out.sort();
+        out
+    }
+}
+
+fn collect_prefixed(dir: &std::path::Path, prefix: &str, out: &mut Vec<std::path::PathBuf>) {
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return;
+    };
+    for e in entries.flatten() {
+        let path = e.path();
+        if path.is_dir() {
+            collect_prefixed(&path, prefix, out);
+        } else if e.file_name().to_string_lossy().starts_with(prefix) {
+            out.push(path);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn isolated_configs_differ_and_build() {
+        let a = BusConfig::isolated();
+        let b = BusConfig::isolated();
+        assert_ne!(a.prefix, b.prefix);
+        let c = a.iceoryx2().unwrap();
+        assert_eq!(c.global.prefix.as_bytes(), a.prefix.as_bytes());
+    }
+
+    #[test]
+    fn bad_prefix_is_an_error_naming_it() {
+        let cfg = BusConfig {
+            prefix: "has/slash".into(),
+            root: None,
+        };
+        let e = cfg.iceoryx2().unwrap_err();
+        assert!(e.context.contains("has/slash"), "{e}");
+    }
+}

@@ -1,0 +1,26 @@
+//! The one place in trolley that knows iceoryx2.
+//!
+//! * [`topics`]: every service with its payload type and settings, in one table;
+//! * [`Bus`]: a process's node (named per process, dead nodes cleaned on start, iceoryx2's own
+//!   signal handling off);
+//! * [`Publisher`] / [`Subscriber`]: typed ports that stamp sequence numbers and notify listeners;
+//! * [`wait`]: a WaitSet loop with per-input deadlines and a periodic tick, no busy polling;
+//! * [`process`]: logging setup and our own SIGINT/SIGTERM handling;
+//! * [`BusConfig`]: the iceoryx2 domain (prefix, root path), with per-test isolation.
+
+mod config;
+mod error;
+mod node;
+pub mod process;
+mod publisher;
+mod subscriber;
+pub mod topics;
+pub mod wait;
+
+pub use config::BusConfig;
+pub use error::BusError;
+pub use node::Bus;
+pub use publisher::Publisher;
+pub use subscriber::{Drained, Subscriber};
+pub use topics::{ProcessName, ServiceSettings, Topic};
+pub use wait::{Flow, Wake};
