@@ -32,18 +32,23 @@ impl Default for BusConfig {
 impl BusConfig {
     /// The default domain, overridden by `TROLLEY_BUS_PREFIX` / `TROLLEY_BUS_ROOT`.
     pub fn from_env() -> Self {
-        let mut cfg = BusConfig::default();
+        BusConfig::default().with_env_overrides()
+    }
+
+    /// This domain with `TROLLEY_BUS_PREFIX` / `TROLLEY_BUS_ROOT` applied where they are set
+    /// (the environment wins over configuration files, so supervisors and tests can steer it).
+    pub fn with_env_overrides(mut self) -> Self {
         if let Ok(p) = std::env::var(ENV_PREFIX)
             && !p.is_empty()
         {
-            cfg.prefix = p;
+            self.prefix = p;
         }
         if let Ok(r) = std::env::var(ENV_ROOT)
             && !r.is_empty()
         {
-            cfg.root = Some(r);
+            self.root = Some(r);
         }
-        cfg
+        self
     }
 
     /// A fresh domain for one test: a unique prefix (pid + counter) and a short root path, so

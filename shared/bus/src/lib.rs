@@ -22,5 +22,5 @@ pub use error::BusError;
 pub use node::Bus;
 pub use publisher::Publisher;
 pub use subscriber::{Drained, Subscriber};
-pub use topics::{ProcessName, ServiceSettings, Topic};
+pub use topics::{ProcessName, ServiceSettings, Topic, TopicVisitor};
 pub use wait::{Flow, Wake};

@@ -2,7 +2,7 @@
 
 use crate::topics::{
     EVENT_ID_MAX, EVENT_PUBLISHER_CREATED, EVENT_PUBLISHER_DEAD, EVENT_PUBLISHER_DROPPED,
-    SAFE_OVERFLOW, Topic,
+    SAFE_OVERFLOW, Topic, TopicVisitor,
 };
 use crate::{BusConfig, BusError, Publisher, Subscriber};
 use iceoryx2::node::NodeState;
@@ -108,27 +108,23 @@ impl Bus {
 
     /// Publisher and subscriber counts of `topic`'s service, when it exists.
     pub fn port_counts(&self, topic: Topic) -> Option<(usize, usize)> {
-        let name = ServiceName::new(&topic.service_name()).ok()?;
-        macro_rules! counts {
-            ($t:ty) => {{
+        struct Counts<'a>(&'a Bus);
+        impl TopicVisitor for Counts<'_> {
+            type Output = Option<(usize, usize)>;
+            fn visit<T: Message>(self, topic: Topic) -> Self::Output {
+                let name = ServiceName::new(&topic.service_name()).ok()?;
                 let svc = self
+                    .0
                     .node
                     .service_builder(&name)
-                    .publish_subscribe::<$t>()
+                    .publish_subscribe::<T>()
                     .open()
                     .ok()?;
                 let d = svc.dynamic_config();
                 Some((d.number_of_publishers(), d.number_of_subscribers()))
-            }};
+            }
         }
-        match topic {
-            Topic::Imu => counts!(trolley_msgs::ImuSample),
-            Topic::Gnss => counts!(trolley_msgs::GnssFix),
-            Topic::Ins => counts!(trolley_msgs::InsSolution),
-            Topic::Vehicle => counts!(trolley_msgs::VehicleState),
-            Topic::Pose => counts!(trolley_msgs::Pose),
-            Topic::Health(_) => counts!(trolley_msgs::Health),
-        }
+        topic.visit(Counts(self))
     }
 
     /// Names and messaging patterns of every service that exists in the domain.

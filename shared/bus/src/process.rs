@@ -53,6 +53,81 @@ pub fn init_logging() {
     iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Warn);
 }
 
+/// Exit code for bad usage or bad configuration (contract: `interfaces.md`).
+pub const EXIT_USAGE: i32 = 2;
+/// Exit code for a failure at run time.
+pub const EXIT_RUNTIME: i32 = 1;
+
+/// Prints `<program>: <message>` on one line to stderr and exits with [`EXIT_USAGE`].
+pub fn exit_usage(program: &str, message: impl std::fmt::Display) -> ! {
+    eprintln!("{program}: {message}");
+    std::process::exit(EXIT_USAGE)
+}
+
+/// Reads a TOML configuration. Every key is optional (the type's `Default` fills it); unknown
+/// keys and wrong values are errors whose one-line message names the file and the key.
+pub fn load_toml<T: serde::de::DeserializeOwned + Default>(
+    path: Option<&std::path::Path>,
+) -> Result<T, String> {
+    let Some(path) = path else {
+        return Ok(T::default());
+    };
+    let text =
+        std::fs::read_to_string(path).map_err(|e| format!("--config {}: {e}", path.display()))?;
+    parse_toml(&text).map_err(|e| format!("--config {}: {e}", path.display()))
+}
+
+/// Parses TOML text into `T`, with a one-line error naming the offending key.
+pub fn parse_toml<T: serde::de::DeserializeOwned>(text: &str) -> Result<T, String> {
+    toml::from_str(text).map_err(|e| {
+        // toml's messages span several lines with a source excerpt; keep the essence on one.
+        let msg = e.message().trim().replace('\n', " ");
+        match e.span() {
+            Some(span) => {
+                let line = text[..span.start].matches('\n').count() + 1;
+                let key = text[span.clone()]
+                    .trim()
+                    .lines()
+                    .next()
+                    .unwrap_or("")
+                    .to_string();
+                format!("line {line}: {msg} (at `{key}`)")
+            }
+            None => msg,
+        }
+    })
+}
+
+#[cfg(test)]
+mod config_tests {
+    use super::*;
+
+    #[derive(serde::Deserialize, Default, Debug)]
+    #[serde(deny_unknown_fields, default)]
+    struct Demo {
+        baud: u32,
+    }
+
+    #[test]
+    fn unknown_key_is_named_on_one_line() {
+        let e = parse_toml::<Demo>("baud = 5\nbuad = 7\n").unwrap_err();
+        assert!(e.contains("buad"), "{e}");
+        assert!(e.contains("line 2"), "{e}");
+        assert!(!e.contains('\n'));
+    }
+
+    #[test]
+    fn wrong_type_is_named() {
+        let e = parse_toml::<Demo>("baud = \"fast\"\n").unwrap_err();
+        assert!(e.contains("baud") || e.contains("fast"), "{e}");
+    }
+
+    #[test]
+    fn empty_file_gives_defaults() {
+        assert_eq!(parse_toml::<Demo>("").unwrap().baud, 0);
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

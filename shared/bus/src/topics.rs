@@ -212,6 +212,29 @@ impl FromStr for Topic {
     }
 }
 
+/// Generic code over a topic's payload type: `topic.visit(v)` calls `v.visit::<T>()` with the
+/// topic's type `T` (used by `trolley echo`, `hz`, `record`).
+pub trait TopicVisitor {
+    /// What the visit returns.
+    type Output;
+    /// Called with the topic's payload type.
+    fn visit<T: Message>(self, topic: Topic) -> Self::Output;
+}
+
+impl Topic {
+    /// Calls `v` with this topic's payload type.
+    pub fn visit<V: TopicVisitor>(self, v: V) -> V::Output {
+        match self {
+            Topic::Imu => v.visit::<ImuSample>(self),
+            Topic::Gnss => v.visit::<GnssFix>(self),
+            Topic::Ins => v.visit::<InsSolution>(self),
+            Topic::Vehicle => v.visit::<VehicleState>(self),
+            Topic::Pose => v.visit::<Pose>(self),
+            Topic::Health(_) => v.visit::<Health>(self),
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -48,7 +48,7 @@ mod layout_tests {
         // SAFETY: type_name has no preconditions; it is unsafe only because implementors promise
         // uniqueness.
         assert_eq!(unsafe { <T as ZeroCopySend>::type_name() }, name);
-        assert!(size % 8 == 0, "{name} must have no tail padding");
+        assert!(size.is_multiple_of(8), "{name} must have no tail padding");
     }
 
     #[test]

@@ -1,0 +1,220 @@
+//! `trolley hz <topic>`: rate, period statistics and sample age, refreshed once a second.
+
+use crate::cli_config::CliConfig;
+use std::collections::VecDeque;
+use std::time::{Duration, Instant};
+use trolley_bus::process::Shutdown;
+use trolley_bus::wait::{self, Input};
+use trolley_bus::{Bus, Flow, Topic, TopicVisitor, Wake};
+use trolley_msgs::{Message, now_monotonic_ns};
+
+/// Arguments of `trolley hz`.
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    /// Topic, e.g. `trolley/vn300/imu`.
+    topic: Topic,
+    /// Periods kept for the statistics (a sliding window, like `ros2 topic hz -w`).
+    #[arg(long, short = 'w', default_value_t = 1000)]
+    window: usize,
+    /// Stop after this many reports.
+    #[arg(long, short = 'n')]
+    reports: Option<u64>,
+    /// Print each report as a JSON line instead of text.
+    #[arg(long)]
+    json: bool,
+}
+
+/// Period statistics over a sliding window of arrival times.
+#[derive(Debug, Default)]
+pub struct RateWindow {
+    stamps_ns: VecDeque<u64>,
+    capacity: usize,
+}
+
+/// One report of [`RateWindow`].
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct RateReport {
+    /// Mean rate over the window, Hz.
+    pub rate_hz: f64,
+    /// Shortest period, s.
+    pub min_s: f64,
+    /// Longest period, s.
+    pub max_s: f64,
+    /// Standard deviation of the period, s.
+    pub std_s: f64,
+    /// Periods in the window.
+    pub window: usize,
+}
+
+impl RateWindow {
+    /// A window of `capacity` periods (at least 1).
+    pub fn new(capacity: usize) -> Self {
+        RateWindow {
+            stamps_ns: VecDeque::new(),
+            capacity: capacity.max(1),
+        }
+    }
+
+    /// Adds an arrival time (ns, monotonic). Times that go backwards restart the window.
+    pub fn push(&mut self, t_ns: u64) {
+        if self.stamps_ns.back().is_some_and(|&last| t_ns < last) {
+            self.stamps_ns.clear();
+        }
+        self.stamps_ns.push_back(t_ns);
+        while self.stamps_ns.len() > self.capacity + 1 {
+            self.stamps_ns.pop_front();
+        }
+    }
+
+    /// Statistics, once two samples arrived.
+    pub fn report(&self) -> Option<RateReport> {
+        if self.stamps_ns.len() < 2 {
+            return None;
+        }
+        let periods: Vec<f64> = self
+            .stamps_ns
+            .iter()
+            .zip(self.stamps_ns.iter().skip(1))
+            .map(|(a, b)| (b - a) as f64 * 1e-9)
+            .collect();
+        let n = periods.len() as f64;
+        let mean = periods.iter().sum::<f64>() / n;
+        let var = periods.iter().map(|p| (p - mean).powi(2)).sum::<f64>() / n;
+        Some(RateReport {
+            rate_hz: if mean > 0.0 {
+                1.0 / mean
+            } else {
+                f64::INFINITY
+            },
+            min_s: periods.iter().cloned().fold(f64::INFINITY, f64::min),
+            max_s: periods.iter().cloned().fold(0.0, f64::max),
+            std_s: var.sqrt(),
+            window: periods.len(),
+        })
+    }
+}
+
+/// Runs the command.
+pub fn run(config: &CliConfig, args: Args) -> Result<(), String> {
+    let bus = Bus::open("trolley_hz", &config.bus()).map_err(|e| e.to_string())?;
+    let shutdown = Shutdown::install().map_err(|e| e.to_string())?;
+    args.topic.visit(Hz {
+        bus: &bus,
+        args: &args,
+        shutdown: &shutdown,
+    })
+}
+
+struct Hz<'a> {
+    bus: &'a Bus,
+    args: &'a Args,
+    shutdown: &'a Shutdown,
+}
+
+impl TopicVisitor for Hz<'_> {
+    type Output = Result<(), String>;
+
+    fn visit<T: Message>(self, topic: Topic) -> Self::Output {
+        let sub = self.bus.subscriber::<T>(topic).map_err(|e| e.to_string())?;
+        let mut window = RateWindow::new(self.args.window);
+        let mut last_stamp_ns: Option<u64> = None;
+        let mut reports = 0u64;
+        let mut next_report = Instant::now() + Duration::from_secs(1);
+        let mut started = false;
+        let inputs = [Input {
+            listener: sub.listener(),
+            deadline: None,
+        }];
+        let mut failure = None;
+        wait::run(&inputs, Some(Duration::from_secs(1)), self.shutdown, |w| {
+            if let Wake::Data(_) = w {
+                let r = sub.drain(|m| {
+                    // The history sample is old: it tells the age, not the rate.
+                    let h = m.header();
+                    let stamp = if h.host_mono_ns != 0 {
+                        h.host_mono_ns
+                    } else {
+                        now_monotonic_ns()
+                    };
+                    if started {
+                        window.push(stamp);
+                    }
+                    last_stamp_ns = Some(stamp);
+                });
+                started = true;
+                if let Err(e) = r {
+                    failure = Some(e.to_string());
+                    return Flow::Stop;
+                }
+            }
+            if Instant::now() < next_report {
+                return Flow::Continue;
+            }
+            next_report += Duration::from_secs(1);
+            started = true;
+            let age = last_stamp_ns.map(|t| now_monotonic_ns().saturating_sub(t) as f64 * 1e-9);
+            print_report(topic, window.report(), age, self.args.json);
+            reports += 1;
+            if self.args.reports.is_some_and(|n| reports >= n) {
+                Flow::Stop
+            } else {
+                Flow::Continue
+            }
+        })
+        .map_err(|e| e.to_string())?;
+        failure.map_or(Ok(()), Err)
+    }
+}
+
+fn print_report(topic: Topic, r: Option<RateReport>, age_s: Option<f64>, json: bool) {
+    if json {
+        let v = serde_json::json!({"topic": topic.service_name(), "stats": r, "age_s": age_s});
+        println!("{v}");
+        return;
+    }
+    let age = age_s.map_or("no sample yet".to_string(), |a| format!("age {a:.3} s"));
+    match r {
+        Some(r) => println!(
+            "{topic}: rate {:.3} Hz  min {:.6} s  max {:.6} s  std {:.6} s  window {}  {age}",
+            r.rate_hz, r.min_s, r.max_s, r.std_s, r.window
+        ),
+        None => println!("{topic}: no rate yet  {age}"),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn steady_100hz_stream() {
+        let mut w = RateWindow::new(10);
+        for i in 0..50u64 {
+            w.push(i * 10_000_000);
+        }
+        let r = w.report().unwrap();
+        assert!((r.rate_hz - 100.0).abs() < 1e-9);
+        assert_eq!(r.window, 10);
+        assert!(r.std_s < 1e-12);
+    }
+
+    #[test]
+    fn jitter_shows_in_min_max_std() {
+        let mut w = RateWindow::new(100);
+        for t in [0u64, 9_000_000, 20_000_000, 30_000_000] {
+            w.push(t);
+        }
+        let r = w.report().unwrap();
+        assert!((r.min_s - 0.009).abs() < 1e-12 && (r.max_s - 0.011).abs() < 1e-12);
+        assert!(r.std_s > 0.0);
+    }
+
+    #[test]
+    fn time_going_back_restarts() {
+        let mut w = RateWindow::new(100);
+        w.push(1_000);
+        w.push(2_000);
+        w.push(500);
+        assert!(w.report().is_none());
+    }
+}

@@ -1,0 +1,61 @@
+//! `trolley topics`: the services that exist, with publisher and subscriber counts.
+
+use crate::cli_config::CliConfig;
+use trolley_bus::{Bus, Topic};
+
+/// Arguments of `trolley topics`.
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    /// Print JSON lines instead of a table.
+    #[arg(long)]
+    json: bool,
+    /// Also list topics of the table that do not exist now.
+    #[arg(long, short = 'a')]
+    all: bool,
+}
+
+/// Runs the command.
+pub fn run(config: &CliConfig, args: Args) -> Result<(), String> {
+    let bus = Bus::open("trolley_topics", &config.bus()).map_err(|e| e.to_string())?;
+    let existing = bus.list_services().map_err(|e| e.to_string())?;
+    let exists = |name: &str| existing.iter().any(|(n, _)| n == name);
+    if !args.json {
+        println!(
+            "{:<28} {:<26} {:>10} {:>11}",
+            "topic", "type", "publishers", "subscribers"
+        );
+    }
+    for topic in Topic::all() {
+        let name = topic.service_name();
+        if !exists(&name) && !args.all {
+            continue;
+        }
+        let counts = bus.port_counts(topic);
+        if args.json {
+            let v = serde_json::json!({
+                "topic": name, "type": topic.type_name(), "exists": counts.is_some(),
+                "publishers": counts.map(|c| c.0), "subscribers": counts.map(|c| c.1),
+            });
+            println!("{v}");
+        } else {
+            let (p, s) = counts.map_or(("-".into(), "-".into()), |(p, s)| {
+                (p.to_string(), s.to_string())
+            });
+            println!("{name:<28} {:<26} {p:>10} {s:>11}", topic.type_name());
+        }
+    }
+    // Services that are not in our table (other tools in the same domain).
+    for (name, pattern) in &existing {
+        if name.parse::<Topic>().is_err() {
+            if args.json {
+                println!(
+                    "{}",
+                    serde_json::json!({"topic": name, "pattern": pattern, "foreign": true})
+                );
+            } else {
+                println!("{name:<28} ({pattern})");
+            }
+        }
+    }
+    Ok(())
+}
