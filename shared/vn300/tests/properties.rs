@@ -1,0 +1,181 @@
+//! Property tests: encode → frame → decode round-trips for random packets; no input panics the
+//! framer or the decoder; a packet survives any garbage around it and any chunking.
+
+use proptest::prelude::*;
+use trolley_vn300_proto::*;
+
+fn f32s<const N: usize>() -> impl Strategy<Value = [f32; N]> {
+    proptest::array::uniform::<_, N>(-1e6f32..1e6f32)
+}
+
+fn packet() -> impl Strategy<Value = Packet> {
+    (
+        proptest::option::of((
+            any::<u64>(),
+            any::<u64>(),
+            f32s::<3>(),
+            f32s::<4>(),
+            any::<u16>(),
+        )),
+        proptest::option::of((
+            f32s::<3>(),
+            f32s::<3>(),
+            -50f32..80f32,
+            f32s::<3>(),
+            any::<u16>(),
+        )),
+        proptest::option::of((
+            any::<u64>(),
+            0u8..9,
+            proptest::array::uniform3(-90f64..90f64),
+            f32s::<3>(),
+            proptest::collection::vec(any::<(u8, u8, u8, u8, u8, i8, i16)>(), 0..12),
+            proptest::option::of(any::<u16>()),
+        )),
+        proptest::option::of((
+            any::<u16>(),
+            proptest::array::uniform3(-180f64..180f64),
+            f32s::<3>(),
+            0f32..10f32,
+        )),
+    )
+        .prop_map(|(common, imu, gnss, ins)| {
+            let mut p = Packet::default();
+            if let Some((ts, tg, ypr, q, st)) = common {
+                p.common = Some(Common {
+                    time_startup: Some(ts),
+                    time_gps: Some(tg),
+                    ypr: Some(ypr),
+                    quaternion: Some(q),
+                    ins_status: Some(st),
+                    ..Default::default()
+                });
+            }
+            if let Some((a, g, t, dv, sat)) = imu {
+                p.imu = Some(Imu {
+                    uncomp_accel: Some(a),
+                    uncomp_gyro: Some(g),
+                    temp: Some(t),
+                    delta_vel: Some(dv),
+                    sens_sat: Some(sat),
+                    ..Default::default()
+                });
+            }
+            if let Some((tow, fix, lla, vel, sats, status)) = gnss {
+                let sats: Vec<SatInfoEntry> = sats
+                    .into_iter()
+                    .map(|(sys, sv_id, flags, cno, qi, el, az)| SatInfoEntry {
+                        sys,
+                        sv_id,
+                        flags,
+                        cno,
+                        qi,
+                        el,
+                        az,
+                    })
+                    .collect();
+                p.gnss2 = Some(Gnss {
+                    tow: Some(tow),
+                    fix: Some(fix),
+                    pos_lla: Some(lla),
+                    vel_ned: Some(vel),
+                    sat_info: Some(SatInfo {
+                        num_sats: sats.len() as u8,
+                        reserved: 0,
+                        sats,
+                    }),
+                    status,
+                    ..Default::default()
+                });
+            }
+            if let Some((st, lla, v, u)) = ins {
+                p.ins = Some(Ins {
+                    ins_status: Some(st),
+                    pos_lla: Some(lla),
+                    vel_ned: Some(v),
+                    pos_u: Some(u),
+                    ..Default::default()
+                });
+            }
+            p
+        })
+}
+
+fn frames_of(bytes: &[u8], chunk: usize) -> Vec<(u64, Vec<u8>)> {
+    let mut f = Framer::new();
+    let mut out = Vec::new();
+    let mut on = |fr: Frame<'_>| {
+        if fr.kind == FrameKind::Binary {
+            out.push((fr.offset, fr.bytes.to_vec()))
+        }
+    };
+    for c in bytes.chunks(chunk.max(1)) {
+        f.push(c, &mut on);
+    }
+    // End of stream: a false sync still waiting for its claimed length is given up.
+    f.finish(&mut on);
+    out
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(300))]
+
+    #[test]
+    fn encode_decode_round_trip(p in packet()) {
+        let bytes = p.encode();
+        let back = Packet::decode(&bytes).unwrap();
+        prop_assert_eq!(&back, &p);
+        prop_assert_eq!(back.encode(), bytes);
+    }
+
+    #[test]
+    fn packet_is_found_inside_garbage_in_any_chunking(
+        p in packet(),
+        before in proptest::collection::vec(any::<u8>(), 0..300),
+        after in proptest::collection::vec(any::<u8>(), 0..64),
+        chunk in 1usize..200,
+    ) {
+        let packet = p.encode();
+        let mut stream = before.clone();
+        stream.extend_from_slice(&packet);
+        // Two copies: a garbage prefix can hold a false sync whose claimed length swallows the
+        // first copy's start; the framer must still give the second copy at its offset.
+        stream.extend_from_slice(&packet);
+        stream.extend_from_slice(&after);
+        let found = frames_of(&stream, chunk);
+        let second = (before.len() + packet.len()) as u64;
+        prop_assert!(found.iter().any(|(o, b)| *o == second && *b == packet), "second copy not found");
+        for (_, b) in &found {
+            // Everything delivered has a valid CRC, so it parses as a packet (it decodes unless
+            // garbage happened to form a packet with an undecodable field).
+            prop_assert!(PacketView::parse(b).is_ok());
+        }
+    }
+
+    #[test]
+    fn no_byte_sequence_panics(bytes in proptest::collection::vec(any::<u8>(), 0..2048), chunk in 1usize..300) {
+        let mut f = Framer::new();
+        for c in bytes.chunks(chunk) {
+            f.push(c, |fr| { let _ = PacketView::parse(fr.bytes).map(|v| v.decode()); });
+        }
+        f.finish(|_| {});
+        let _ = Packet::decode(&bytes);
+        let _ = ascii::parse_reply(&bytes);
+        prop_assert_eq!(f.stats().bytes, bytes.len() as u64);
+    }
+
+    #[test]
+    fn sync_heavy_garbage_never_panics(bytes in proptest::collection::vec(prop_oneof![Just(0xFAu8), Just(0xFB), Just(b'$'), Just(0x80), any::<u8>()], 0..1024)) {
+        let mut f = Framer::new();
+        f.push(&bytes, |fr| { let _ = PacketView::parse(fr.bytes).map(|v| v.decode()); });
+        f.finish(|_| {});
+    }
+
+    #[test]
+    fn every_truncation_is_rejected(p in packet()) {
+        let bytes = p.encode();
+        for cut in 0..bytes.len() {
+            prop_assert!(Packet::decode(&bytes[..cut]).is_err());
+        }
+    }
+}
