@@ -2,24 +2,13 @@
 
 use serde::Deserialize;
 use std::path::Path;
-use trolley_bus::BusConfig;
+use trolley_bus::{BusConfig, BusSection};
 
-/// `[bus]`: which iceoryx2 domain to join (defaults: prefix `trolley_`, iceoryx2's root path;
-/// the environment variables `TROLLEY_BUS_PREFIX` / `TROLLEY_BUS_ROOT` override).
-#[derive(Debug, Default, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct BusSection {
-    /// iceoryx2 file prefix.
-    pub prefix: Option<String>,
-    /// iceoryx2 root path.
-    pub root: Option<String>,
-}
-
-/// The whole file.
+/// The whole file (every key optional).
 #[derive(Debug, Default, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct CliConfig {
-    /// Bus domain.
+    /// `[bus]`: the iceoryx2 domain.
     pub bus: BusSection,
 }
 
@@ -29,15 +18,8 @@ impl CliConfig {
         trolley_bus::process::load_toml(path)
     }
 
-    /// The bus domain: file settings, then environment overrides.
+    /// The bus domain.
     pub fn bus(&self) -> BusConfig {
-        let mut b = BusConfig::default();
-        if let Some(p) = &self.bus.prefix {
-            b.prefix = p.clone();
-        }
-        if let Some(r) = &self.bus.root {
-            b.root = Some(r.clone());
-        }
-        b.with_env_overrides()
+        self.bus.domain()
     }
 }

@@ -4,6 +4,7 @@ mod cli_config;
 mod echo;
 mod hz;
 mod topics;
+mod vn300_decode;
 
 use clap::{Parser, Subcommand};
 use std::path::PathBuf;
@@ -28,6 +29,15 @@ enum Command {
     Hz(hz::Args),
     /// List the services that exist, with publisher and subscriber counts.
     Topics(topics::Args),
+    /// VN-300 tools.
+    #[command(subcommand)]
+    Vn300(Vn300Command),
+}
+
+#[derive(Subcommand, Debug)]
+enum Vn300Command {
+    /// Decode a serial capture or raw binary file to JSON Lines (wire units).
+    Decode(vn300_decode::Args),
 }
 
 fn main() {
@@ -41,6 +51,7 @@ fn main() {
         Command::Echo(a) => echo::run(&config, a),
         Command::Hz(a) => hz::run(&config, a),
         Command::Topics(a) => topics::run(&config, a),
+        Command::Vn300(Vn300Command::Decode(a)) => vn300_decode::run(a),
     };
     if let Err(e) = result {
         eprintln!("trolley: {e}");

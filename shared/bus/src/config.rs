@@ -138,3 +138,28 @@ mod tests {
         assert!(e.context.contains("has/slash"), "{e}");
     }
 }
+
+/// The `[bus]` section of every process's configuration file: which iceoryx2 domain to join.
+/// Unset keys keep the defaults; `TROLLEY_BUS_PREFIX` / `TROLLEY_BUS_ROOT` override both.
+#[derive(Debug, Clone, Default, PartialEq, Eq, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct BusSection {
+    /// iceoryx2 file prefix (default `trolley_`).
+    pub prefix: Option<String>,
+    /// iceoryx2 root path (default: iceoryx2's own). Keep it short (socket paths ≤ 108 bytes).
+    pub root: Option<String>,
+}
+
+impl BusSection {
+    /// The domain: file settings over the defaults, then the environment.
+    pub fn domain(&self) -> BusConfig {
+        let mut b = BusConfig::default();
+        if let Some(p) = &self.prefix {
+            b.prefix = p.clone();
+        }
+        if let Some(r) = &self.root {
+            b.root = Some(r.clone());
+        }
+        b.with_env_overrides()
+    }
+}

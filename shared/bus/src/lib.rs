@@ -17,7 +17,7 @@ mod subscriber;
 pub mod topics;
 pub mod wait;
 
-pub use config::BusConfig;
+pub use config::{BusConfig, BusSection};
 pub use error::BusError;
 pub use node::Bus;
 pub use publisher::Publisher;

@@ -171,9 +171,12 @@ impl Framer {
         self.base += pos as u64;
     }
 
-    /// Ends the stream: whatever is still buffered is an incomplete frame and counted as
-    /// skipped (it is rescanned first, so a valid frame inside it is still delivered).
-    pub fn finish(&mut self, mut on_frame: impl FnMut(Frame<'_>)) {
+    /// Gives up on the incomplete candidate frame that is buffered: its first byte is skipped
+    /// and the rest rescanned (so a valid frame inside it is still delivered). Call it at the
+    /// end of a stream, and whenever the line has been idle for longer than a packet takes to
+    /// arrive (a few ms at 460800 baud): a false sync byte then cannot hold back the frames
+    /// behind it until its claimed length is reached.
+    pub fn flush(&mut self, mut on_frame: impl FnMut(Frame<'_>)) {
         while !self.buf.is_empty() {
             // Drop the first byte (it started the incomplete candidate) and rescan the rest.
             self.buf.remove(0);

@@ -44,7 +44,7 @@ fn frame_all(
         framer.push(&data[pos..pos + n], &mut on);
         pos += n;
     }
-    framer.finish(&mut on);
+    framer.flush(&mut on);
     (out, framer.stats())
 }
 

@@ -113,7 +113,7 @@ fn frames_of(bytes: &[u8], chunk: usize) -> Vec<(u64, Vec<u8>)> {
         f.push(c, &mut on);
     }
     // End of stream: a false sync still waiting for its claimed length is given up.
-    f.finish(&mut on);
+    f.flush(&mut on);
     out
 }
 
@@ -158,7 +158,7 @@ proptest! {
         for c in bytes.chunks(chunk) {
             f.push(c, |fr| { let _ = PacketView::parse(fr.bytes).map(|v| v.decode()); });
         }
-        f.finish(|_| {});
+        f.flush(|_| {});
         let _ = Packet::decode(&bytes);
         let _ = ascii::parse_reply(&bytes);
         prop_assert_eq!(f.stats().bytes, bytes.len() as u64);
@@ -168,7 +168,7 @@ proptest! {
     fn sync_heavy_garbage_never_panics(bytes in proptest::collection::vec(prop_oneof![Just(0xFAu8), Just(0xFB), Just(b'$'), Just(0x80), any::<u8>()], 0..1024)) {
         let mut f = Framer::new();
         f.push(&bytes, |fr| { let _ = PacketView::parse(fr.bytes).map(|v| v.decode()); });
-        f.finish(|_| {});
+        f.flush(|_| {});
     }
 
     #[test]
