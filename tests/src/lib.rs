@@ -1,6 +1,9 @@
 //! Helpers for the multi-process tests: find the workspace binaries, spawn them in an isolated
 //! bus domain, read their output with deadlines, send signals.
 
+pub mod fake_vn300;
+pub mod pty;
+
 use std::io::{BufRead, BufReader};
 use std::path::PathBuf;
 use std::process::{Child, Command, Stdio};

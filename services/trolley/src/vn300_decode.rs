@@ -60,11 +60,10 @@ pub fn run(args: Args) -> Result<(), String> {
     }
     let last_t = chunks.last().and_then(|c| c.t).map(|m| m.as_secs_f64());
     framer.flush(|f| emit(last_t, f));
-    drop(emit);
-    if let Some(e) = write_error {
-        if !e.contains("Broken pipe") {
-            return Err(format!("stdout: {e}"));
-        }
+    if let Some(e) = write_error
+        && !e.contains("Broken pipe")
+    {
+        return Err(format!("stdout: {e}"));
     }
     let _ = out.flush();
     let s = framer.stats();

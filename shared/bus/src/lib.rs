@@ -10,6 +10,7 @@
 
 mod config;
 mod error;
+pub mod health;
 mod node;
 pub mod process;
 mod publisher;

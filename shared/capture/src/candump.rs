@@ -50,8 +50,8 @@ impl CanFrame {
     /// `can_id` with the SocketCAN flag bits.
     pub fn raw_id(&self) -> u32 {
         let mut id = self.id;
-        if self.extended || self.error {
-            id |= EFF_FLAG * self.extended as u32;
+        if self.extended {
+            id |= EFF_FLAG;
         }
         if self.remote {
             id |= RTR_FLAG;
@@ -66,9 +66,7 @@ impl CanFrame {
     pub fn from_raw(can_id: u32, len: u8, data: [u8; 8]) -> Self {
         let error = can_id & ERR_FLAG != 0;
         let extended = can_id & EFF_FLAG != 0;
-        let id = if error {
-            can_id & 0x1FFF_FFFF
-        } else if extended {
+        let id = if error || extended {
             can_id & 0x1FFF_FFFF
         } else {
             can_id & 0x7FF

@@ -115,7 +115,7 @@ pub fn parse_timestamp(s: &str) -> Result<Micros, LineError> {
 
 /// Decodes hex digits (upper or lower case) into bytes.
 pub fn decode_hex(s: &str, out: &mut Vec<u8>) -> Result<(), LineError> {
-    if s.len() % 2 != 0 {
+    if !s.len().is_multiple_of(2) {
         return Err(err("odd number of hex digits"));
     }
     let b = s.as_bytes();

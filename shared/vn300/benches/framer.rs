@@ -108,11 +108,11 @@ fn stream(seconds: u64) -> (Vec<u8>, u64) {
         let t = tick * 10_000_000;
         bo1(t).encode_into(&mut out);
         n += 1;
-        if tick % 2 == 0 {
+        if tick.is_multiple_of(2) {
             bo2(t).encode_into(&mut out);
             n += 1;
         }
-        if tick % 20 == 0 {
+        if tick.is_multiple_of(20) {
             bo3(t).encode_into(&mut out);
             n += 1;
         }

@@ -109,9 +109,24 @@ impl Framer {
     }
 
     /// Feeds a chunk; calls `on_frame` for each complete, valid frame in stream order.
-    pub fn push(&mut self, data: &[u8], mut on_frame: impl FnMut(Frame<'_>)) {
+    pub fn push(&mut self, data: &[u8], on_frame: impl FnMut(Frame<'_>)) {
         self.stats.bytes += data.len() as u64;
         self.buf.extend_from_slice(data);
+        self.scan(false, on_frame);
+    }
+
+    /// Gives up on the incomplete candidate frame that is buffered: its first byte is skipped
+    /// and the rest rescanned (so a valid frame inside it is still delivered). Call it at the
+    /// end of a stream, and whenever the line has been idle for longer than a packet takes to
+    /// arrive (a few ms at 460800 baud): a false sync byte then cannot hold back the frames
+    /// behind it until its claimed length is reached.
+    pub fn flush(&mut self, on_frame: impl FnMut(Frame<'_>)) {
+        self.scan(true, on_frame);
+    }
+
+    /// Scans the buffer; with `at_end`, a candidate that needs more bytes is rejected instead
+    /// of waited for.
+    fn scan(&mut self, at_end: bool, mut on_frame: impl FnMut(Frame<'_>)) {
         let mut pos = 0usize;
         let buf = &self.buf[..];
         let stats = &mut self.stats;
@@ -132,7 +147,15 @@ impl Framer {
                     break;
                 }
             }
-            match examine(&buf[pos..]) {
+            let step = match examine(&buf[pos..]) {
+                Step::NeedMore if at_end => Step::Reject {
+                    crc: false,
+                    header: false,
+                    ascii_bad: false,
+                },
+                s => s,
+            };
+            match step {
                 Step::Frame(kind, len) => {
                     match kind {
                         FrameKind::Binary => stats.packets += 1,
@@ -169,23 +192,6 @@ impl Framer {
         }
         self.buf.drain(..pos);
         self.base += pos as u64;
-    }
-
-    /// Gives up on the incomplete candidate frame that is buffered: its first byte is skipped
-    /// and the rest rescanned (so a valid frame inside it is still delivered). Call it at the
-    /// end of a stream, and whenever the line has been idle for longer than a packet takes to
-    /// arrive (a few ms at 460800 baud): a false sync byte then cannot hold back the frames
-    /// behind it until its claimed length is reached.
-    pub fn flush(&mut self, mut on_frame: impl FnMut(Frame<'_>)) {
-        while !self.buf.is_empty() {
-            // Drop the first byte (it started the incomplete candidate) and rescan the rest.
-            self.buf.remove(0);
-            self.base += 1;
-            self.stats.bytes_skipped += 1;
-            let rest = std::mem::take(&mut self.buf);
-            self.stats.bytes -= rest.len() as u64; // push() counts them again
-            self.push(&rest, &mut on_frame);
-        }
     }
 }
 
