@@ -1,0 +1,19 @@
+//! PacMOD drive-by-wire CAN reports, bytes in and values out, without I/O.
+//!
+//! * [`Profile`]: one DBC's message map (PacMOD 2 DBC 2.0.1; PacMOD 3 DBC 3.4.1, 12.3.0,
+//!   14.1.0), generated from the DBC layouts (`tables.rs`);
+//! * [`decode`] / [`encode`]: any report of a profile, Motorola signals, signed, scale and
+//!   offset, per-message minimum lengths, 14.x sentinels flagged;
+//! * [`Detector`]: tells PacMOD 2 from 3 (and the PacMOD 3 DBC generation) from the ids seen;
+//! * [`vehicle`]: the vehicle-level view (steering-wheel and road-wheel angle, speed, gear,
+//!   pedals, enable/override/fault) with per-signal receive times and staleness.
+
+mod codec;
+mod defs;
+mod detect;
+mod tables;
+pub mod vehicle;
+
+pub use codec::{DecodeError, MAX_SIGNALS, Report, decode, decode_message, encode, encode_frame};
+pub use defs::{MessageDef, MessageKind, Profile, Protocol, SignalDef};
+pub use detect::{Detection, Detector};
