@@ -3,6 +3,7 @@
 mod cli_config;
 mod echo;
 mod hz;
+mod pacmod_decode;
 mod topics;
 mod vn300_decode;
 
@@ -32,6 +33,15 @@ enum Command {
     /// VN-300 tools.
     #[command(subcommand)]
     Vn300(Vn300Command),
+    /// PacMOD tools.
+    #[command(subcommand)]
+    Pacmod(PacmodCommand),
+}
+
+#[derive(Subcommand, Debug)]
+enum PacmodCommand {
+    /// Decode a candump -L log to JSON Lines (physical units).
+    Decode(pacmod_decode::Args),
 }
 
 #[derive(Subcommand, Debug)]
@@ -52,6 +62,7 @@ fn main() {
         Command::Hz(a) => hz::run(&config, a),
         Command::Topics(a) => topics::run(&config, a),
         Command::Vn300(Vn300Command::Decode(a)) => vn300_decode::run(a),
+        Command::Pacmod(PacmodCommand::Decode(a)) => pacmod_decode::run(a),
     };
     if let Err(e) = result {
         eprintln!("trolley: {e}");

@@ -6,4 +6,3 @@ pub mod config;
 pub mod configure;
 pub mod convert;
 pub mod link;
-pub mod stats;

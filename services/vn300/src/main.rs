@@ -6,7 +6,7 @@ use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
-use trolley_bus::health::HealthReporter;
+use trolley_bus::health::{HealthReporter, RateMeter};
 use trolley_bus::process::{self, EXIT_RUNTIME, Shutdown};
 use trolley_bus::{Bus, ProcessName, Publisher, Topic};
 use trolley_capture::{Micros, serial};
@@ -17,7 +17,6 @@ use trolley_vn300::config::Vn300Config;
 use trolley_vn300::configure::{Dialogue, configure_sensor};
 use trolley_vn300::convert::{HostTime, convert};
 use trolley_vn300::link::{Link, SerialLink};
-use trolley_vn300::stats::RateMeter;
 use trolley_vn300_proto::{Frame, FrameKind, Framer};
 
 /// VN-300 serial driver: publishes trolley/vn300/{imu,gnss,ins} and trolley/vn300/health.
