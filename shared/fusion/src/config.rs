@@ -1,0 +1,329 @@
+//! Estimator configuration: every parameter with its unit; defaults from `estimator.md` §8/§11.
+
+use serde::Deserialize;
+
+/// `mode`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ModeSetting {
+    /// The best mode the live inputs support, switching at run time.
+    Auto,
+    /// VN-300 INS + vehicle model.
+    Ins,
+    /// Raw GNSS (+ compass heading) + IMU + vehicle model.
+    Raw,
+    /// Vehicle model + IMU only.
+    DeadReckoning,
+}
+
+/// The whole configuration (`[estimator]` section of the process config).
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct FusionConfig {
+    /// Mode.
+    pub mode: ModeSetting,
+    /// Datum latitude, °; `None` = the first accepted fix.
+    pub datum_lat_deg: Option<f64>,
+    /// Datum longitude, °.
+    pub datum_lon_deg: Option<f64>,
+    /// Datum altitude, m (ellipsoid).
+    pub datum_alt_m: Option<f64>,
+    /// Wheelbase, m (rear axle = reference point).
+    pub wheelbase_m: f64,
+    /// GNSS antenna A position in the body frame (x forward, y left) from the rear axle, m.
+    pub gnss_lever_arm_m: [f64; 2],
+    /// VN-300 (INS solution point) position in the body frame from the rear axle, m.
+    pub ins_lever_arm_m: [f64; 2],
+    /// Output reference point in the body frame from the rear axle, m.
+    pub output_point_m: [f64; 2],
+    /// Longitudinal acceleration noise, m/s²/√Hz.
+    pub q_accel: f64,
+    /// Yaw acceleration noise, rad/s²/√Hz.
+    pub q_yaw_accel: f64,
+    /// Gyro bias random walk, rad/s/√s.
+    pub q_gyro_bias: f64,
+    /// Position random walk, m/√s.
+    pub q_position: f64,
+    /// Wheel-speed scale random walk, 1/√s.
+    pub q_speed_scale: f64,
+    /// Road-wheel angle offset random walk, rad/√s.
+    pub q_steer_offset: f64,
+    /// Gyro white noise per sample (1σ), rad/s (VN-300 density × √rate, ×5 for vibration).
+    pub gyro_sigma: f64,
+    /// Vehicle speed noise, m/s, plus `speed_sigma_scale` × |v|.
+    pub speed_sigma: f64,
+    /// Relative speed noise.
+    pub speed_sigma_scale: f64,
+    /// Bicycle-model yaw-rate noise, rad/s.
+    pub bicycle_yaw_rate_sigma: f64,
+    /// Road-wheel angle noise (offset, map error), rad.
+    pub road_wheel_sigma: f64,
+    /// Steering report latency relative to the IMU, s (subtracted from its timestamp).
+    pub steering_latency_s: f64,
+    /// GNSS latency, s.
+    pub gnss_latency_s: f64,
+    /// Floor of the GNSS position σ, m.
+    pub gnss_pos_sigma_floor: f64,
+    /// Floor of the GNSS velocity σ, m/s.
+    pub gnss_vel_sigma_floor: f64,
+    /// Minimum GNSS fix type (3 = 3D).
+    pub gnss_min_fix: u8,
+    /// INS position σ inflation (the INS is filtered and time-correlated).
+    pub ins_inflation: f64,
+    /// Floor of the INS position σ, m.
+    pub ins_pos_sigma_floor: f64,
+    /// Floor of the INS / compass yaw σ, rad.
+    pub yaw_sigma_floor: f64,
+    /// INS updates at most at this rate, Hz.
+    pub ins_rate_hz: f64,
+    /// χ² gate probability (upper tail) for every update.
+    pub gate_p: f64,
+    /// Re-anchor to the absolute source after rejecting it for this long while moving, s.
+    pub reanchor_after_s: f64,
+    /// Stationary: speed below, m/s.
+    pub stationary_speed: f64,
+    /// Stationary: gyro norm below, rad/s.
+    pub stationary_gyro: f64,
+    /// Stationary: accelerometer-norm std below, m/s².
+    pub stationary_accel_std: f64,
+    /// Stationary: dwell time, s.
+    pub stationary_dwell_s: f64,
+    /// Leave stationary above this speed, m/s.
+    pub moving_speed: f64,
+    /// ZUPT σ, m/s.
+    pub zupt_sigma: f64,
+    /// ZARU σ, rad/s.
+    pub zaru_sigma: f64,
+    /// Inputs older than this (relative to the newest) are rejected; younger ones are merged by
+    /// rolling back, s.
+    pub history_s: f64,
+    /// An input counts as timed out after this silence, s.
+    pub input_timeout_s: f64,
+    /// Longest single prediction step, s (longer gaps are clamped and counted).
+    pub max_dt_s: f64,
+    /// Largest variance of any state.
+    pub max_variance: f64,
+}
+
+impl Default for FusionConfig {
+    fn default() -> Self {
+        FusionConfig {
+            mode: ModeSetting::Auto,
+            datum_lat_deg: None,
+            datum_lon_deg: None,
+            datum_alt_m: None,
+            wheelbase_m: 3.404,
+            gnss_lever_arm_m: [1.0, 0.5],
+            ins_lever_arm_m: [1.0, 0.0],
+            output_point_m: [0.0, 0.0],
+            q_accel: 1.0,
+            q_yaw_accel: 0.5,
+            q_gyro_bias: 5e-5,
+            q_position: 0.02,
+            q_speed_scale: 1e-4,
+            q_steer_offset: 1e-5,
+            gyro_sigma: 2e-3,
+            speed_sigma: 0.05,
+            speed_sigma_scale: 0.02,
+            bicycle_yaw_rate_sigma: 0.02,
+            road_wheel_sigma: 0.01,
+            steering_latency_s: 0.06,
+            gnss_latency_s: 0.0,
+            gnss_pos_sigma_floor: 0.5,
+            gnss_vel_sigma_floor: 0.05,
+            gnss_min_fix: 3,
+            ins_inflation: 2.0,
+            ins_pos_sigma_floor: 0.3,
+            yaw_sigma_floor: 0.3f64.to_radians(),
+            ins_rate_hz: 5.0,
+            gate_p: 1e-3,
+            reanchor_after_s: 5.0,
+            stationary_speed: 0.05,
+            stationary_gyro: 0.01,
+            stationary_accel_std: 0.1,
+            stationary_dwell_s: 0.5,
+            moving_speed: 0.1,
+            zupt_sigma: 0.01,
+            zaru_sigma: 1e-3,
+            history_s: 0.5,
+            input_timeout_s: 0.5,
+            max_dt_s: 1.0,
+            max_variance: 1e8,
+        }
+    }
+}
+
+impl FusionConfig {
+    /// Checks values; the error names the key (prefixed with `estimator.`).
+    pub fn validate(&self) -> Result<(), String> {
+        let pos = [
+            ("wheelbase_m", self.wheelbase_m),
+            ("q_accel", self.q_accel),
+            ("q_yaw_accel", self.q_yaw_accel),
+            ("q_gyro_bias", self.q_gyro_bias),
+            ("q_position", self.q_position),
+            ("q_speed_scale", self.q_speed_scale),
+            ("q_steer_offset", self.q_steer_offset),
+            ("gyro_sigma", self.gyro_sigma),
+            ("speed_sigma", self.speed_sigma),
+            ("bicycle_yaw_rate_sigma", self.bicycle_yaw_rate_sigma),
+            ("road_wheel_sigma", self.road_wheel_sigma),
+            ("gnss_pos_sigma_floor", self.gnss_pos_sigma_floor),
+            ("gnss_vel_sigma_floor", self.gnss_vel_sigma_floor),
+            ("ins_inflation", self.ins_inflation),
+            ("ins_pos_sigma_floor", self.ins_pos_sigma_floor),
+            ("yaw_sigma_floor", self.yaw_sigma_floor),
+            ("ins_rate_hz", self.ins_rate_hz),
+            ("reanchor_after_s", self.reanchor_after_s),
+            ("stationary_speed", self.stationary_speed),
+            ("stationary_gyro", self.stationary_gyro),
+            ("stationary_accel_std", self.stationary_accel_std),
+            ("moving_speed", self.moving_speed),
+            ("zupt_sigma", self.zupt_sigma),
+            ("zaru_sigma", self.zaru_sigma),
+            ("history_s", self.history_s),
+            ("input_timeout_s", self.input_timeout_s),
+            ("max_dt_s", self.max_dt_s),
+            ("max_variance", self.max_variance),
+        ];
+        for (k, v) in pos {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(format!("estimator.{k} = {v}: must be a positive number"));
+            }
+        }
+        for (k, v) in [
+            ("speed_sigma_scale", self.speed_sigma_scale),
+            ("steering_latency_s", self.steering_latency_s),
+            ("gnss_latency_s", self.gnss_latency_s),
+            ("stationary_dwell_s", self.stationary_dwell_s),
+        ] {
+            if !(v.is_finite() && (0.0..=10.0).contains(&v)) {
+                return Err(format!("estimator.{k} = {v}: must be within 0 … 10"));
+            }
+        }
+        if !(self.gate_p > 0.0 && self.gate_p < 0.5) {
+            return Err(format!(
+                "estimator.gate_p = {}: must be within (0, 0.5)",
+                self.gate_p
+            ));
+        }
+        if self.moving_speed < self.stationary_speed {
+            return Err(
+                "estimator.moving_speed must be ≥ estimator.stationary_speed (hysteresis)".into(),
+            );
+        }
+        match (self.datum_lat_deg, self.datum_lon_deg) {
+            (Some(la), Some(lo)) if !(la.abs() <= 90.0 && lo.abs() <= 180.0) => Err(format!(
+                "estimator.datum_lat_deg/datum_lon_deg = {la}, {lo}: out of range"
+            )),
+            (Some(_), None) | (None, Some(_)) => {
+                Err("estimator.datum_lat_deg and estimator.datum_lon_deg go together".into())
+            }
+            _ => Ok(()),
+        }
+    }
+}
+
+/// Upper χ² quantile for `dof` degrees of freedom at tail probability `p`: the spec's table at
+/// its probabilities, exact closed forms for 1 and 2 dof otherwise, Wilson–Hilferty above.
+pub fn chi2_quantile(dof: usize, p: f64) -> f64 {
+    let table: [(f64, [f64; 3]); 4] = [
+        (1e-2, [6.63, 9.21, 11.34]),
+        (1e-3, [10.83, 13.82, 16.27]),
+        (1e-6, [23.93, 27.63, 30.66]),
+        (1e-10, [41.82, 46.05, 49.54]),
+    ];
+    if (1..=3).contains(&dof)
+        && let Some((_, q)) = table.iter().find(|(tp, _)| (tp - p).abs() < p * 1e-9)
+    {
+        return q[dof - 1];
+    }
+    // Exact survival functions for 1–3 dof, inverted by bisection; Wilson–Hilferty above.
+    let survival = |x: f64| -> f64 {
+        let r = (x / 2.0).sqrt();
+        match dof {
+            1 => erfc(r),
+            2 => (-x / 2.0).exp(),
+            _ => erfc(r) + (2.0 * x / std::f64::consts::PI).sqrt() * (-x / 2.0).exp(),
+        }
+    };
+    if dof <= 3 {
+        let (mut lo, mut hi) = (0.0f64, 500.0f64);
+        for _ in 0..200 {
+            let mid = 0.5 * (lo + hi);
+            if survival(mid) > p {
+                lo = mid;
+            } else {
+                hi = mid;
+            }
+        }
+        return 0.5 * (lo + hi);
+    }
+    let z = normal_upper_quantile(p);
+    let k = dof as f64;
+    let a = 2.0 / (9.0 * k);
+    k * (1.0 - a + z * a.sqrt()).powi(3)
+}
+
+fn normal_upper_quantile(p: f64) -> f64 {
+    // Solve Q(z) = p with Q(z) = ½ erfc(z/√2), by bisection (deterministic, 60 steps).
+    let (mut lo, mut hi) = (0.0f64, 40.0f64);
+    for _ in 0..200 {
+        let mid = 0.5 * (lo + hi);
+        if 0.5 * erfc(mid / std::f64::consts::SQRT_2) > p {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    0.5 * (lo + hi)
+}
+
+/// Complementary error function (Numerical Recipes erfcc, |error| < 1.2e-7 relative).
+fn erfc(x: f64) -> f64 {
+    let z = x.abs();
+    let t = 1.0 / (1.0 + 0.5 * z);
+    let r = t
+        * (-z * z - 1.26551223
+            + t * (1.00002368
+                + t * (0.37409196
+                    + t * (0.09678418
+                        + t * (-0.18628806
+                            + t * (0.27886807
+                                + t * (-1.13520398
+                                    + t * (1.48851587 + t * (-0.82215223 + t * 0.17087277)))))))))
+            .exp();
+    if x >= 0.0 { r } else { 2.0 - r }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn chi2_table_and_approximation_agree() {
+        assert_eq!(chi2_quantile(2, 1e-3), 13.82);
+        for (dof, p, want) in [(1, 1e-3, 10.83), (2, 1e-2, 9.21), (3, 1e-6, 30.66)] {
+            let approx = chi2_quantile(dof, p * 1.000001);
+            assert!(
+                (approx - want).abs() / want < 0.01,
+                "{dof} {p}: {approx} vs {want}"
+            );
+        }
+    }
+
+    #[test]
+    fn defaults_valid_bad_values_named() {
+        FusionConfig::default().validate().unwrap();
+        let c = FusionConfig {
+            wheelbase_m: -1.0,
+            ..Default::default()
+        };
+        assert!(c.validate().unwrap_err().contains("estimator.wheelbase_m"));
+        let c = FusionConfig {
+            datum_lat_deg: Some(40.0),
+            ..Default::default()
+        };
+        assert!(c.validate().is_err());
+    }
+}

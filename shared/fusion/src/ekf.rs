@@ -1,0 +1,301 @@
+//! The planar EKF: state, prediction, and the gated Joseph-form update.
+//!
+//! State (rear-axle reference point, local ENU): `[e, n, θ, v, ω, b_g, s, δ₀]` — east and north
+//! (m), heading (rad, 0 = east, CCW), forward speed (m/s, signed), yaw rate (rad/s), gyro z bias
+//! (rad/s), wheel-speed scale (reported / true, ≈ 1), road-wheel angle offset (rad). The last
+//! three are slow states: the filter calibrates them online.
+
+use nalgebra::{SMatrix, SVector};
+
+/// Number of states.
+pub const N: usize = 8;
+/// Index of east.
+pub const E: usize = 0;
+/// Index of north.
+pub const NO: usize = 1;
+/// Index of heading.
+pub const TH: usize = 2;
+/// Index of forward speed.
+pub const V: usize = 3;
+/// Index of yaw rate.
+pub const W: usize = 4;
+/// Index of the gyro bias.
+pub const BG: usize = 5;
+/// Index of the wheel-speed scale.
+pub const SC: usize = 6;
+/// Index of the road-wheel angle offset.
+pub const DO: usize = 7;
+
+/// State vector.
+pub type State = SVector<f64, N>;
+/// Covariance.
+pub type Cov = SMatrix<f64, N, N>;
+
+/// Wraps to (−π, π].
+pub fn wrap(a: f64) -> f64 {
+    use std::f64::consts::PI;
+    let mut x = (a + PI).rem_euclid(2.0 * PI) - PI;
+    if x <= -PI {
+        x += 2.0 * PI;
+    }
+    x
+}
+
+/// Process noise densities.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ProcessNoise {
+    /// Longitudinal acceleration, m/s²/√Hz.
+    pub accel: f64,
+    /// Yaw acceleration, rad/s²/√Hz.
+    pub yaw_accel: f64,
+    /// Gyro bias random walk, rad/s/√s.
+    pub gyro_bias: f64,
+    /// Position random walk (unmodelled motion), m/√s.
+    pub position: f64,
+    /// Wheel-speed scale random walk, 1/√s.
+    pub speed_scale: f64,
+    /// Road-wheel offset random walk, rad/√s.
+    pub steer_offset: f64,
+}
+
+/// Bounds that keep the covariance sane.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Limits {
+    /// Largest variance on any state.
+    pub max_variance: f64,
+    /// Smallest variance on any state.
+    pub min_variance: f64,
+}
+
+/// Result of one update.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum UpdateOutcome {
+    /// Applied; the normalised innovation squared.
+    Applied(f64),
+    /// Rejected by the gate; its d².
+    Rejected(f64),
+    /// S not positive definite or non-finite: skipped.
+    Singular,
+}
+
+/// The filter.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Ekf {
+    /// State.
+    pub x: State,
+    /// Covariance.
+    pub p: Cov,
+}
+
+impl Ekf {
+    /// A filter at `x` with diagonal covariance `var`.
+    pub fn new(x: State, var: [f64; N]) -> Self {
+        Ekf {
+            x,
+            p: Cov::from_diagonal(&SVector::from(var)),
+        }
+    }
+
+    /// Motion model over `dt` (s): constant speed and yaw rate, midpoint heading.
+    pub fn f(x: &State, dt: f64) -> State {
+        let th_mid = x[TH] + 0.5 * x[W] * dt;
+        let mut y = *x;
+        y[E] += x[V] * th_mid.cos() * dt;
+        y[NO] += x[V] * th_mid.sin() * dt;
+        y[TH] = wrap(x[TH] + x[W] * dt);
+        y
+    }
+
+    /// Jacobian of [`Ekf::f`].
+    pub fn jacobian(x: &State, dt: f64) -> Cov {
+        let th_mid = x[TH] + 0.5 * x[W] * dt;
+        let (s, c) = th_mid.sin_cos();
+        let mut j = Cov::identity();
+        j[(E, TH)] = -x[V] * s * dt;
+        j[(E, V)] = c * dt;
+        j[(E, W)] = -x[V] * s * 0.5 * dt * dt;
+        j[(NO, TH)] = x[V] * c * dt;
+        j[(NO, V)] = s * dt;
+        j[(NO, W)] = x[V] * c * 0.5 * dt * dt;
+        j[(TH, W)] = dt;
+        j
+    }
+
+    /// Predicts over `dt` ≥ 0 s.
+    pub fn predict(&mut self, dt: f64, q: &ProcessNoise, lim: &Limits) {
+        if dt <= 0.0 {
+            return;
+        }
+        let f = Self::jacobian(&self.x, dt);
+        self.x = Self::f(&self.x, dt);
+        let mut qm = Cov::zeros();
+        // Discrete white-acceleration model for (position, speed) along the heading and
+        // (heading, yaw rate); bias and position random walks.
+        let (dt2, dt3) = (dt * dt, dt * dt * dt);
+        let qa = q.accel * q.accel;
+        let qw = q.yaw_accel * q.yaw_accel;
+        qm[(V, V)] = qa * dt;
+        qm[(W, W)] = qw * dt;
+        qm[(TH, TH)] = qw * dt3 / 3.0;
+        qm[(TH, W)] = qw * dt2 / 2.0;
+        qm[(W, TH)] = qw * dt2 / 2.0;
+        let qp = q.position * q.position * dt + qa * dt3 / 3.0;
+        qm[(E, E)] = qp;
+        qm[(NO, NO)] = qp;
+        qm[(BG, BG)] = q.gyro_bias * q.gyro_bias * dt;
+        qm[(SC, SC)] = q.speed_scale * q.speed_scale * dt;
+        qm[(DO, DO)] = q.steer_offset * q.steer_offset * dt;
+        self.p = f * self.p * f.transpose() + qm;
+        self.condition(lim);
+    }
+
+    /// Gated update with measurement `z`, prediction `h` (angle rows listed in `angles` are
+    /// wrapped), Jacobian `hm` and noise `r`. Rejected when d² > `gate`.
+    #[allow(clippy::too_many_arguments)]
+    pub fn update<const M: usize>(
+        &mut self,
+        z: SVector<f64, M>,
+        h: SVector<f64, M>,
+        hm: SMatrix<f64, M, N>,
+        r: SMatrix<f64, M, M>,
+        angles: &[usize],
+        gate: f64,
+        lim: &Limits,
+    ) -> UpdateOutcome {
+        let mut y = z - h;
+        for &a in angles {
+            y[a] = wrap(y[a]);
+        }
+        let s = hm * self.p * hm.transpose() + r;
+        if !s.iter().all(|v| v.is_finite()) || !y.iter().all(|v| v.is_finite()) {
+            return UpdateOutcome::Singular;
+        }
+        let Some(chol) = s.cholesky() else {
+            return UpdateOutcome::Singular;
+        };
+        let d2 = (y.transpose() * chol.solve(&y))[(0, 0)];
+        if !d2.is_finite() {
+            return UpdateOutcome::Singular;
+        }
+        if d2 > gate {
+            return UpdateOutcome::Rejected(d2);
+        }
+        // K = P Hᵀ S⁻¹, through the Cholesky factor.
+        let pht = self.p * hm.transpose();
+        let k = chol.solve(&pht.transpose()).transpose();
+        self.x += k * y;
+        self.x[TH] = wrap(self.x[TH]);
+        let ikh = Cov::identity() - k * hm;
+        self.p = ikh * self.p * ikh.transpose() + k * r * k.transpose();
+        self.condition(lim);
+        UpdateOutcome::Applied(d2)
+    }
+
+    /// Symmetrises P and clamps its diagonal.
+    fn condition(&mut self, lim: &Limits) {
+        self.p = (self.p + self.p.transpose()) * 0.5;
+        for i in 0..N {
+            let d = self.p[(i, i)];
+            if !(d >= lim.min_variance) {
+                self.p[(i, i)] = lim.min_variance;
+            } else if d > lim.max_variance {
+                let scale = (lim.max_variance / d).sqrt();
+                for j in 0..N {
+                    self.p[(i, j)] *= scale;
+                    self.p[(j, i)] *= scale;
+                }
+            }
+        }
+    }
+
+    /// True when state and covariance are finite.
+    pub fn is_finite(&self) -> bool {
+        self.x.iter().all(|v| v.is_finite()) && self.p.iter().all(|v| v.is_finite())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn jacobian_matches_numerical_differentiation() {
+        let x = State::from([3.0, -2.0, 0.7, 4.5, 0.3, 0.01, 1.02, 0.003]);
+        let dt = 0.05;
+        let j = Ekf::jacobian(&x, dt);
+        for k in 0..N {
+            let mut dx = State::zeros();
+            dx[k] = 1e-6;
+            let num = (Ekf::f(&(x + dx), dt) - Ekf::f(&(x - dx), dt)) / 2e-6;
+            for i in 0..N {
+                assert!(
+                    (num[i] - j[(i, k)]).abs() < 1e-6,
+                    "∂f{i}/∂x{k}: {} vs {}",
+                    num[i],
+                    j[(i, k)]
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn update_pulls_toward_measurement_and_keeps_p_symmetric_pd() {
+        let lim = Limits {
+            max_variance: 1e6,
+            min_variance: 1e-12,
+        };
+        let mut f = Ekf::new(State::zeros(), [1.0; N]);
+        let hm = SMatrix::<f64, 2, N>::from_row_slice(&[
+            1., 0., 0., 0., 0., 0., 0., 0., 0., 1., 0., 0., 0., 0., 0., 0.,
+        ]);
+        let out = f.update(
+            SVector::from([1.0, 2.0]),
+            SVector::zeros(),
+            hm,
+            SMatrix::identity(),
+            &[],
+            100.0,
+            &lim,
+        );
+        assert!(matches!(out, UpdateOutcome::Applied(_)));
+        assert!((f.x[E] - 0.5).abs() < 1e-12 && (f.x[NO] - 1.0).abs() < 1e-12);
+        assert!((f.p - f.p.transpose()).norm() < 1e-15);
+        assert!(f.p.cholesky().is_some());
+        let out = f.update(
+            SVector::from([100.0, 0.0]),
+            SVector::from([f.x[E], f.x[NO]]),
+            hm,
+            SMatrix::identity(),
+            &[],
+            13.8,
+            &lim,
+        );
+        assert!(matches!(out, UpdateOutcome::Rejected(d) if d > 13.8));
+    }
+
+    #[test]
+    fn angle_innovations_wrap() {
+        assert!((wrap(3.0 * std::f64::consts::PI) - std::f64::consts::PI).abs() < 1e-12);
+        assert!((wrap(-std::f64::consts::PI) - std::f64::consts::PI).abs() < 1e-12);
+        let lim = Limits {
+            max_variance: 1e6,
+            min_variance: 1e-12,
+        };
+        let mut f = Ekf::new(State::from([0., 0., 3.1, 0., 0., 0., 1., 0.]), [1.0; N]);
+        let hm = SMatrix::<f64, 1, N>::from_row_slice(&[0., 0., 1., 0., 0., 0., 0., 0.]);
+        f.update(
+            SVector::from([-3.1]),
+            SVector::from([3.1]),
+            hm,
+            SMatrix::identity() * 1.0,
+            &[0],
+            100.0,
+            &lim,
+        );
+        assert!(
+            f.x[TH].abs() > 3.1,
+            "moved across ±π, not through 0: {}",
+            f.x[TH]
+        );
+    }
+}

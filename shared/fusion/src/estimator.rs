@@ -1,0 +1,994 @@
+//! The estimator: measurements in, poses out. Deterministic — no clock, no I/O: time is the
+//! measurements' own (`header.host_mono_ns` minus the configured latency).
+//!
+//! Each input is applied at its own timestamp. An input older than the newest one but within
+//! `history_s` rolls the filter back to the snapshot before it and re-applies what followed;
+//! older inputs are rejected and counted.
+
+use crate::config::{FusionConfig, ModeSetting, chi2_quantile};
+use crate::ekf::{
+    BG, Cov, DO, E, Ekf, Limits, N, NO, ProcessNoise, SC, State, TH, UpdateOutcome, V, W, wrap,
+};
+use crate::geo::Datum;
+use crate::stationary::{Stationary, StationaryConfig};
+use nalgebra::{SMatrix, SVector};
+use std::collections::VecDeque;
+use trolley_msgs::{
+    GnssFix, GnssFixType, ImuSample, InsMode, InsSolution, Pose, PoseMode, VehicleState,
+    gnss_valid, imu_valid, ins_flags, ins_valid, pose_flags, pose_inputs, vehicle_flags,
+    vehicle_signal,
+};
+
+/// One input.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Input {
+    /// IMU sample.
+    Imu(ImuSample),
+    /// GNSS fix.
+    Gnss(GnssFix),
+    /// INS solution.
+    Ins(InsSolution),
+    /// Vehicle state.
+    Vehicle(VehicleState),
+}
+
+impl Input {
+    /// Fixed order of inputs with equal timestamps (deterministic processing).
+    fn priority(&self) -> u8 {
+        match self {
+            Input::Imu(_) => 0,
+            Input::Vehicle(_) => 1,
+            Input::Ins(_) => 2,
+            Input::Gnss(_) => 3,
+        }
+    }
+
+    fn source(&self) -> usize {
+        match self {
+            Input::Imu(_) => pose_inputs::IMU,
+            Input::Gnss(_) => pose_inputs::GNSS,
+            Input::Ins(_) => pose_inputs::INS,
+            Input::Vehicle(_) => pose_inputs::VEHICLE,
+        }
+    }
+
+    fn header(&self) -> &trolley_msgs::Header {
+        match self {
+            Input::Imu(m) => &m.header,
+            Input::Gnss(m) => &m.header,
+            Input::Ins(m) => &m.header,
+            Input::Vehicle(m) => &m.header,
+        }
+    }
+}
+
+/// Per measurement type: applied, rejected, normalised innovation statistics.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct UpdateStats {
+    /// Applied.
+    pub applied: u64,
+    /// Rejected by the gate.
+    pub rejected: u64,
+    /// Skipped (S not positive definite).
+    pub singular: u64,
+    /// Sum of d² of the applied updates.
+    pub nis_sum: f64,
+    /// Measurement dimension.
+    pub dim: usize,
+}
+
+impl UpdateStats {
+    /// Average NIS of the applied updates (≈ `dim` when the noise model is right).
+    pub fn nis_mean(&self) -> f64 {
+        if self.applied == 0 {
+            0.0
+        } else {
+            self.nis_sum / self.applied as f64
+        }
+    }
+}
+
+/// Counters.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Stats {
+    /// Inputs received per source (`pose_inputs` order).
+    pub received: [u64; 4],
+    /// Inputs refused for non-finite or invalid values, per source.
+    pub invalid: [u64; 4],
+    /// Inputs older than the history window, per source.
+    pub too_old: [u64; 4],
+    /// Inputs merged by rolling back.
+    pub rolled_back: u64,
+    /// Prediction steps clamped to `max_dt_s`.
+    pub dt_clamped: u64,
+    /// Re-anchors after a run of rejections.
+    pub reanchors: u64,
+    /// Gyro updates.
+    pub gyro: UpdateStats,
+    /// Speed updates.
+    pub speed: UpdateStats,
+    /// Bicycle yaw-rate updates.
+    pub bicycle: UpdateStats,
+    /// GNSS position updates.
+    pub gnss_pos: UpdateStats,
+    /// GNSS velocity updates.
+    pub gnss_vel: UpdateStats,
+    /// INS position + yaw updates.
+    pub ins: UpdateStats,
+    /// Compass yaw updates (mode raw).
+    pub compass: UpdateStats,
+    /// Zero-velocity / zero-rate updates.
+    pub zupt: UpdateStats,
+    /// Absolute fixes held back at standstill (position kept).
+    pub held_at_rest: u64,
+}
+
+/// Everything a measurement can change (snapshotted for roll-back).
+#[derive(Debug, Clone, PartialEq)]
+struct Core {
+    ekf: Option<Ekf>,
+    t: u64,
+    datum: Option<Datum>,
+    stationary: Stationary,
+    last_input: [Option<u64>; 4],
+    last_seq: [u64; 4],
+    last_host: [u64; 4],
+    last_ins_fused: Option<u64>,
+    ins_usable_at: Option<u64>,
+    gnss_usable_at: Option<u64>,
+    reject_run_since: Option<u64>,
+    last_reanchor: Option<u64>,
+    last_gnss_rejected: bool,
+    last_ins_rejected: bool,
+    last_speed: Option<(u64, f64)>,
+    pending_heading: Option<f64>,
+    mode: PoseMode,
+    stats: Stats,
+}
+
+/// The estimator.
+#[derive(Debug, Clone)]
+pub struct Estimator {
+    cfg: FusionConfig,
+    q: ProcessNoise,
+    lim: Limits,
+    gates: [f64; 4],
+    core: Core,
+    /// (time, input, snapshot before it), oldest first.
+    history: VecDeque<(u64, Input, Core)>,
+}
+
+impl Estimator {
+    /// An estimator with `cfg` (validate it first).
+    pub fn new(cfg: FusionConfig) -> Self {
+        let datum = match (cfg.datum_lat_deg, cfg.datum_lon_deg) {
+            (Some(la), Some(lo)) => Some(Datum::new(la, lo, cfg.datum_alt_m.unwrap_or(0.0))),
+            _ => None,
+        };
+        let st = StationaryConfig {
+            speed: cfg.stationary_speed,
+            gyro: cfg.stationary_gyro,
+            accel_std: cfg.stationary_accel_std,
+            dwell_ns: (cfg.stationary_dwell_s * 1e9) as u64,
+            moving_speed: cfg.moving_speed,
+        };
+        Estimator {
+            q: ProcessNoise {
+                accel: cfg.q_accel,
+                yaw_accel: cfg.q_yaw_accel,
+                gyro_bias: cfg.q_gyro_bias,
+                position: cfg.q_position,
+                speed_scale: cfg.q_speed_scale,
+                steer_offset: cfg.q_steer_offset,
+            },
+            lim: Limits {
+                max_variance: cfg.max_variance,
+                min_variance: 1e-12,
+            },
+            gates: [
+                0.0,
+                chi2_quantile(1, cfg.gate_p),
+                chi2_quantile(2, cfg.gate_p),
+                chi2_quantile(3, cfg.gate_p),
+            ],
+            core: Core {
+                ekf: None,
+                t: 0,
+                datum,
+                stationary: Stationary::new(st),
+                last_input: [None; 4],
+                last_seq: [0; 4],
+                last_host: [0; 4],
+                last_ins_fused: None,
+                ins_usable_at: None,
+                gnss_usable_at: None,
+                reject_run_since: None,
+                last_reanchor: None,
+                last_gnss_rejected: false,
+                last_ins_rejected: false,
+                last_speed: None,
+                pending_heading: None,
+                mode: PoseMode::Initializing,
+                stats: Stats::default(),
+            },
+            cfg,
+            history: VecDeque::new(),
+        }
+    }
+
+    /// Counters.
+    pub fn stats(&self) -> &Stats {
+        &self.core.stats
+    }
+
+    /// The current mode.
+    pub fn mode(&self) -> PoseMode {
+        self.core.mode
+    }
+
+    /// The datum, once known.
+    pub fn datum(&self) -> Option<Datum> {
+        self.core.datum
+    }
+
+    /// Filter time, ns (the newest input's time).
+    pub fn time(&self) -> u64 {
+        self.core.t
+    }
+
+    /// True once position and heading are initialised.
+    pub fn initialized(&self) -> bool {
+        self.core.ekf.is_some()
+    }
+
+    /// True while stationary.
+    pub fn stationary(&self) -> bool {
+        self.core.stationary.is_stationary()
+    }
+
+    /// The filter's state and covariance (tests, diagnostics).
+    pub fn filter(&self) -> Option<&Ekf> {
+        self.core.ekf.as_ref()
+    }
+
+    /// The input's time of validity: host receive time minus the configured latency.
+    fn time_of(&self, input: &Input) -> u64 {
+        let latency = match input {
+            Input::Vehicle(_) => self.cfg.steering_latency_s,
+            Input::Gnss(_) => self.cfg.gnss_latency_s,
+            _ => 0.0,
+        };
+        input
+            .header()
+            .host_mono_ns
+            .saturating_sub((latency * 1e9) as u64)
+    }
+
+    /// Applies one input. Returns false when it was refused (invalid or too old).
+    pub fn push(&mut self, input: &Input) -> bool {
+        let src = input.source();
+        self.core.stats.received[src] += 1;
+        if !valid(input) {
+            self.core.stats.invalid[src] += 1;
+            return false;
+        }
+        let t = self.time_of(input);
+        let window = (self.cfg.history_s * 1e9) as u64;
+        if self.core.ekf.is_some() && t + window < self.core.t {
+            self.core.stats.too_old[src] += 1;
+            return false;
+        }
+        let key = (t, input.priority());
+        let in_order = self
+            .history
+            .back()
+            .is_none_or(|(ht, hi, _)| key >= (*ht, hi.priority()));
+        if in_order {
+            let snapshot = self.core.clone();
+            self.apply(t, input);
+            self.history.push_back((t, *input, snapshot));
+        } else {
+            // Late: go back to the snapshot taken before the first input newer than this one,
+            // then re-apply this input and everything after it in time order.
+            let idx = self
+                .history
+                .iter()
+                .position(|(ht, hi, _)| (*ht, hi.priority()) > key)
+                .unwrap_or(self.history.len());
+            let mut later: Vec<(u64, Input, Core)> = self.history.drain(idx..).collect();
+            let now = self.core.stats;
+            if let Some((_, _, snap)) = later.first_mut() {
+                self.core = std::mem::replace(snap, self.core.clone());
+            }
+            // Update statistics come from the snapshot (the re-applied inputs count again);
+            // arrival counters are kept.
+            let s = &mut self.core.stats;
+            (s.received, s.invalid, s.too_old, s.rolled_back) =
+                (now.received, now.invalid, now.too_old, now.rolled_back + 1);
+            for (ht, i) in
+                std::iter::once((t, *input)).chain(later.into_iter().map(|(ht, i, _)| (ht, i)))
+            {
+                let snapshot = self.core.clone();
+                self.apply(ht, &i);
+                self.history.push_back((ht, i, snapshot));
+            }
+        }
+        let newest = self.core.t;
+        while self
+            .history
+            .front()
+            .is_some_and(|(ht, _, _)| ht + window < newest)
+            && self.history.len() > 1
+        {
+            self.history.pop_front();
+        }
+        true
+    }
+
+    fn apply(&mut self, t: u64, input: &Input) {
+        let src = input.source();
+        let c = &mut self.core;
+        c.last_input[src] = Some(t);
+        c.last_seq[src] = input.header().seq;
+        c.last_host[src] = input.header().host_mono_ns;
+        // Predict to the input's time (never backwards; long gaps clamped).
+        if let Some(ekf) = c.ekf.as_mut()
+            && t > c.t
+        {
+            let mut dt = (t - c.t) as f64 * 1e-9;
+            if dt > self.cfg.max_dt_s {
+                dt = self.cfg.max_dt_s;
+                c.stats.dt_clamped += 1;
+            }
+            ekf.predict(dt, &self.q, &self.lim);
+        }
+        c.t = c.t.max(t);
+        match input {
+            Input::Imu(m) => self.on_imu(t, m),
+            Input::Vehicle(m) => self.on_vehicle(t, m),
+            Input::Gnss(m) => self.on_gnss(t, m),
+            Input::Ins(m) => self.on_ins(t, m),
+        }
+        self.select_mode(t);
+        if self.core.stationary.is_stationary() {
+            self.zero_motion();
+        }
+        if self.core.ekf.as_ref().is_some_and(|e| !e.is_finite()) {
+            // Never publish NaN: start over from the next absolute fix.
+            self.core.ekf = None;
+        }
+    }
+
+    fn fresh(&self, src: usize, t: u64) -> bool {
+        self.core.last_input[src]
+            .is_some_and(|l| t.saturating_sub(l) as f64 * 1e-9 <= self.cfg.input_timeout_s)
+    }
+
+    fn select_mode(&mut self, t: u64) {
+        let timeout = (self.cfg.input_timeout_s * 1e9) as u64;
+        let ins_ok = self
+            .core
+            .ins_usable_at
+            .is_some_and(|u| t.saturating_sub(u) <= timeout);
+        let gnss_ok = self
+            .core
+            .gnss_usable_at
+            .is_some_and(|u| t.saturating_sub(u) <= 2 * timeout);
+        self.core.mode = if self.core.ekf.is_none() {
+            PoseMode::Initializing
+        } else {
+            match self.cfg.mode {
+                ModeSetting::Ins if ins_ok => PoseMode::Ins,
+                ModeSetting::Raw if gnss_ok => PoseMode::Raw,
+                ModeSetting::Auto if ins_ok => PoseMode::Ins,
+                ModeSetting::Auto if gnss_ok => PoseMode::Raw,
+                _ => PoseMode::DeadReckoning,
+            }
+        };
+    }
+
+    fn gate(&self, dim: usize) -> f64 {
+        self.gates[dim.min(3)]
+    }
+
+    fn scalar(
+        &mut self,
+        which: fn(&mut Stats) -> &mut UpdateStats,
+        z: f64,
+        h: f64,
+        hrow: [f64; N],
+        r: f64,
+        angle: bool,
+    ) -> UpdateOutcome {
+        let gate = self.gate(1);
+        let Some(ekf) = self.core.ekf.as_mut() else {
+            return UpdateOutcome::Singular;
+        };
+        let hm = SMatrix::<f64, 1, N>::from_row_slice(&hrow);
+        let out = ekf.update(
+            SVector::from([z]),
+            SVector::from([h]),
+            hm,
+            SMatrix::from([[r]]),
+            if angle { &[0] } else { &[] },
+            gate,
+            &self.lim,
+        );
+        record(which(&mut self.core.stats), out, 1);
+        out
+    }
+
+    fn on_imu(&mut self, t: u64, m: &ImuSample) {
+        self.core.stationary.imu(t, m.accel, m.gyro);
+        if self.core.ekf.is_none() || !m.header.has(imu_valid::GYRO) {
+            return;
+        }
+        let sigma = self.cfg.gyro_sigma;
+        self.scalar(
+            |s| &mut s.gyro,
+            m.gyro[2],
+            {
+                let x = &self.core.ekf.as_ref().unwrap().x;
+                x[W] + x[BG]
+            },
+            [0., 0., 0., 0., 1., 1., 0., 0.],
+            sigma * sigma,
+            false,
+        );
+    }
+
+    fn on_vehicle(&mut self, t: u64, m: &VehicleState) {
+        let speed_ok = m.header.valid & (1 << vehicle_signal::SPEED) != 0
+            && m.stale & (1 << vehicle_signal::SPEED) == 0
+            && m.flags & vehicle_flags::SPEED_VALID != 0;
+        if !speed_ok {
+            return;
+        }
+        self.core.stationary.speed(t, m.speed_mps);
+        self.core.last_speed = Some((t, m.speed_mps));
+        if self.core.ekf.is_none() {
+            return;
+        }
+        let v = m.speed_mps;
+        let sv = self.cfg.speed_sigma + self.cfg.speed_sigma_scale * v.abs();
+        // Reported speed = scale × true speed.
+        let x = self.core.ekf.as_ref().unwrap().x;
+        self.scalar(
+            |s| &mut s.speed,
+            v,
+            x[SC] * x[V],
+            [0., 0., 0., x[SC], 0., 0., x[V], 0.],
+            sv * sv,
+            false,
+        );
+        let steering_ok = m.header.valid & (1 << vehicle_signal::STEERING) != 0
+            && m.stale & (1 << vehicle_signal::STEERING) == 0;
+        if steering_ok && v.abs() > 0.3 && !self.core.stationary.is_stationary() {
+            // Bicycle constraint: ω − v/L · tan(δ_measured − δ₀) = 0.
+            let l = self.cfg.wheelbase_m;
+            let x = self.core.ekf.as_ref().unwrap().x;
+            let d = m.road_wheel_angle_rad - x[DO];
+            let (t, sec2) = (d.tan(), 1.0 / d.cos().powi(2));
+            let h = x[W] - x[V] / l * t;
+            let sd = x[V].abs() / l * self.cfg.road_wheel_sigma * sec2;
+            let r = self.cfg.bicycle_yaw_rate_sigma.powi(2) + sd * sd;
+            self.scalar(
+                |s| &mut s.bicycle,
+                0.0,
+                h,
+                [0., 0., 0., -t / l, 1., 0., 0., x[V] / l * sec2],
+                r,
+                false,
+            );
+        }
+    }
+
+    fn ensure_datum(&mut self, lat: f64, lon: f64, alt: f64) -> Datum {
+        *self
+            .core
+            .datum
+            .get_or_insert_with(|| Datum::new(lat, lon, alt))
+    }
+
+    /// Position update of a point at `arm` (body x, y from the rear axle) measured at `z` (ENU).
+    fn position_update(
+        &mut self,
+        z: [f64; 2],
+        sigma: [f64; 2],
+        arm: [f64; 2],
+        is_ins: bool,
+        t: u64,
+    ) -> UpdateOutcome {
+        let gate = self.gate(2);
+        let ekf = self.core.ekf.as_mut().unwrap();
+        let (s, c) = ekf.x[TH].sin_cos();
+        let h = [
+            ekf.x[E] + c * arm[0] - s * arm[1],
+            ekf.x[NO] + s * arm[0] + c * arm[1],
+        ];
+        let hm = SMatrix::<f64, 2, N>::from_row_slice(&[
+            1.,
+            0.,
+            -s * arm[0] - c * arm[1],
+            0.,
+            0.,
+            0.,
+            0.,
+            0.,
+            0.,
+            1.,
+            c * arm[0] - s * arm[1],
+            0.,
+            0.,
+            0.,
+            0.,
+            0.,
+        ]);
+        let r = SMatrix::<f64, 2, 2>::from_diagonal(&SVector::from([
+            sigma[0] * sigma[0],
+            sigma[1] * sigma[1],
+        ]));
+        let out = ekf.update(
+            SVector::from(z),
+            SVector::from(h),
+            hm,
+            r,
+            &[],
+            gate,
+            &self.lim,
+        );
+        let stats = if is_ins {
+            &mut self.core.stats.ins
+        } else {
+            &mut self.core.stats.gnss_pos
+        };
+        record(stats, out, 2);
+        self.after_absolute(out, z, sigma, arm, is_ins, t);
+        out
+    }
+
+    /// Re-anchoring after a run of rejections while moving.
+    fn after_absolute(
+        &mut self,
+        out: UpdateOutcome,
+        z: [f64; 2],
+        sigma: [f64; 2],
+        arm: [f64; 2],
+        is_ins: bool,
+        t: u64,
+    ) {
+        match out {
+            UpdateOutcome::Rejected(_) => {
+                if is_ins {
+                    self.core.last_ins_rejected = true;
+                } else {
+                    self.core.last_gnss_rejected = true;
+                }
+                let since = *self.core.reject_run_since.get_or_insert(t);
+                if (t - since) as f64 * 1e-9 >= self.cfg.reanchor_after_s {
+                    let ekf = self.core.ekf.as_mut().unwrap();
+                    let (s, c) = ekf.x[TH].sin_cos();
+                    ekf.x[E] = z[0] - (c * arm[0] - s * arm[1]);
+                    ekf.x[NO] = z[1] - (s * arm[0] + c * arm[1]);
+                    for i in [E, NO] {
+                        for j in 0..N {
+                            ekf.p[(i, j)] = 0.0;
+                            ekf.p[(j, i)] = 0.0;
+                        }
+                    }
+                    ekf.p[(E, E)] = (2.0 * sigma[0]).powi(2);
+                    ekf.p[(NO, NO)] = (2.0 * sigma[1]).powi(2);
+                    self.core.stats.reanchors += 1;
+                    self.core.last_reanchor = Some(t);
+                    self.core.reject_run_since = None;
+                }
+            }
+            UpdateOutcome::Applied(_) => {
+                self.core.reject_run_since = None;
+                if is_ins {
+                    self.core.last_ins_rejected = false;
+                } else {
+                    self.core.last_gnss_rejected = false;
+                }
+            }
+            UpdateOutcome::Singular => {}
+        }
+    }
+
+    fn initialize(
+        &mut self,
+        t: u64,
+        pos: [f64; 2],
+        pos_sigma: f64,
+        arm: [f64; 2],
+        heading: f64,
+        heading_sigma: f64,
+    ) {
+        let (s, c) = heading.sin_cos();
+        let x = State::from([
+            pos[0] - (c * arm[0] - s * arm[1]),
+            pos[1] - (s * arm[0] + c * arm[1]),
+            wrap(heading),
+            self.core.last_speed.map_or(0.0, |(_, v)| v),
+            0.0,
+            0.0,
+            1.0,
+            0.0,
+        ]);
+        let var = [
+            pos_sigma * pos_sigma,
+            pos_sigma * pos_sigma,
+            heading_sigma * heading_sigma,
+            1.0,
+            0.1,
+            0.01f64.powi(2),
+            0.05f64.powi(2),
+            0.02f64.powi(2),
+        ];
+        self.core.ekf = Some(Ekf::new(x, var));
+        self.core.t = self.core.t.max(t);
+    }
+
+    fn on_gnss(&mut self, t: u64, m: &GnssFix) {
+        let usable = m.header.has(gnss_valid::POSITION)
+            && m.header.has(gnss_valid::FIX)
+            && m.fix_type >= self.cfg.gnss_min_fix
+            && GnssFixType::has_position(m.fix_type);
+        // Only receiver A carries the full solution in the golf-cart configuration.
+        if !usable || m.header.source != 1 {
+            return;
+        }
+        self.core.gnss_usable_at = Some(t);
+        let datum = self.ensure_datum(m.lat_deg, m.lon_deg, m.alt_m);
+        let enu = datum.to_enu(m.lat_deg, m.lon_deg, m.alt_m);
+        let floor = self.cfg.gnss_pos_sigma_floor;
+        let sigma = if m.header.has(gnss_valid::POSITION_STD) {
+            [
+                m.position_std_enu[0].max(floor),
+                m.position_std_enu[1].max(floor),
+            ]
+        } else {
+            [2.5, 2.5]
+        };
+        let arm = self.cfg.gnss_lever_arm_m;
+        let moving_course = (m.header.has(gnss_valid::VELOCITY)
+            && m.velocity_enu[0].hypot(m.velocity_enu[1]) > 1.5)
+            .then(|| m.velocity_enu[1].atan2(m.velocity_enu[0]));
+        if self.core.ekf.is_none() {
+            if let Some(h) = self.core.pending_heading.take().or(moving_course) {
+                self.initialize(t, [enu[0], enu[1]], sigma[0].max(sigma[1]), arm, h, 0.2);
+            }
+            return;
+        }
+        let use_it = matches!(self.core.mode, PoseMode::Raw)
+            || self.cfg.mode == ModeSetting::Raw
+            || (self.cfg.mode == ModeSetting::Auto && !self.fresh_ins(t));
+        if !use_it {
+            return;
+        }
+        if self.core.stationary.is_stationary() {
+            self.core.stats.held_at_rest += 1;
+            return;
+        }
+        self.position_update([enu[0], enu[1]], sigma, arm, false, t);
+        if m.header.has(gnss_valid::VELOCITY) {
+            let sv = if m.header.has(gnss_valid::VELOCITY_STD) {
+                m.velocity_std.max(self.cfg.gnss_vel_sigma_floor)
+            } else {
+                0.2
+            };
+            let gate = self.gate(2);
+            let ekf = self.core.ekf.as_mut().unwrap();
+            let (s, c) = ekf.x[TH].sin_cos();
+            let v = ekf.x[V];
+            let hm = SMatrix::<f64, 2, N>::from_row_slice(&[
+                0.,
+                0.,
+                -v * s,
+                c,
+                0.,
+                0.,
+                0.,
+                0.,
+                0.,
+                0.,
+                v * c,
+                s,
+                0.,
+                0.,
+                0.,
+                0.,
+            ]);
+            let r = SMatrix::<f64, 2, 2>::identity() * (sv * sv);
+            let out = ekf.update(
+                SVector::from([m.velocity_enu[0], m.velocity_enu[1]]),
+                SVector::from([v * c, v * s]),
+                hm,
+                r,
+                &[],
+                gate,
+                &self.lim,
+            );
+            record(&mut self.core.stats.gnss_vel, out, 2);
+        }
+    }
+
+    fn fresh_ins(&self, t: u64) -> bool {
+        self.core
+            .ins_usable_at
+            .is_some_and(|u| t.saturating_sub(u) as f64 * 1e-9 <= self.cfg.input_timeout_s)
+    }
+
+    fn on_ins(&mut self, t: u64, m: &InsSolution) {
+        let has_att = m.header.has(ins_valid::ATTITUDE);
+        let tracking = m.header.has(ins_valid::STATUS)
+            && InsMode::from_status(m.status_raw) == InsMode::Tracking
+            && m.status_flags & ins_flags::GNSS_FIX != 0;
+        let compass = has_att && m.status_flags & ins_flags::GNSS_COMPASS != 0;
+        let yaw_sigma = if m.header.has(ins_valid::ATTITUDE_STD) {
+            m.attitude_std_rpy[2].max(self.cfg.yaw_sigma_floor)
+        } else {
+            2f64.to_radians()
+        };
+        if self.core.ekf.is_none() {
+            if has_att {
+                self.core.pending_heading = Some(m.ypr[0]);
+            }
+            if tracking
+                && has_att
+                && m.header.has(ins_valid::POSITION)
+                && self.cfg.mode != ModeSetting::Raw
+            {
+                let datum = self.ensure_datum(m.lat_deg, m.lon_deg, m.alt_m);
+                let enu = datum.to_enu(m.lat_deg, m.lon_deg, m.alt_m);
+                let sigma = m.position_std.max(self.cfg.ins_pos_sigma_floor);
+                self.initialize(
+                    t,
+                    [enu[0], enu[1]],
+                    sigma,
+                    self.cfg.ins_lever_arm_m,
+                    m.ypr[0],
+                    yaw_sigma,
+                );
+            }
+            return;
+        }
+        let ins_mode = self.cfg.mode == ModeSetting::Ins || self.cfg.mode == ModeSetting::Auto;
+        if tracking && ins_mode && m.header.has(ins_valid::POSITION) {
+            self.core.ins_usable_at = Some(t);
+            // Subsample: the INS output is filtered and time-correlated.
+            let period = (1e9 / self.cfg.ins_rate_hz) as u64;
+            if self
+                .core
+                .last_ins_fused
+                .is_some_and(|l| t.saturating_sub(l) < period)
+            {
+                return;
+            }
+            self.core.last_ins_fused = Some(t);
+            if self.core.stationary.is_stationary() {
+                self.core.stats.held_at_rest += 1;
+                return;
+            }
+            let datum = self.ensure_datum(m.lat_deg, m.lon_deg, m.alt_m);
+            let enu = datum.to_enu(m.lat_deg, m.lon_deg, m.alt_m);
+            let sp = m.position_std.max(self.cfg.ins_pos_sigma_floor) * self.cfg.ins_inflation;
+            let out = self.position_update(
+                [enu[0], enu[1]],
+                [sp, sp],
+                self.cfg.ins_lever_arm_m,
+                true,
+                t,
+            );
+            if has_att && matches!(out, UpdateOutcome::Applied(_)) {
+                let h = self.core.ekf.as_ref().unwrap().x[TH];
+                let r = (yaw_sigma * self.cfg.ins_inflation).powi(2);
+                self.scalar(
+                    |s| &mut s.compass,
+                    m.ypr[0],
+                    h,
+                    [0., 0., 1., 0., 0., 0., 0., 0.],
+                    r,
+                    true,
+                );
+            }
+        } else if compass
+            && !self.core.stationary.is_stationary()
+            && (self.cfg.mode == ModeSetting::Raw || self.core.mode == PoseMode::Raw)
+        {
+            // Dual-antenna heading in raw mode.
+            let h = self.core.ekf.as_ref().unwrap().x[TH];
+            self.scalar(
+                |s| &mut s.compass,
+                m.ypr[0],
+                h,
+                [0., 0., 1., 0., 0., 0., 0., 0.],
+                yaw_sigma * yaw_sigma,
+                true,
+            );
+        }
+    }
+
+    fn zero_motion(&mut self) {
+        if self.core.ekf.is_none() {
+            return;
+        }
+        let (zv, zw) = (self.cfg.zupt_sigma, self.cfg.zaru_sigma);
+        let x = self.core.ekf.as_ref().unwrap().x;
+        self.scalar(
+            |s| &mut s.zupt,
+            0.0,
+            x[V],
+            [0., 0., 0., 1., 0., 0., 0., 0.],
+            zv * zv,
+            false,
+        );
+        let x = self.core.ekf.as_ref().unwrap().x;
+        self.scalar(
+            |s| &mut s.zupt,
+            0.0,
+            x[W],
+            [0., 0., 0., 0., 1., 0., 0., 0.],
+            zw * zw,
+            false,
+        );
+    }
+
+    /// The pose predicted to `t` ns (the newest input's time when `t` is older), at the
+    /// configured output point. `None` before initialisation.
+    pub fn pose_at(&self, t: u64) -> Option<Pose> {
+        let ekf = self.core.ekf.as_ref()?;
+        let datum = self.core.datum?;
+        let dt = (t.saturating_sub(self.core.t) as f64 * 1e-9).min(self.cfg.max_dt_s);
+        let (x, p) = if dt > 0.0 {
+            let mut e = ekf.clone();
+            e.predict(dt, &self.q, &self.lim);
+            (e.x, e.p)
+        } else {
+            (ekf.x, ekf.p)
+        };
+        let stationary = self.core.stationary.is_stationary();
+        let (s, c) = x[TH].sin_cos();
+        let arm = self.cfg.output_point_m;
+        let east = x[E] + c * arm[0] - s * arm[1];
+        let north = x[NO] + s * arm[0] + c * arm[1];
+        let (lat, lon, alt) = datum.to_lla([east, north, 0.0]);
+        let yaw = x[TH];
+        let (w, z) = ((yaw / 2.0).cos(), (yaw / 2.0).sin());
+        let mut pose = Pose {
+            datum_lla: [datum.lat_deg, datum.lon_deg, datum.alt_m],
+            lat_deg: lat,
+            lon_deg: lon,
+            alt_m: alt,
+            position_enu: [east, north, 0.0],
+            orientation: [0.0, 0.0, z, w],
+            ypr: [yaw, 0.0, 0.0],
+            velocity_enu: [x[V] * c, x[V] * s, 0.0],
+            angular_rate_body: [0.0, 0.0, x[W]],
+            mode: self.core.mode as u8,
+            ..Pose::default()
+        };
+        pose.header.sensor_time_ns = t.max(self.core.t);
+        // Pose covariance over (e, n, u, roll, pitch, yaw); planar filter: up and the tilts get
+        // fixed large variances, documented in the README.
+        let idx = [Some(E), Some(NO), None, None, None, Some(TH)];
+        let fixed = [0.0, 0.0, 100.0, 0.01, 0.01, 0.0];
+        for (i, a) in idx.iter().enumerate() {
+            for (j, b) in idx.iter().enumerate() {
+                pose.pose_covariance[i][j] = match (a, b) {
+                    (Some(a), Some(b)) => p[(*a, *b)],
+                    _ if i == j => fixed[i],
+                    _ => 0.0,
+                };
+            }
+        }
+        // Twist covariance: velocity from (θ, v), yaw rate from ω.
+        let jv = SMatrix::<f64, 2, 2>::new(-x[V] * s, c, x[V] * c, s);
+        let pv = SMatrix::<f64, 2, 2>::new(p[(TH, TH)], p[(TH, V)], p[(V, TH)], p[(V, V)]);
+        let cv = jv * pv * jv.transpose();
+        pose.velocity_covariance[0][0] = cv[(0, 0)];
+        pose.velocity_covariance[0][1] = cv[(0, 1)];
+        pose.velocity_covariance[1][0] = cv[(1, 0)];
+        pose.velocity_covariance[1][1] = cv[(1, 1)];
+        pose.velocity_covariance[2][2] = 1.0;
+        pose.velocity_covariance[3][3] = 0.01;
+        pose.velocity_covariance[4][4] = 0.01;
+        pose.velocity_covariance[5][5] = p[(W, W)];
+        let mut flags = 0;
+        if stationary {
+            flags |= pose_flags::STATIONARY;
+        }
+        if self.core.last_gnss_rejected {
+            flags |= pose_flags::GNSS_REJECTED;
+        }
+        if self.core.last_ins_rejected {
+            flags |= pose_flags::INS_REJECTED;
+        }
+        let tt = t.max(self.core.t);
+        for (src, bit) in [
+            (pose_inputs::IMU, pose_flags::IMU_TIMEOUT),
+            (pose_inputs::GNSS, pose_flags::GNSS_TIMEOUT),
+            (pose_inputs::INS, pose_flags::INS_TIMEOUT),
+            (pose_inputs::VEHICLE, pose_flags::VEHICLE_TIMEOUT),
+        ] {
+            if !self.fresh(src, tt) {
+                flags |= bit;
+            }
+        }
+        if self
+            .core
+            .last_reanchor
+            .is_some_and(|r| tt.saturating_sub(r) < 1_000_000_000)
+        {
+            flags |= pose_flags::REANCHORED;
+        }
+        pose.flags = flags;
+        for i in 0..4 {
+            pose.input_host_mono_ns[i] = self.core.last_host[i];
+            pose.input_seq[i] = self.core.last_seq[i];
+        }
+        Some(pose)
+    }
+
+    /// Covariance of the planar state (diagnostics).
+    pub fn covariance(&self) -> Option<Cov> {
+        self.core.ekf.as_ref().map(|e| e.p)
+    }
+}
+
+fn record(s: &mut UpdateStats, out: UpdateOutcome, dim: usize) {
+    s.dim = dim;
+    match out {
+        UpdateOutcome::Applied(d2) => {
+            s.applied += 1;
+            s.nis_sum += d2;
+        }
+        UpdateOutcome::Rejected(_) => s.rejected += 1,
+        UpdateOutcome::Singular => s.singular += 1,
+    }
+}
+
+fn finite(v: &[f64]) -> bool {
+    v.iter().all(|x| x.is_finite() && x.abs() < 1e12)
+}
+
+/// Refuses inputs whose used fields are not finite or physically absurd.
+fn valid(input: &Input) -> bool {
+    match input {
+        Input::Imu(m) => {
+            finite(&m.accel)
+                && finite(&m.gyro)
+                && m.accel.iter().all(|a| a.abs() < 1e3)
+                && m.gyro.iter().all(|w| w.abs() < 1e2)
+        }
+        Input::Vehicle(m) => {
+            finite(&[m.speed_mps, m.road_wheel_angle_rad])
+                && m.speed_mps.abs() < 100.0
+                && m.road_wheel_angle_rad.abs() < 1.5
+        }
+        Input::Gnss(m) => {
+            finite(&[m.lat_deg, m.lon_deg, m.alt_m])
+                && finite(&m.velocity_enu)
+                && finite(&m.position_std_enu)
+                && m.lat_deg.abs() <= 90.0
+                && m.lon_deg.abs() <= 180.0
+                && m.position_std_enu.iter().all(|s| *s >= 0.0)
+                && m.velocity_std >= 0.0
+                && m.velocity_std.is_finite()
+        }
+        Input::Ins(m) => {
+            finite(&[
+                m.lat_deg,
+                m.lon_deg,
+                m.alt_m,
+                m.position_std,
+                m.velocity_std,
+            ]) && finite(&m.ypr)
+                && finite(&m.velocity_enu)
+                && finite(&m.attitude_std_rpy)
+                && m.lat_deg.abs() <= 90.0
+                && m.lon_deg.abs() <= 180.0
+                && m.position_std >= 0.0
+        }
+    }
+}

@@ -1,0 +1,16 @@
+//! trolley's estimator, I/O-free and deterministic: measurements in (with their timestamps),
+//! poses out. The live `trolley-estimator` and `trolley replay` run exactly this code.
+//!
+//! A planar EKF over `[e, n, θ, v, ω, b_g]` at the rear axle, driven by the kinematic bicycle
+//! model (PacMOD speed and road-wheel angle) and the IMU yaw rate, corrected by the VN-300 INS
+//! (mode `ins`) or raw GNSS position/velocity and the dual-antenna heading (mode `raw`), with a
+//! stationary detector, χ² gating, re-anchoring, and roll-back for late measurements.
+
+pub mod config;
+pub mod ekf;
+mod estimator;
+pub mod geo;
+pub mod stationary;
+
+pub use config::{FusionConfig, ModeSetting};
+pub use estimator::{Estimator, Input, Stats, UpdateStats};

@@ -1,0 +1,370 @@
+//! Sensor models with the spec's noise figures (`estimator.md` §8): IMU, two GNSS receivers,
+//! the VN-300 INS, PacMOD reports. They produce trolley messages (ENU/FLU, as the drivers
+//! publish them); [`crate::wire`] turns them into the sensors' own wire formats.
+
+use crate::rng::Rng;
+use crate::world::{Truth, WorldConfig};
+use std::collections::VecDeque;
+use trolley_fusion::geo::Datum;
+use trolley_msgs::{GnssFix, Header, ImuSample, InsSolution, gnss_valid, imu_valid, ins_valid};
+
+/// Noise and rates.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SensorConfig {
+    /// Gyro white noise per sample, rad/s.
+    pub gyro_sigma: f64,
+    /// Turn-on gyro z bias, rad/s.
+    pub gyro_bias: f64,
+    /// Gyro bias random walk, rad/s/√s.
+    pub gyro_bias_walk: f64,
+    /// Accelerometer white noise, m/s².
+    pub accel_sigma: f64,
+    /// Vibration: extra accelerometer noise per m/s of speed, m/s².
+    pub vibration: f64,
+    /// Accelerometer misalignment about z, rad, and scale error.
+    pub accel_misalignment: f64,
+    /// Accelerometer scale error (fraction).
+    pub accel_scale: f64,
+    /// GNSS white position noise, m.
+    pub gnss_sigma: f64,
+    /// GNSS slow wander (Gauss–Markov σ, m; τ 60 s).
+    pub gnss_wander: f64,
+    /// Probability of a multipath jump per fix.
+    pub gnss_jump_prob: f64,
+    /// Size of a multipath jump, m.
+    pub gnss_jump_m: f64,
+    /// INS wander (Gauss–Markov σ, m; τ 30 s).
+    pub ins_wander: f64,
+    /// INS white position noise, m.
+    pub ins_noise: f64,
+    /// INS drift without GNSS, m/s (direction random per outage).
+    pub ins_outage_drift: f64,
+    /// INS jump per second at rest (random walk step σ, m/√s).
+    pub ins_rest_walk: f64,
+    /// INS yaw noise, rad.
+    pub ins_yaw_sigma: f64,
+    /// Steering report lag, s.
+    pub steering_lag_s: f64,
+    /// Steering-wheel zero offset, rad.
+    pub steering_offset: f64,
+    /// Wheel-speed scale error (fraction).
+    pub speed_scale: f64,
+    /// GNSS antenna A in the body frame (x fwd, y left) from the rear axle, m.
+    pub antenna_a: [f64; 2],
+    /// GNSS antenna B, m.
+    pub antenna_b: [f64; 2],
+    /// VN-300 position in the body frame, m.
+    pub ins_point: [f64; 2],
+}
+
+impl Default for SensorConfig {
+    fn default() -> Self {
+        SensorConfig {
+            gyro_sigma: 0.0035f64.to_radians() * 10.0 * 5.0,
+            gyro_bias: 0.05f64.to_radians(),
+            gyro_bias_walk: 2e-5,
+            accel_sigma: 0.01,
+            vibration: 0.03,
+            accel_misalignment: 1f64.to_radians(),
+            accel_scale: 0.01,
+            gnss_sigma: 0.3,
+            gnss_wander: 0.8,
+            gnss_jump_prob: 0.004,
+            gnss_jump_m: 6.0,
+            ins_wander: 0.3,
+            ins_noise: 0.2,
+            ins_outage_drift: 0.4,
+            ins_rest_walk: 0.15,
+            ins_yaw_sigma: 0.3f64.to_radians(),
+            steering_lag_s: 0.06,
+            steering_offset: 0.01,
+            speed_scale: 0.02,
+            antenna_a: [1.0, 0.5],
+            antenna_b: [1.0, -0.5],
+            ins_point: [1.0, 0.0],
+        }
+    }
+}
+
+/// What the PacMOD reports say at one instant (before encoding).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PacmodSample {
+    /// Steering-wheel angle (MANUAL_INPUT), rad.
+    pub steering_wheel: f64,
+    /// Vehicle speed, m/s (signed).
+    pub speed: f64,
+    /// Gear (0 park, 1 reverse, 2 neutral, 3 forward).
+    pub gear: u8,
+}
+
+/// One sensor output at time `t` (s since the start).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Event {
+    /// IMU sample (FLU).
+    Imu(ImuSample),
+    /// INS solution (ENU).
+    Ins(InsSolution),
+    /// GNSS fix of receiver 1 or 2.
+    Gnss(GnssFix),
+    /// PacMOD reports.
+    Pacmod(PacmodSample),
+}
+
+/// The sensor suite.
+#[derive(Debug, Clone)]
+pub struct Sensors {
+    /// Noise configuration.
+    pub cfg: SensorConfig,
+    world: WorldConfig,
+    datum: Datum,
+    rng: Rng,
+    tick: u64,
+    bias: f64,
+    gnss_wander: [[f64; 2]; 2],
+    ins_wander: [f64; 2],
+    ins_rest_offset: [f64; 2],
+    ins_outage_offset: [f64; 2],
+    outage_dir: Option<f64>,
+    jump: Option<(u64, [f64; 2])>,
+    steering_history: VecDeque<(f64, f64)>,
+}
+
+/// Sensor tick: 100 Hz.
+pub const TICK_S: f64 = 0.01;
+
+impl Sensors {
+    /// Sensors with `cfg` on a cart of geometry `world`, seeded.
+    pub fn new(cfg: SensorConfig, world: WorldConfig, seed: u64) -> Self {
+        Sensors {
+            cfg,
+            world,
+            datum: Datum::new(world.datum[0], world.datum[1], world.datum[2]),
+            rng: Rng::new(seed),
+            tick: 0,
+            bias: cfg.gyro_bias,
+            gnss_wander: [[0.0; 2]; 2],
+            ins_wander: [0.0; 2],
+            ins_rest_offset: [0.0; 2],
+            ins_outage_offset: [0.0; 2],
+            outage_dir: None,
+            jump: None,
+            steering_history: VecDeque::new(),
+        }
+    }
+
+    /// The datum of the world frame.
+    pub fn datum(&self) -> Datum {
+        self.datum
+    }
+
+    fn point(t: &Truth, arm: [f64; 2]) -> [f64; 2] {
+        let (s, c) = t.yaw.sin_cos();
+        [
+            t.east + c * arm[0] - s * arm[1],
+            t.north + s * arm[0] + c * arm[1],
+        ]
+    }
+
+    fn header(t: &Truth) -> Header {
+        Header {
+            sensor_time_ns: (t.t * 1e9) as u64 + 1_000_000_000,
+            ..Header::default()
+        }
+    }
+
+    /// Outputs for the truth at one 100 Hz tick (call once per [`TICK_S`]).
+    pub fn step(&mut self, t: &Truth) -> Vec<Event> {
+        let c = self.cfg;
+        let mut out = Vec::with_capacity(4);
+        let n = self.tick;
+        self.tick += 1;
+        self.bias += c.gyro_bias_walk * TICK_S.sqrt() * self.rng.normal();
+        // IMU, 100 Hz. Specific force in FLU: forward accel, centripetal, gravity.
+        let vib = c.accel_sigma + c.vibration * t.speed.abs();
+        let f = [t.accel, t.speed * t.yaw_rate, 9.80665];
+        let (ms, mc) = c.accel_misalignment.sin_cos();
+        let k = 1.0 + c.accel_scale;
+        let accel = [
+            k * (mc * f[0] - ms * f[1]) + vib * self.rng.normal(),
+            k * (ms * f[0] + mc * f[1]) + vib * self.rng.normal(),
+            f[2] + vib * self.rng.normal(),
+        ];
+        let gyro = [
+            c.gyro_sigma * self.rng.normal(),
+            c.gyro_sigma * self.rng.normal(),
+            t.yaw_rate + self.bias + c.gyro_sigma * self.rng.normal(),
+        ];
+        let mut imu = ImuSample {
+            accel,
+            gyro,
+            temperature_c: 32.0,
+            ..ImuSample::default()
+        };
+        imu.header = Self::header(t);
+        imu.header.valid = imu_valid::ACCEL | imu_valid::GYRO | imu_valid::TEMPERATURE;
+        out.push(Event::Imu(imu));
+
+        // Steering history for the report lag.
+        self.steering_history.push_back((t.t, t.steering_wheel));
+        while self.steering_history.len() > 2
+            && self.steering_history[1].0 <= t.t - c.steering_lag_s
+        {
+            self.steering_history.pop_front();
+        }
+        // PacMOD, every 3 ticks (33.3 Hz ≈ the 30 Hz reports).
+        if n.is_multiple_of(3) {
+            let lagged = self
+                .steering_history
+                .front()
+                .map_or(t.steering_wheel, |(_, sw)| *sw);
+            let gear = if t.speed < -0.05 {
+                1
+            } else if t.speed.abs() < 0.01 && t.t < 1.0 {
+                0
+            } else {
+                3
+            };
+            out.push(Event::Pacmod(PacmodSample {
+                steering_wheel: lagged + c.steering_offset,
+                speed: t.speed * (1.0 + c.speed_scale),
+                gear,
+            }));
+        }
+        // INS, 50 Hz.
+        let moving = t.speed.abs() > 0.05;
+        let a = (-TICK_S / 30.0f64).exp();
+        for w in &mut self.ins_wander {
+            *w = a * *w + c.ins_wander * (1.0 - a * a).sqrt() * self.rng.normal();
+        }
+        if !moving {
+            // The VN-300 INS jumps when the cart stands still.
+            for o in &mut self.ins_rest_offset {
+                *o += c.ins_rest_walk * TICK_S.sqrt() * self.rng.normal();
+            }
+        } else {
+            for o in &mut self.ins_rest_offset {
+                *o *= 0.995;
+            }
+        }
+        // Without GNSS the INS drifts; afterwards it pulls back to the fixes (τ 5 s).
+        if t.gnss_outage {
+            let dir = *self
+                .outage_dir
+                .get_or_insert_with(|| self.rng.uniform() * std::f64::consts::TAU);
+            self.ins_outage_offset[0] += c.ins_outage_drift * TICK_S * dir.cos();
+            self.ins_outage_offset[1] += c.ins_outage_drift * TICK_S * dir.sin();
+        } else {
+            self.outage_dir = None;
+            for o in &mut self.ins_outage_offset {
+                *o *= (-TICK_S / 5.0f64).exp();
+            }
+        }
+        if n.is_multiple_of(2) {
+            let p = Self::point(t, c.ins_point);
+            let e = p[0]
+                + self.ins_wander[0]
+                + self.ins_rest_offset[0]
+                + self.ins_outage_offset[0]
+                + c.ins_noise * self.rng.normal();
+            let nn = p[1]
+                + self.ins_wander[1]
+                + self.ins_rest_offset[1]
+                + self.ins_outage_offset[1]
+                + c.ins_noise * self.rng.normal();
+            let (lat, lon, alt) = self.datum.to_lla([e, nn, 0.0]);
+            let yaw = trolley_fusion::ekf::wrap(t.yaw + c.ins_yaw_sigma * self.rng.normal());
+            let (s, cc) = t.yaw.sin_cos();
+            let mode: u16 = if t.gnss_outage { 1 } else { 2 };
+            let status = mode | (1 << 2) | (1 << 8) | (1 << 9);
+            let mut ins = InsSolution {
+                status_raw: status,
+                mode: mode as u8,
+                status_flags: trolley_msgs::ins_flags::GNSS_FIX
+                    | trolley_msgs::ins_flags::GNSS_HEADING_INS
+                    | trolley_msgs::ins_flags::GNSS_COMPASS,
+                ypr: [yaw, 0.0, 0.0],
+                orientation: [0.0, 0.0, (yaw / 2.0).sin(), (yaw / 2.0).cos()],
+                attitude_std_rpy: [0.002, 0.002, c.ins_yaw_sigma],
+                lat_deg: lat,
+                lon_deg: lon,
+                alt_m: alt,
+                velocity_enu: [t.speed * cc, t.speed * s, 0.0],
+                velocity_body: [t.speed, 0.0, 0.0],
+                position_std: 0.5,
+                velocity_std: 0.05,
+                ..InsSolution::default()
+            };
+            ins.header = Self::header(t);
+            ins.header.valid = ins_valid::STATUS
+                | ins_valid::ATTITUDE
+                | ins_valid::POSITION
+                | ins_valid::VELOCITY
+                | ins_valid::VELOCITY_BODY
+                | ins_valid::POSITION_STD
+                | ins_valid::VELOCITY_STD
+                | ins_valid::ATTITUDE_STD;
+            out.push(Event::Ins(ins));
+        }
+        // GNSS, 5 Hz, both receivers.
+        if n.is_multiple_of(20) && !t.gnss_outage {
+            let a = (-0.2f64 / 60.0).exp();
+            if self.jump.is_some_and(|(until, _)| n >= until) {
+                self.jump = None;
+            }
+            if self.jump.is_none() && self.rng.uniform() < c.gnss_jump_prob {
+                let ang = self.rng.uniform() * std::f64::consts::TAU;
+                self.jump = Some((
+                    n + 20 * (1 + (self.rng.uniform() * 5.0) as u64),
+                    [c.gnss_jump_m * ang.cos(), c.gnss_jump_m * ang.sin()],
+                ));
+            }
+            for (i, arm) in [c.antenna_a, c.antenna_b].into_iter().enumerate() {
+                for w in &mut self.gnss_wander[i] {
+                    *w = a * *w + c.gnss_wander * (1.0 - a * a).sqrt() * self.rng.normal();
+                }
+                let p = Self::point(t, arm);
+                let j = if i == 0 {
+                    self.jump.map_or([0.0; 2], |(_, j)| j)
+                } else {
+                    [0.0; 2]
+                };
+                let e = p[0] + self.gnss_wander[i][0] + j[0] + c.gnss_sigma * self.rng.normal();
+                let nn = p[1] + self.gnss_wander[i][1] + j[1] + c.gnss_sigma * self.rng.normal();
+                let (lat, lon, alt) = self.datum.to_lla([e, nn, 0.0]);
+                let (s, cc) = t.yaw.sin_cos();
+                let mut fix = GnssFix {
+                    tow_ns: (t.t * 1e9) as u64,
+                    week: 2345,
+                    fix_type: 3,
+                    num_sats: 12,
+                    time_status: 7,
+                    leap_seconds: 18,
+                    lat_deg: lat,
+                    lon_deg: lon,
+                    alt_m: alt,
+                    velocity_enu: [
+                        t.speed * cc + 0.05 * self.rng.normal(),
+                        t.speed * s + 0.05 * self.rng.normal(),
+                        0.0,
+                    ],
+                    position_std_enu: [1.2, 1.2, 2.5],
+                    velocity_std: 0.1,
+                    dop: [1.8, 1.5, 0.9, 1.2, 0.9, 0.7, 0.6],
+                    ..GnssFix::default()
+                };
+                fix.header = Self::header(t);
+                fix.header.source = i as u32 + 1;
+                fix.header.valid = gnss_valid::FIX
+                    | gnss_valid::POSITION
+                    | gnss_valid::VELOCITY
+                    | gnss_valid::POSITION_STD
+                    | gnss_valid::VELOCITY_STD
+                    | gnss_valid::DOP
+                    | gnss_valid::TIME;
+                out.push(Event::Gnss(fix));
+            }
+        }
+        let _ = self.world;
+        out
+    }
+}
