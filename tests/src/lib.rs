@@ -2,7 +2,7 @@
 //! bus domain, read their output with deadlines, send signals.
 
 pub mod fake_vn300;
-pub mod pty;
+pub use trolley::pty;
 
 use std::io::{BufRead, BufReader};
 use std::path::PathBuf;

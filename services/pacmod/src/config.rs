@@ -16,7 +16,8 @@ pub struct CanSection {
     pub recv_buffer_bytes: usize,
     /// A burst of reports is complete after this long without frames, s.
     pub burst_gap_s: f64,
-    /// Longest wait of one read, s.
+    /// Longest wait of one read, s: shorter than `burst_gap_s`, so the end of a burst is seen
+    /// (and the update published) within a few ms.
     pub read_timeout_s: f64,
     /// Reopen delay after the interface went away, s.
     pub reconnect_s: f64,
@@ -29,7 +30,7 @@ impl Default for CanSection {
             realtime: false,
             recv_buffer_bytes: 1 << 20,
             burst_gap_s: 0.005,
-            read_timeout_s: 0.05,
+            read_timeout_s: 0.004,
             reconnect_s: 0.5,
         }
     }

@@ -10,6 +10,10 @@ use trolley_bus::{BusConfig, BusSection};
 pub struct CliConfig {
     /// `[bus]`: the iceoryx2 domain.
     pub bus: BusSection,
+    /// `[estimator]`: the filter used by `trolley replay` (same keys as `trolley-estimator`).
+    pub estimator: trolley_fusion::FusionConfig,
+    /// `[output]` of the estimator's file (accepted so one file serves both; unused here).
+    pub output: Option<toml::Value>,
 }
 
 impl CliConfig {

@@ -9,7 +9,7 @@ mod vn300_decode;
 
 use clap::{Parser, Subcommand};
 use std::path::PathBuf;
-use trolley_bus::process::{self, EXIT_RUNTIME};
+use trolley_bus::process::{self, EXIT_RUNTIME, Shutdown};
 
 /// trolley — localization for a drive-by-wire golf cart (VN-300 + PacMOD over iceoryx2).
 #[derive(Parser, Debug)]
@@ -36,6 +36,24 @@ enum Command {
     /// PacMOD tools.
     #[command(subcommand)]
     Pacmod(PacmodCommand),
+    /// Run the whole pipeline against the simulated golf cart and compare with the truth.
+    Demo(trolley::demo::DemoArgs),
+    /// The simulated golf cart on the real wire formats (pty + unix CAN socket).
+    Sim(trolley::sim_run::SimArgs),
+    /// Run the estimator over recorded captures (offline, deterministic).
+    Replay(trolley::replay::ReplayArgs),
+    /// Run a trolley service (trolley-vn300, trolley-pacmod, trolley-estimator) in this process.
+    #[command(hide = true, trailing_var_arg = true)]
+    Exec {
+        /// Service name.
+        service: String,
+        /// Its arguments.
+        #[arg(allow_hyphen_values = true)]
+        args: Vec<String>,
+    },
+    /// The demo's pose consumer.
+    #[command(hide = true, name = "demo-consumer")]
+    DemoConsumer(trolley::demo::ConsumerArgs),
 }
 
 #[derive(Subcommand, Debug)]
@@ -51,6 +69,30 @@ enum Vn300Command {
 }
 
 fn main() {
+    // `trolley exec SERVICE ARGS…` hands the whole command line to the service (it parses its
+    // own flags, logs and exit codes).
+    let argv: Vec<String> = std::env::args().collect();
+    if argv.get(1).map(String::as_str) == Some("exec") {
+        let rest = argv[3..].iter().cloned();
+        let code = match argv.get(2).map(String::as_str) {
+            Some(name @ "trolley-vn300") => {
+                trolley_vn300::cli::main(std::iter::once(name.to_string()).chain(rest))
+            }
+            Some(name @ "trolley-pacmod") => {
+                trolley_pacmod::cli::main(std::iter::once(name.to_string()).chain(rest))
+            }
+            Some(name @ "trolley-estimator") => {
+                trolley_estimator::cli::main(std::iter::once(name.to_string()).chain(rest))
+            }
+            other => process::exit_usage(
+                "trolley",
+                format!(
+                    "exec: unknown service {other:?} (trolley-vn300, trolley-pacmod, trolley-estimator)"
+                ),
+            ),
+        };
+        std::process::exit(code);
+    }
     let cli = Cli::parse();
     process::init_logging();
     let config = match cli_config::CliConfig::load(cli.config.as_deref()) {
@@ -63,9 +105,40 @@ fn main() {
         Command::Topics(a) => topics::run(&config, a),
         Command::Vn300(Vn300Command::Decode(a)) => vn300_decode::run(a),
         Command::Pacmod(PacmodCommand::Decode(a)) => pacmod_decode::run(a),
+        Command::Demo(a) => trolley::demo::run(&a),
+        Command::Sim(a) => Shutdown::install()
+            .map_err(|e| e.to_string())
+            .and_then(|s| trolley::sim_run::run(&a, &config.bus(), &s)),
+        Command::Replay(a) => replay(&config, &a),
+        Command::DemoConsumer(a) => trolley::demo::consume(&a, &config.bus()),
+        Command::Exec { .. } => unreachable!("handled before parsing"),
     };
     if let Err(e) = result {
         eprintln!("trolley: {e}");
         std::process::exit(EXIT_RUNTIME);
     }
+}
+
+fn replay(config: &cli_config::CliConfig, a: &trolley::replay::ReplayArgs) -> Result<(), String> {
+    let mut fusion = config.estimator.clone();
+    if let Some(m) = &a.mode {
+        fusion.mode = match m.as_str() {
+            "auto" => trolley_fusion::ModeSetting::Auto,
+            "ins" => trolley_fusion::ModeSetting::Ins,
+            "raw" => trolley_fusion::ModeSetting::Raw,
+            "dead_reckoning" => trolley_fusion::ModeSetting::DeadReckoning,
+            other => process::exit_usage(
+                "trolley",
+                format!("--mode {other:?}: auto, ins, raw or dead_reckoning"),
+            ),
+        };
+    }
+    if let Err(e) = fusion.validate() {
+        process::exit_usage("trolley", e);
+    }
+    trolley::replay::run(
+        a,
+        fusion,
+        trolley_pacmod_proto::vehicle::VehicleConfig::default(),
+    )
 }

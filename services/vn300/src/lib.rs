@@ -2,6 +2,7 @@
 //! trolley messages ([`convert`]), the configuration dialogue ([`configure`]), the driver
 //! configuration ([`config`]). `trolley replay` and `trolley sim` use the same code.
 
+pub mod cli;
 pub mod config;
 pub mod configure;
 pub mod convert;

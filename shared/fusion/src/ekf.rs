@@ -196,7 +196,7 @@ impl Ekf {
         self.p = (self.p + self.p.transpose()) * 0.5;
         for i in 0..N {
             let d = self.p[(i, i)];
-            if !(d >= lim.min_variance) {
+            if d.is_nan() || d < lim.min_variance {
                 self.p[(i, i)] = lim.min_variance;
             } else if d > lim.max_variance {
                 let scale = (lim.max_variance / d).sqrt();

@@ -2,6 +2,7 @@
 //! scenario, sensor models with the spec's noise figures, and encoders to the real wire formats
 //! (VN-300 binary packets, PacMOD 3 frames). Deterministic for a given seed; no I/O, no clock.
 
+pub mod responder;
 pub mod rng;
 pub mod scenario;
 pub mod sensors;

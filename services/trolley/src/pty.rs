@@ -1,5 +1,5 @@
-//! Pseudo-terminal pairs for serial tests: the driver opens the slave by a stable symlink (like
-//! udev's `/dev/vectornav`), the test plays the device on the master.
+//! Pseudo-terminal pairs: the driver opens the slave by a stable symlink (like
+//! udev's `/dev/vectornav`), the simulator or a test plays the device on the master.
 
 use std::fs::File;
 use std::os::fd::{FromRawFd, OwnedFd};

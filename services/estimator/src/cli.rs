@@ -1,0 +1,233 @@
+//! The `trolley-estimator`: subscribes to IMU, GNSS, INS and vehicle state (WaitSet, deadlines, no
+//! busy polling), runs the fusion library, publishes the pose at a fixed rate (predicted to
+//! the publish time) and after each batch of fused inputs, and health once a second.
+
+use crate::EstimatorConfig;
+use clap::Parser;
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+use trolley_bus::health::{HealthReporter, RateMeter};
+use trolley_bus::process::{self, EXIT_RUNTIME, Shutdown};
+use trolley_bus::wait::{self, Input as WaitInput};
+use trolley_bus::{Bus, Flow, ProcessName, Publisher, Subscriber, Topic, Wake};
+use trolley_fusion::{Estimator, Input, ModeSetting};
+use trolley_msgs::{
+    GnssFix, HealthState, ImuSample, InsSolution, Pose, PoseMode, VehicleState, now_monotonic_ns,
+    now_realtime_ns,
+};
+
+/// Fusion process: publishes trolley/estimator/pose and trolley/estimator/health.
+#[derive(Parser, Debug)]
+#[command(name = "trolley-estimator", version, about)]
+struct Args {
+    /// TOML configuration (every key optional; see deploy/config/).
+    #[arg(long, value_name = "FILE")]
+    config: Option<PathBuf>,
+    /// Mode: auto, ins, raw, dead_reckoning (overrides estimator.mode).
+    #[arg(long)]
+    mode: Option<String>,
+}
+
+fn load(args: &Args) -> Result<EstimatorConfig, String> {
+    let mut cfg: EstimatorConfig = process::load_toml(args.config.as_deref())?;
+    if let Some(m) = &args.mode {
+        cfg.estimator.mode = match m.as_str() {
+            "auto" => ModeSetting::Auto,
+            "ins" => ModeSetting::Ins,
+            "raw" => ModeSetting::Raw,
+            "dead_reckoning" => ModeSetting::DeadReckoning,
+            other => {
+                return Err(format!(
+                    "--mode {other:?}: auto, ins, raw or dead_reckoning"
+                ));
+            }
+        };
+    }
+    cfg.validate()?;
+    Ok(cfg)
+}
+
+/// Runs the process with `args` (argv, program name first); exits with the contract's codes.
+pub fn main(args: impl IntoIterator<Item = String>) -> i32 {
+    let args = Args::parse_from(args);
+    process::init_logging();
+    let cfg = load(&args).unwrap_or_else(|e| process::exit_usage("trolley-estimator", e));
+    if let Err(e) = run(&cfg) {
+        tracing::error!("{e}");
+        eprintln!("trolley-estimator: {e}");
+        return EXIT_RUNTIME;
+    }
+    0
+}
+
+struct Inputs {
+    imu: Subscriber<ImuSample>,
+    gnss: Subscriber<GnssFix>,
+    ins: Subscriber<InsSolution>,
+    vehicle: Subscriber<VehicleState>,
+}
+
+impl Inputs {
+    /// Drains every subscriber into the estimator; returns how many inputs were fused.
+    fn drain_all(&self, est: &mut Estimator, rates: &mut [RateMeter; 4]) -> usize {
+        let now = now_monotonic_ns();
+        let mut n = 0;
+        let mut feed = |i: Input, k: usize| {
+            rates[k].tick(now);
+            est.push(&i);
+            n += 1;
+        };
+        // Fixed order (deterministic for equal arrival): IMU, vehicle, INS, GNSS.
+        let _ = self.imu.drain(|m| feed(Input::Imu(*m), 0));
+        let _ = self.vehicle.drain(|m| feed(Input::Vehicle(*m), 3));
+        let _ = self.ins.drain(|m| feed(Input::Ins(*m), 2));
+        let _ = self.gnss.drain(|m| feed(Input::Gnss(*m), 1));
+        n
+    }
+}
+
+fn publish(est: &Estimator, publisher: &mut Publisher<Pose>, rate: &mut RateMeter) -> bool {
+    let now_mono = now_monotonic_ns();
+    let Some(mut pose) = est.pose_at(now_mono) else {
+        return false;
+    };
+    let now_real = now_realtime_ns();
+    pose.header.host_mono_ns = now_mono;
+    // The real time of the pose's instant (the filter runs on the monotonic clock).
+    pose.header.host_real_ns =
+        now_real.saturating_sub(now_mono.saturating_sub(pose.header.sensor_time_ns));
+    pose.flags |= if est.initialized() {
+        0
+    } else {
+        trolley_msgs::pose_flags::INITIALIZING
+    };
+    if publisher.publish(&pose).is_ok() {
+        rate.tick(now_mono);
+        true
+    } else {
+        false
+    }
+}
+
+fn run(cfg: &EstimatorConfig) -> Result<(), String> {
+    let shutdown = Shutdown::install().map_err(|e| format!("signal handlers: {e}"))?;
+    let bus = Bus::open("estimator", &cfg.bus.domain()).map_err(|e| e.to_string())?;
+    let e = |e: trolley_bus::BusError| e.to_string();
+    let inputs = Inputs {
+        imu: bus.subscriber(Topic::Imu).map_err(e)?,
+        gnss: bus.subscriber(Topic::Gnss).map_err(e)?,
+        ins: bus.subscriber(Topic::Ins).map_err(e)?,
+        vehicle: bus.subscriber(Topic::Vehicle).map_err(e)?,
+    };
+    let mut publisher = bus.publisher::<Pose>(Topic::Pose).map_err(e)?;
+    let mut health = HealthReporter::new(&bus, ProcessName::Estimator).map_err(e)?;
+    let mut est = Estimator::new(cfg.estimator.clone());
+    let mut rates: [RateMeter; 4] = Default::default();
+    let mut pose_rate = RateMeter::default();
+    let period = Duration::from_secs_f64(1.0 / cfg.output.rate_hz);
+    let mut last_publish = Instant::now();
+    let mut missed = [0u64; 4];
+    tracing::info!(mode = ?cfg.estimator.mode, rate_hz = cfg.output.rate_hz, "starting");
+    let waits = [
+        WaitInput {
+            listener: inputs.imu.listener(),
+            deadline: Some(Duration::from_millis(100)),
+        },
+        WaitInput {
+            listener: inputs.gnss.listener(),
+            deadline: Some(Duration::from_millis(1000)),
+        },
+        WaitInput {
+            listener: inputs.ins.listener(),
+            deadline: Some(Duration::from_millis(200)),
+        },
+        WaitInput {
+            listener: inputs.vehicle.listener(),
+            deadline: Some(Duration::from_millis(200)),
+        },
+    ];
+    wait::run(&waits, Some(period), &shutdown, |wake| {
+        match wake {
+            Wake::Data(_) => {
+                if inputs.drain_all(&mut est, &mut rates) > 0
+                    && cfg.output.publish_on_input
+                    && publish(&est, &mut publisher, &mut pose_rate)
+                {
+                    last_publish = Instant::now();
+                }
+            }
+            Wake::Deadline(i) => missed[i] += 1,
+            Wake::Tick | Wake::Idle => {
+                // A restarted driver is picked up here even before its first notification.
+                inputs.drain_all(&mut est, &mut rates);
+                if last_publish.elapsed() >= period.mul_f64(0.9)
+                    && publish(&est, &mut publisher, &mut pose_rate)
+                {
+                    last_publish = Instant::now();
+                }
+            }
+        }
+        if health.due() {
+            let census = bus.cleanup_dead_nodes();
+            let lost =
+                inputs.imu.lost() + inputs.gnss.lost() + inputs.ins.lost() + inputs.vehicle.lost();
+            publish_health(
+                &mut health,
+                &est,
+                &mut rates,
+                &mut pose_rate,
+                &missed,
+                census.dead,
+                lost,
+            );
+        }
+        Flow::Continue
+    })
+    .map_err(|e| e.to_string())?;
+    tracing::info!(stats = ?est.stats(), "stopped");
+    Ok(())
+}
+
+#[allow(clippy::too_many_arguments)]
+fn publish_health(
+    health: &mut HealthReporter,
+    est: &Estimator,
+    rates: &mut [RateMeter; 4],
+    pose_rate: &mut RateMeter,
+    missed: &[u64; 4],
+    dead_nodes: usize,
+    lost: u64,
+) {
+    let now = now_monotonic_ns();
+    let s = est.stats();
+    let mode = est.mode();
+    let state = match mode {
+        PoseMode::Initializing => HealthState::Starting,
+        PoseMode::DeadReckoning => HealthState::Degraded,
+        _ => HealthState::Ok,
+    };
+    let names = ["imu", "gnss", "ins", "vehicle"];
+    let _ = health.publish(|h| {
+        h.state = state as u32;
+        h.set("mode", mode as u8 as f64);
+        h.set("pose_hz", pose_rate.rate_hz(now));
+        for (k, n) in names.iter().enumerate() {
+            h.set(&format!("{n}_hz"), rates[k].rate_hz(now));
+            h.set(&format!("{n}_age_s"), rates[k].age_s(now).unwrap_or(-1.0));
+            h.set(&format!("{n}_deadline_missed"), missed[k] as f64);
+        }
+        h.set("invalid_inputs", s.invalid.iter().sum::<u64>() as f64);
+        h.set("too_old", s.too_old.iter().sum::<u64>() as f64);
+        h.set("rolled_back", s.rolled_back as f64);
+        h.set("gnss_rejected", s.gnss_pos.rejected as f64);
+        h.set("ins_rejected", s.ins.rejected as f64);
+        h.set("gnss_nis", s.gnss_pos.nis_mean());
+        h.set("ins_nis", s.ins.nis_mean());
+        h.set("reanchors", s.reanchors as f64);
+        h.set("held_at_rest", s.held_at_rest as f64);
+        h.set("stationary", est.stationary() as u8 as f64);
+        h.set("dead_nodes", dead_nodes as f64);
+        h.set("inputs_received", s.received.iter().sum::<u64>() as f64);
+        h.set("lost_inputs", lost as f64);
+    });
+}

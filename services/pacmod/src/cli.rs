@@ -1,0 +1,323 @@
+//! The `trolley-pacmod`: reads PacMOD report frames (SocketCAN, a candump replay or a Unix datagram
+//! socket), detects the generation, folds the reports into the vehicle view and publishes
+//! `VehicleState` once per CAN burst, with health once a second.
+
+use crate::config::PacmodConfig;
+use crate::core::Core;
+use crate::source::{CandumpSource, Event, FrameSource, SocketCanSource, SourceSpec, UnixSource};
+use clap::Parser;
+use std::path::PathBuf;
+use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+use trolley_bus::health::{HealthReporter, RateMeter};
+use trolley_bus::process::{self, EXIT_RUNTIME, Shutdown};
+use trolley_bus::{Bus, ProcessName, Topic};
+use trolley_msgs::{HealthState, VehicleState, now_monotonic_ns};
+use trolley_pacmod_proto::Profile;
+
+/// PacMOD CAN driver: publishes trolley/pacmod/vehicle and trolley/pacmod/health.
+#[derive(Parser, Debug)]
+#[command(name = "trolley-pacmod", version, about)]
+struct Args {
+    /// TOML configuration (every key optional; see deploy/config/).
+    #[arg(long, value_name = "FILE")]
+    config: Option<PathBuf>,
+    /// Frame source: interface (`can0`), `candump:FILE` or `unix:PATH` (overrides can.source).
+    #[arg(long)]
+    can: Option<String>,
+    /// Pace a candump replay by its timestamps.
+    #[arg(long)]
+    realtime: bool,
+    /// `auto`, `pacmod2` or `pacmod3` (overrides pacmod.protocol).
+    #[arg(long)]
+    protocol: Option<String>,
+}
+
+fn load(args: &Args) -> Result<(PacmodConfig, SourceSpec), String> {
+    let mut cfg: PacmodConfig = process::load_toml(args.config.as_deref())?;
+    if let Some(c) = &args.can {
+        cfg.can.source = c.clone();
+    }
+    cfg.can.realtime |= args.realtime;
+    if let Some(p) = &args.protocol {
+        cfg.pacmod.protocol = p.clone();
+    }
+    cfg.validate().map_err(
+        |e| match (&args.protocol, e.starts_with("pacmod.protocol")) {
+            (Some(_), true) => e.replacen("pacmod.protocol", "--protocol", 1),
+            _ => e,
+        },
+    )?;
+    let spec = SourceSpec::parse(&cfg.can.source).map_err(|e| {
+        if args.can.is_some() {
+            format!("--can {e}")
+        } else {
+            format!("can.source {e}")
+        }
+    })?;
+    Ok((cfg, spec))
+}
+
+fn fixed_profile(cfg: &PacmodConfig) -> Option<Profile> {
+    match (cfg.pacmod.protocol.as_str(), cfg.pacmod.dbc.as_str()) {
+        ("pacmod2", _) => Some(Profile::Pacmod2V2_0_1),
+        (_, dbc) if !dbc.is_empty() => Profile::from_dbc(dbc),
+        _ => None,
+    }
+}
+
+fn open(spec: &SourceSpec, cfg: &PacmodConfig) -> std::io::Result<Box<dyn FrameSource>> {
+    let timeout = Duration::from_secs_f64(cfg.can.read_timeout_s);
+    Ok(match spec {
+        SourceSpec::Interface(i) => Box::new(SocketCanSource::open(
+            i,
+            timeout,
+            cfg.can.recv_buffer_bytes,
+        )?),
+        SourceSpec::Candump(p) => {
+            Box::new(CandumpSource::open(p.clone(), cfg.can.realtime, timeout)?)
+        }
+        SourceSpec::Unix(p) => Box::new(UnixSource::bind(p.clone(), timeout)?),
+    })
+}
+
+fn now_us() -> i64 {
+    SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map(|d| d.as_micros() as i64)
+        .unwrap_or(0)
+}
+
+/// Runs the process with `args` (argv, program name first); exits with the contract's codes.
+pub fn main(args: impl IntoIterator<Item = String>) -> i32 {
+    let args = Args::parse_from(args);
+    process::init_logging();
+    let (cfg, spec) = load(&args).unwrap_or_else(|e| process::exit_usage("trolley-pacmod", e));
+    if let SourceSpec::Candump(p) = &spec
+        && !p.exists()
+    {
+        process::exit_usage(
+            "trolley-pacmod",
+            format!("--can candump:{}: no such file", p.display()),
+        );
+    }
+    if let Err(e) = run(&cfg, &spec) {
+        tracing::error!("{e}");
+        eprintln!("trolley-pacmod: {e}");
+        return EXIT_RUNTIME;
+    }
+    0
+}
+
+fn run(cfg: &PacmodConfig, spec: &SourceSpec) -> Result<(), String> {
+    let shutdown = Shutdown::install().map_err(|e| format!("signal handlers: {e}"))?;
+    let bus = Bus::open("pacmod", &cfg.bus.domain()).map_err(|e| e.to_string())?;
+    let mut publisher = bus
+        .publisher::<VehicleState>(Topic::Vehicle)
+        .map_err(|e| e.to_string())?;
+    let mut health = HealthReporter::new(&bus, ProcessName::Pacmod).map_err(|e| e.to_string())?;
+    let replay = matches!(spec, SourceSpec::Candump(_));
+    let mut core = Core::new(
+        fixed_profile(cfg),
+        cfg.vehicle_config(),
+        (cfg.can.burst_gap_s * 1e6) as i64,
+    );
+    let mut source: Option<Box<dyn FrameSource>> = None;
+    let mut next_open = Instant::now();
+    let mut open_failed_logged = false;
+    let mut out = Vec::new();
+    let (mut frame_rate, mut update_rate) = (RateMeter::default(), RateMeter::default());
+    let mut publish_errors = 0u64;
+    let mut last_frame_us = 0i64;
+    tracing::info!(source = ?spec, protocol = %cfg.pacmod.protocol, "starting");
+
+    while !shutdown.requested() {
+        if source.is_none() && Instant::now() >= next_open {
+            match open(spec, cfg) {
+                Ok(s) => {
+                    tracing::info!(source = %s.describe(), "frame source open");
+                    open_failed_logged = false;
+                    core.set_bus_error(false);
+                    source = Some(s);
+                    if let (Some(p), Some(s)) = (core.profile(), source.as_mut()) {
+                        narrow(s.as_mut(), p);
+                    }
+                }
+                Err(e) => {
+                    if !open_failed_logged {
+                        tracing::warn!(source = ?spec, error = %e, "cannot open the frame source; retrying");
+                        open_failed_logged = true;
+                    }
+                    health.error(format!("open {spec:?}: {e}"));
+                    core.set_bus_error(true);
+                    next_open = Instant::now() + Duration::from_secs_f64(cfg.can.reconnect_s);
+                }
+            }
+        }
+        let event = match source.as_mut() {
+            Some(s) => s.next(),
+            None => {
+                std::thread::sleep(
+                    Duration::from_secs_f64(cfg.can.read_timeout_s)
+                        .min(next_open.saturating_duration_since(Instant::now())),
+                );
+                Ok(Event::Idle)
+            }
+        };
+        match event {
+            Ok(Event::Frame(rx)) => {
+                frame_rate.tick(now_monotonic_ns());
+                last_frame_us = rx.t_us;
+                if core.on_frame(rx, &mut out)
+                    && let (Some(p), Some(s)) = (core.profile(), source.as_mut())
+                {
+                    narrow(s.as_mut(), p);
+                }
+            }
+            Ok(Event::Idle) => core.on_idle(
+                if replay {
+                    last_frame_us + 1_000_000
+                } else {
+                    now_us()
+                },
+                &mut out,
+            ),
+            Ok(Event::End) => {
+                core.flush(&mut out);
+                publish_all(
+                    &mut publisher,
+                    &mut out,
+                    &mut update_rate,
+                    &mut publish_errors,
+                );
+                tracing::info!(counters = ?core.counters(), "end of the candump replay");
+                publish_health(
+                    &mut health,
+                    &core,
+                    &mut frame_rate,
+                    &mut update_rate,
+                    publish_errors,
+                    source.is_some(),
+                    last_frame_us,
+                    replay,
+                );
+                break;
+            }
+            Err(e) => {
+                tracing::warn!(error = %e, "frame source lost; reopening");
+                health.error(format!("read: {e}"));
+                core.set_bus_error(true);
+                source = None;
+                next_open = Instant::now() + Duration::from_secs_f64(cfg.can.reconnect_s);
+            }
+        }
+        publish_all(
+            &mut publisher,
+            &mut out,
+            &mut update_rate,
+            &mut publish_errors,
+        );
+        if health.due() {
+            publish_health(
+                &mut health,
+                &core,
+                &mut frame_rate,
+                &mut update_rate,
+                publish_errors,
+                source.is_some(),
+                last_frame_us,
+                replay,
+            );
+        }
+    }
+    tracing::info!(counters = ?core.counters(), "stopped");
+    Ok(())
+}
+
+fn narrow(source: &mut dyn FrameSource, p: Profile) {
+    let ids: Vec<u16> = p.report_ids().collect();
+    if let Err(e) = source.narrow_to(&ids) {
+        tracing::warn!(error = %e, "cannot set the report filters; reading all frames");
+    }
+}
+
+fn publish_all(
+    publisher: &mut trolley_bus::Publisher<VehicleState>,
+    out: &mut Vec<VehicleState>,
+    rate: &mut RateMeter,
+    errors: &mut u64,
+) {
+    for s in out.drain(..) {
+        let mut s = s;
+        if s.header.host_mono_ns == 0 {
+            s.header.host_mono_ns = now_monotonic_ns();
+        }
+        match publisher.publish(&s) {
+            Ok(_) => rate.tick(now_monotonic_ns()),
+            Err(e) => {
+                *errors += 1;
+                tracing::debug!(error = %e, "publish failed");
+            }
+        }
+    }
+}
+
+#[allow(clippy::too_many_arguments)]
+fn publish_health(
+    health: &mut HealthReporter,
+    core: &Core,
+    frames: &mut RateMeter,
+    updates: &mut RateMeter,
+    publish_errors: u64,
+    source_open: bool,
+    last_frame_us: i64,
+    replay: bool,
+) {
+    let now = now_monotonic_ns();
+    let c = core.counters();
+    let stale = core.stale_mask(if replay { last_frame_us } else { now_us() });
+    let age = frames.age_s(now);
+    let state = match (source_open, age) {
+        (false, _) => HealthState::Failed,
+        (true, None) => HealthState::Starting,
+        (true, Some(a)) if a > 0.2 || stale != 0 => HealthState::Degraded,
+        _ => HealthState::Ok,
+    };
+    let _ = health.publish(|h| {
+        h.state = state as u32;
+        h.set("source_open", source_open as u8 as f64);
+        h.set(
+            "protocol",
+            core.profile().map_or(0.0, |p| {
+                if p.protocol() == trolley_pacmod_proto::Protocol::Pacmod2 {
+                    2.0
+                } else {
+                    3.0
+                }
+            }),
+        );
+        h.set("frames_hz", frames.rate_hz(now));
+        h.set("updates_hz", updates.rate_hz(now));
+        h.set("data_age_s", age.unwrap_or(-1.0));
+        h.set("frames", c.frames as f64);
+        h.set("decoded", c.decoded as f64);
+        h.set("malformed", c.malformed as f64);
+        h.set("unknown", c.unknown as f64);
+        h.set("commands", c.commands as f64);
+        h.set("bus_errors", c.bus_errors as f64);
+        h.set("bus_off", c.bus_off as f64);
+        h.set("stale_mask", stale as f64);
+        h.set("stale_signals", stale.count_ones() as f64);
+        h.set("publish_errors", publish_errors as f64);
+        if let Some(p) = core.profile() {
+            // Frame counts of the core reports (name → count), as many as fit.
+            for id in [
+                0x010u16, 0x22C, 0x400, 0x228, 0x200, 0x204, 0x407, 0x40D, 0x06A, 0x06E, 0x06F,
+                0x066, 0x068, 0x06C,
+            ] {
+                if let (Some(def), Some(n)) = (p.message(id), core.per_id().get(&id)) {
+                    h.set(&format!("n_{}", def.key), *n as f64);
+                }
+            }
+        }
+    });
+}

@@ -1,0 +1,352 @@
+//! `trolley demo`: the whole pipeline against the simulated cart, as separate OS processes —
+//! simulator, `trolley-vn300`, `trolley-pacmod`, `trolley-estimator` and a pose consumer — with a
+//! live status line, then a summary against the truth.
+
+use crate::replay::{POSES_HEADER, load_inputs, pose_row, replay};
+use std::collections::VecDeque;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+use trolley_bus::process::Shutdown;
+use trolley_bus::wait::{self, Input as WaitInput};
+use trolley_bus::{Bus, BusConfig, Flow, ProcessName, Topic, Wake};
+use trolley_fusion::{FusionConfig, ModeSetting};
+use trolley_msgs::{Health, Pose, now_monotonic_ns, pose_inputs};
+use trolley_pacmod_proto::vehicle::VehicleConfig;
+use trolley_sim::sensors::SensorConfig;
+use trolley_sim::world::WorldConfig;
+
+/// Arguments of `trolley demo`.
+#[derive(clap::Args, Debug, Clone)]
+pub struct DemoArgs {
+    /// Seconds of simulated driving (real time).
+    #[arg(long, default_value_t = 60.0)]
+    pub seconds: f64,
+    /// Output directory.
+    #[arg(long, default_value = "trolley-demo")]
+    pub out: PathBuf,
+    /// Estimator mode of the live estimator (`raw` is also evaluated offline on the captures).
+    #[arg(long, default_value = "auto")]
+    pub mode: String,
+    /// No live status line (CI).
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+/// Arguments of the hidden pose consumer.
+#[derive(clap::Args, Debug, Clone)]
+pub struct ConsumerArgs {
+    /// poses.csv to write.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Latency samples: `source,µs` per line (source = `pose_inputs` index).
+    #[arg(long)]
+    pub latency: PathBuf,
+}
+
+/// The pose consumer: writes every pose and the end-to-end latency of each newly included input
+/// (driver receipt of the packet → this process holding the pose).
+pub fn consume(args: &ConsumerArgs, bus_cfg: &BusConfig) -> Result<(), String> {
+    let shutdown = Shutdown::install().map_err(|e| e.to_string())?;
+    let bus = Bus::open("pose_consumer", bus_cfg).map_err(|e| e.to_string())?;
+    let sub = bus
+        .subscriber::<Pose>(Topic::Pose)
+        .map_err(|e| e.to_string())?;
+    let mut csv =
+        std::io::BufWriter::new(std::fs::File::create(&args.out).map_err(|e| e.to_string())?);
+    let mut lat =
+        std::io::BufWriter::new(std::fs::File::create(&args.latency).map_err(|e| e.to_string())?);
+    writeln!(csv, "{POSES_HEADER}").map_err(|e| e.to_string())?;
+    let mut seen = [u64::MAX; 4];
+    let inputs = [WaitInput {
+        listener: sub.listener(),
+        deadline: None,
+    }];
+    wait::run(&inputs, None, &shutdown, |w| {
+        if let Wake::Data(_) = w {
+            let _ = sub.drain(|p| {
+                let now = now_monotonic_ns();
+                for k in [
+                    pose_inputs::IMU,
+                    pose_inputs::GNSS,
+                    pose_inputs::INS,
+                    pose_inputs::VEHICLE,
+                ] {
+                    if p.input_seq[k] != seen[k] && p.input_host_mono_ns[k] != 0 {
+                        if seen[k] != u64::MAX {
+                            let _ = writeln!(
+                                lat,
+                                "{k},{}",
+                                now.saturating_sub(p.input_host_mono_ns[k]) / 1000
+                            );
+                        }
+                        seen[k] = p.input_seq[k];
+                    }
+                }
+                let _ = writeln!(csv, "{}", pose_row(p.header.host_real_ns as f64 * 1e-9, p));
+            });
+        }
+        Flow::Continue
+    })
+    .map_err(|e| e.to_string())?;
+    csv.flush().map_err(|e| e.to_string())?;
+    lat.flush().map_err(|e| e.to_string())?;
+    Ok(())
+}
+
+struct Proc {
+    name: &'static str,
+    child: Child,
+}
+
+fn spawn(
+    name: &'static str,
+    args: &[String],
+    domain: &BusConfig,
+    logs: &Path,
+) -> Result<Proc, String> {
+    let exe = std::env::current_exe().map_err(|e| e.to_string())?;
+    let log = std::fs::File::create(logs.join(format!("{name}.log"))).map_err(|e| e.to_string())?;
+    let mut cmd = Command::new(exe);
+    cmd.args(args)
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(log);
+    domain.apply_to(&mut cmd);
+    let child = cmd.spawn().map_err(|e| format!("spawn {name}: {e}"))?;
+    Ok(Proc { name, child })
+}
+
+fn stop(p: &mut Proc) {
+    // SAFETY: kill(2) on our own child.
+    unsafe { libc::kill(p.child.id() as i32, libc::SIGTERM) };
+    let end = Instant::now() + Duration::from_secs(3);
+    while Instant::now() < end {
+        if let Ok(Some(_)) = p.child.try_wait() {
+            return;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    eprintln!("demo: {} did not stop on SIGTERM; killing it", p.name);
+    let _ = p.child.kill();
+    let _ = p.child.wait();
+}
+
+fn s(v: impl ToString) -> String {
+    v.to_string()
+}
+
+/// Runs the demo.
+pub fn run(args: &DemoArgs) -> Result<(), String> {
+    let shutdown = Shutdown::install().map_err(|e| e.to_string())?;
+    let out = &args.out;
+    let logs = out.join("logs");
+    std::fs::create_dir_all(&logs).map_err(|e| format!("--out {}: {e}", out.display()))?;
+    let pid = std::process::id();
+    let run_dir = PathBuf::from(format!("/tmp/tdemo{pid}"));
+    std::fs::create_dir_all(&run_dir).map_err(|e| e.to_string())?;
+    let domain = BusConfig {
+        prefix: format!("demo{pid}_"),
+        root: Some(format!("{}/", run_dir.display())),
+    };
+    let (link, sock) = (run_dir.join("vectornav"), run_dir.join("can.sock"));
+
+    // The estimator's configuration: the sim's datum (so truth.csv and poses.csv share the ENU
+    // origin) and lever arms.
+    let w = WorldConfig::default();
+    let sc = SensorConfig::default();
+    let est_cfg = format!(
+        "[estimator]\nmode = \"{}\"\ndatum_lat_deg = {}\ndatum_lon_deg = {}\ndatum_alt_m = {}\ngnss_lever_arm_m = [{}, {}]\nins_lever_arm_m = [{}, {}]\n",
+        args.mode,
+        w.datum[0],
+        w.datum[1],
+        w.datum[2],
+        sc.antenna_a[0],
+        sc.antenna_a[1],
+        sc.ins_point[0],
+        sc.ins_point[1]
+    );
+    let est_path = out.join("estimator.toml");
+    std::fs::write(&est_path, &est_cfg).map_err(|e| e.to_string())?;
+    let fusion: FusionConfig =
+        trolley_bus::process::parse_toml::<trolley_estimator::EstimatorConfig>(&est_cfg)
+            .map_err(|e| format!("--mode: {e}"))?
+            .estimator;
+    fusion.validate()?;
+
+    let bus = Bus::open("demo", &domain).map_err(|e| e.to_string())?;
+    let poses = bus
+        .subscriber::<Pose>(Topic::Pose)
+        .map_err(|e| e.to_string())?;
+    let health = [
+        ProcessName::Vn300,
+        ProcessName::Pacmod,
+        ProcessName::Estimator,
+        ProcessName::Sim,
+    ]
+    .map(|p| bus.subscriber::<Health>(Topic::Health(p)));
+    let [h_vn, h_pm, h_est, h_sim] = health;
+    let (h_vn, h_pm, h_est, h_sim) = (
+        h_vn.map_err(|e| e.to_string())?,
+        h_pm.map_err(|e| e.to_string())?,
+        h_est.map_err(|e| e.to_string())?,
+        h_sim.map_err(|e| e.to_string())?,
+    );
+
+    let p = |x: &Path| x.display().to_string();
+    let mut consumer = spawn(
+        "consumer",
+        &[
+            s("demo-consumer"),
+            s("--out"),
+            p(&out.join("poses.csv")),
+            s("--latency"),
+            p(&out.join("latency_us.txt")),
+        ],
+        &domain,
+        &logs,
+    )?;
+    let mut estimator = spawn(
+        "estimator",
+        &[
+            s("exec"),
+            s("trolley-estimator"),
+            s("--config"),
+            p(&est_path),
+        ],
+        &domain,
+        &logs,
+    )?;
+    let mut pacmod = spawn(
+        "pacmod",
+        &[
+            s("exec"),
+            s("trolley-pacmod"),
+            s("--can"),
+            format!("unix:{}", sock.display()),
+        ],
+        &domain,
+        &logs,
+    )?;
+    let t0 = Instant::now();
+    while !sock.exists() && t0.elapsed() < Duration::from_secs(10) {
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let mut sim = spawn(
+        "sim",
+        &[
+            s("sim"),
+            s("--vn300"),
+            p(&link),
+            s("--can"),
+            p(&sock),
+            s("--seconds"),
+            s(args.seconds),
+            s("--out"),
+            p(out),
+        ],
+        &domain,
+        &logs,
+    )?;
+    while !link.exists() && t0.elapsed() < Duration::from_secs(10) {
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let mut vn300 = spawn(
+        "vn300",
+        &[
+            s("exec"),
+            s("trolley-vn300"),
+            s("--port"),
+            p(&link),
+            s("--configure"),
+            s("--capture"),
+            p(&out.join("vn300.cap")),
+        ],
+        &domain,
+        &logs,
+    )?;
+
+    // Live status until the simulator ends (or Ctrl-C).
+    let mut recent: VecDeque<Pose> = VecDeque::new();
+    let mut last = [None::<Health>, None, None, None];
+    let mut err_now = (f64::NAN, f64::NAN);
+    let inputs = [WaitInput {
+        listener: poses.listener(),
+        deadline: None,
+    }];
+    let _ = wait::run(&inputs, Some(Duration::from_millis(500)), &shutdown, |_| {
+        let _ = poses.drain(|pz| {
+            recent.push_back(*pz);
+            if recent.len() > 300 {
+                recent.pop_front();
+            }
+        });
+        for (slot, sub) in last.iter_mut().zip([&h_vn, &h_pm, &h_est, &h_sim]) {
+            if let Ok(Some(h)) = sub.latest() {
+                if std::ptr::eq(sub, &h_sim)
+                    && let Some(pz) = recent
+                        .iter()
+                        .min_by_key(|pz| pz.header.host_mono_ns.abs_diff(h.header.host_mono_ns))
+                    && let (Some(e), Some(n)) = (h.get("truth_east"), h.get("truth_north"))
+                {
+                    err_now = (
+                        (pz.position_enu[0] - e).hypot(pz.position_enu[1] - n),
+                        h.get("ins_error_m").unwrap_or(f64::NAN),
+                    );
+                }
+                *slot = Some(h);
+            }
+        }
+        if !args.quiet {
+            let g = |i: usize, k: &str| last[i].as_ref().and_then(|h| h.get(k)).unwrap_or(f64::NAN);
+            let mode = recent
+                .back()
+                .map_or("-", |pz| trolley_msgs::PoseMode::from_u8(pz.mode).name());
+            eprint!(
+                "\rt {:5.1}/{:.0} s | imu {:3.0} ins {:2.0} gnss {:2.0} Hz | can {:4.0} fr/s | pose {:3.0} Hz {mode:<14} | error fused {:5.2} m, INS {:5.2} m   ",
+                g(3, "sim_t_s"),
+                args.seconds,
+                g(0, "imu_hz"),
+                g(0, "ins_hz"),
+                g(0, "gnss1_hz"),
+                g(1, "frames_hz"),
+                g(2, "pose_hz"),
+                err_now.0,
+                err_now.1
+            );
+        }
+        if let Ok(Some(_)) = sim.child.try_wait() {
+            Flow::Stop
+        } else {
+            Flow::Continue
+        }
+    });
+    if !args.quiet {
+        eprintln!();
+    }
+    let est_health = last[2];
+    for pr in [&mut sim, &mut vn300, &mut pacmod, &mut estimator] {
+        stop(pr);
+    }
+    std::thread::sleep(Duration::from_millis(100));
+    stop(&mut consumer);
+    drop((poses, h_vn, h_pm, h_est, h_sim, bus));
+    let _ = std::fs::remove_dir_all(&run_dir);
+
+    // The raw mode, offline over the captures of this run (same code as the live estimator).
+    let inputs = load_inputs(
+        Some(&out.join("vn300.cap")),
+        Some(&out.join("pacmod.log")),
+        VehicleConfig::default(),
+    )?;
+    let raw = replay(
+        &inputs,
+        FusionConfig {
+            mode: ModeSetting::Raw,
+            ..fusion
+        },
+    );
+    std::fs::write(out.join("poses_raw.csv"), &raw).map_err(|e| e.to_string())?;
+    crate::demo_report::report(out, args.seconds, est_health.as_ref())
+}

@@ -1,0 +1,326 @@
+//! The demo's summary: errors against the truth for raw GNSS, the INS and each fused mode,
+//! motion at rest, end-to-end latency; `summary.json`, a table, and `trajectory.png`.
+
+use std::path::Path;
+use trolley_msgs::Health;
+
+/// A (t, east, north) track.
+type Track = Vec<(f64, f64, f64)>;
+
+fn read_csv(path: &Path) -> Result<(Vec<String>, Vec<Vec<String>>), String> {
+    let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    let mut lines = text.lines();
+    let head = lines
+        .next()
+        .ok_or_else(|| format!("{}: empty", path.display()))?
+        .split(',')
+        .map(str::to_string)
+        .collect();
+    Ok((
+        head,
+        lines
+            .map(|l| l.split(',').map(str::to_string).collect())
+            .collect(),
+    ))
+}
+
+fn col(head: &[String], name: &str) -> usize {
+    head.iter().position(|h| h == name).unwrap_or(usize::MAX)
+}
+
+fn num(row: &[String], i: usize) -> f64 {
+    row.get(i).and_then(|v| v.parse().ok()).unwrap_or(f64::NAN)
+}
+
+struct TruthRow {
+    t: f64,
+    e: f64,
+    n: f64,
+    speed: f64,
+}
+
+fn truth_at(truth: &[TruthRow], t: f64) -> Option<(f64, f64)> {
+    let i = truth.partition_point(|r| r.t < t);
+    if i == 0 || i >= truth.len() {
+        return None;
+    }
+    let (a, b) = (&truth[i - 1], &truth[i]);
+    let f = (t - a.t) / (b.t - a.t).max(1e-9);
+    Some((a.e + f * (b.e - a.e), a.n + f * (b.n - a.n)))
+}
+
+fn poses(path: &Path) -> Result<Track, String> {
+    let (h, rows) = read_csv(path)?;
+    let (t, e, n, m) = (
+        col(&h, "t"),
+        col(&h, "east"),
+        col(&h, "north"),
+        col(&h, "mode"),
+    );
+    Ok(rows
+        .iter()
+        .filter(|r| r.get(m).is_some_and(|m| m != "initializing"))
+        .map(|r| (num(r, t), num(r, e), num(r, n)))
+        .filter(|x| x.0.is_finite())
+        .collect())
+}
+
+fn stats(errors: &[f64]) -> (f64, f64) {
+    if errors.is_empty() {
+        return (f64::NAN, f64::NAN);
+    }
+    let rms = (errors.iter().map(|e| e * e).sum::<f64>() / errors.len() as f64).sqrt();
+    (rms, errors.iter().copied().fold(0.0, f64::max))
+}
+
+/// Stops of the truth longer than 3 s: (from, to), starting 1.5 s after the stop (dwell) and
+/// not before `t_start` + 1.5 s (the initial stop overlaps start-up and initialisation).
+fn rests(truth: &[TruthRow], t_start: f64) -> Vec<(f64, f64)> {
+    let mut out = Vec::new();
+    let mut start = None;
+    for r in truth {
+        match (r.speed.abs() < 1e-6, start) {
+            (true, None) => start = Some(r.t),
+            (false, Some(s)) => {
+                let from = (s + 1.5).max(t_start + 1.5);
+                if r.t - from > 1.5 {
+                    out.push((from, r.t));
+                }
+                start = None;
+            }
+            _ => {}
+        }
+    }
+    if let (Some(s), Some(last)) = (start, truth.last()) {
+        let from = (s + 1.5).max(t_start + 1.5);
+        if last.t - from > 1.5 {
+            out.push((from, last.t));
+        }
+    }
+    out
+}
+
+fn motion_at_rest(track: &Track, rests: &[(f64, f64)]) -> f64 {
+    let mut worst = 0.0f64;
+    for &(a, b) in rests {
+        let pts: Vec<_> = track.iter().filter(|p| p.0 >= a && p.0 <= b).collect();
+        if let Some(first) = pts.first() {
+            for p in &pts {
+                worst = worst.max((p.1 - first.1).hypot(p.2 - first.2));
+            }
+        }
+    }
+    worst
+}
+
+fn percentile(sorted: &[f64], q: f64) -> f64 {
+    if sorted.is_empty() {
+        return f64::NAN;
+    }
+    sorted[((sorted.len() - 1) as f64 * q).round() as usize]
+}
+
+fn j(x: f64) -> serde_json::Value {
+    if x.is_finite() {
+        serde_json::json!((x * 1e4).round() / 1e4)
+    } else {
+        serde_json::Value::Null
+    }
+}
+
+/// Writes `summary.json` and `trajectory.png` in `out`, prints the table.
+pub fn report(out: &Path, seconds: f64, est_health: Option<&Health>) -> Result<(), String> {
+    let (h, rows) = read_csv(&out.join("truth.csv"))?;
+    let (t, e, n, sp) = (
+        col(&h, "t"),
+        col(&h, "east"),
+        col(&h, "north"),
+        col(&h, "speed"),
+    );
+    let truth: Vec<TruthRow> = rows
+        .iter()
+        .map(|r| TruthRow {
+            t: num(r, t),
+            e: num(r, e),
+            n: num(r, n),
+            speed: num(r, sp),
+        })
+        .collect();
+    let t_start = truth.first().map_or(0.0, |r| r.t) + 3.0;
+    let rests = rests(&truth, t_start);
+
+    let (sh, srows) = read_csv(&out.join("sensors.csv"))?;
+    let (st, ssrc, se, sn, serr) = (
+        col(&sh, "t"),
+        col(&sh, "source"),
+        col(&sh, "east"),
+        col(&sh, "north"),
+        col(&sh, "error"),
+    );
+    let sensor = |name: &str| -> (Vec<f64>, Track) {
+        let sel: Vec<&Vec<String>> = srows
+            .iter()
+            .filter(|r| r.get(ssrc).is_some_and(|s| s == name) && num(r, st) >= t_start)
+            .collect();
+        (
+            sel.iter().map(|r| num(r, serr)).collect(),
+            sel.iter()
+                .map(|r| (num(r, st), num(r, se), num(r, sn)))
+                .collect(),
+        )
+    };
+    let (gnss_err, gnss_track) = sensor("gnss");
+    let (ins_err, ins_track) = sensor("ins");
+    let fused = poses(&out.join("poses.csv"))?;
+    let fused_raw = poses(&out.join("poses_raw.csv"))?;
+    let errors = |track: &Track| -> Vec<f64> {
+        track
+            .iter()
+            .filter(|p| p.0 >= t_start)
+            .filter_map(|p| truth_at(&truth, p.0).map(|(e, n)| (p.1 - e).hypot(p.2 - n)))
+            .collect()
+    };
+    let (fe, fre) = (errors(&fused), errors(&fused_raw));
+    let ((g_rms, g_max), (i_rms, i_max), (f_rms, f_max), (r_rms, r_max)) =
+        (stats(&gnss_err), stats(&ins_err), stats(&fe), stats(&fre));
+    let (m_ins, m_fused, m_raw) = (
+        motion_at_rest(&ins_track, &rests),
+        motion_at_rest(&fused, &rests),
+        motion_at_rest(&fused_raw, &rests),
+    );
+
+    let samples: Vec<(usize, f64)> = std::fs::read_to_string(out.join("latency_us.txt"))
+        .unwrap_or_default()
+        .lines()
+        .filter_map(|l| {
+            l.split_once(',')
+                .and_then(|(k, v)| Some((k.parse().ok()?, v.parse().ok()?)))
+        })
+        .collect();
+    let mut lat: Vec<f64> = samples.iter().map(|s| s.1).collect();
+    lat.sort_by(f64::total_cmp);
+    let per_source: serde_json::Map<String, serde_json::Value> = ["imu", "gnss", "ins", "vehicle"]
+        .iter()
+        .enumerate()
+        .map(|(k, name)| {
+            let mut v: Vec<f64> = samples.iter().filter(|s| s.0 == k).map(|s| s.1).collect();
+            v.sort_by(f64::total_cmp);
+            (name.to_string(), serde_json::json!({"p50": j(percentile(&v, 0.5)), "p99": j(percentile(&v, 0.99)), "samples": v.len()}))
+        })
+        .collect();
+    let received = std::fs::read_to_string(out.join("poses.csv"))
+        .map(|s| s.lines().count().saturating_sub(1))
+        .unwrap_or(0);
+    let lost = est_health.and_then(|h| h.get("lost_inputs")).unwrap_or(0.0);
+    let summary = serde_json::json!({
+        "seconds": seconds,
+        "horizontal_rms_m": {"gnss": j(g_rms), "ins": j(i_rms), "fused": j(f_rms), "fused_raw": j(r_rms)},
+        "horizontal_max_m": {"gnss": j(g_max), "ins": j(i_max), "fused": j(f_max), "fused_raw": j(r_max)},
+        "motion_at_rest_m": {"ins": j(m_ins), "fused": j(m_fused), "fused_raw": j(m_raw)},
+        "latency_us": {"p50": j(percentile(&lat, 0.5)), "p99": j(percentile(&lat, 0.99)), "max": j(lat.last().copied().unwrap_or(f64::NAN)), "samples": lat.len(), "per_input": per_source},
+        "messages": {"published": est_health.and_then(|h| h.get("inputs_received")).unwrap_or(0.0) + lost, "received": est_health.and_then(|h| h.get("inputs_received")).unwrap_or(0.0), "lost_inputs": lost, "poses_received": received},
+        "rest_periods": rests.len(),
+    });
+    std::fs::write(
+        out.join("summary.json"),
+        serde_json::to_string_pretty(&summary).unwrap(),
+    )
+    .map_err(|e| e.to_string())?;
+    println!("\n trolley demo — {seconds:.0} s of the simulated campus loop (from t = 3 s)\n");
+    println!(
+        " {:<22} {:>10} {:>10} {:>16}",
+        "source", "RMS [m]", "max [m]", "motion at rest"
+    );
+    println!(
+        " {:<22} {:>10.3} {:>10.3} {:>16}",
+        "GNSS (raw fixes)", g_rms, g_max, "-"
+    );
+    println!(
+        " {:<22} {:>10.3} {:>10.3} {:>14.3} m",
+        "VN-300 INS", i_rms, i_max, m_ins
+    );
+    println!(
+        " {:<22} {:>10.3} {:>10.3} {:>14.4} m",
+        "fused (live, ins)", f_rms, f_max, m_fused
+    );
+    println!(
+        " {:<22} {:>10.3} {:>10.3} {:>14.4} m",
+        "fused (replay, raw)", r_rms, r_max, m_raw
+    );
+    println!(
+        "\n end-to-end latency (driver receipt → consumer holds the pose), {} samples: p50 {:.0} µs, p99 {:.0} µs, max {:.0} µs",
+        lat.len(),
+        percentile(&lat, 0.5),
+        percentile(&lat, 0.99),
+        lat.last().copied().unwrap_or(f64::NAN)
+    );
+    println!(" inputs lost between processes: {lost}; poses received: {received}");
+    println!(
+        " wrote {}/{{poses.csv, poses_raw.csv, truth.csv, sensors.csv, vn300.cap, pacmod.log, summary.json, trajectory.png}}",
+        out.display()
+    );
+    plot(
+        &out.join("trajectory.png"),
+        &truth,
+        &gnss_track,
+        &ins_track,
+        &fused,
+        &fe,
+    )
+    .map_err(|e| format!("trajectory.png: {e}"))?;
+    Ok(())
+}
+
+fn plot(
+    path: &Path,
+    truth: &[TruthRow],
+    gnss: &Track,
+    ins: &Track,
+    fused: &Track,
+    fused_err: &[f64],
+) -> Result<(), Box<dyn std::error::Error>> {
+    use plotters::prelude::*;
+    let root = BitMapBackend::new(path, (1000, 1100)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let (map, err) = root.split_vertically(800);
+    let all = truth
+        .iter()
+        .map(|r| (r.e, r.n))
+        .chain(gnss.iter().map(|p| (p.1, p.2)));
+    let (mut x0, mut x1, mut y0, mut y1) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
+    for (x, y) in all {
+        (x0, x1, y0, y1) = (x0.min(x), x1.max(x), y0.min(y), y1.max(y));
+    }
+    let span = (x1 - x0).max(y1 - y0).max(10.0) * 0.55;
+    let (cx, cy) = ((x0 + x1) / 2.0, (y0 + y1) / 2.0);
+    let mut chart = ChartBuilder::on(&map)
+        .margin(20)
+        .build_cartesian_2d(cx - span..cx + span, cy - span * 0.8..cy + span * 0.8)?;
+    chart.draw_series(
+        gnss.iter()
+            .map(|p| Circle::new((p.1, p.2), 2, RED.filled())),
+    )?;
+    chart.draw_series(LineSeries::new(
+        ins.iter().map(|p| (p.1, p.2)),
+        BLUE.mix(0.6),
+    ))?;
+    chart.draw_series(LineSeries::new(
+        truth.iter().map(|r| (r.e, r.n)),
+        BLACK.stroke_width(3),
+    ))?;
+    chart.draw_series(LineSeries::new(
+        fused.iter().map(|p| (p.1, p.2)),
+        GREEN.stroke_width(2),
+    ))?;
+    let n = fused_err.len().max(1) as f64;
+    let ymax = fused_err.iter().copied().fold(1.0, f64::max);
+    let mut ec = ChartBuilder::on(&err)
+        .margin(20)
+        .build_cartesian_2d(0.0..n, 0.0..ymax)?;
+    ec.draw_series(LineSeries::new(
+        fused_err.iter().enumerate().map(|(i, e)| (i as f64, *e)),
+        GREEN.stroke_width(2),
+    ))?;
+    root.present()?;
+    Ok(())
+}

@@ -1,0 +1,194 @@
+//! `trolley replay`: the estimator over recorded captures, as fast as the CPU allows, with the
+//! live service's code (`trolley-fusion`, the VN-300 conversion, the PacMOD core). Deterministic:
+//! inputs are ordered by (time, source priority, arrival); poses are written every 10 ms of
+//! data time; the same input gives byte-identical `poses.csv`.
+
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+use trolley_capture::{candump, serial};
+use trolley_fusion::{Estimator, FusionConfig, Input};
+use trolley_msgs::{Pose, PoseMode, pose_flags};
+use trolley_pacmod::core::Core;
+use trolley_pacmod::source::Received;
+use trolley_pacmod_proto::vehicle::VehicleConfig;
+use trolley_vn300::convert::{HostTime, convert};
+use trolley_vn300_proto::Framer;
+
+/// The `poses.csv` header (contract columns).
+pub const POSES_HEADER: &str = "t,lat,lon,alt,east,north,up,yaw,pitch,roll,v_east,v_north,v_up,yaw_rate,std_east,std_north,std_yaw,mode,flags";
+
+/// One `poses.csv` row for `pose` at time `t_s` (host time base of the captures, s).
+pub fn pose_row(t_s: f64, p: &Pose) -> String {
+    let mode = if p.flags & pose_flags::INITIALIZING != 0 {
+        "initializing"
+    } else {
+        PoseMode::from_u8(p.mode).name()
+    };
+    let c = &p.pose_covariance;
+    let mut s = String::with_capacity(200);
+    let _ = write!(
+        s,
+        "{t_s:.6},{:.9},{:.9},{:.4},{:.4},{:.4},{:.4},{:.6},{:.6},{:.6},{:.4},{:.4},{:.4},{:.6},{:.4},{:.4},{:.6},{mode},{}",
+        p.lat_deg,
+        p.lon_deg,
+        p.alt_m,
+        p.position_enu[0],
+        p.position_enu[1],
+        p.position_enu[2],
+        p.ypr[0],
+        p.ypr[1],
+        p.ypr[2],
+        p.velocity_enu[0],
+        p.velocity_enu[1],
+        p.velocity_enu[2],
+        p.angular_rate_body[2],
+        c[0][0].max(0.0).sqrt(),
+        c[1][1].max(0.0).sqrt(),
+        c[5][5].max(0.0).sqrt(),
+        p.flags
+    );
+    s
+}
+
+/// Arguments of `trolley replay`.
+#[derive(clap::Args, Debug, Clone)]
+pub struct ReplayArgs {
+    /// VN-300 serial capture (or raw binary).
+    #[arg(long, value_name = "CAPTURE")]
+    pub vn300: Option<PathBuf>,
+    /// PacMOD `candump -L` log.
+    #[arg(long, value_name = "CANDUMP")]
+    pub can: Option<PathBuf>,
+    /// Output CSV.
+    #[arg(long, value_name = "FILE")]
+    pub out: PathBuf,
+    /// Estimator mode (overrides the configuration).
+    #[arg(long)]
+    pub mode: Option<String>,
+}
+
+fn priority(i: &Input) -> u8 {
+    match i {
+        Input::Imu(_) => 0,
+        Input::Vehicle(_) => 1,
+        Input::Ins(_) => 2,
+        Input::Gnss(_) => 3,
+    }
+}
+
+fn time_of(i: &Input) -> u64 {
+    match i {
+        Input::Imu(m) => m.header.host_mono_ns,
+        Input::Vehicle(m) => m.header.host_mono_ns,
+        Input::Ins(m) => m.header.host_mono_ns,
+        Input::Gnss(m) => m.header.host_mono_ns,
+    }
+}
+
+/// Reads the captures into time-ordered inputs. Capture timestamps (CLOCK_REALTIME µs) serve
+/// as both host times; raw binary VN-300 files use the sensor's TimeStartup.
+pub fn load_inputs(
+    vn300: Option<&Path>,
+    can: Option<&Path>,
+    vehicle: VehicleConfig,
+) -> Result<Vec<Input>, String> {
+    let mut inputs: Vec<Input> = Vec::new();
+    if let Some(path) = vn300 {
+        let data = std::fs::read(path).map_err(|e| format!("--vn300 {}: {e}", path.display()))?;
+        let chunks =
+            serial::read_all(&data).map_err(|e| format!("--vn300 {}: {e}", path.display()))?;
+        let mut framer = Framer::new();
+        let mut push = |t: Option<i64>, f: trolley_vn300_proto::Frame<'_>| {
+            let Some(Ok(p)) = f.packet().map(|v| v.decode()) else {
+                return;
+            };
+            let sensor = p
+                .common
+                .as_ref()
+                .and_then(|c| c.time_startup)
+                .or(p.time.as_ref().and_then(|t| t.time_startup))
+                .unwrap_or(0);
+            let ns = t.map_or(sensor, |us| (us.max(0) as u64) * 1000);
+            let c = convert(
+                &p,
+                HostTime {
+                    mono_ns: ns,
+                    real_ns: ns,
+                },
+            );
+            inputs.extend(c.imu.map(Input::Imu));
+            inputs.extend(c.ins.map(Input::Ins));
+            inputs.extend(c.gnss.into_iter().map(Input::Gnss));
+        };
+        for ch in &chunks {
+            let t = ch.t.map(|m| m.0);
+            framer.push(&ch.bytes, |f| push(t, f));
+        }
+        let last = chunks.last().and_then(|c| c.t).map(|m| m.0);
+        framer.flush(|f| push(last, f));
+    }
+    if let Some(path) = can {
+        let text =
+            std::fs::read_to_string(path).map_err(|e| format!("--can {}: {e}", path.display()))?;
+        let records =
+            candump::read_all(&text).map_err(|e| format!("--can {}: {e}", path.display()))?;
+        let mut core = Core::new(None, vehicle, 5_000);
+        let mut out = Vec::new();
+        for r in &records {
+            core.on_frame(
+                Received {
+                    t_us: r.t.0,
+                    mono_ns: 0,
+                    frame: r.frame,
+                },
+                &mut out,
+            );
+        }
+        core.flush(&mut out);
+        for mut s in out {
+            s.header.host_mono_ns = s.header.sensor_time_ns;
+            inputs.push(Input::Vehicle(s));
+        }
+    }
+    // Stable sort: equal (time, priority) keep their capture order.
+    inputs.sort_by_key(|i| (time_of(i), priority(i)));
+    Ok(inputs)
+}
+
+/// Runs the estimator over `inputs`; returns `poses.csv` (header and one row per 10 ms).
+pub fn replay(inputs: &[Input], cfg: FusionConfig) -> String {
+    let mut est = Estimator::new(cfg);
+    let mut out = String::from(POSES_HEADER);
+    out.push('\n');
+    const STEP: u64 = 10_000_000;
+    let mut next: Option<u64> = None;
+    for i in inputs {
+        let t = time_of(i);
+        if let Some(mut n) = next {
+            while n <= t {
+                if let Some(p) = est.pose_at(n) {
+                    out.push_str(&pose_row(n as f64 * 1e-9, &p));
+                    out.push('\n');
+                }
+                n += STEP;
+            }
+            next = Some(n);
+        } else {
+            next = Some((t / STEP + 1) * STEP);
+        }
+        est.push(i);
+    }
+    out
+}
+
+/// Runs the command.
+pub fn run(args: &ReplayArgs, cfg: FusionConfig, vehicle: VehicleConfig) -> Result<(), String> {
+    if args.vn300.is_none() && args.can.is_none() {
+        return Err("give --vn300 and/or --can".into());
+    }
+    let inputs = load_inputs(args.vn300.as_deref(), args.can.as_deref(), vehicle)?;
+    let csv = replay(&inputs, cfg);
+    std::fs::write(&args.out, csv).map_err(|e| format!("--out {}: {e}", args.out.display()))?;
+    eprintln!("replayed {} inputs", inputs.len());
+    Ok(())
+}

@@ -1,0 +1,351 @@
+//! The `trolley-vn300`: reads the VN-300 over serial, optionally configures it, frames and decodes
+//! the binary output, converts to ENU/FLU once, and publishes IMU, GNSS and INS samples.
+
+use crate::config::Vn300Config;
+use crate::configure::{Dialogue, configure_sensor};
+use crate::convert::{HostTime, convert};
+use crate::link::{Link, SerialLink};
+use clap::Parser;
+use std::fs::File;
+use std::io::{BufWriter, Write};
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+use trolley_bus::health::{HealthReporter, RateMeter};
+use trolley_bus::process::{self, EXIT_RUNTIME, Shutdown};
+use trolley_bus::{Bus, ProcessName, Publisher, Topic};
+use trolley_capture::{Micros, serial};
+use trolley_msgs::{
+    GnssFix, HealthState, ImuSample, InsSolution, now_monotonic_ns, now_realtime_ns,
+};
+use trolley_vn300_proto::{Frame, FrameKind, Framer};
+
+/// VN-300 serial driver: publishes trolley/vn300/{imu,gnss,ins} and trolley/vn300/health.
+#[derive(Parser, Debug)]
+#[command(name = "trolley-vn300", version, about)]
+struct Args {
+    /// TOML configuration (every key optional; see deploy/config/).
+    #[arg(long, value_name = "FILE")]
+    config: Option<PathBuf>,
+    /// Serial device (overrides serial.port).
+    #[arg(long)]
+    port: Option<String>,
+    /// Baud rate (overrides serial.baud).
+    #[arg(long)]
+    baud: Option<u32>,
+    /// Configure the sensor's binary outputs on start (overrides sensor.configure).
+    #[arg(long)]
+    configure: bool,
+    /// Write everything read to FILE in the timestamped serial capture format.
+    #[arg(long, value_name = "FILE")]
+    capture: Option<PathBuf>,
+}
+
+fn load(args: &Args) -> Result<Vn300Config, String> {
+    let mut cfg: Vn300Config = process::load_toml(args.config.as_deref())?;
+    if let Some(p) = &args.port {
+        cfg.serial.port = p.clone();
+    }
+    if let Some(b) = args.baud {
+        cfg.serial.baud = b;
+    }
+    cfg.sensor.configure |= args.configure;
+    cfg.validate()
+        .map_err(|e| match (&args.baud, e.starts_with("serial.baud")) {
+            (Some(_), true) => e.replacen("serial.baud", "--baud", 1),
+            _ => e,
+        })?;
+    Ok(cfg)
+}
+
+/// Publishers and counters of the running driver.
+struct Outputs {
+    imu: Publisher<ImuSample>,
+    gnss: Publisher<GnssFix>,
+    ins: Publisher<InsSolution>,
+    rates: Rates,
+    undecodable: u64,
+    publish_errors: u64,
+    vn_errors: u64,
+}
+
+#[derive(Default)]
+struct Rates {
+    packets: RateMeter,
+    imu: RateMeter,
+    ins: RateMeter,
+    gnss1: RateMeter,
+    gnss2: RateMeter,
+}
+
+impl Outputs {
+    fn on_frame(&mut self, frame: Frame<'_>, t: HostTime) {
+        match frame.kind {
+            FrameKind::Ascii => {
+                if let Ok(trolley_vn300_proto::ascii::Reply::Error(e)) =
+                    trolley_vn300_proto::ascii::parse_reply(frame.bytes)
+                {
+                    self.vn_errors += 1;
+                    tracing::warn!(error = %e, "sensor reported an error");
+                }
+            }
+            FrameKind::Binary => {
+                let Some(Ok(packet)) = frame.packet().map(|v| v.decode()) else {
+                    self.undecodable += 1;
+                    return;
+                };
+                self.rates.packets.tick(t.mono_ns);
+                let msgs = convert(&packet, t);
+                if let Some(imu) = msgs.imu {
+                    self.rates.imu.tick(t.mono_ns);
+                    self.publish_errors += self.imu.publish(&imu).is_err() as u64;
+                }
+                if let Some(ins) = msgs.ins {
+                    self.rates.ins.tick(t.mono_ns);
+                    self.publish_errors += self.ins.publish(&ins).is_err() as u64;
+                }
+                for fix in msgs.gnss {
+                    match fix.header.source {
+                        1 => self.rates.gnss1.tick(t.mono_ns),
+                        _ => self.rates.gnss2.tick(t.mono_ns),
+                    }
+                    self.publish_errors += self.gnss.publish(&fix).is_err() as u64;
+                }
+            }
+        }
+    }
+}
+
+/// A link that writes every chunk it reads into the capture file.
+struct Capturing<L: Link> {
+    inner: L,
+    capture: Option<BufWriter<File>>,
+}
+
+impl<L: Link> Link for Capturing<L> {
+    fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
+        let n = self.inner.read(buf)?;
+        if n > 0
+            && let Some(c) = &mut self.capture
+        {
+            let t = Micros::from_nanos(now_realtime_ns() as i128);
+            writeln!(c, "{}", serial::format_line(t, "vn300", &buf[..n]))?;
+        }
+        Ok(n)
+    }
+    fn write_all(&mut self, data: &[u8]) -> std::io::Result<()> {
+        self.inner.write_all(data)
+    }
+}
+
+/// Runs the process with `args` (argv, program name first); exits with the contract's codes.
+pub fn main(args: impl IntoIterator<Item = String>) -> i32 {
+    let args = Args::parse_from(args);
+    process::init_logging();
+    let cfg = load(&args).unwrap_or_else(|e| process::exit_usage("trolley-vn300", e));
+    let capture = match &args.capture {
+        Some(path) => match File::create(path) {
+            Ok(f) => Some(BufWriter::new(f)),
+            Err(e) => process::exit_usage(
+                "trolley-vn300",
+                format!("--capture {}: {e}", path.display()),
+            ),
+        },
+        None => None,
+    };
+    if let Err(e) = run(&cfg, capture) {
+        tracing::error!("{e}");
+        eprintln!("trolley-vn300: {e}");
+        return EXIT_RUNTIME;
+    }
+    0
+}
+
+fn run(cfg: &Vn300Config, mut capture: Option<BufWriter<File>>) -> Result<(), String> {
+    let shutdown = Shutdown::install().map_err(|e| format!("signal handlers: {e}"))?;
+    let bus = Bus::open("vn300", &cfg.bus.domain()).map_err(|e| e.to_string())?;
+    let mut out = Outputs {
+        imu: bus.publisher(Topic::Imu).map_err(|e| e.to_string())?,
+        gnss: bus.publisher(Topic::Gnss).map_err(|e| e.to_string())?,
+        ins: bus.publisher(Topic::Ins).map_err(|e| e.to_string())?,
+        rates: Rates::default(),
+        undecodable: 0,
+        publish_errors: 0,
+        vn_errors: 0,
+    };
+    let mut health = HealthReporter::new(&bus, ProcessName::Vn300).map_err(|e| e.to_string())?;
+    let mut framer = Framer::new();
+    let timeout = Duration::from_secs_f64(cfg.serial.read_timeout_s);
+    let (backoff_min, backoff_max) = (
+        Duration::from_secs_f64(cfg.serial.reconnect_min_s),
+        Duration::from_secs_f64(cfg.serial.reconnect_max_s),
+    );
+    let mut backoff = backoff_min;
+    let mut next_attempt = Instant::now();
+    let mut link: Option<Capturing<SerialLink>> = None;
+    let mut reconnects = 0u64;
+    let mut open_failed_logged = false;
+    let mut buf = vec![0u8; 4096];
+    tracing::info!(port = %cfg.serial.port, baud = cfg.serial.baud, configure = cfg.sensor.configure, "starting");
+
+    while !shutdown.requested() {
+        if link.is_none() && Instant::now() >= next_attempt {
+            match SerialLink::open(&cfg.serial.port, cfg.serial.baud, timeout) {
+                Ok(l) => {
+                    tracing::info!(port = %cfg.serial.port, "serial port open");
+                    open_failed_logged = false;
+                    backoff = backoff_min;
+                    reconnects += 1;
+                    let mut l = Capturing {
+                        inner: l,
+                        capture: capture.take(),
+                    };
+                    if cfg.sensor.configure {
+                        let mut d = Dialogue::new(
+                            &mut l,
+                            &mut framer,
+                            Duration::from_secs_f64(cfg.sensor.reply_timeout_s),
+                            cfg.sensor.retries,
+                        );
+                        match configure_sensor(&mut d, &cfg.sensor) {
+                            Ok(r) => {
+                                tracing::info!(model = ?r.model, imu_rate_hz = r.imu_rate_hz, ascii_off_both_ports = r.ascii_off_both_ports, "sensor configured")
+                            }
+                            Err(e) => {
+                                tracing::error!(error = %e, "configuration failed; reading the sensor's current output");
+                                health.error(format!("configure: {e}"));
+                            }
+                        }
+                    }
+                    link = Some(l);
+                    publish_health(
+                        &mut health,
+                        &mut out,
+                        &framer,
+                        true,
+                        reconnects,
+                        cfg.health.silence_timeout_s,
+                    );
+                }
+                Err(e) => {
+                    if !open_failed_logged {
+                        tracing::warn!(port = %cfg.serial.port, error = %e, "cannot open the serial port; retrying");
+                        health.error(format!("open {}: {e}", cfg.serial.port));
+                        open_failed_logged = true;
+                    }
+                    next_attempt = Instant::now() + backoff;
+                    backoff = (backoff * 2).min(backoff_max);
+                }
+            }
+        }
+        match link.as_mut() {
+            Some(l) => match l.read(&mut buf) {
+                Ok(0) => framer.flush(|f| out.on_frame(f, host_now())),
+                Ok(n) => {
+                    let t = host_now();
+                    framer.push(&buf[..n], |f| out.on_frame(f, t));
+                }
+                Err(e) => {
+                    tracing::warn!(port = %cfg.serial.port, error = %e, "serial port lost; reconnecting");
+                    health.error(format!("read {}: {e}", cfg.serial.port));
+                    let mut lost = link.take().expect("link present");
+                    capture = lost.capture.take();
+                    framer.flush(|f| out.on_frame(f, host_now()));
+                    next_attempt = Instant::now() + backoff_min;
+                    publish_health(
+                        &mut health,
+                        &mut out,
+                        &framer,
+                        false,
+                        reconnects,
+                        cfg.health.silence_timeout_s,
+                    );
+                }
+            },
+            None => std::thread::sleep(
+                timeout.min(next_attempt.saturating_duration_since(Instant::now())),
+            ),
+        }
+        if health.due() {
+            let connected = link.is_some();
+            if let Some(c) = link
+                .as_mut()
+                .and_then(|l| l.capture.as_mut())
+                .or(capture.as_mut())
+            {
+                let _ = c.flush();
+            }
+            publish_health(
+                &mut health,
+                &mut out,
+                &framer,
+                connected,
+                reconnects,
+                cfg.health.silence_timeout_s,
+            );
+        }
+    }
+    if let Some(c) = link
+        .as_mut()
+        .and_then(|l| l.capture.as_mut())
+        .or(capture.as_mut())
+    {
+        c.flush().map_err(|e| format!("capture: {e}"))?;
+    }
+    tracing::info!("stopped");
+    Ok(())
+}
+
+fn host_now() -> HostTime {
+    HostTime {
+        mono_ns: now_monotonic_ns(),
+        real_ns: now_realtime_ns(),
+    }
+}
+
+fn publish_health(
+    health: &mut HealthReporter,
+    out: &mut Outputs,
+    framer: &Framer,
+    connected: bool,
+    reconnects: u64,
+    silence_s: f64,
+) {
+    let now = now_monotonic_ns();
+    let s = framer.stats();
+    let age = out.rates.packets.age_s(now);
+    let state = match (connected, age) {
+        (false, _) => HealthState::Failed,
+        (true, None) => HealthState::Starting,
+        (true, Some(a)) if a > silence_s => HealthState::Degraded,
+        _ if s.crc_failures > 0 && out.rates.packets.total() == 0 => HealthState::Degraded,
+        _ => HealthState::Ok,
+    };
+    let r = &mut out.rates;
+    let metrics = [
+        ("port_open", connected as u8 as f64),
+        ("packets_hz", r.packets.rate_hz(now)),
+        ("imu_hz", r.imu.rate_hz(now)),
+        ("ins_hz", r.ins.rate_hz(now)),
+        ("gnss1_hz", r.gnss1.rate_hz(now)),
+        ("gnss2_hz", r.gnss2.rate_hz(now)),
+        ("data_age_s", age.unwrap_or(-1.0)),
+        ("packets", s.packets as f64),
+        ("bytes", s.bytes as f64),
+        ("crc_failures", s.crc_failures as f64),
+        ("bad_headers", s.bad_headers as f64),
+        ("bytes_skipped", s.bytes_skipped as f64),
+        ("ascii_lines", s.ascii_lines as f64),
+        ("ascii_bad_checksum", s.ascii_bad_checksum as f64),
+        ("split_packets", s.split_packets as f64),
+        ("undecodable", out.undecodable as f64),
+        ("sensor_errors", out.vn_errors as f64),
+        ("publish_errors", out.publish_errors as f64),
+        ("connects", reconnects as f64),
+    ];
+    let _ = health.publish(|h| {
+        h.state = state as u32;
+        for (k, v) in metrics {
+            h.set(k, v);
+        }
+    });
+}

@@ -1,0 +1,103 @@
+//! `trolley demo` headless for 30 s of simulated driving: the fused pose beats the INS and raw
+//! GNSS, stays put at rest while the INS wanders, no input is lost between the processes; a
+//! replay of the demo's captures is deterministic and reproduces the demo's offline raw-mode
+//! result byte for byte.
+
+use trolley_tests::workspace_bin;
+
+#[test]
+fn demo_summary_and_replay() {
+    let out = std::env::temp_dir().join(format!("trolley-demo-test-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&out);
+    let status = std::process::Command::new(workspace_bin("trolley"))
+        .args([
+            "demo",
+            "--seconds",
+            "30",
+            "--quiet",
+            "--out",
+            out.to_str().unwrap(),
+        ])
+        .status()
+        .unwrap();
+    assert!(status.success());
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    eprintln!("{summary:#}");
+    let f = |a: &str, b: &str| {
+        summary[a][b]
+            .as_f64()
+            .unwrap_or_else(|| panic!("{a}.{b} missing: {summary}"))
+    };
+    assert!(
+        f("horizontal_rms_m", "fused") < f("horizontal_rms_m", "ins"),
+        "fused vs INS"
+    );
+    assert!(
+        f("horizontal_rms_m", "fused") < f("horizontal_rms_m", "gnss"),
+        "fused vs GNSS"
+    );
+    assert!(
+        f("horizontal_rms_m", "fused_raw") < f("horizontal_rms_m", "gnss"),
+        "raw mode vs GNSS"
+    );
+    assert!(f("motion_at_rest_m", "fused") < 0.01, "fused moves at rest");
+    assert!(
+        f("motion_at_rest_m", "ins") > 0.05,
+        "the INS must wander for the check to mean anything"
+    );
+    assert_eq!(f("messages", "lost_inputs"), 0.0);
+    assert_eq!(f("messages", "published"), f("messages", "received"));
+    assert!(f("latency_us", "samples") > 1000.0);
+    for file in [
+        "poses.csv",
+        "truth.csv",
+        "vn300.cap",
+        "pacmod.log",
+        "trajectory.png",
+    ] {
+        assert!(
+            std::fs::metadata(out.join(file)).unwrap().len() > 100,
+            "{file}"
+        );
+    }
+    let truth = std::fs::read_to_string(out.join("truth.csv")).unwrap();
+    assert!(truth.starts_with("t,lat,lon,alt,east,north,up,yaw,speed\n"));
+    assert!(truth.lines().count() > 280, "truth at 10 Hz");
+
+    // Replay: twice byte-identical, and equal to the demo's own raw-mode pass.
+    let replay = |name: &str| {
+        let dest = out.join(name);
+        let st = std::process::Command::new(workspace_bin("trolley"))
+            .args([
+                "--config",
+                out.join("estimator.toml").to_str().unwrap(),
+                "replay",
+                "--mode",
+                "raw",
+            ])
+            .args([
+                "--vn300",
+                out.join("vn300.cap").to_str().unwrap(),
+                "--can",
+                out.join("pacmod.log").to_str().unwrap(),
+                "--out",
+                dest.to_str().unwrap(),
+            ])
+            .status()
+            .unwrap();
+        assert!(st.success());
+        std::fs::read(dest).unwrap()
+    };
+    let (a, b) = (replay("r1.csv"), replay("r2.csv"));
+    assert!(a.len() > 10_000);
+    assert_eq!(a, b, "two replays differ");
+    assert_eq!(
+        a,
+        std::fs::read(out.join("poses_raw.csv")).unwrap(),
+        "replay differs from the demo's raw pass"
+    );
+    let head = String::from_utf8_lossy(&a[..200]).to_string();
+    assert!(head.starts_with("t,lat,lon,alt,east,north,up,yaw,pitch,roll,v_east,v_north,v_up,yaw_rate,std_east,std_north,std_yaw,mode,flags\n"));
+    let _ = std::fs::remove_dir_all(&out);
+}
