@@ -156,14 +156,18 @@ pub fn load_inputs(
 }
 
 /// Runs the estimator over `inputs`; returns `poses.csv` (header and one row per 10 ms).
+/// Inputs are applied in order of their time of validity (per-sensor latency applied), so the
+/// filter never has to roll back; the result is the same as the live order would give.
 pub fn replay(inputs: &[Input], cfg: FusionConfig) -> String {
     let mut est = Estimator::new(cfg);
+    let mut order: Vec<&Input> = inputs.iter().collect();
+    order.sort_by_key(|i| (est.validity_time(i), priority(i)));
     let mut out = String::from(POSES_HEADER);
     out.push('\n');
     const STEP: u64 = 10_000_000;
     let mut next: Option<u64> = None;
-    for i in inputs {
-        let t = time_of(i);
+    for i in order {
+        let t = est.validity_time(i);
         if let Some(mut n) = next {
             while n <= t {
                 if let Some(p) = est.pose_at(n) {

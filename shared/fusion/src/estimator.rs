@@ -146,6 +146,18 @@ struct Core {
     stats: Stats,
 }
 
+/// A snapshot every this many inputs (a roll-back re-applies at most this many extra inputs).
+const SNAPSHOT_EVERY: usize = 8;
+
+/// One remembered input.
+#[derive(Debug, Clone)]
+struct Entry {
+    t: u64,
+    input: Input,
+    /// The core before this input was applied (every `SNAPSHOT_EVERY`th entry).
+    before: Option<Box<Core>>,
+}
+
 /// The estimator.
 #[derive(Debug, Clone)]
 pub struct Estimator {
@@ -154,8 +166,10 @@ pub struct Estimator {
     lim: Limits,
     gates: [f64; 4],
     core: Core,
-    /// (time, input, snapshot before it), oldest first.
-    history: VecDeque<(u64, Input, Core)>,
+    /// Inputs of the last `history_s`, oldest first, every [`SNAPSHOT_EVERY`]th with the
+    /// filter state before it.
+    history: VecDeque<Entry>,
+    since_snapshot: usize,
 }
 
 impl Estimator {
@@ -213,6 +227,7 @@ impl Estimator {
             },
             cfg,
             history: VecDeque::new(),
+            since_snapshot: 0,
         }
     }
 
@@ -251,7 +266,12 @@ impl Estimator {
         self.core.ekf.as_ref()
     }
 
-    /// The input's time of validity: host receive time minus the configured latency.
+    /// The input's time of validity: host receive time minus the configured latency (offline
+    /// replays order their inputs by it, so that nothing has to be rolled back).
+    pub fn validity_time(&self, input: &Input) -> u64 {
+        self.time_of(input)
+    }
+
     fn time_of(&self, input: &Input) -> u64 {
         let latency = match input {
             Input::Vehicle(_) => self.cfg.steering_latency_s,
@@ -282,47 +302,74 @@ impl Estimator {
         let in_order = self
             .history
             .back()
-            .is_none_or(|(ht, hi, _)| key >= (*ht, hi.priority()));
+            .is_none_or(|e| key >= (e.t, e.input.priority()));
         if in_order {
-            let snapshot = self.core.clone();
-            self.apply(t, input);
-            self.history.push_back((t, *input, snapshot));
+            self.apply_and_record(t, *input);
         } else {
-            // Late: go back to the snapshot taken before the first input newer than this one,
-            // then re-apply this input and everything after it in time order.
+            // Late: restore the newest snapshot at or before the insertion point, then re-apply
+            // what followed it with this input in its place (time, then source priority).
             let idx = self
                 .history
                 .iter()
-                .position(|(ht, hi, _)| (*ht, hi.priority()) > key)
+                .position(|e| (e.t, e.input.priority()) > key)
                 .unwrap_or(self.history.len());
-            let mut later: Vec<(u64, Input, Core)> = self.history.drain(idx..).collect();
+            let j = (0..idx.min(self.history.len().saturating_sub(1)) + 1)
+                .rev()
+                .find(|&k| self.history[k].before.is_some())
+                .unwrap_or(0);
+            let mut redo: Vec<Entry> = self.history.drain(j..).collect();
             let now = self.core.stats;
-            if let Some((_, _, snap)) = later.first_mut() {
-                self.core = std::mem::replace(snap, self.core.clone());
+            if let Some(snap) = redo.first_mut().and_then(|e| e.before.take()) {
+                self.core = *snap;
             }
             // Update statistics come from the snapshot (the re-applied inputs count again);
             // arrival counters are kept.
-            let s = &mut self.core.stats;
-            (s.received, s.invalid, s.too_old, s.rolled_back) =
+            let st = &mut self.core.stats;
+            (st.received, st.invalid, st.too_old, st.rolled_back) =
                 (now.received, now.invalid, now.too_old, now.rolled_back + 1);
-            for (ht, i) in
-                std::iter::once((t, *input)).chain(later.into_iter().map(|(ht, i, _)| (ht, i)))
-            {
-                let snapshot = self.core.clone();
-                self.apply(ht, &i);
-                self.history.push_back((ht, i, snapshot));
+            self.since_snapshot = SNAPSHOT_EVERY;
+            let late_at = idx - j;
+            let mut late = Some((t, *input));
+            for (k, e) in redo.into_iter().enumerate() {
+                if k == late_at
+                    && let Some((lt, li)) = late.take()
+                {
+                    self.apply_and_record(lt, li);
+                }
+                self.apply_and_record(e.t, e.input);
+            }
+            if let Some((lt, li)) = late {
+                self.apply_and_record(lt, li);
             }
         }
+        // Forget whole blocks older than the window (the oldest entry keeps its snapshot).
         let newest = self.core.t;
-        while self
+        while let Some(k) = self
             .history
-            .front()
-            .is_some_and(|(ht, _, _)| ht + window < newest)
-            && self.history.len() > 1
+            .iter()
+            .skip(1)
+            .position(|e| e.before.is_some())
+            .map(|k| k + 1)
         {
-            self.history.pop_front();
+            if self.history[k].t + window < newest {
+                self.history.drain(..k);
+            } else {
+                break;
+            }
         }
         true
+    }
+
+    fn apply_and_record(&mut self, t: u64, input: Input) {
+        let before = if self.history.is_empty() || self.since_snapshot >= SNAPSHOT_EVERY {
+            self.since_snapshot = 0;
+            Some(Box::new(self.core.clone()))
+        } else {
+            self.since_snapshot += 1;
+            None
+        };
+        self.apply(t, &input);
+        self.history.push_back(Entry { t, input, before });
     }
 
     fn apply(&mut self, t: u64, input: &Input) {

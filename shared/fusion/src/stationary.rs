@@ -1,8 +1,6 @@
 //! Standstill detection from wheel speed and IMU together, with dwell time and hysteresis
 //! (`estimator.md` §5 rule 1).
 
-use std::collections::VecDeque;
-
 /// Thresholds.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct StationaryConfig {
@@ -22,7 +20,9 @@ pub struct StationaryConfig {
 #[derive(Debug, Clone, PartialEq)]
 pub struct Stationary {
     cfg: StationaryConfig,
-    accel_norms: VecDeque<(u64, f64)>,
+    /// Accelerometer norms of the last 0.5 s (a fixed ring: snapshots for roll-back are plain
+    /// copies, no allocation).
+    accel_norms: Ring,
     speed: Option<(u64, f64)>,
     gyro_norm: f64,
     quiet_since: Option<u64>,
@@ -30,13 +30,56 @@ pub struct Stationary {
 }
 
 const WINDOW_NS: u64 = 500_000_000;
+/// Room for 0.5 s of IMU samples at up to 128 Hz; at higher rates the window is the newest 64.
+const RING: usize = 64;
+
+#[derive(Debug, Clone, PartialEq)]
+struct Ring {
+    t: [u64; RING],
+    v: [f64; RING],
+    head: usize,
+    len: usize,
+}
+
+impl Ring {
+    fn new() -> Self {
+        Ring {
+            t: [0; RING],
+            v: [0.0; RING],
+            head: 0,
+            len: 0,
+        }
+    }
+
+    fn push(&mut self, t: u64, v: f64) {
+        let i = (self.head + self.len) % RING;
+        self.t[i] = t;
+        self.v[i] = v;
+        if self.len == RING {
+            self.head = (self.head + 1) % RING;
+        } else {
+            self.len += 1;
+        }
+    }
+
+    fn expire_before(&mut self, t: u64) {
+        while self.len > 0 && self.t[self.head] < t {
+            self.head = (self.head + 1) % RING;
+            self.len -= 1;
+        }
+    }
+
+    fn values(&self) -> impl Iterator<Item = f64> + '_ {
+        (0..self.len).map(|k| self.v[(self.head + k) % RING])
+    }
+}
 
 impl Stationary {
     /// A detector with `cfg`, initially moving.
     pub fn new(cfg: StationaryConfig) -> Self {
         Stationary {
             cfg,
-            accel_norms: VecDeque::new(),
+            accel_norms: Ring::new(),
             speed: None,
             gyro_norm: 0.0,
             quiet_since: None,
@@ -58,29 +101,23 @@ impl Stationary {
     /// An IMU sample at `t` (specific force m/s², angular rate rad/s).
     pub fn imu(&mut self, t: u64, accel: [f64; 3], gyro: [f64; 3]) {
         let n = (accel[0] * accel[0] + accel[1] * accel[1] + accel[2] * accel[2]).sqrt();
-        self.accel_norms.push_back((t, n));
-        while self
-            .accel_norms
-            .front()
-            .is_some_and(|(s, _)| s + WINDOW_NS < t)
-        {
-            self.accel_norms.pop_front();
-        }
+        self.accel_norms.push(t, n);
+        self.accel_norms.expire_before(t.saturating_sub(WINDOW_NS));
         self.gyro_norm = (gyro[0] * gyro[0] + gyro[1] * gyro[1] + gyro[2] * gyro[2]).sqrt();
         self.evaluate(t);
     }
 
     fn accel_std(&self) -> Option<f64> {
-        if self.accel_norms.len() < 5 {
+        if self.accel_norms.len < 5 {
             return None;
         }
-        let n = self.accel_norms.len() as f64;
-        let mean = self.accel_norms.iter().map(|(_, a)| a).sum::<f64>() / n;
+        let n = self.accel_norms.len as f64;
+        let mean = self.accel_norms.values().sum::<f64>() / n;
         Some(
             (self
                 .accel_norms
-                .iter()
-                .map(|(_, a)| (a - mean).powi(2))
+                .values()
+                .map(|a| (a - mean).powi(2))
                 .sum::<f64>()
                 / n)
                 .sqrt(),
