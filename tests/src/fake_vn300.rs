@@ -167,7 +167,7 @@ impl FakeVn300 {
                 let mut framer = Framer::new();
                 let mut buf = [0u8; 512];
                 while !stop.load(Ordering::Relaxed) {
-                    if !readable(&reader, 50) {
+                    if !crate::pty::readable(&reader, 50) {
                         continue;
                     }
                     let n = match reader.read(&mut buf) {
@@ -238,17 +238,4 @@ impl FakeVn300 {
             let _ = t.join();
         }
     }
-}
-
-/// Waits up to `ms` for `f` to become readable.
-fn readable(f: &std::fs::File, ms: i32) -> bool {
-    use std::os::fd::AsRawFd;
-    let mut p = libc::pollfd {
-        fd: f.as_raw_fd(),
-        events: libc::POLLIN,
-        revents: 0,
-    };
-    // SAFETY: one valid pollfd on a descriptor we own.
-    let r = unsafe { libc::poll(&mut p, 1, ms) };
-    r > 0 && p.revents & libc::POLLIN != 0
 }

@@ -328,3 +328,38 @@ mod tests {
         assert!(out.is_empty(), "nothing decoded, nothing published");
     }
 }
+
+#[cfg(test)]
+mod index_tests {
+    /// The PacMOD crate keeps its own signal indices (it depends on nothing of ours); they must
+    /// equal the message contract's, because `VehicleState` carries them as bit positions.
+    #[test]
+    fn signal_indices_match_the_message_contract() {
+        use trolley_msgs::vehicle_signal as m;
+        use trolley_pacmod_proto::vehicle::signal as p;
+        assert_eq!(
+            [
+                p::STEERING,
+                p::SPEED,
+                p::WHEEL_SPEED,
+                p::BRAKE,
+                p::ACCEL,
+                p::SHIFT,
+                p::GLOBAL,
+                p::YAW_RATE,
+                p::COUNT
+            ],
+            [
+                m::STEERING,
+                m::SPEED,
+                m::WHEEL_SPEED,
+                m::BRAKE,
+                m::ACCEL,
+                m::SHIFT,
+                m::GLOBAL,
+                m::YAW_RATE,
+                m::COUNT
+            ]
+        );
+    }
+}

@@ -44,6 +44,16 @@ pub trait FrameSource {
     fn describe(&self) -> String;
 }
 
+/// A read error that only means "nothing arrived in time" becomes [`Event::Idle`].
+fn idle_on_timeout(e: io::Error) -> io::Result<Event> {
+    match e.kind() {
+        io::ErrorKind::WouldBlock | io::ErrorKind::TimedOut | io::ErrorKind::Interrupted => {
+            Ok(Event::Idle)
+        }
+        _ => Err(e),
+    }
+}
+
 fn now_us() -> i64 {
     SystemTime::now()
         .duration_since(UNIX_EPOCH)
@@ -159,17 +169,7 @@ impl FrameSource for UnixSource {
                     Ok(Event::Idle)
                 }
             },
-            Err(e)
-                if matches!(
-                    e.kind(),
-                    io::ErrorKind::WouldBlock
-                        | io::ErrorKind::TimedOut
-                        | io::ErrorKind::Interrupted
-                ) =>
-            {
-                Ok(Event::Idle)
-            }
-            Err(e) => Err(e),
+            Err(e) => idle_on_timeout(e),
         }
     }
 
@@ -224,17 +224,7 @@ impl FrameSource for SocketCanSource {
                     frame,
                 }))
             }
-            Err(e)
-                if matches!(
-                    e.kind(),
-                    io::ErrorKind::WouldBlock
-                        | io::ErrorKind::TimedOut
-                        | io::ErrorKind::Interrupted
-                ) =>
-            {
-                Ok(Event::Idle)
-            }
-            Err(e) => Err(e),
+            Err(e) => idle_on_timeout(e),
         }
     }
 

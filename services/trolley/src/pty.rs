@@ -58,3 +58,16 @@ impl Pty {
         Pty { master, slave_path }
     }
 }
+
+/// Waits up to `ms` milliseconds for `f` to become readable.
+pub fn readable(f: &File, ms: i32) -> bool {
+    use std::os::fd::AsRawFd;
+    let mut p = libc::pollfd {
+        fd: f.as_raw_fd(),
+        events: libc::POLLIN,
+        revents: 0,
+    };
+    // SAFETY: one valid pollfd on a descriptor the caller owns.
+    let r = unsafe { libc::poll(&mut p, 1, ms) };
+    r > 0 && p.revents & libc::POLLIN != 0
+}

@@ -3,7 +3,7 @@
 //! `struct can_frame` datagrams on a Unix socket — plus the truth and what each sensor said, as
 //! CSV, and the CAN capture (`candump -L`).
 
-use crate::pty::Pty;
+use crate::pty::{Pty, readable};
 use std::fs::File;
 use std::io::{BufWriter, Read, Write};
 use std::os::unix::net::UnixDatagram;
@@ -43,18 +43,6 @@ pub struct SimArgs {
 
 fn us_now() -> Micros {
     Micros::from_nanos(now_realtime_ns() as i128)
-}
-
-fn readable(f: &File, ms: i32) -> bool {
-    use std::os::fd::AsRawFd;
-    let mut p = libc::pollfd {
-        fd: f.as_raw_fd(),
-        events: libc::POLLIN,
-        revents: 0,
-    };
-    // SAFETY: one valid pollfd on a descriptor we own.
-    let r = unsafe { libc::poll(&mut p, 1, ms) };
-    r > 0 && p.revents & libc::POLLIN != 0
 }
 
 /// Answers ASCII commands on the master side; toggles streaming on `$VNASY`.

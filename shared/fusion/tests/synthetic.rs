@@ -36,6 +36,30 @@ fn stamp(h: &mut Header, t: f64) {
     h.host_real_ns = h.host_mono_ns;
 }
 
+/// The message a driver would publish for a sensor event at `t` (host times = sim time).
+fn input_of(ev: Event, t: f64) -> Input {
+    match ev {
+        Event::Imu(mut m) => {
+            stamp(&mut m.header, t);
+            Input::Imu(m)
+        }
+        Event::Ins(mut m) => {
+            stamp(&mut m.header, t);
+            Input::Ins(m)
+        }
+        Event::Gnss(mut m) => {
+            stamp(&mut m.header, t);
+            Input::Gnss(m)
+        }
+        Event::Pacmod(p) => {
+            // The PacMOD driver stamps receipt; the report describes the wheel 60 ms ago.
+            let mut v = vehicle_state(&p, 21.5);
+            stamp(&mut v.header, t);
+            Input::Vehicle(v)
+        }
+    }
+}
+
 /// Runs `scenario` for `seconds`; `tamper` may change or drop inputs (return None to drop).
 fn run(
     scenario: Scenario,
@@ -66,39 +90,24 @@ fn run(
         let truth = world.truth();
         let t = truth.t;
         for ev in s.step(&truth) {
-            let input = match ev {
-                Event::Imu(mut m) => {
-                    stamp(&mut m.header, t);
-                    Input::Imu(m)
-                }
-                Event::Ins(mut m) => {
-                    stamp(&mut m.header, t);
+            let input = input_of(ev, t);
+            let (sn, c) = truth.yaw.sin_cos();
+            match &input {
+                Input::Ins(m) => {
                     let e = datum.to_enu(m.lat_deg, m.lon_deg, m.alt_m);
-                    let (sn, c) = truth.yaw.sin_cos();
                     out.ins_err.push(
                         (e[0] - (truth.east + c * 1.0)).hypot(e[1] - (truth.north + sn * 1.0)),
                     );
-                    Input::Ins(m)
                 }
-                Event::Gnss(mut m) => {
-                    stamp(&mut m.header, t);
-                    if m.header.source == 1 {
-                        let e = datum.to_enu(m.lat_deg, m.lon_deg, m.alt_m);
-                        let (sn, c) = truth.yaw.sin_cos();
-                        out.gnss_err.push(
-                            (e[0] - (truth.east + c * 1.0 - sn * 0.5))
-                                .hypot(e[1] - (truth.north + sn * 1.0 + c * 0.5)),
-                        );
-                    }
-                    Input::Gnss(m)
+                Input::Gnss(m) if m.header.source == 1 => {
+                    let e = datum.to_enu(m.lat_deg, m.lon_deg, m.alt_m);
+                    out.gnss_err.push(
+                        (e[0] - (truth.east + c * 1.0 - sn * 0.5))
+                            .hypot(e[1] - (truth.north + sn * 1.0 + c * 0.5)),
+                    );
                 }
-                Event::Pacmod(p) => {
-                    let mut v = vehicle_state(&p, 21.5);
-                    // The PacMOD driver stamps receipt; the report describes the wheel 60 ms ago.
-                    stamp(&mut v.header, t);
-                    Input::Vehicle(v)
-                }
-            };
+                _ => {}
+            }
             if let Some(i) = tamper(t, input) {
                 est.push(&i);
             }
@@ -378,26 +387,11 @@ fn late_measurements_within_the_window_are_merged_by_rolling_back() {
         let truth = world.truth();
         let t = truth.t;
         for ev in s.step(&truth) {
-            let i = match ev {
-                Event::Imu(mut m) => {
-                    stamp(&mut m.header, t);
-                    Input::Imu(m)
-                }
-                Event::Ins(mut m) => {
-                    stamp(&mut m.header, t);
-                    Input::Ins(m)
-                }
-                Event::Gnss(mut m) => {
-                    stamp(&mut m.header, t);
-                    queue.push_back((t + 0.2, Input::Gnss(m)));
-                    continue;
-                }
-                Event::Pacmod(p) => {
-                    let mut v = vehicle_state(&p, 21.5);
-                    stamp(&mut v.header, t);
-                    Input::Vehicle(v)
-                }
-            };
+            let i = input_of(ev, t);
+            if let Input::Gnss(_) = i {
+                queue.push_back((t + 0.2, i));
+                continue;
+            }
             est.push(&i);
         }
         while queue.front().is_some_and(|(due, _)| *due <= t) {
