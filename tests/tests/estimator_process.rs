@@ -38,7 +38,7 @@ fn silent_input_is_flagged_and_fusion_resumes_quickly() {
     let mut veh = bus.publisher::<VehicleState>(Topic::Vehicle).unwrap();
     let poses = bus.subscriber::<Pose>(Topic::Pose).unwrap();
     let cfg = config(&dir);
-    let mut est = Proc::spawn(
+    let est = Proc::spawn(
         &workspace_bin("trolley-estimator"),
         &["--config", cfg.to_str().unwrap()],
         &domain,
