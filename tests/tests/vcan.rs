@@ -15,7 +15,11 @@ fn log_path() -> String {
     std::env::var("TROLLEY_VCAN_LOG").expect("TROLLEY_VCAN_LOG: the log segment to replay")
 }
 
-fn health_where(sub: &trolley_bus::Subscriber<Health>, what: &str, pred: impl Fn(&Health) -> bool) -> Health {
+fn health_where(
+    sub: &trolley_bus::Subscriber<Health>,
+    what: &str,
+    pred: impl Fn(&Health) -> bool,
+) -> Health {
     let end = Instant::now() + Duration::from_secs(20);
     loop {
         let mut hit = None;
@@ -38,11 +42,22 @@ fn pacmod_driver_on_real_socketcan() {
     let domain = BusConfig::isolated();
     let bus = Bus::open("test_vcan", &domain).unwrap();
     let vehicle = bus.subscriber::<VehicleState>(Topic::Vehicle).unwrap();
-    let health = bus.subscriber::<Health>(Topic::Health(ProcessName::Pacmod)).unwrap();
-    let mut driver = Proc::spawn(&workspace_bin("trolley-pacmod"), &["--can", "vcan0"], &domain);
-    health_where(&health, "source open", |h| h.get("source_open") == Some(1.0));
+    let health = bus
+        .subscriber::<Health>(Topic::Health(ProcessName::Pacmod))
+        .unwrap();
+    let mut driver = Proc::spawn(
+        &workspace_bin("trolley-pacmod"),
+        &["--can", "vcan0"],
+        &domain,
+    );
+    health_where(&health, "source open", |h| {
+        h.get("source_open") == Some(1.0)
+    });
 
-    let mut player = Command::new("canplayer").args(["-I", &log_path(), "vcan0=can0"]).spawn().expect("canplayer");
+    let mut player = Command::new("canplayer")
+        .args(["-I", &log_path(), "vcan0=can0"])
+        .spawn()
+        .expect("canplayer");
     let mut states = Vec::new();
     let status = loop {
         vehicle.drain(|v| states.push(*v)).unwrap();
@@ -57,30 +72,77 @@ fn pacmod_driver_on_real_socketcan() {
     eprintln!("{} vehicle states", states.len());
     assert!(states.len() > 100, "{} states", states.len());
     assert!(states.iter().all(|s| s.protocol == 3));
-    assert!(states.iter().any(|s| s.speed_mps > 3.0), "the log drives up to 5 m/s");
-    assert!(states.iter().any(|s| s.steering_wheel_manual_rad > 2.0) && states.iter().any(|s| s.steering_wheel_manual_rad < -2.0), "the ±3 rad sweep");
+    assert!(
+        states.iter().any(|s| s.speed_mps > 3.0),
+        "the log drives up to 5 m/s"
+    );
+    assert!(
+        states.iter().any(|s| s.steering_wheel_manual_rad > 2.0)
+            && states.iter().any(|s| s.steering_wheel_manual_rad < -2.0),
+        "the ±3 rad sweep"
+    );
     // Kernel timestamps: receive times are wall-clock and increase.
-    assert!(states.windows(2).all(|w| w[1].header.host_real_ns >= w[0].header.host_real_ns));
+    assert!(
+        states
+            .windows(2)
+            .all(|w| w[1].header.host_real_ns >= w[0].header.host_real_ns)
+    );
 
-    let h = health_where(&health, "all frames counted", |h| h.get("malformed") == Some(1.0));
+    let h = health_where(&health, "all frames counted", |h| {
+        h.get("malformed") == Some(1.0)
+    });
     let lines = std::fs::read_to_string(log_path()).unwrap().lines().count() as f64;
     // Command frames of the autonomy computer in the segment (PacMOD 3 ids 0x080, 0x1xx).
     let commands_in_log = std::fs::read_to_string(log_path())
         .unwrap()
         .lines()
-        .filter_map(|l| l.split_whitespace().nth(2)?.split_once('#').map(|(id, _)| id.to_string()))
+        .filter_map(|l| {
+            l.split_whitespace()
+                .nth(2)?
+                .split_once('#')
+                .map(|(id, _)| id.to_string())
+        })
         .filter(|id| id == "080" || (id.len() == 3 && id.starts_with('1')))
         .count() as f64;
-    eprintln!("health: frames {:?} decoded {:?} commands {:?} (log: {lines} lines, {commands_in_log} commands)", h.get("frames"), h.get("decoded"), h.get("commands"));
+    eprintln!(
+        "health: frames {:?} decoded {:?} commands {:?} (log: {lines} lines, {commands_in_log} commands)",
+        h.get("frames"),
+        h.get("decoded"),
+        h.get("commands")
+    );
     assert!(commands_in_log > 50.0);
-    assert!(h.get("commands").unwrap() < 10.0, "the exact-id filter must drop command frames after detection");
+    assert!(
+        h.get("commands").unwrap() < 10.0,
+        "the exact-id filter must drop command frames after detection"
+    );
     assert!(h.get("frames").unwrap() < lines - commands_in_log + 10.0);
 
     // Interface down: reported; up again: recovered without a restart.
-    assert!(Command::new("ip").args(["link", "set", "vcan0", "down"]).status().unwrap().success());
-    health_where(&health, "source closed", |h| h.get("source_open") == Some(0.0));
-    assert!(Command::new("ip").args(["link", "set", "vcan0", "up"]).status().unwrap().success());
-    health_where(&health, "source reopened", |h| h.get("source_open") == Some(1.0));
+    assert!(
+        Command::new("ip")
+            .args(["link", "set", "vcan0", "down"])
+            .status()
+            .unwrap()
+            .success()
+    );
+    health_where(&health, "source closed", |h| {
+        h.get("source_open") == Some(0.0)
+    });
+    assert!(
+        Command::new("ip")
+            .args(["link", "set", "vcan0", "up"])
+            .status()
+            .unwrap()
+            .success()
+    );
+    health_where(&health, "source reopened", |h| {
+        h.get("source_open") == Some(1.0)
+    });
     driver.signal(libc::SIGTERM);
-    assert!(driver.wait_exit(Duration::from_secs(5)).expect("exits").success());
+    assert!(
+        driver
+            .wait_exit(Duration::from_secs(5))
+            .expect("exits")
+            .success()
+    );
 }

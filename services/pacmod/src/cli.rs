@@ -138,7 +138,16 @@ fn run(cfg: &PacmodConfig, spec: &SourceSpec) -> Result<(), String> {
                     open_failed_logged = false;
                     core.set_bus_error(false);
                     source = Some(s);
-                    publish_health(&mut health, &core, &mut frame_rate, &mut update_rate, publish_errors, true, last_frame_us, replay);
+                    publish_health(
+                        &mut health,
+                        &core,
+                        &mut frame_rate,
+                        &mut update_rate,
+                        publish_errors,
+                        true,
+                        last_frame_us,
+                        replay,
+                    );
                     if let (Some(p), Some(s)) = (core.profile(), source.as_mut()) {
                         narrow(s.as_mut(), p);
                     }
@@ -209,7 +218,16 @@ fn run(cfg: &PacmodConfig, spec: &SourceSpec) -> Result<(), String> {
                 core.set_bus_error(true);
                 source = None;
                 next_open = Instant::now() + Duration::from_secs_f64(cfg.can.reconnect_s);
-                publish_health(&mut health, &core, &mut frame_rate, &mut update_rate, publish_errors, false, last_frame_us, replay);
+                publish_health(
+                    &mut health,
+                    &core,
+                    &mut frame_rate,
+                    &mut update_rate,
+                    publish_errors,
+                    false,
+                    last_frame_us,
+                    replay,
+                );
             }
         }
         publish_all(

@@ -100,7 +100,11 @@ fn rests(truth: &[TruthRow], t_start: f64) -> Vec<(f64, f64)> {
     out
 }
 
+/// Largest displacement within any rest window from its first point; NaN without rest windows.
 fn motion_at_rest(track: &Track, rests: &[(f64, f64)]) -> f64 {
+    if rests.is_empty() {
+        return f64::NAN;
+    }
     let mut worst = 0.0f64;
     for &(a, b) in rests {
         let pts: Vec<_> = track.iter().filter(|p| p.0 >= a && p.0 <= b).collect();

@@ -119,7 +119,7 @@ impl Default for FusionConfig {
             q_accel: 1.0,
             q_yaw_accel: 0.5,
             q_gyro_bias: 5e-5,
-            q_position: 0.02,
+            q_position: 0.1,
             q_speed_scale: 1e-4,
             q_steer_offset: 1e-5,
             gyro_sigma: 2e-3,

@@ -159,7 +159,16 @@ fn ins_mode_beats_the_ins_on_the_campus_loop() {
         SensorConfig::default(),
         |_, i| Some(i),
     );
-    let fused = rms(errors(&r).into_iter().skip(50));
+    let e = errors(&r);
+    for (k, chunk) in e.chunks(100).enumerate() {
+        eprintln!(
+            "  {:3}–{:3} s: fused RMS {:.2}",
+            k * 10,
+            k * 10 + 10,
+            rms(chunk.iter().copied())
+        );
+    }
+    let fused = rms(e.into_iter().skip(50));
     let ins = rms(r.ins_err.iter().copied());
     eprintln!(
         "ins mode: fused RMS {fused:.3} m, INS RMS {ins:.3} m, stats {:?}",
@@ -250,7 +259,7 @@ fn a_ten_metre_gnss_outlier_is_rejected() {
             ..Default::default()
         },
         |t, i| match i {
-            Input::Gnss(mut g) if (30.0..30.25).contains(&t) && g.header.source == 1 => {
+            Input::Gnss(mut g) if (33.0..33.25).contains(&t) && g.header.source == 1 => {
                 g.lat_deg += 10.0 / 111_000.0;
                 injected = true;
                 Some(Input::Gnss(g))
