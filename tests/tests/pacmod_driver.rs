@@ -128,11 +128,17 @@ fn unix_source_publishes_vehicle_state_and_survives_restart() {
     );
 
     // Health counts the bad frames of the second half (truncated frame at 9.02 s, error frame at 10 s).
+    let mut steering_hz = 0.0f64;
     let h = {
         let end = Instant::now() + PATIENCE;
         loop {
             let mut got = None;
-            health.drain(|h| got = Some(*h)).unwrap();
+            health
+                .drain(|h| {
+                    steering_hz = steering_hz.max(h.get("hz_steering_rpt").unwrap_or(0.0));
+                    got = Some(*h);
+                })
+                .unwrap();
             if let Some(h) = got.filter(|h| h.get("frames").unwrap_or(0.0) >= b.len() as f64) {
                 break h;
             }
@@ -140,6 +146,10 @@ fn unix_source_publishes_vehicle_state_and_survives_restart() {
             std::thread::sleep(Duration::from_millis(50));
         }
     };
+    assert!(
+        steering_hz > 20.0,
+        "per-id rate of the steering report: {steering_hz} Hz (≈ 60 at 2× replay)"
+    );
     assert_eq!(h.get("malformed"), Some(1.0));
     assert_eq!(h.get("bus_errors"), Some(1.0));
     assert!(h.get("commands").unwrap() > 0.0);

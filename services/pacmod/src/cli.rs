@@ -128,6 +128,7 @@ fn run(cfg: &PacmodConfig, spec: &SourceSpec) -> Result<(), String> {
     let (mut frame_rate, mut update_rate) = (RateMeter::default(), RateMeter::default());
     let mut publish_errors = 0u64;
     let mut last_frame_us = 0i64;
+    let mut per_id_prev = (std::collections::BTreeMap::new(), None);
     tracing::info!(source = ?spec, protocol = %cfg.pacmod.protocol, "starting");
 
     while !shutdown.requested() {
@@ -139,6 +140,7 @@ fn run(cfg: &PacmodConfig, spec: &SourceSpec) -> Result<(), String> {
                     core.set_bus_error(false);
                     source = Some(s);
                     publish_health(
+                        &mut per_id_prev,
                         &mut health,
                         &core,
                         &mut frame_rate,
@@ -201,6 +203,7 @@ fn run(cfg: &PacmodConfig, spec: &SourceSpec) -> Result<(), String> {
                 );
                 tracing::info!(counters = ?core.counters(), "end of the candump replay");
                 publish_health(
+                    &mut per_id_prev,
                     &mut health,
                     &core,
                     &mut frame_rate,
@@ -219,6 +222,7 @@ fn run(cfg: &PacmodConfig, spec: &SourceSpec) -> Result<(), String> {
                 source = None;
                 next_open = Instant::now() + Duration::from_secs_f64(cfg.can.reconnect_s);
                 publish_health(
+                    &mut per_id_prev,
                     &mut health,
                     &core,
                     &mut frame_rate,
@@ -238,6 +242,7 @@ fn run(cfg: &PacmodConfig, spec: &SourceSpec) -> Result<(), String> {
         );
         if health.due() {
             publish_health(
+                &mut per_id_prev,
                 &mut health,
                 &core,
                 &mut frame_rate,
@@ -283,6 +288,7 @@ fn publish_all(
 
 #[allow(clippy::too_many_arguments)]
 fn publish_health(
+    per_id_prev: &mut (std::collections::BTreeMap<u16, u64>, Option<Instant>),
     health: &mut HealthReporter,
     core: &Core,
     frames: &mut RateMeter,
@@ -329,15 +335,25 @@ fn publish_health(
         h.set("stale_signals", stale.count_ones() as f64);
         h.set("publish_errors", publish_errors as f64);
         if let Some(p) = core.profile() {
-            // Frame counts of the core reports (name → count), as many as fit.
+            // Frame count and rate (Hz, since the previous report) of each core report seen.
+            let now = Instant::now();
+            let dt = per_id_prev
+                .1
+                .map_or(0.0, |t: Instant| (now - t).as_secs_f64());
             for id in [
                 0x010u16, 0x22C, 0x400, 0x228, 0x200, 0x204, 0x407, 0x40D, 0x06A, 0x06E, 0x06F,
                 0x066, 0x068, 0x06C,
             ] {
                 if let (Some(def), Some(n)) = (p.message(id), core.per_id().get(&id)) {
                     h.set(&format!("n_{}", def.key), *n as f64);
+                    let before = per_id_prev.0.get(&id).copied().unwrap_or(*n);
+                    if dt > 0.0 {
+                        h.set(&format!("hz_{}", def.key), (n - before) as f64 / dt);
+                    }
                 }
             }
+            per_id_prev.0 = core.per_id().clone();
+            per_id_prev.1 = Some(now);
         }
     });
 }
