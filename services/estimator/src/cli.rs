@@ -7,7 +7,7 @@ use clap::Parser;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 use trolley_bus::health::{HealthReporter, RateMeter};
-use trolley_bus::process::{self, EXIT_RUNTIME, Shutdown};
+use trolley_bus::process::{self, EXIT_RUNTIME, Shutdown, SystemdNotify};
 use trolley_bus::wait::{self, Input as WaitInput};
 use trolley_bus::{Bus, Flow, ProcessName, Publisher, Subscriber, Topic, Wake};
 use trolley_fusion::{Estimator, Input, ModeSetting};
@@ -146,7 +146,12 @@ fn run(cfg: &EstimatorConfig) -> Result<(), String> {
             deadline: Some(Duration::from_millis(200)),
         },
     ];
+    let mut sd = SystemdNotify::from_env();
     wait::run(&waits, Some(period), &shutdown, |wake| {
+        sd.watchdog();
+        if pose_rate.total() > 0 {
+            sd.ready(); // after the first pose
+        }
         match wake {
             Wake::Data(_) => {
                 if inputs.drain_all(&mut est, &mut rates) > 0
@@ -168,6 +173,16 @@ fn run(cfg: &EstimatorConfig) -> Result<(), String> {
             }
         }
         if health.due() {
+            let now = now_monotonic_ns();
+            sd.status(&format!(
+                "mode {} | pose {:.0} Hz | imu {:.0}, gnss {:.0}, ins {:.0}, vehicle {:.0} Hz",
+                est.mode().name(),
+                pose_rate.rate_hz(now),
+                rates[0].rate_hz(now),
+                rates[1].rate_hz(now),
+                rates[2].rate_hz(now),
+                rates[3].rate_hz(now)
+            ));
             let census = bus.cleanup_dead_nodes();
             let lost =
                 inputs.imu.lost() + inputs.gnss.lost() + inputs.ins.lost() + inputs.vehicle.lost();
@@ -184,6 +199,7 @@ fn run(cfg: &EstimatorConfig) -> Result<(), String> {
         Flow::Continue
     })
     .map_err(|e| e.to_string())?;
+    sd.stopping();
     tracing::info!(stats = ?est.stats(), "stopped");
     Ok(())
 }

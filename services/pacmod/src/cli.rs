@@ -9,7 +9,7 @@ use clap::Parser;
 use std::path::PathBuf;
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 use trolley_bus::health::{HealthReporter, RateMeter};
-use trolley_bus::process::{self, EXIT_RUNTIME, Shutdown};
+use trolley_bus::process::{self, EXIT_RUNTIME, Shutdown, SystemdNotify};
 use trolley_bus::{Bus, ProcessName, Topic};
 use trolley_msgs::{HealthState, VehicleState, now_monotonic_ns};
 use trolley_pacmod_proto::Profile;
@@ -131,11 +131,17 @@ fn run(cfg: &PacmodConfig, spec: &SourceSpec) -> Result<(), String> {
     let mut per_id_prev = (std::collections::BTreeMap::new(), None);
     tracing::info!(source = ?spec, protocol = %cfg.pacmod.protocol, "starting");
 
+    let mut sd = SystemdNotify::from_env();
     while !shutdown.requested() {
+        sd.watchdog();
+        if update_rate.total() > 0 {
+            sd.ready(); // after the first VehicleState
+        }
         if source.is_none() && Instant::now() >= next_open {
             match open(spec, cfg) {
                 Ok(s) => {
                     tracing::info!(source = %s.describe(), "frame source open");
+                    sd.status(&format!("frame source {} open", s.describe()));
                     open_failed_logged = false;
                     core.set_bus_error(false);
                     source = Some(s);
@@ -202,6 +208,11 @@ fn run(cfg: &PacmodConfig, spec: &SourceSpec) -> Result<(), String> {
                     &mut publish_errors,
                 );
                 tracing::info!(counters = ?core.counters(), "end of the candump replay");
+                sd.status(&format!(
+                    "end of the replay: {} frames, {} updates",
+                    core.counters().frames,
+                    core.counters().updates
+                ));
                 publish_health(
                     &mut per_id_prev,
                     &mut health,
@@ -217,6 +228,7 @@ fn run(cfg: &PacmodConfig, spec: &SourceSpec) -> Result<(), String> {
             }
             Err(e) => {
                 tracing::warn!(error = %e, "frame source lost; reopening");
+                sd.status(&format!("frame source lost: {e}; reopening"));
                 health.error(format!("read: {e}"));
                 core.set_bus_error(true);
                 source = None;
@@ -241,6 +253,19 @@ fn run(cfg: &PacmodConfig, spec: &SourceSpec) -> Result<(), String> {
             &mut publish_errors,
         );
         if health.due() {
+            let now = now_monotonic_ns();
+            sd.status(&format!(
+                "{} | {:.0} frames/s, {:.0} updates/s | malformed {}, bus errors {}",
+                if source.is_some() {
+                    "source open"
+                } else {
+                    "source closed"
+                },
+                frame_rate.rate_hz(now),
+                update_rate.rate_hz(now),
+                core.counters().malformed,
+                core.counters().bus_errors
+            ));
             publish_health(
                 &mut per_id_prev,
                 &mut health,
@@ -254,6 +279,7 @@ fn run(cfg: &PacmodConfig, spec: &SourceSpec) -> Result<(), String> {
             );
         }
     }
+    sd.stopping();
     tracing::info!(counters = ?core.counters(), "stopped");
     Ok(())
 }

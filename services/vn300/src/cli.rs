@@ -11,7 +11,7 @@ use std::io::{BufWriter, Write};
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 use trolley_bus::health::{HealthReporter, RateMeter};
-use trolley_bus::process::{self, EXIT_RUNTIME, Shutdown};
+use trolley_bus::process::{self, EXIT_RUNTIME, Shutdown, SystemdNotify};
 use trolley_bus::{Bus, ProcessName, Publisher, Topic};
 use trolley_capture::{Micros, serial};
 use trolley_msgs::{
@@ -187,7 +187,12 @@ fn run(cfg: &Vn300Config, mut capture: Option<BufWriter<File>>) -> Result<(), St
     let mut buf = vec![0u8; 4096];
     tracing::info!(port = %cfg.serial.port, baud = cfg.serial.baud, configure = cfg.sensor.configure, "starting");
 
+    let mut sd = SystemdNotify::from_env();
     while !shutdown.requested() {
+        sd.watchdog();
+        if out.rates.packets.total() > 0 {
+            sd.ready(); // after the first valid packet
+        }
         if link.is_none() && Instant::now() >= next_attempt {
             match SerialLink::open(&cfg.serial.port, cfg.serial.baud, timeout) {
                 Ok(l) => {
@@ -267,6 +272,17 @@ fn run(cfg: &Vn300Config, mut capture: Option<BufWriter<File>>) -> Result<(), St
         }
         if health.due() {
             let connected = link.is_some();
+            let now = now_monotonic_ns();
+            let r = &mut out.rates;
+            sd.status(&format!(
+                "port {} | imu {:.0} Hz, ins {:.0} Hz, gnss {:.0}/{:.0} Hz | crc failures {}",
+                if connected { "open" } else { "closed" },
+                r.imu.rate_hz(now),
+                r.ins.rate_hz(now),
+                r.gnss1.rate_hz(now),
+                r.gnss2.rate_hz(now),
+                framer.stats().crc_failures
+            ));
             if let Some(c) = link
                 .as_mut()
                 .and_then(|l| l.capture.as_mut())
@@ -291,6 +307,7 @@ fn run(cfg: &Vn300Config, mut capture: Option<BufWriter<File>>) -> Result<(), St
     {
         c.flush().map_err(|e| format!("capture: {e}"))?;
     }
+    sd.stopping();
     tracing::info!("stopped");
     Ok(())
 }

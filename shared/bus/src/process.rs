@@ -141,3 +141,120 @@ mod tests {
         assert!(c.requested());
     }
 }
+
+/// systemd notifications (`sd_notify(3)` protocol, without libsystemd): `READY=1` once the
+/// process has valid data, `STATUS=` lines, `WATCHDOG=1` pings from the main loop. Does
+/// nothing when the process does not run under systemd (`NOTIFY_SOCKET` unset).
+#[derive(Debug)]
+pub struct SystemdNotify {
+    socket: Option<(
+        std::os::unix::net::UnixDatagram,
+        std::os::unix::net::SocketAddr,
+    )>,
+    watchdog: Option<std::time::Duration>,
+    last_ping: Option<std::time::Instant>,
+    ready: bool,
+}
+
+impl SystemdNotify {
+    /// From `NOTIFY_SOCKET` (a path, or `@name` for the abstract namespace) and `WATCHDOG_USEC`.
+    pub fn from_env() -> Self {
+        use std::os::linux::net::SocketAddrExt;
+        use std::os::unix::net::{SocketAddr, UnixDatagram};
+        let socket = std::env::var("NOTIFY_SOCKET").ok().and_then(|p| {
+            let addr = match p.strip_prefix('@') {
+                Some(name) => SocketAddr::from_abstract_name(name.as_bytes()).ok()?,
+                None => SocketAddr::from_pathname(&p).ok()?,
+            };
+            Some((UnixDatagram::unbound().ok()?, addr))
+        });
+        let watchdog = std::env::var("WATCHDOG_USEC")
+            .ok()
+            .and_then(|v| v.parse::<u64>().ok())
+            .filter(|_| {
+                std::env::var("WATCHDOG_PID").map_or(true, |p| p == std::process::id().to_string())
+            })
+            .map(std::time::Duration::from_micros);
+        SystemdNotify {
+            socket,
+            watchdog,
+            last_ping: None,
+            ready: false,
+        }
+    }
+
+    fn send(&self, msg: &str) {
+        if let Some((sock, addr)) = &self.socket {
+            let _ = sock.send_to_addr(msg.as_bytes(), addr);
+        }
+    }
+
+    /// Says `READY=1` (once).
+    pub fn ready(&mut self) {
+        if !self.ready {
+            self.ready = true;
+            self.send("READY=1");
+        }
+    }
+
+    /// A one-line status (`systemctl status` shows it).
+    pub fn status(&self, text: &str) {
+        self.send(&format!("STATUS={}", text.replace('\n', " ")));
+    }
+
+    /// Pings the watchdog at most every half watchdog period; call it from the main loop.
+    pub fn watchdog(&mut self) {
+        let Some(period) = self.watchdog else { return };
+        let now = std::time::Instant::now();
+        if self.last_ping.is_none_or(|t| now - t >= period / 2) {
+            self.last_ping = Some(now);
+            self.send("WATCHDOG=1");
+        }
+    }
+
+    /// Says `STOPPING=1`.
+    pub fn stopping(&self) {
+        self.send("STOPPING=1");
+    }
+}
+
+#[cfg(test)]
+mod notify_tests {
+    use super::*;
+
+    #[test]
+    fn messages_reach_the_notify_socket() {
+        let dir = std::env::temp_dir().join(format!("trolley-notify-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("notify.sock");
+        let rx = std::os::unix::net::UnixDatagram::bind(&path).unwrap();
+        rx.set_read_timeout(Some(std::time::Duration::from_secs(2)))
+            .unwrap();
+        let tx = std::os::unix::net::UnixDatagram::unbound().unwrap();
+        let addr = std::os::unix::net::SocketAddr::from_pathname(&path).unwrap();
+        let mut n = SystemdNotify {
+            socket: Some((tx, addr)),
+            watchdog: Some(std::time::Duration::from_millis(100)),
+            last_ping: None,
+            ready: false,
+        };
+        n.ready();
+        n.ready();
+        n.status("imu 100 Hz\\nok");
+        n.watchdog();
+        n.watchdog(); // within half a period: not sent
+        let mut got = Vec::new();
+        let mut buf = [0u8; 256];
+        for _ in 0..3 {
+            let k = rx.recv(&mut buf).unwrap();
+            got.push(String::from_utf8_lossy(&buf[..k]).to_string());
+        }
+        assert_eq!(got, ["READY=1", "STATUS=imu 100 Hz\\nok", "WATCHDOG=1"]);
+        rx.set_nonblocking(true).unwrap();
+        assert!(
+            rx.recv(&mut buf).is_err(),
+            "READY once, one watchdog ping per half period"
+        );
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+}

@@ -1,0 +1,43 @@
+#!/usr/bin/env bash
+# Installs trolley on a vehicle computer (idempotent): binaries, systemd units, the udev rule,
+# the can0 network file, the trolley system user, and the default configurations (existing ones
+# in /etc/trolley are kept).
+#   deploy/install.sh [--prefix DIR] [--dry-run] [--bin-dir target/release]
+# With --prefix other than /, nothing is started or reloaded (used by CI into a temporary root).
+set -euo pipefail
+here="$(cd "$(dirname "$0")" && pwd)"
+prefix=/ dry=0 bindir="$here/../target/release"
+while [ $# -gt 0 ]; do
+  case "$1" in
+    --prefix) prefix="$2"; shift 2 ;;
+    --dry-run) dry=1; shift ;;
+    --bin-dir) bindir="$2"; shift 2 ;;
+    -h|--help) sed -n '2,6p' "$0"; exit 0 ;;
+    *) echo "install.sh: unknown option $1" >&2; exit 2 ;;
+  esac
+done
+run() { if [ "$dry" = 1 ]; then echo "+ $*"; else "$@"; fi; }
+put() { # put MODE SRC DEST [keep]
+  local dest="$prefix$3"
+  if [ "${4:-}" = keep ] && [ -e "$dest" ]; then echo "keeping $3"; return; fi
+  if [ -e "$dest" ] && cmp -s "$2" "$dest"; then return; fi
+  run install -D -m "$1" "$2" "$dest"
+}
+for b in trolley trolley-vn300 trolley-pacmod trolley-estimator; do
+  [ -x "$bindir/$b" ] || { echo "install.sh: $bindir/$b missing (cargo build --release --workspace)" >&2; exit 2; }
+  put 0755 "$bindir/$b" "/usr/local/bin/$b"
+done
+for u in "$here"/systemd/*; do put 0644 "$u" "/etc/systemd/system/$(basename "$u")"; done
+put 0644 "$here/udev/99-trolley-vectornav.rules" /etc/udev/rules.d/99-trolley-vectornav.rules
+put 0644 "$here/network/80-trolley-can0.network" /etc/systemd/network/80-trolley-can0.network
+put 0644 "$here/sysusers/trolley.conf" /usr/lib/sysusers.d/trolley.conf
+for c in "$here"/config/*.toml; do put 0644 "$c" "/etc/trolley/$(basename "$c")" keep; done
+if [ "$prefix" = / ]; then
+  run systemd-sysusers /usr/lib/sysusers.d/trolley.conf
+  run systemctl daemon-reload
+  run udevadm control --reload
+  run systemctl enable trolley.target trolley-vn300.service trolley-pacmod.service trolley-estimator.service
+  echo "installed; start with: systemctl start trolley.target"
+else
+  echo "installed into $prefix"
+fi

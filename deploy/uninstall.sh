@@ -1,0 +1,25 @@
+#!/usr/bin/env bash
+# Removes what install.sh installed (idempotent). Configurations in /etc/trolley stay unless
+# --purge.   deploy/uninstall.sh [--prefix DIR] [--dry-run] [--purge]
+set -euo pipefail
+here="$(cd "$(dirname "$0")" && pwd)"
+prefix=/ dry=0 purge=0
+while [ $# -gt 0 ]; do
+  case "$1" in
+    --prefix) prefix="$2"; shift 2 ;;
+    --dry-run) dry=1; shift ;;
+    --purge) purge=1; shift ;;
+    *) echo "uninstall.sh: unknown option $1" >&2; exit 2 ;;
+  esac
+done
+run() { if [ "$dry" = 1 ]; then echo "+ $*"; else "$@"; fi; }
+if [ "$prefix" = / ]; then
+  run systemctl disable --now trolley.target trolley-vn300.service trolley-pacmod.service trolley-estimator.service || true
+fi
+files=(/usr/local/bin/trolley /usr/local/bin/trolley-vn300 /usr/local/bin/trolley-pacmod /usr/local/bin/trolley-estimator
+       /etc/udev/rules.d/99-trolley-vectornav.rules /etc/systemd/network/80-trolley-can0.network /usr/lib/sysusers.d/trolley.conf)
+for u in "$here"/systemd/*; do files+=("/etc/systemd/system/$(basename "$u")"); done
+for f in "${files[@]}"; do [ -e "$prefix$f" ] && run rm -f "$prefix$f"; done
+[ "$purge" = 1 ] && [ -d "$prefix/etc/trolley" ] && run rm -rf "$prefix/etc/trolley"
+[ "$prefix" = / ] && run systemctl daemon-reload
+echo "uninstalled"
