@@ -77,7 +77,8 @@ pub fn load_toml<T: serde::de::DeserializeOwned + Default>(
     parse_toml(&text).map_err(|e| format!("--config {}: {e}", path.display()))
 }
 
-/// Parses TOML text into `T`, with a one-line error naming the offending key.
+/// Parses TOML text into `T`, with a one-line error naming the offending key
+/// (`line 2: serial.baud: invalid type: …`).
 pub fn parse_toml<T: serde::de::DeserializeOwned>(text: &str) -> Result<T, String> {
     toml::from_str(text).map_err(|e| {
         // toml's messages span several lines with a source excerpt; keep the essence on one.
@@ -85,61 +86,42 @@ pub fn parse_toml<T: serde::de::DeserializeOwned>(text: &str) -> Result<T, Strin
         match e.span() {
             Some(span) => {
                 let line = text[..span.start].matches('\n').count() + 1;
-                let key = text[span.clone()]
-                    .trim()
-                    .lines()
-                    .next()
-                    .unwrap_or("")
-                    .to_string();
-                format!("line {line}: {msg} (at `{key}`)")
+                match key_at(text, span.start) {
+                    Some(key) => format!("line {line}: {key}: {msg}"),
+                    None => format!("line {line}: {msg}"),
+                }
             }
             None => msg,
         }
     })
 }
 
-#[cfg(test)]
-mod config_tests {
-    use super::*;
-
-    #[derive(serde::Deserialize, Default, Debug)]
-    #[serde(deny_unknown_fields, default)]
-    struct Demo {
-        baud: u32,
+/// The dotted key (`section.key`) of the line holding byte `offset`, or the section header.
+fn key_at(text: &str, offset: usize) -> Option<String> {
+    let start = text[..offset].rfind('\n').map_or(0, |i| i + 1);
+    let end = text[offset..].find('\n').map_or(text.len(), |i| offset + i);
+    let line = text[start..end].trim();
+    if line.starts_with('[') {
+        return Some(
+            line.trim_matches(|c| c == '[' || c == ']')
+                .trim()
+                .to_string(),
+        );
     }
-
-    #[test]
-    fn unknown_key_is_named_on_one_line() {
-        let e = parse_toml::<Demo>("baud = 5\nbuad = 7\n").unwrap_err();
-        assert!(e.contains("buad"), "{e}");
-        assert!(e.contains("line 2"), "{e}");
-        assert!(!e.contains('\n'));
+    let key = line.split('=').next()?.trim().trim_matches('"');
+    if key.is_empty() {
+        return None;
     }
-
-    #[test]
-    fn wrong_type_is_named() {
-        let e = parse_toml::<Demo>("baud = \"fast\"\n").unwrap_err();
-        assert!(e.contains("baud") || e.contains("fast"), "{e}");
-    }
-
-    #[test]
-    fn empty_file_gives_defaults() {
-        assert_eq!(parse_toml::<Demo>("").unwrap().baud, 0);
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn manual_request_is_seen_by_clones() {
-        let s = Shutdown::new();
-        let c = s.clone();
-        assert!(!c.requested());
-        s.request();
-        assert!(c.requested());
-    }
+    let section = text[..start]
+        .lines()
+        .rev()
+        .map(str::trim)
+        .find(|l| l.starts_with('['))
+        .map(|l| l.trim_matches(|c| c == '[' || c == ']').trim().to_string());
+    Some(match section {
+        Some(s) => format!("{s}.{key}"),
+        None => key.to_string(),
+    })
 }
 
 /// systemd notifications (`sd_notify(3)` protocol, without libsystemd): `READY=1` once the
@@ -256,5 +238,58 @@ mod notify_tests {
             "READY once, one watchdog ping per half period"
         );
         let _ = std::fs::remove_dir_all(&dir);
+    }
+}
+
+#[cfg(test)]
+mod config_tests {
+    use super::*;
+
+    #[derive(serde::Deserialize, Default, Debug)]
+    #[serde(deny_unknown_fields, default)]
+    struct Demo {
+        baud: u32,
+    }
+
+    #[test]
+    fn unknown_key_is_named_on_one_line() {
+        let e = parse_toml::<Demo>("baud = 5\nbuad = 7\n").unwrap_err();
+        assert!(e.contains("buad"), "{e}");
+        assert!(e.contains("line 2"), "{e}");
+        assert!(!e.contains('\n'));
+    }
+
+    #[test]
+    fn wrong_type_is_named() {
+        let e = parse_toml::<Demo>("baud = \"fast\"\n").unwrap_err();
+        assert!(e.contains("baud:"), "{e}");
+    }
+
+    #[test]
+    fn keys_carry_their_section() {
+        assert_eq!(
+            key_at("[a]\nx = 1\n[serial]\nbaud = \"fast\"\n", 23).as_deref(),
+            Some("serial.baud")
+        );
+        assert_eq!(key_at("[nope]\n", 1).as_deref(), Some("nope"));
+    }
+
+    #[test]
+    fn empty_file_gives_defaults() {
+        assert_eq!(parse_toml::<Demo>("").unwrap().baud, 0);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn manual_request_is_seen_by_clones() {
+        let s = Shutdown::new();
+        let c = s.clone();
+        assert!(!c.requested());
+        s.request();
+        assert!(c.requested());
     }
 }

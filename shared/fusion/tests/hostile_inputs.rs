@@ -1,0 +1,150 @@
+//! Hostile numbers and times in every input field: NaN, ±∞, huge, denormal; time going
+//! backwards, jumping an hour forward, duplicate timestamps. The estimator refuses and counts;
+//! its state and every pose stay finite.
+
+use proptest::prelude::*;
+use trolley_fusion::{Estimator, FusionConfig, Input};
+use trolley_msgs::{
+    GnssFix, Header, ImuSample, InsSolution, VehicleState, gnss_valid, imu_valid, ins_flags,
+    ins_valid, vehicle_flags, vehicle_signal,
+};
+
+fn weird() -> impl Strategy<Value = f64> {
+    prop_oneof![
+        4 => -50.0f64..50.0,
+        1 => Just(f64::NAN),
+        1 => Just(f64::INFINITY),
+        1 => Just(f64::NEG_INFINITY),
+        1 => Just(1e300),
+        1 => Just(-1e300),
+        1 => Just(5e-324),
+        1 => Just(0.0),
+    ]
+}
+
+fn header(t: u64) -> Header {
+    Header {
+        host_mono_ns: t,
+        host_real_ns: t,
+        valid: u32::MAX,
+        source: 1,
+        ..Header::default()
+    }
+}
+
+fn input() -> impl Strategy<Value = (u8, [f64; 6], i64)> {
+    (
+        0u8..4,
+        proptest::array::uniform6(weird()),
+        prop_oneof![6 => 0i64..30_000_000, 1 => Just(-400_000_000i64), 1 => Just(3_600_000_000_000i64), 1 => Just(0i64), 1 => Just(-5_000_000_000i64)],
+    )
+}
+
+fn build(kind: u8, v: [f64; 6], t: u64) -> Input {
+    match kind {
+        0 => {
+            let mut m = ImuSample {
+                accel: [v[0], v[1], 9.81 + v[2]],
+                gyro: [v[3], v[4], v[5]],
+                ..ImuSample::default()
+            };
+            m.header = header(t);
+            m.header.valid = imu_valid::ACCEL | imu_valid::GYRO;
+            Input::Imu(m)
+        }
+        1 => {
+            let mut m = VehicleState {
+                speed_mps: v[0],
+                road_wheel_angle_rad: v[1] * 0.01,
+                flags: vehicle_flags::SPEED_VALID,
+                ..VehicleState::default()
+            };
+            m.header = header(t);
+            m.header.valid = (1 << vehicle_signal::STEERING) | (1 << vehicle_signal::SPEED);
+            Input::Vehicle(m)
+        }
+        2 => {
+            let mut m = GnssFix {
+                lat_deg: 30.6 + v[0] * 1e-5,
+                lon_deg: -96.3 + v[1] * 1e-5,
+                alt_m: v[2],
+                fix_type: 3,
+                velocity_enu: [v[3], v[4], 0.0],
+                position_std_enu: [v[5].abs(), v[5].abs(), 1.0],
+                velocity_std: 0.1,
+                ..GnssFix::default()
+            };
+            m.header = header(t);
+            m.header.valid = gnss_valid::FIX
+                | gnss_valid::POSITION
+                | gnss_valid::VELOCITY
+                | gnss_valid::POSITION_STD
+                | gnss_valid::VELOCITY_STD;
+            Input::Gnss(m)
+        }
+        _ => {
+            let mut m = InsSolution {
+                status_raw: 0x0206,
+                mode: 2,
+                status_flags: ins_flags::GNSS_FIX | ins_flags::GNSS_COMPASS,
+                lat_deg: 30.6 + v[0] * 1e-5,
+                lon_deg: -96.3 + v[1] * 1e-5,
+                alt_m: v[2],
+                ypr: [v[3], v[4], v[5]],
+                position_std: v[5].abs(),
+                attitude_std_rpy: [0.01, 0.01, v[4].abs()],
+                ..InsSolution::default()
+            };
+            m.header = header(t);
+            m.header.valid = ins_valid::STATUS
+                | ins_valid::ATTITUDE
+                | ins_valid::POSITION
+                | ins_valid::POSITION_STD
+                | ins_valid::ATTITUDE_STD;
+            Input::Ins(m)
+        }
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(200))]
+
+    #[test]
+    fn state_stays_finite_whatever_comes_in(seq in proptest::collection::vec(input(), 1..400)) {
+        let mut est = Estimator::new(FusionConfig::default());
+        let mut t: i64 = 10_000_000_000;
+        for (kind, v, dt) in seq {
+            t = (t + dt).max(1);
+            est.push(&build(kind, v, t as u64));
+            if let Some(f) = est.filter() {
+                prop_assert!(f.is_finite(), "state or covariance not finite");
+            }
+            if let Some(p) = est.pose_at(t as u64 + 5_000_000) {
+                prop_assert!(p.position_enu.iter().chain(&p.ypr).chain(&p.velocity_enu).all(|x| x.is_finite()), "pose not finite");
+                prop_assert!(p.pose_covariance.iter().flatten().all(|x| x.is_finite()));
+                prop_assert!(p.lat_deg.is_finite() && p.lon_deg.is_finite());
+            }
+        }
+    }
+}
+
+#[test]
+fn refusals_are_counted() {
+    let mut est = Estimator::new(FusionConfig::default());
+    est.push(&build(0, [f64::NAN, 0.0, 0.0, 0.0, 0.0, 0.0], 1_000));
+    est.push(&build(1, [f64::INFINITY, 0.0, 0.0, 0.0, 0.0, 0.0], 2_000));
+    est.push(&build(2, [f64::NAN, 0.0, 0.0, 0.0, 0.0, 1.0], 3_000));
+    est.push(&build(3, [0.0, 0.0, 0.0, f64::NAN, 0.0, 0.5], 4_000));
+    assert_eq!(est.stats().invalid, [1, 1, 1, 1]);
+    // Time far behind the newest input is refused once the filter runs.
+    for k in 0..50u64 {
+        est.push(&build(
+            3,
+            [0.0; 6].map(|_| 0.5),
+            10_000_000_000 + k * 20_000_000,
+        ));
+    }
+    assert!(est.initialized());
+    est.push(&build(0, [0.0; 6], 1_000_000));
+    assert_eq!(est.stats().too_old[0], 1);
+}
