@@ -7,7 +7,7 @@ use std::time::{Duration, Instant};
 use trolley_bus::{Bus, BusConfig, Topic};
 use trolley_msgs::{
     ImuSample, InsSolution, Pose, PoseMode, VehicleState, now_monotonic_ns, now_realtime_ns,
-    pose_flags, vehicle_flags, vehicle_signal,
+    pose_flags,
 };
 use trolley_sim::sensors::{Event, SensorConfig, Sensors, TICK_S};
 use trolley_sim::{Scenario, World, WorldConfig};
@@ -83,14 +83,7 @@ fn silent_input_is_flagged_and_fusion_resumes_quickly() {
                     last_ins = Some(m);
                 }
                 Event::Pacmod(p) => {
-                    let mut v = VehicleState {
-                        steering_wheel_manual_rad: p.steering_wheel,
-                        road_wheel_angle_rad: p.steering_wheel / 21.5,
-                        speed_mps: p.speed,
-                        flags: vehicle_flags::SPEED_VALID,
-                        ..VehicleState::default()
-                    };
-                    v.header.valid = (1 << vehicle_signal::STEERING) | (1 << vehicle_signal::SPEED);
+                    let mut v = p.vehicle_state(21.5);
                     stamp(&mut v.header);
                     veh.publish(&v).unwrap();
                 }

@@ -125,16 +125,17 @@ fn run(cfg: &PacmodConfig, spec: &SourceSpec) -> Result<(), String> {
     let mut next_open = Instant::now();
     let mut open_failed_logged = false;
     let mut out = Vec::new();
-    let (mut frame_rate, mut update_rate) = (RateMeter::default(), RateMeter::default());
-    let mut publish_errors = 0u64;
-    let mut last_frame_us = 0i64;
-    let mut per_id_prev = (std::collections::BTreeMap::new(), None);
+    let mut meters = Meters {
+        replay,
+        ..Meters::default()
+    };
+
     tracing::info!(source = ?spec, protocol = %cfg.pacmod.protocol, "starting");
 
     let mut sd = SystemdNotify::from_env();
     while !shutdown.requested() {
         sd.watchdog();
-        if update_rate.total() > 0 {
+        if meters.updates.total() > 0 {
             sd.ready(); // after the first VehicleState
         }
         if source.is_none() && Instant::now() >= next_open {
@@ -145,17 +146,7 @@ fn run(cfg: &PacmodConfig, spec: &SourceSpec) -> Result<(), String> {
                     open_failed_logged = false;
                     core.set_bus_error(false);
                     source = Some(s);
-                    publish_health(
-                        &mut per_id_prev,
-                        &mut health,
-                        &core,
-                        &mut frame_rate,
-                        &mut update_rate,
-                        publish_errors,
-                        true,
-                        last_frame_us,
-                        replay,
-                    );
+                    meters.report(&mut health, &core, true);
                     if let (Some(p), Some(s)) = (core.profile(), source.as_mut()) {
                         narrow(s.as_mut(), p);
                     }
@@ -183,8 +174,8 @@ fn run(cfg: &PacmodConfig, spec: &SourceSpec) -> Result<(), String> {
         };
         match event {
             Ok(Event::Frame(rx)) => {
-                frame_rate.tick(now_monotonic_ns());
-                last_frame_us = rx.t_us;
+                meters.frames.tick(now_monotonic_ns());
+                meters.last_frame_us = rx.t_us;
                 if core.on_frame(rx, &mut out)
                     && let (Some(p), Some(s)) = (core.profile(), source.as_mut())
                 {
@@ -193,7 +184,7 @@ fn run(cfg: &PacmodConfig, spec: &SourceSpec) -> Result<(), String> {
             }
             Ok(Event::Idle) => core.on_idle(
                 if replay {
-                    last_frame_us + 1_000_000
+                    meters.last_frame_us + 1_000_000
                 } else {
                     now_us()
                 },
@@ -204,8 +195,8 @@ fn run(cfg: &PacmodConfig, spec: &SourceSpec) -> Result<(), String> {
                 publish_all(
                     &mut publisher,
                     &mut out,
-                    &mut update_rate,
-                    &mut publish_errors,
+                    &mut meters.updates,
+                    &mut meters.publish_errors,
                 );
                 tracing::info!(counters = ?core.counters(), "end of the candump replay");
                 sd.status(&format!(
@@ -213,17 +204,7 @@ fn run(cfg: &PacmodConfig, spec: &SourceSpec) -> Result<(), String> {
                     core.counters().frames,
                     core.counters().updates
                 ));
-                publish_health(
-                    &mut per_id_prev,
-                    &mut health,
-                    &core,
-                    &mut frame_rate,
-                    &mut update_rate,
-                    publish_errors,
-                    source.is_some(),
-                    last_frame_us,
-                    replay,
-                );
+                meters.report(&mut health, &core, source.is_some());
                 break;
             }
             Err(e) => {
@@ -233,24 +214,14 @@ fn run(cfg: &PacmodConfig, spec: &SourceSpec) -> Result<(), String> {
                 core.set_bus_error(true);
                 source = None;
                 next_open = Instant::now() + Duration::from_secs_f64(cfg.can.reconnect_s);
-                publish_health(
-                    &mut per_id_prev,
-                    &mut health,
-                    &core,
-                    &mut frame_rate,
-                    &mut update_rate,
-                    publish_errors,
-                    false,
-                    last_frame_us,
-                    replay,
-                );
+                meters.report(&mut health, &core, false);
             }
         }
         publish_all(
             &mut publisher,
             &mut out,
-            &mut update_rate,
-            &mut publish_errors,
+            &mut meters.updates,
+            &mut meters.publish_errors,
         );
         if health.due() {
             let now = now_monotonic_ns();
@@ -261,22 +232,12 @@ fn run(cfg: &PacmodConfig, spec: &SourceSpec) -> Result<(), String> {
                 } else {
                     "source closed"
                 },
-                frame_rate.rate_hz(now),
-                update_rate.rate_hz(now),
+                meters.frames.rate_hz(now),
+                meters.updates.rate_hz(now),
                 core.counters().malformed,
                 core.counters().bus_errors
             ));
-            publish_health(
-                &mut per_id_prev,
-                &mut health,
-                &core,
-                &mut frame_rate,
-                &mut update_rate,
-                publish_errors,
-                source.is_some(),
-                last_frame_us,
-                replay,
-            );
+            meters.report(&mut health, &core, source.is_some());
         }
     }
     sd.stopping();
@@ -312,74 +273,86 @@ fn publish_all(
     }
 }
 
-#[allow(clippy::too_many_arguments)]
-fn publish_health(
-    per_id_prev: &mut (std::collections::BTreeMap<u16, u64>, Option<Instant>),
-    health: &mut HealthReporter,
-    core: &Core,
-    frames: &mut RateMeter,
-    updates: &mut RateMeter,
+/// Rates and counters of the running driver, and the health report built from them.
+#[derive(Default)]
+struct Meters {
+    frames: RateMeter,
+    updates: RateMeter,
     publish_errors: u64,
-    source_open: bool,
+    /// Per-id frame counts at the previous report, and its time (for per-id rates).
+    per_id_prev: (std::collections::BTreeMap<u16, u64>, Option<Instant>),
     last_frame_us: i64,
     replay: bool,
-) {
-    let now = now_monotonic_ns();
-    let c = core.counters();
-    let stale = core.stale_mask(if replay { last_frame_us } else { now_us() });
-    let age = frames.age_s(now);
-    let state = match (source_open, age) {
-        (false, _) => HealthState::Failed,
-        (true, None) => HealthState::Starting,
-        (true, Some(a)) if a > 0.2 || stale != 0 => HealthState::Degraded,
-        _ => HealthState::Ok,
-    };
-    let _ = health.publish(|h| {
-        h.state = state as u32;
-        h.set("source_open", source_open as u8 as f64);
-        h.set(
-            "protocol",
-            core.profile().map_or(0.0, |p| {
-                if p.protocol() == trolley_pacmod_proto::Protocol::Pacmod2 {
-                    2.0
-                } else {
-                    3.0
-                }
-            }),
+}
+
+impl Meters {
+    /// Publishes the health report now.
+    fn report(&mut self, health: &mut HealthReporter, core: &Core, source_open: bool) {
+        let (frames, updates, publish_errors, per_id_prev, last_frame_us, replay) = (
+            &mut self.frames,
+            &mut self.updates,
+            self.publish_errors,
+            &mut self.per_id_prev,
+            self.last_frame_us,
+            self.replay,
         );
-        h.set("frames_hz", frames.rate_hz(now));
-        h.set("updates_hz", updates.rate_hz(now));
-        h.set("data_age_s", age.unwrap_or(-1.0));
-        h.set("frames", c.frames as f64);
-        h.set("decoded", c.decoded as f64);
-        h.set("malformed", c.malformed as f64);
-        h.set("unknown", c.unknown as f64);
-        h.set("commands", c.commands as f64);
-        h.set("bus_errors", c.bus_errors as f64);
-        h.set("bus_off", c.bus_off as f64);
-        h.set("stale_mask", stale as f64);
-        h.set("stale_signals", stale.count_ones() as f64);
-        h.set("publish_errors", publish_errors as f64);
-        if let Some(p) = core.profile() {
-            // Frame count and rate (Hz, since the previous report) of each core report seen.
-            let now = Instant::now();
-            let dt = per_id_prev
-                .1
-                .map_or(0.0, |t: Instant| (now - t).as_secs_f64());
-            for id in [
-                0x010u16, 0x22C, 0x400, 0x228, 0x200, 0x204, 0x407, 0x40D, 0x06A, 0x06E, 0x06F,
-                0x066, 0x068, 0x06C,
-            ] {
-                if let (Some(def), Some(n)) = (p.message(id), core.per_id().get(&id)) {
-                    h.set(&format!("n_{}", def.key), *n as f64);
-                    let before = per_id_prev.0.get(&id).copied().unwrap_or(*n);
-                    if dt > 0.0 {
-                        h.set(&format!("hz_{}", def.key), (n - before) as f64 / dt);
+        let now = now_monotonic_ns();
+        let c = core.counters();
+        let stale = core.stale_mask(if replay { last_frame_us } else { now_us() });
+        let age = frames.age_s(now);
+        let state = match (source_open, age) {
+            (false, _) => HealthState::Failed,
+            (true, None) => HealthState::Starting,
+            (true, Some(a)) if a > 0.2 || stale != 0 => HealthState::Degraded,
+            _ => HealthState::Ok,
+        };
+        let _ = health.publish(|h| {
+            h.state = state as u32;
+            h.set("source_open", source_open as u8 as f64);
+            h.set(
+                "protocol",
+                core.profile().map_or(0.0, |p| {
+                    if p.protocol() == trolley_pacmod_proto::Protocol::Pacmod2 {
+                        2.0
+                    } else {
+                        3.0
+                    }
+                }),
+            );
+            h.set("frames_hz", frames.rate_hz(now));
+            h.set("updates_hz", updates.rate_hz(now));
+            h.set("data_age_s", age.unwrap_or(-1.0));
+            h.set("frames", c.frames as f64);
+            h.set("decoded", c.decoded as f64);
+            h.set("malformed", c.malformed as f64);
+            h.set("unknown", c.unknown as f64);
+            h.set("commands", c.commands as f64);
+            h.set("bus_errors", c.bus_errors as f64);
+            h.set("bus_off", c.bus_off as f64);
+            h.set("stale_mask", stale as f64);
+            h.set("stale_signals", stale.count_ones() as f64);
+            h.set("publish_errors", publish_errors as f64);
+            if let Some(p) = core.profile() {
+                // Frame count and rate (Hz, since the previous report) of each core report seen.
+                let now = Instant::now();
+                let dt = per_id_prev
+                    .1
+                    .map_or(0.0, |t: Instant| (now - t).as_secs_f64());
+                for id in [
+                    0x010u16, 0x22C, 0x400, 0x228, 0x200, 0x204, 0x407, 0x40D, 0x06A, 0x06E, 0x06F,
+                    0x066, 0x068, 0x06C,
+                ] {
+                    if let (Some(def), Some(n)) = (p.message(id), core.per_id().get(&id)) {
+                        h.set(&format!("n_{}", def.key), *n as f64);
+                        let before = per_id_prev.0.get(&id).copied().unwrap_or(*n);
+                        if dt > 0.0 {
+                            h.set(&format!("hz_{}", def.key), (n - before) as f64 / dt);
+                        }
                     }
                 }
+                per_id_prev.0 = core.per_id().clone();
+                per_id_prev.1 = Some(now);
             }
-            per_id_prev.0 = core.per_id().clone();
-            per_id_prev.1 = Some(now);
-        }
-    });
+        });
+    }
 }

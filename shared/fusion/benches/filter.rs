@@ -4,7 +4,6 @@
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use std::hint::black_box;
 use trolley_fusion::{Estimator, FusionConfig, Input, ModeSetting};
-use trolley_msgs::{VehicleState, vehicle_flags, vehicle_signal};
 use trolley_sim::sensors::{Event, SensorConfig, Sensors, TICK_S};
 use trolley_sim::{Scenario, World, WorldConfig};
 
@@ -32,14 +31,7 @@ fn inputs(seconds: f64) -> Vec<Input> {
                     Input::Gnss(m)
                 }
                 Event::Pacmod(p) => {
-                    let mut v = VehicleState {
-                        steering_wheel_manual_rad: p.steering_wheel,
-                        road_wheel_angle_rad: p.steering_wheel / 21.5,
-                        speed_mps: p.speed,
-                        flags: vehicle_flags::SPEED_VALID,
-                        ..VehicleState::default()
-                    };
-                    v.header.valid = (1 << vehicle_signal::STEERING) | (1 << vehicle_signal::SPEED);
+                    let mut v = p.vehicle_state(21.5);
                     v.header.host_mono_ns = ns;
                     Input::Vehicle(v)
                 }

@@ -3,25 +3,11 @@
 //! late measurements, NIS consistency.
 
 use trolley_fusion::{Estimator, FusionConfig, Input, ModeSetting};
-use trolley_msgs::{GnssFix, Header, InsSolution, VehicleState, vehicle_flags, vehicle_signal};
-use trolley_sim::sensors::{Event, PacmodSample, SensorConfig, Sensors, TICK_S};
+use trolley_msgs::{GnssFix, Header, InsSolution};
+use trolley_sim::sensors::{Event, SensorConfig, Sensors, TICK_S};
 use trolley_sim::{Scenario, Segment, World, WorldConfig};
 
 const T0_NS: u64 = 1_000_000_000;
-
-fn vehicle_state(p: &PacmodSample, ratio: f64) -> VehicleState {
-    let mut v = VehicleState {
-        steering_wheel_manual_rad: p.steering_wheel,
-        road_wheel_angle_rad: p.steering_wheel / ratio,
-        speed_mps: p.speed,
-        flags: vehicle_flags::SPEED_VALID,
-        gear: p.gear,
-        protocol: 3,
-        ..VehicleState::default()
-    };
-    v.header.valid = (1 << vehicle_signal::STEERING) | (1 << vehicle_signal::SPEED);
-    v
-}
 
 struct Run {
     /// (truth east, north, estimate east, north, stationary) per 10 Hz sample.
@@ -53,7 +39,7 @@ fn input_of(ev: Event, t: f64) -> Input {
         }
         Event::Pacmod(p) => {
             // The PacMOD driver stamps receipt; the report describes the wheel 60 ms ago.
-            let mut v = vehicle_state(&p, 21.5);
+            let mut v = p.vehicle_state(21.5);
             stamp(&mut v.header, t);
             Input::Vehicle(v)
         }

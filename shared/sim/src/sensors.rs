@@ -97,6 +97,25 @@ pub struct PacmodSample {
     pub gear: u8,
 }
 
+impl PacmodSample {
+    /// The `VehicleState` the PacMOD driver would publish for these reports with a constant
+    /// steering ratio `ratio` (header times left for the caller to stamp).
+    pub fn vehicle_state(&self, ratio: f64) -> trolley_msgs::VehicleState {
+        use trolley_msgs::{vehicle_flags, vehicle_signal};
+        let mut v = trolley_msgs::VehicleState {
+            steering_wheel_manual_rad: self.steering_wheel,
+            road_wheel_angle_rad: self.steering_wheel / ratio,
+            speed_mps: self.speed,
+            flags: vehicle_flags::SPEED_VALID,
+            gear: self.gear,
+            protocol: 3,
+            ..trolley_msgs::VehicleState::default()
+        };
+        v.header.valid = (1 << vehicle_signal::STEERING) | (1 << vehicle_signal::SPEED);
+        v
+    }
+}
+
 /// One sensor output at time `t` (s since the start).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Event {
