@@ -99,5 +99,34 @@ fn demo_summary_and_replay() {
     );
     let head = String::from_utf8_lossy(&a[..200]).to_string();
     assert!(head.starts_with("t,lat,lon,alt,east,north,up,yaw,pitch,roll,v_east,v_north,v_up,yaw_rate,std_east,std_north,std_yaw,mode,flags\n"));
+
+    // Steering calibration on the same captures recovers the simulator's parameters
+    // (ratio 21.2 — biased up by the 2 % wheel-speed scale error, which it cannot separate —,
+    // offset 0.01 rad, report lag 60 ms plus half a report period).
+    let cal = std::process::Command::new(workspace_bin("trolley"))
+        .args([
+            "calibrate",
+            "steering",
+            "--json",
+            "--vn300",
+            out.join("vn300.cap").to_str().unwrap(),
+            "--can",
+            out.join("pacmod.log").to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    assert_eq!(
+        cal.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&cal.stderr)
+    );
+    let c: serde_json::Value = serde_json::from_slice(&cal.stdout).unwrap();
+    eprintln!("calibration: {c}");
+    let g = |k: &str| c[k].as_f64().unwrap_or_else(|| panic!("{k} missing: {c}"));
+    assert!((g("steering_ratio") - 21.2).abs() < 0.5, "{c}");
+    assert!(g("steering_ratio_std") > 0.0 && g("residual_rad_s") > 0.0 && g("samples") > 1000.0);
+    assert!((g("steering_offset_rad") - 0.01).abs() < 0.01, "{c}");
+    assert!((g("latency_s") - 0.06).abs() < 0.03, "{c}");
     let _ = std::fs::remove_dir_all(&out);
 }

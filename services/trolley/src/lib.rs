@@ -1,6 +1,7 @@
 //! The `trolley` CLI's library half: the simulator runtime, the demo supervisor, replay, and
 //! the pseudo-terminal helper (shared with the multi-process tests).
 
+pub mod calibrate;
 pub mod demo;
 pub mod demo_report;
 pub mod pty;

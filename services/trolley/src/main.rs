@@ -40,6 +40,9 @@ enum Command {
     Demo(trolley::demo::DemoArgs),
     /// The simulated golf cart on the real wire formats (pty + unix CAN socket).
     Sim(trolley::sim_run::SimArgs),
+    /// Calibrate the vehicle model from recorded captures.
+    #[command(subcommand)]
+    Calibrate(CalibrateCommand),
     /// Run the estimator over recorded captures (offline, deterministic).
     Replay(trolley::replay::ReplayArgs),
     /// Run a trolley service (trolley-vn300, trolley-pacmod, trolley-estimator) in this process.
@@ -54,6 +57,12 @@ enum Command {
     /// The demo's pose consumer.
     #[command(hide = true, name = "demo-consumer")]
     DemoConsumer(trolley::demo::ConsumerArgs),
+}
+
+#[derive(Subcommand, Debug)]
+enum CalibrateCommand {
+    /// Steering ratio, steering-wheel offset and report latency (exit 3 when the data cannot tell).
+    Steering(trolley::calibrate::SteeringArgs),
 }
 
 #[derive(Subcommand, Debug)]
@@ -110,6 +119,12 @@ fn main() {
             .map_err(|e| e.to_string())
             .and_then(|s| trolley::sim_run::run(&a, &config.bus(), &s)),
         Command::Replay(a) => replay(&config, &a),
+        Command::Calibrate(CalibrateCommand::Steering(a)) => {
+            match trolley::calibrate::run_steering(&a) {
+                Ok(code) => std::process::exit(code),
+                Err(e) => Err(e),
+            }
+        }
         Command::DemoConsumer(a) => trolley::demo::consume(&a, &config.bus()),
         Command::Exec { .. } => unreachable!("handled before parsing"),
     };
