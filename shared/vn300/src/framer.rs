@@ -82,14 +82,23 @@ enum Step {
     Frame(FrameKind, usize),
     /// Skip this many bytes, which are valid but not delivered (split packets).
     SkipValid(usize),
-    /// Not a frame here: skip one byte. `crc` says a complete candidate failed its CRC.
-    Reject {
-        crc: bool,
-        header: bool,
-        ascii_bad: bool,
-    },
+    /// Not a frame here: skip one byte, counting why.
+    Reject(Why),
     /// Cannot decide until more bytes arrive.
     NeedMore,
+}
+
+/// Why a candidate at the scan position was rejected; each but `NoFrame` has a counter.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Why {
+    /// Not the start of any frame (a sync byte inside data, a truncated tail at end of input).
+    NoFrame,
+    /// A binary or split-packet header that cannot be valid.
+    BadHeader,
+    /// A complete binary or split packet whose CRC does not check.
+    BadCrc,
+    /// A complete `$VN…` line whose checksum does not check.
+    BadAsciiChecksum,
 }
 
 impl Framer {
@@ -148,11 +157,7 @@ impl Framer {
                 }
             }
             let step = match examine(&buf[pos..]) {
-                Step::NeedMore if at_end => Step::Reject {
-                    crc: false,
-                    header: false,
-                    ascii_bad: false,
-                },
+                Step::NeedMore if at_end => Step::Reject(Why::NoFrame),
                 s => s,
             };
             match step {
@@ -176,14 +181,13 @@ impl Framer {
                     stats.split_packets += 1;
                     pos += len;
                 }
-                Step::Reject {
-                    crc,
-                    header,
-                    ascii_bad,
-                } => {
-                    stats.crc_failures += crc as u64;
-                    stats.bad_headers += header as u64;
-                    stats.ascii_bad_checksum += ascii_bad as u64;
+                Step::Reject(why) => {
+                    match why {
+                        Why::NoFrame => {}
+                        Why::BadHeader => stats.bad_headers += 1,
+                        Why::BadCrc => stats.crc_failures += 1,
+                        Why::BadAsciiChecksum => stats.ascii_bad_checksum += 1,
+                    }
                     stats.bytes_skipped += 1;
                     pos += 1;
                 }
@@ -217,31 +221,19 @@ fn examine_binary(b: &[u8]) -> Step {
         Parse::Done(h) => h,
         Parse::NeedMore => return Step::NeedMore,
         Parse::Invalid(_) => {
-            return Step::Reject {
-                crc: false,
-                header: true,
-                ascii_bad: false,
-            };
+            return Step::Reject(Why::BadHeader);
         }
     };
     let payload = match payload_len(&header, &b[header.len..]) {
         Parse::Done(n) => n,
         Parse::NeedMore => return Step::NeedMore,
         Parse::Invalid(_) => {
-            return Step::Reject {
-                crc: false,
-                header: true,
-                ascii_bad: false,
-            };
+            return Step::Reject(Why::BadHeader);
         }
     };
     let total = header.len + payload + 2;
     if total > MAX_PACKET_LEN {
-        return Step::Reject {
-            crc: false,
-            header: true,
-            ascii_bad: false,
-        };
+        return Step::Reject(Why::BadHeader);
     }
     if b.len() < total {
         return Step::NeedMore;
@@ -249,11 +241,7 @@ fn examine_binary(b: &[u8]) -> Step {
     if crc16(&b[1..total]) == 0 {
         Step::Frame(FrameKind::Binary, total)
     } else {
-        Step::Reject {
-            crc: true,
-            header: false,
-            ascii_bad: false,
-        }
+        Step::Reject(Why::BadCrc)
     }
 }
 
@@ -266,19 +254,11 @@ fn examine_split(b: &[u8]) -> Step {
     let count = b[3];
     let (total_frags, index) = (count >> 4, count & 0x0F);
     if message_type != 0 || total_frags == 0 || index == 0 || index > total_frags {
-        return Step::Reject {
-            crc: false,
-            header: true,
-            ascii_bad: false,
-        };
+        return Step::Reject(Why::BadHeader);
     }
     let len = 6 + u16::from_le_bytes([b[4], b[5]]) as usize + 2;
     if len > MAX_PACKET_LEN {
-        return Step::Reject {
-            crc: false,
-            header: true,
-            ascii_bad: false,
-        };
+        return Step::Reject(Why::BadHeader);
     }
     if b.len() < len {
         return Step::NeedMore;
@@ -286,11 +266,7 @@ fn examine_split(b: &[u8]) -> Step {
     if crc16(&b[1..len]) == 0 {
         Step::SkipValid(len)
     } else {
-        Step::Reject {
-            crc: true,
-            header: false,
-            ascii_bad: false,
-        }
+        Step::Reject(Why::BadCrc)
     }
 }
 
@@ -303,45 +279,25 @@ fn examine_ascii(b: &[u8]) -> Step {
             _ => true,
         };
         if !ok_prefix {
-            return Step::Reject {
-                crc: false,
-                header: false,
-                ascii_bad: false,
-            };
+            return Step::Reject(Why::NoFrame);
         }
         if c == b'\n' {
             let line = trim_line_end(&b[..i + 1]);
             return if ascii::verify_line(line).is_ok() {
                 Step::Frame(FrameKind::Ascii, i + 1)
             } else {
-                Step::Reject {
-                    crc: false,
-                    header: false,
-                    ascii_bad: true,
-                }
+                Step::Reject(Why::BadAsciiChecksum)
             };
         }
         if i > 0 && c != b'\r' && !(0x20..=0x7E).contains(&c) {
-            return Step::Reject {
-                crc: false,
-                header: false,
-                ascii_bad: false,
-            };
+            return Step::Reject(Why::NoFrame);
         }
         if i > 0 && c == b'$' {
-            return Step::Reject {
-                crc: false,
-                header: false,
-                ascii_bad: false,
-            };
+            return Step::Reject(Why::NoFrame);
         }
     }
     if b.len() > MAX_ASCII_LEN + 1 {
-        Step::Reject {
-            crc: false,
-            header: false,
-            ascii_bad: false,
-        }
+        Step::Reject(Why::NoFrame)
     } else {
         Step::NeedMore
     }
