@@ -465,6 +465,25 @@ impl Estimator {
         out
     }
 
+    /// A scalar update observing state `i` directly (`z` in that state's units, variance
+    /// `r`); `angle` wraps the innovation. `Singular` before initialisation.
+    fn direct(
+        &mut self,
+        which: fn(&mut Stats) -> &mut UpdateStats,
+        i: usize,
+        z: f64,
+        r: f64,
+        angle: bool,
+    ) -> UpdateOutcome {
+        let Some(ekf) = self.core.ekf.as_ref() else {
+            return UpdateOutcome::Singular;
+        };
+        let h = ekf.x[i];
+        let mut row = [0.0; N];
+        row[i] = 1.0;
+        self.scalar(which, z, h, row, r, angle)
+    }
+
     fn on_imu(&mut self, t: u64, m: &ImuSample) {
         self.core.stationary.imu(t, m.accel, m.gyro);
         if self.core.ekf.is_none() || !m.header.has(imu_valid::GYRO) {
@@ -828,57 +847,29 @@ impl Estimator {
                 t,
             );
             if has_att && matches!(out, UpdateOutcome::Applied(_)) {
-                let h = self.core.ekf.as_ref().unwrap().x[TH];
                 let r = (yaw_sigma * self.cfg.ins_inflation).powi(2);
-                self.scalar(
-                    |s| &mut s.compass,
-                    m.ypr[0],
-                    h,
-                    [0., 0., 1., 0., 0., 0., 0., 0.],
-                    r,
-                    true,
-                );
+                self.direct(|s| &mut s.compass, TH, m.ypr[0], r, true);
             }
         } else if compass
             && !self.core.stationary.is_stationary()
             && (self.cfg.mode == ModeSetting::Raw || self.core.mode == PoseMode::Raw)
         {
             // Dual-antenna heading in raw mode.
-            let h = self.core.ekf.as_ref().unwrap().x[TH];
-            self.scalar(
+            self.direct(
                 |s| &mut s.compass,
+                TH,
                 m.ypr[0],
-                h,
-                [0., 0., 1., 0., 0., 0., 0., 0.],
                 yaw_sigma * yaw_sigma,
                 true,
             );
         }
     }
 
+    /// Zero-velocity (ZUPT, on `V`) and zero-angular-rate (ZARU, on `W`) updates.
     fn zero_motion(&mut self) {
-        if self.core.ekf.is_none() {
-            return;
-        }
         let (zv, zw) = (self.cfg.zupt_sigma, self.cfg.zaru_sigma);
-        let x = self.core.ekf.as_ref().unwrap().x;
-        self.scalar(
-            |s| &mut s.zupt,
-            0.0,
-            x[V],
-            [0., 0., 0., 1., 0., 0., 0., 0.],
-            zv * zv,
-            false,
-        );
-        let x = self.core.ekf.as_ref().unwrap().x;
-        self.scalar(
-            |s| &mut s.zupt,
-            0.0,
-            x[W],
-            [0., 0., 0., 0., 1., 0., 0., 0.],
-            zw * zw,
-            false,
-        );
+        self.direct(|s| &mut s.zupt, V, 0.0, zv * zv, false);
+        self.direct(|s| &mut s.zupt, W, 0.0, zw * zw, false);
     }
 
     /// The pose predicted to `t` ns (the newest input's time when `t` is older), at the
