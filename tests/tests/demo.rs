@@ -100,9 +100,9 @@ fn demo_summary_and_replay() {
     let head = String::from_utf8_lossy(&a[..200]).to_string();
     assert!(head.starts_with("t,lat,lon,alt,east,north,up,yaw,pitch,roll,v_east,v_north,v_up,yaw_rate,std_east,std_north,std_yaw,mode,flags\n"));
 
-    // Steering calibration on the same captures recovers the simulator's parameters
-    // (ratio 21.2 — biased up by the 2 % wheel-speed scale error, which it cannot separate —,
-    // offset 0.01 rad, report lag 60 ms plus half a report period).
+    // Steering calibration on the live run's captures recovers the simulator's parameters
+    // (ratio 21.2 with the INS's speed, offset 0.01 rad, report lag 60 ms plus up to one tick,
+    // wheel-speed scale 1.02).
     let cal = std::process::Command::new(workspace_bin("trolley"))
         .args([
             "calibrate",
@@ -128,5 +128,6 @@ fn demo_summary_and_replay() {
     assert!(g("steering_ratio_std") > 0.0 && g("residual_rad_s") > 0.0 && g("samples") > 1000.0);
     assert!((g("steering_offset_rad") - 0.01).abs() < 0.01, "{c}");
     assert!((g("latency_s") - 0.06).abs() < 0.03, "{c}");
+    assert!((g("wheel_speed_scale") - 1.02).abs() < 0.005, "{c}");
     let _ = std::fs::remove_dir_all(&out);
 }

@@ -12,6 +12,9 @@ pub struct CliConfig {
     pub bus: BusSection,
     /// `[estimator]`: the filter used by `trolley replay` (same keys as `trolley-estimator`).
     pub estimator: trolley_fusion::FusionConfig,
+    /// `[vehicle]`: the steering map and wheel geometry `trolley replay` decodes the PacMOD log
+    /// with (same keys as `trolley-pacmod`).
+    pub vehicle: trolley_pacmod::config::VehicleSection,
     /// `[output]` of the estimator's file (accepted so one file serves both; unused here).
     pub output: Option<toml::Value>,
 }
@@ -20,6 +23,16 @@ impl CliConfig {
     /// Loads `path` (or the defaults when absent).
     pub fn load(path: Option<&Path>) -> Result<Self, String> {
         trolley_bus::process::load_toml(path)
+    }
+
+    /// The PacMOD vehicle view of the `[vehicle]` section; the error names the key.
+    pub fn vehicle_config(&self) -> Result<trolley_pacmod_proto::vehicle::VehicleConfig, String> {
+        let c = trolley_pacmod::config::PacmodConfig {
+            vehicle: self.vehicle.clone(),
+            ..Default::default()
+        };
+        c.validate()?;
+        Ok(c.vehicle_config())
     }
 
     /// The bus domain.

@@ -49,6 +49,38 @@ fn truth_at(truth: &[TruthRow], t: f64) -> Option<(f64, f64)> {
     Some((a.e + f * (b.e - a.e), a.n + f * (b.n - a.n)))
 }
 
+fn load_truth(path: &Path) -> Result<Vec<TruthRow>, String> {
+    let (h, rows) = read_csv(path)?;
+    let (t, e, n, sp) = (
+        col(&h, "t"),
+        col(&h, "east"),
+        col(&h, "north"),
+        col(&h, "speed"),
+    );
+    Ok(rows
+        .iter()
+        .map(|r| TruthRow {
+            t: num(r, t),
+            e: num(r, e),
+            n: num(r, n),
+            speed: num(r, sp),
+        })
+        .collect())
+}
+
+/// Horizontal error (RMS, max; m) of a `poses.csv` against a `truth.csv` (same time base and
+/// ENU origin), from 3 s after the truth starts; rows still initialising are left out.
+pub fn horizontal_error(poses_csv: &Path, truth_csv: &Path) -> Result<(f64, f64), String> {
+    let truth = load_truth(truth_csv)?;
+    let t_start = truth.first().map_or(0.0, |r| r.t) + 3.0;
+    let errors: Vec<f64> = poses(poses_csv)?
+        .iter()
+        .filter(|p| p.0 >= t_start)
+        .filter_map(|p| truth_at(&truth, p.0).map(|(e, n)| (p.1 - e).hypot(p.2 - n)))
+        .collect();
+    Ok(stats(&errors))
+}
+
 fn poses(path: &Path) -> Result<Track, String> {
     let (h, rows) = read_csv(path)?;
     let (t, e, n, m) = (
@@ -134,22 +166,7 @@ fn j(x: f64) -> serde_json::Value {
 
 /// Writes `summary.json` and `trajectory.png` in `out`, prints the table.
 pub fn report(out: &Path, seconds: f64, est_health: Option<&Health>) -> Result<(), String> {
-    let (h, rows) = read_csv(&out.join("truth.csv"))?;
-    let (t, e, n, sp) = (
-        col(&h, "t"),
-        col(&h, "east"),
-        col(&h, "north"),
-        col(&h, "speed"),
-    );
-    let truth: Vec<TruthRow> = rows
-        .iter()
-        .map(|r| TruthRow {
-            t: num(r, t),
-            e: num(r, e),
-            n: num(r, n),
-            speed: num(r, sp),
-        })
-        .collect();
+    let truth = load_truth(&out.join("truth.csv"))?;
     let t_start = truth.first().map_or(0.0, |r| r.t) + 3.0;
     let rests = rests(&truth, t_start);
 

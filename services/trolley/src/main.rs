@@ -63,6 +63,8 @@ enum Command {
 enum CalibrateCommand {
     /// Steering ratio, steering-wheel offset and report latency (exit 3 when the data cannot tell).
     Steering(trolley::calibrate::SteeringArgs),
+    /// Gyro bias, accelerometer bias and scale/misalignment (exit 3 when the data cannot tell).
+    Imu(trolley::calibrate::ImuArgs),
 }
 
 #[derive(Subcommand, Debug)]
@@ -125,6 +127,10 @@ fn main() {
                 Err(e) => Err(e),
             }
         }
+        Command::Calibrate(CalibrateCommand::Imu(a)) => match trolley::calibrate::run_imu(&a) {
+            Ok(code) => std::process::exit(code),
+            Err(e) => Err(e),
+        },
         Command::DemoConsumer(a) => trolley::demo::consume(&a, &config.bus()),
         Command::Exec { .. } => unreachable!("handled before parsing"),
     };
@@ -151,9 +157,8 @@ fn replay(config: &cli_config::CliConfig, a: &trolley::replay::ReplayArgs) -> Re
     if let Err(e) = fusion.validate() {
         process::exit_usage("trolley", e);
     }
-    trolley::replay::run(
-        a,
-        fusion,
-        trolley_pacmod_proto::vehicle::VehicleConfig::default(),
-    )
+    let vehicle = config
+        .vehicle_config()
+        .unwrap_or_else(|e| process::exit_usage("trolley", e));
+    trolley::replay::run(a, fusion, vehicle)
 }

@@ -67,24 +67,6 @@ pub struct ReplayArgs {
     pub mode: Option<String>,
 }
 
-fn priority(i: &Input) -> u8 {
-    match i {
-        Input::Imu(_) => 0,
-        Input::Vehicle(_) => 1,
-        Input::Ins(_) => 2,
-        Input::Gnss(_) => 3,
-    }
-}
-
-fn time_of(i: &Input) -> u64 {
-    match i {
-        Input::Imu(m) => m.header.host_mono_ns,
-        Input::Vehicle(m) => m.header.host_mono_ns,
-        Input::Ins(m) => m.header.host_mono_ns,
-        Input::Gnss(m) => m.header.host_mono_ns,
-    }
-}
-
 /// Reads the captures into time-ordered inputs. Capture timestamps (CLOCK_REALTIME µs) serve
 /// as both host times; raw binary VN-300 files use the sensor's TimeStartup.
 pub fn load_inputs(
@@ -151,7 +133,7 @@ pub fn load_inputs(
         }
     }
     // Stable sort: equal (time, priority) keep their capture order.
-    inputs.sort_by_key(|i| (time_of(i), priority(i)));
+    inputs.sort_by_key(|i| (i.header().host_mono_ns, i.priority()));
     Ok(inputs)
 }
 
@@ -160,13 +142,19 @@ pub fn load_inputs(
 /// filter never has to roll back; the result is the same as the live order would give.
 pub fn replay(inputs: &[Input], cfg: FusionConfig) -> String {
     let mut est = Estimator::new(cfg);
-    let mut order: Vec<&Input> = inputs.iter().collect();
-    order.sort_by_key(|i| (est.validity_time(i), priority(i)));
+    // Vehicle reports split into their speed and steering parts (different latencies).
+    let mut order: Vec<Input> = Vec::with_capacity(inputs.len() + inputs.len() / 4);
+    for i in inputs {
+        let (a, b) = est.split(i);
+        order.push(a);
+        order.extend(b);
+    }
+    order.sort_by_key(|i| (est.validity_time(i), i.priority()));
     let mut out = String::from(POSES_HEADER);
     out.push('\n');
     const STEP: u64 = 10_000_000;
     let mut next: Option<u64> = None;
-    for i in order {
+    for i in &order {
         let t = est.validity_time(i);
         if let Some(mut n) = next {
             while n <= t {

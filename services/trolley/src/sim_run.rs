@@ -7,7 +7,7 @@ use crate::pty::{Pty, readable};
 use std::fs::File;
 use std::io::{BufWriter, Read, Write};
 use std::os::unix::net::UnixDatagram;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
@@ -16,27 +16,33 @@ use trolley_bus::process::Shutdown;
 use trolley_bus::{Bus, BusConfig, ProcessName};
 use trolley_capture::Micros;
 use trolley_capture::candump::{self, CanFrame};
+use trolley_capture::serial;
+use trolley_fusion::geo::Datum;
 use trolley_msgs::now_realtime_ns;
 use trolley_sim::sensors::{Event, SensorConfig, Sensors, TICK_S};
-use trolley_sim::{Scenario, World, WorldConfig, responder, wire};
+use trolley_sim::{Scenario, Truth, World, WorldConfig, responder, wire};
 use trolley_vn300_proto::{FrameKind, Framer};
 
 /// Arguments of `trolley sim`.
 #[derive(clap::Args, Debug, Clone)]
 pub struct SimArgs {
     /// Where to put the VN-300's serial port (a symlink to the pseudo-terminal).
-    #[arg(long, value_name = "PATH")]
-    pub vn300: PathBuf,
+    #[arg(long, value_name = "PATH", required_unless_present = "fast")]
+    pub vn300: Option<PathBuf>,
     /// The PacMOD driver's Unix datagram socket (`trolley-pacmod --can unix:PATH`).
-    #[arg(long, value_name = "PATH")]
-    pub can: PathBuf,
-    /// Simulated seconds (real time).
+    #[arg(long, value_name = "PATH", required_unless_present = "fast")]
+    pub can: Option<PathBuf>,
+    /// Offline, as fast as the CPU allows: no pty, no socket, no bus; writes the captures
+    /// (`vn300.cap`, `pacmod.log`) stamped with simulated time from 1 700 000 000 s.
+    #[arg(long, conflicts_with_all = ["vn300", "can"])]
+    pub fast: bool,
+    /// Simulated seconds (real time unless `--fast`).
     #[arg(long, default_value_t = 60.0)]
     pub seconds: f64,
     /// Random seed.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
-    /// Directory for truth.csv, sensors.csv and pacmod.log.
+    /// Directory for truth.csv, sensors.csv, pacmod.log (and vn300.cap with `--fast`).
     #[arg(long, value_name = "DIR", default_value = ".")]
     pub out: PathBuf,
 }
@@ -87,10 +93,194 @@ fn spawn_responder(
     })
 }
 
-/// Runs the simulator until `seconds` have passed or shutdown.
+/// Where a tick's VN-300 bytes and CAN frames go, and the CSV logs every mode writes.
+struct Logs {
+    truth: BufWriter<File>,
+    sensors: BufWriter<File>,
+    can: BufWriter<File>,
+    /// The serial capture (offline mode only; live, the driver records what it reads).
+    vn300: Option<BufWriter<File>>,
+    last_ins_err: f64,
+    last_gnss_err: f64,
+    frames: u64,
+}
+
+impl Logs {
+    fn create(dir: &Path, with_vn300: bool) -> Result<Self, String> {
+        std::fs::create_dir_all(dir).map_err(|e| format!("--out {}: {e}", dir.display()))?;
+        let create = |name: &str| {
+            File::create(dir.join(name))
+                .map(BufWriter::new)
+                .map_err(|e| format!("{name}: {e}"))
+        };
+        let mut logs = Logs {
+            truth: create("truth.csv")?,
+            sensors: create("sensors.csv")?,
+            can: create("pacmod.log")?,
+            vn300: if with_vn300 {
+                Some(create("vn300.cap")?)
+            } else {
+                None
+            },
+            last_ins_err: 0.0,
+            last_gnss_err: 0.0,
+            frames: 0,
+        };
+        writeln!(logs.truth, "t,lat,lon,alt,east,north,up,yaw,speed").map_err(|e| e.to_string())?;
+        writeln!(logs.sensors, "t,source,east,north,error").map_err(|e| e.to_string())?;
+        Ok(logs)
+    }
+
+    /// Encodes one tick's sensor events at time `t`: returns the VN-300 bytes and the CAN
+    /// frames, and logs what each sensor said (and its error against the truth).
+    fn tick(
+        &mut self,
+        t: Micros,
+        k: u64,
+        truth: &Truth,
+        events: Vec<Event>,
+        scfg: &SensorConfig,
+        datum: &Datum,
+    ) -> (Vec<u8>, Vec<CanFrame>) {
+        let point = |arm: [f64; 2]| {
+            let (s, c) = truth.yaw.sin_cos();
+            [
+                truth.east + c * arm[0] - s * arm[1],
+                truth.north + s * arm[0] + c * arm[1],
+            ]
+        };
+        let mut bytes = Vec::with_capacity(512);
+        let mut frames = Vec::new();
+        let mut fixes = Vec::new();
+        for ev in events {
+            match ev {
+                Event::Imu(m) => bytes.extend(wire::imu_packet(&m)),
+                Event::Ins(m) => {
+                    bytes.extend(wire::ins_packet(&m));
+                    let e = datum.to_enu(m.lat_deg, m.lon_deg, m.alt_m);
+                    let p = point(scfg.ins_point);
+                    self.last_ins_err = (e[0] - p[0]).hypot(e[1] - p[1]);
+                    let _ = writeln!(
+                        self.sensors,
+                        "{t},ins,{:.4},{:.4},{:.4}",
+                        e[0], e[1], self.last_ins_err
+                    );
+                }
+                Event::Gnss(m) => fixes.push(m),
+                Event::Pacmod(p) => frames.extend(
+                    wire::pacmod_frames(&p)
+                        .into_iter()
+                        .map(|(id, data)| CanFrame::new(id as u32, &data)),
+                ),
+            }
+        }
+        if let Some(a) = fixes.iter().find(|f| f.header.source == 1) {
+            bytes.extend(wire::gnss_packet(
+                a,
+                fixes.iter().find(|f| f.header.source == 2),
+            ));
+            let e = datum.to_enu(a.lat_deg, a.lon_deg, a.alt_m);
+            let p = point(scfg.antenna_a);
+            self.last_gnss_err = (e[0] - p[0]).hypot(e[1] - p[1]);
+            let _ = writeln!(
+                self.sensors,
+                "{t},gnss,{:.4},{:.4},{:.4}",
+                e[0], e[1], self.last_gnss_err
+            );
+        }
+        if k.is_multiple_of(10) {
+            let (lat, lon, alt) = datum.to_lla([truth.east, truth.north, 0.0]);
+            let _ = writeln!(
+                self.truth,
+                "{t},{lat:.9},{lon:.9},{alt:.4},{:.4},{:.4},0.0,{:.6},{:.4}",
+                truth.east, truth.north, truth.yaw, truth.speed
+            );
+        }
+        (bytes, frames)
+    }
+
+    fn log_frame(&mut self, t: Micros, f: &CanFrame) {
+        self.frames += 1;
+        let _ = writeln!(self.can, "{}", candump::format_line(t, "can0", f));
+    }
+
+    fn finish(mut self) -> Result<(), String> {
+        for f in [&mut self.truth, &mut self.sensors, &mut self.can]
+            .into_iter()
+            .chain(self.vn300.as_mut())
+        {
+            f.flush().map_err(|e| e.to_string())?;
+        }
+        Ok(())
+    }
+}
+
+/// The simulated world and sensors of `trolley sim` (default cart, campus loop).
+pub fn default_world(seed: u64) -> (World, Sensors) {
+    let wcfg = WorldConfig::default();
+    (
+        World::new(wcfg, Scenario::campus_loop()),
+        Sensors::new(SensorConfig::default(), wcfg, seed),
+    )
+}
+
+/// First timestamp of an offline run: 1 700 000 000 s (CLOCK_REALTIME µs, as captures use).
+pub const OFFLINE_EPOCH_US: i64 = 1_700_000_000_000_000;
+
+/// Simulates `seconds` offline as fast as the CPU allows and writes `truth.csv`,
+/// `sensors.csv`, `vn300.cap` and `pacmod.log` into `dir`, stamped with simulated time from
+/// [`OFFLINE_EPOCH_US`]. Deterministic for a given world, sensors and seed.
+pub fn write_offline(
+    dir: &Path,
+    seconds: f64,
+    mut world: World,
+    mut sensors: Sensors,
+) -> Result<(), String> {
+    let mut logs = Logs::create(dir, true)?;
+    let datum = sensors.datum();
+    let scfg = sensors.cfg;
+    let ticks = (seconds / TICK_S).round() as u64;
+    let mut line = String::new();
+    for k in 0..ticks {
+        world.step(TICK_S);
+        let truth = world.truth();
+        let t = Micros(OFFLINE_EPOCH_US + (truth.t * 1e6).round() as i64);
+        let events = sensors.step(&truth);
+        let (bytes, frames) = logs.tick(t, k, &truth, events, &scfg, &datum);
+        for f in &frames {
+            logs.log_frame(t, f);
+        }
+        if let Some(cap) = logs.vn300.as_mut()
+            && !bytes.is_empty()
+        {
+            line.clear();
+            line.push_str(&serial::format_line(t, "vn300", &bytes));
+            writeln!(cap, "{line}").map_err(|e| e.to_string())?;
+        }
+    }
+    logs.finish()
+}
+
+/// Runs the simulator until `seconds` have passed or shutdown (or, with `--fast`, offline).
 pub fn run(args: &SimArgs, bus_cfg: &BusConfig, shutdown: &Shutdown) -> Result<(), String> {
-    std::fs::create_dir_all(&args.out).map_err(|e| format!("--out {}: {e}", args.out.display()))?;
-    let pty = Pty::open(&args.vn300);
+    let (world, sensors) = default_world(args.seed);
+    let (Some(vn300), Some(can_path)) = (&args.vn300, &args.can) else {
+        return write_offline(&args.out, args.seconds, world, sensors);
+    };
+    run_live(args, vn300, can_path, bus_cfg, shutdown, world, sensors)
+}
+
+fn run_live(
+    args: &SimArgs,
+    vn300: &Path,
+    can_path: &Path,
+    bus_cfg: &BusConfig,
+    shutdown: &Shutdown,
+    mut world: World,
+    mut sensors: Sensors,
+) -> Result<(), String> {
+    let mut logs = Logs::create(&args.out, false)?;
+    let pty = Pty::open(vn300);
     let writer = Arc::new(Mutex::new(
         pty.master.try_clone().map_err(|e| e.to_string())?,
     ));
@@ -98,28 +288,12 @@ pub fn run(args: &SimArgs, bus_cfg: &BusConfig, shutdown: &Shutdown) -> Result<(
     let stop = Arc::new(AtomicBool::new(false));
     let responder = spawn_responder(pty.master, writer.clone(), streaming.clone(), stop.clone());
     let can = UnixDatagram::unbound().map_err(|e| e.to_string())?;
-    let create = |name: &str| {
-        File::create(args.out.join(name))
-            .map(BufWriter::new)
-            .map_err(|e| format!("{name}: {e}"))
-    };
-    let mut truth_csv = create("truth.csv")?;
-    let mut sensors_csv = create("sensors.csv")?;
-    let mut can_log = create("pacmod.log")?;
-    writeln!(truth_csv, "t,lat,lon,alt,east,north,up,yaw,speed").map_err(|e| e.to_string())?;
-    writeln!(sensors_csv, "t,source,east,north,error").map_err(|e| e.to_string())?;
-
     let bus = Bus::open("sim", bus_cfg).map_err(|e| e.to_string())?;
     let mut health = HealthReporter::new(&bus, ProcessName::Sim).map_err(|e| e.to_string())?;
-    let wcfg = WorldConfig::default();
-    let scfg = SensorConfig::default();
-    let mut world = World::new(wcfg, Scenario::campus_loop());
-    let mut sensors = Sensors::new(scfg, wcfg, args.seed);
     let datum = sensors.datum();
+    let scfg = sensors.cfg;
     let start = Instant::now();
     let ticks = (args.seconds / TICK_S).round() as u64;
-    let (mut last_ins_err, mut last_gnss_err) = (0.0f64, 0.0f64);
-    let mut frames_sent = 0u64;
     for k in 0..ticks {
         if shutdown.requested() {
             break;
@@ -130,67 +304,15 @@ pub fn run(args: &SimArgs, bus_cfg: &BusConfig, shutdown: &Shutdown) -> Result<(
         }
         world.step(TICK_S);
         let truth = world.truth();
-        let t = us_now();
-        let point = |arm: [f64; 2]| {
-            let (s, c) = truth.yaw.sin_cos();
-            [
-                truth.east + c * arm[0] - s * arm[1],
-                truth.north + s * arm[0] + c * arm[1],
-            ]
-        };
-        let mut bytes = Vec::with_capacity(512);
-        let mut fixes = Vec::new();
-        for ev in sensors.step(&truth) {
-            match ev {
-                Event::Imu(m) => bytes.extend(wire::imu_packet(&m)),
-                Event::Ins(m) => {
-                    bytes.extend(wire::ins_packet(&m));
-                    let e = datum.to_enu(m.lat_deg, m.lon_deg, m.alt_m);
-                    let p = point(scfg.ins_point);
-                    last_ins_err = (e[0] - p[0]).hypot(e[1] - p[1]);
-                    let _ = writeln!(
-                        sensors_csv,
-                        "{t},ins,{:.4},{:.4},{last_ins_err:.4}",
-                        e[0], e[1]
-                    );
-                }
-                Event::Gnss(m) => fixes.push(m),
-                Event::Pacmod(p) => {
-                    for (id, data) in wire::pacmod_frames(&p) {
-                        let f = CanFrame::new(id as u32, &data);
-                        if can.send_to(&f.to_bytes(), &args.can).is_ok() {
-                            frames_sent += 1;
-                            let _ =
-                                writeln!(can_log, "{}", candump::format_line(us_now(), "can0", &f));
-                        }
-                    }
-                }
+        let events = sensors.step(&truth);
+        let (bytes, frames) = logs.tick(us_now(), k, &truth, events, &scfg, &datum);
+        for f in &frames {
+            if can.send_to(&f.to_bytes(), can_path).is_ok() {
+                logs.log_frame(us_now(), f);
             }
-        }
-        if let Some(a) = fixes.iter().find(|f| f.header.source == 1) {
-            bytes.extend(wire::gnss_packet(
-                a,
-                fixes.iter().find(|f| f.header.source == 2),
-            ));
-            let e = datum.to_enu(a.lat_deg, a.lon_deg, a.alt_m);
-            let p = point(scfg.antenna_a);
-            last_gnss_err = (e[0] - p[0]).hypot(e[1] - p[1]);
-            let _ = writeln!(
-                sensors_csv,
-                "{t},gnss,{:.4},{:.4},{last_gnss_err:.4}",
-                e[0], e[1]
-            );
         }
         if streaming.load(Ordering::Relaxed) {
             let _ = writer.lock().unwrap().write_all(&bytes);
-        }
-        if k % 10 == 0 {
-            let (lat, lon, alt) = datum.to_lla([truth.east, truth.north, 0.0]);
-            let _ = writeln!(
-                truth_csv,
-                "{t},{lat:.9},{lon:.9},{alt:.4},{:.4},{:.4},0.0,{:.6},{:.4}",
-                truth.east, truth.north, truth.yaw, truth.speed
-            );
         }
         if health.due() {
             let _ = health.publish(|h| {
@@ -198,18 +320,15 @@ pub fn run(args: &SimArgs, bus_cfg: &BusConfig, shutdown: &Shutdown) -> Result<(
                 h.set("truth_east", truth.east);
                 h.set("truth_north", truth.north);
                 h.set("speed", truth.speed);
-                h.set("ins_error_m", last_ins_err);
-                h.set("gnss_error_m", last_gnss_err);
-                h.set("can_frames", frames_sent as f64);
+                h.set("ins_error_m", logs.last_ins_err);
+                h.set("gnss_error_m", logs.last_gnss_err);
+                h.set("can_frames", logs.frames as f64);
             });
-            let _ = truth_csv.flush();
+            let _ = logs.truth.flush();
         }
     }
     stop.store(true, Ordering::Relaxed);
     let _ = responder.join();
-    for f in [&mut truth_csv, &mut sensors_csv, &mut can_log] {
-        f.flush().map_err(|e| e.to_string())?;
-    }
-    let _ = std::fs::remove_file(&args.vn300);
-    Ok(())
+    let _ = std::fs::remove_file(vn300);
+    logs.finish()
 }

@@ -60,6 +60,9 @@ pub struct FusionConfig {
     pub road_wheel_sigma: f64,
     /// Steering report latency relative to the IMU, s (subtracted from its timestamp).
     pub steering_latency_s: f64,
+    /// Wheel-speed report latency behind the IMU, s (the speed part of a report is applied
+    /// at receipt minus this, the steering part at receipt minus `steering_latency_s`).
+    pub speed_latency_s: f64,
     /// GNSS latency, s.
     pub gnss_latency_s: f64,
     /// Floor of the GNSS position σ, m.
@@ -103,6 +106,12 @@ pub struct FusionConfig {
     pub max_dt_s: f64,
     /// Largest variance of any state.
     pub max_variance: f64,
+    /// Gyro bias removed from every IMU sample (body FLU), rad/s: from `trolley calibrate imu`.
+    pub imu_gyro_bias_rad_s: [f64; 3],
+    /// Accelerometer bias b (body FLU), m/s²: f = A·(f_meas − b).
+    pub imu_accel_bias_mps2: [f64; 3],
+    /// Accelerometer scale/misalignment correction A (rows x, y, z of the corrected force).
+    pub imu_accel_matrix: [[f64; 3]; 3],
 }
 
 impl Default for FusionConfig {
@@ -128,6 +137,7 @@ impl Default for FusionConfig {
             bicycle_yaw_rate_sigma: 0.02,
             road_wheel_sigma: 0.01,
             steering_latency_s: 0.06,
+            speed_latency_s: 0.0,
             gnss_latency_s: 0.0,
             gnss_pos_sigma_floor: 0.5,
             gnss_vel_sigma_floor: 0.05,
@@ -149,6 +159,9 @@ impl Default for FusionConfig {
             input_timeout_s: 0.5,
             max_dt_s: 1.0,
             max_variance: 1e8,
+            imu_gyro_bias_rad_s: [0.0; 3],
+            imu_accel_bias_mps2: [0.0; 3],
+            imu_accel_matrix: [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]],
         }
     }
 }
@@ -194,11 +207,45 @@ impl FusionConfig {
         for (k, v) in [
             ("speed_sigma_scale", self.speed_sigma_scale),
             ("steering_latency_s", self.steering_latency_s),
+            ("speed_latency_s", self.speed_latency_s),
             ("gnss_latency_s", self.gnss_latency_s),
             ("stationary_dwell_s", self.stationary_dwell_s),
         ] {
             if !(v.is_finite() && (0.0..=10.0).contains(&v)) {
                 return Err(format!("estimator.{k} = {v}: must be within 0 … 10"));
+            }
+        }
+        for (k, v) in self.imu_gyro_bias_rad_s.iter().enumerate() {
+            if !(v.is_finite() && v.abs() <= 0.1) {
+                return Err(format!(
+                    "estimator.imu_gyro_bias_rad_s[{k}] = {v}: must be within −0.1 … 0.1 rad/s"
+                ));
+            }
+        }
+        for (k, v) in self.imu_accel_bias_mps2.iter().enumerate() {
+            if !(v.is_finite() && v.abs() <= 2.0) {
+                return Err(format!(
+                    "estimator.imu_accel_bias_mps2[{k}] = {v}: must be within −2 … 2 m/s²"
+                ));
+            }
+        }
+        for (r, row) in self.imu_accel_matrix.iter().enumerate() {
+            for (c, v) in row.iter().enumerate() {
+                let ok = if r == c {
+                    (0.5..=1.5).contains(v)
+                } else {
+                    v.abs() <= 0.5
+                };
+                if !(v.is_finite() && ok) {
+                    return Err(format!(
+                        "estimator.imu_accel_matrix[{r}][{c}] = {v}: must be within {}",
+                        if r == c {
+                            "0.5 … 1.5"
+                        } else {
+                            "−0.5 … 0.5"
+                        }
+                    ));
+                }
             }
         }
         if !(self.gate_p > 0.0 && self.gate_p < 0.5) {
@@ -221,6 +268,18 @@ impl FusionConfig {
             }
             _ => Ok(()),
         }
+    }
+}
+
+impl FusionConfig {
+    /// An IMU sample corrected with the configured calibration: (A·(f − b), ω − b_g), body FLU.
+    pub fn correct_imu(&self, accel: [f64; 3], gyro: [f64; 3]) -> ([f64; 3], [f64; 3]) {
+        let a = &self.imu_accel_matrix;
+        let d: [f64; 3] = std::array::from_fn(|k| accel[k] - self.imu_accel_bias_mps2[k]);
+        (
+            std::array::from_fn(|r| a[r][0] * d[0] + a[r][1] * d[1] + a[r][2] * d[2]),
+            std::array::from_fn(|k| gyro[k] - self.imu_gyro_bias_rad_s[k]),
+        )
     }
 }
 
@@ -325,5 +384,29 @@ mod tests {
             ..Default::default()
         };
         assert!(c.validate().is_err());
+        let mut c = FusionConfig::default();
+        c.imu_accel_matrix[1][1] = f64::NAN;
+        assert!(
+            c.validate()
+                .unwrap_err()
+                .contains("estimator.imu_accel_matrix[1][1]")
+        );
+    }
+
+    #[test]
+    fn imu_correction_is_a_times_f_minus_b() {
+        let c = FusionConfig {
+            imu_gyro_bias_rad_s: [0.1, 0.0, -0.01],
+            imu_accel_bias_mps2: [0.5, 0.0, 0.0],
+            imu_accel_matrix: [[1.0, 0.1, 0.0], [0.0, 2.0, 0.0], [0.0, 0.0, 1.0]],
+            ..Default::default()
+        };
+        let (f, w) = c.correct_imu([1.5, 1.0, 9.8], [0.1, 0.2, 0.0]);
+        assert_eq!(f, [1.1, 2.0, 9.8]);
+        assert_eq!(w, [0.0, 0.2, 0.01]);
+        assert_eq!(
+            FusionConfig::default().correct_imu([1.0, 2.0, 3.0], [4.0, 5.0, 6.0]),
+            ([1.0, 2.0, 3.0], [4.0, 5.0, 6.0])
+        );
     }
 }

@@ -34,7 +34,7 @@ pub enum Input {
 
 impl Input {
     /// Fixed order of inputs with equal timestamps (deterministic processing).
-    fn priority(&self) -> u8 {
+    pub fn priority(&self) -> u8 {
         match self {
             Input::Imu(_) => 0,
             Input::Vehicle(_) => 1,
@@ -52,7 +52,8 @@ impl Input {
         }
     }
 
-    fn header(&self) -> &trolley_msgs::Header {
+    /// The message header (times, validity, source).
+    pub fn header(&self) -> &trolley_msgs::Header {
         match self {
             Input::Imu(m) => &m.header,
             Input::Gnss(m) => &m.header,
@@ -272,8 +273,31 @@ impl Estimator {
         self.time_of(input)
     }
 
+    /// A vehicle report whose speed and steering have different latencies, as two inputs:
+    /// the speed part (steering bit cleared) and the steering part (speed bit cleared), each
+    /// applied at its own time of validity. Other inputs come back whole.
+    pub fn split(&self, input: &Input) -> (Input, Option<Input>) {
+        let (speed, steering) = (1 << vehicle_signal::SPEED, 1 << vehicle_signal::STEERING);
+        match input {
+            Input::Vehicle(m)
+                if m.header.valid & speed != 0
+                    && m.header.valid & steering != 0
+                    && self.cfg.speed_latency_s != self.cfg.steering_latency_s =>
+            {
+                let (mut a, mut b) = (*m, *m);
+                a.header.valid &= !steering;
+                b.header.valid &= !speed;
+                (Input::Vehicle(a), Some(Input::Vehicle(b)))
+            }
+            _ => (*input, None),
+        }
+    }
+
     fn time_of(&self, input: &Input) -> u64 {
         let latency = match input {
+            Input::Vehicle(m) if m.header.valid & (1 << vehicle_signal::SPEED) != 0 => {
+                self.cfg.speed_latency_s
+            }
             Input::Vehicle(_) => self.cfg.steering_latency_s,
             Input::Gnss(_) => self.cfg.gnss_latency_s,
             _ => 0.0,
@@ -292,6 +316,18 @@ impl Estimator {
             self.core.stats.invalid[src] += 1;
             return false;
         }
+        match self.split(input) {
+            (whole, None) => self.push_valid(&whole),
+            (speed, Some(steering)) => {
+                let a = self.push_valid(&speed);
+                self.push_valid(&steering) || a
+            }
+        }
+    }
+
+    /// Applies one validated input at its time of validity (rolling back if it is late).
+    fn push_valid(&mut self, input: &Input) -> bool {
+        let src = input.source();
         let t = self.time_of(input);
         let window = (self.cfg.history_s * 1e9) as u64;
         if self.core.ekf.is_some() && t + window < self.core.t {
@@ -485,14 +521,15 @@ impl Estimator {
     }
 
     fn on_imu(&mut self, t: u64, m: &ImuSample) {
-        self.core.stationary.imu(t, m.accel, m.gyro);
+        let (accel, gyro) = self.cfg.correct_imu(m.accel, m.gyro);
+        self.core.stationary.imu(t, accel, gyro);
         if self.core.ekf.is_none() || !m.header.has(imu_valid::GYRO) {
             return;
         }
         let sigma = self.cfg.gyro_sigma;
         self.scalar(
             |s| &mut s.gyro,
-            m.gyro[2],
+            gyro[2],
             {
                 let x = &self.core.ekf.as_ref().unwrap().x;
                 x[W] + x[BG]
@@ -503,33 +540,37 @@ impl Estimator {
         );
     }
 
+    /// A vehicle report: the speed update and/or (when the report carries the steering) the
+    /// bicycle constraint; [`Estimator::split`] may have separated the two.
     fn on_vehicle(&mut self, t: u64, m: &VehicleState) {
         let speed_ok = m.header.valid & (1 << vehicle_signal::SPEED) != 0
             && m.stale & (1 << vehicle_signal::SPEED) == 0
             && m.flags & vehicle_flags::SPEED_VALID != 0;
-        if !speed_ok {
-            return;
+        if speed_ok {
+            self.core.stationary.speed(t, m.speed_mps);
+            self.core.last_speed = Some((t, m.speed_mps));
         }
-        self.core.stationary.speed(t, m.speed_mps);
-        self.core.last_speed = Some((t, m.speed_mps));
         if self.core.ekf.is_none() {
             return;
         }
-        let v = m.speed_mps;
-        let sv = self.cfg.speed_sigma + self.cfg.speed_sigma_scale * v.abs();
-        // Reported speed = scale × true speed.
-        let x = self.core.ekf.as_ref().unwrap().x;
-        self.scalar(
-            |s| &mut s.speed,
-            v,
-            x[SC] * x[V],
-            [0., 0., 0., x[SC], 0., 0., x[V], 0.],
-            sv * sv,
-            false,
-        );
+        if speed_ok {
+            let v = m.speed_mps;
+            let sv = self.cfg.speed_sigma + self.cfg.speed_sigma_scale * v.abs();
+            // Reported speed = scale × true speed.
+            let x = self.core.ekf.as_ref().unwrap().x;
+            self.scalar(
+                |s| &mut s.speed,
+                v,
+                x[SC] * x[V],
+                [0., 0., 0., x[SC], 0., 0., x[V], 0.],
+                sv * sv,
+                false,
+            );
+        }
         let steering_ok = m.header.valid & (1 << vehicle_signal::STEERING) != 0
             && m.stale & (1 << vehicle_signal::STEERING) == 0;
-        if steering_ok && v.abs() > 0.3 && !self.core.stationary.is_stationary() {
+        let moving = self.core.ekf.as_ref().unwrap().x[V].abs() > 0.3;
+        if steering_ok && moving && !self.core.stationary.is_stationary() {
             // Bicycle constraint: ω − v/L · tan(δ_measured − δ₀) = 0.
             let l = self.cfg.wheelbase_m;
             let x = self.core.ekf.as_ref().unwrap().x;

@@ -13,18 +13,22 @@ use trolley_msgs::{GnssFix, Header, ImuSample, InsSolution, gnss_valid, imu_vali
 pub struct SensorConfig {
     /// Gyro white noise per sample, rad/s.
     pub gyro_sigma: f64,
-    /// Turn-on gyro z bias, rad/s.
-    pub gyro_bias: f64,
-    /// Gyro bias random walk, rad/s/√s.
+    /// Turn-on gyro bias (x, y, z body FLU), rad/s: ω_meas = ω_true + bias (+ Earth rate).
+    pub gyro_bias: [f64; 3],
+    /// Gyro z bias random walk, rad/s/√s.
     pub gyro_bias_walk: f64,
     /// Accelerometer white noise, m/s².
     pub accel_sigma: f64,
     /// Vibration: extra accelerometer noise per m/s of speed, m/s².
     pub vibration: f64,
-    /// Accelerometer misalignment about z, rad, and scale error.
-    pub accel_misalignment: f64,
-    /// Accelerometer scale error (fraction).
-    pub accel_scale: f64,
+    /// Accelerometer scale/misalignment matrix M (body FLU): f_meas = M·f_true + accel_bias.
+    pub accel_matrix: [[f64; 3]; 3],
+    /// Accelerometer bias (body FLU), m/s².
+    pub accel_bias: [f64; 3],
+    /// Add the Earth's rotation (7.29e-5 rad/s) to the gyro, as a real gyro senses it.
+    pub earth_rate: bool,
+    /// INS velocity white noise, m/s.
+    pub ins_velocity_sigma: f64,
     /// GNSS white position noise, m.
     pub gnss_sigma: f64,
     /// GNSS slow wander (Gauss–Markov σ, m; τ 60 s).
@@ -61,12 +65,20 @@ impl Default for SensorConfig {
     fn default() -> Self {
         SensorConfig {
             gyro_sigma: 0.0035f64.to_radians() * 10.0 * 5.0,
-            gyro_bias: 0.05f64.to_radians(),
+            gyro_bias: [
+                -0.02f64.to_radians(),
+                0.03f64.to_radians(),
+                0.05f64.to_radians(),
+            ],
             gyro_bias_walk: 2e-5,
             accel_sigma: 0.01,
             vibration: 0.03,
-            accel_misalignment: 1f64.to_radians(),
-            accel_scale: 0.01,
+            // 1 % scale and a 1° yaw misalignment of the mount in the plane; the z axis tilted
+            // by 0.3° towards x.
+            accel_matrix: Self::mount(0.01, 1f64.to_radians(), 0.3f64.to_radians()),
+            accel_bias: [0.04, -0.03, 0.05],
+            earth_rate: true,
+            ins_velocity_sigma: 0.03,
             gnss_sigma: 0.3,
             gnss_wander: 0.8,
             gnss_jump_prob: 0.004,
@@ -85,6 +97,36 @@ impl Default for SensorConfig {
         }
     }
 }
+
+impl SensorConfig {
+    /// A mount: scale error `scale` (fraction) on x and y, yaw misalignment `yaw` rad, z axis
+    /// tilted by `tilt` rad towards x (small angles).
+    pub fn mount(scale: f64, yaw: f64, tilt: f64) -> [[f64; 3]; 3] {
+        let k = 1.0 + scale;
+        let (s, c) = yaw.sin_cos();
+        [
+            [k * c, -k * s, tilt],
+            [k * s, k * c, 0.0],
+            [-tilt, 0.0, 1.0],
+        ]
+    }
+
+    /// The sensor errors that the baseline design's correction table removes
+    /// (`estimator.md` §2.1: f_true = A·f_meas + c): M = A⁻¹, bias = −A⁻¹·c.
+    pub fn design_imu_errors() -> ([[f64; 3]; 3], [f64; 3]) {
+        let a = nalgebra::Matrix3::new(
+            0.9107, 0.084, -0.0053, -0.0356, 0.900, -0.0016, 0.0265, -0.0435, 0.9818,
+        );
+        let c = nalgebra::Vector3::new(0.056, 0.1009, -0.200);
+        let m = a.try_inverse().expect("the design matrix is regular");
+        let b = -(m * c);
+        let rows = |r: usize| [m[(r, 0)], m[(r, 1)], m[(r, 2)]];
+        ([rows(0), rows(1), rows(2)], [b[0], b[1], b[2]])
+    }
+}
+
+/// Earth's rotation rate, rad/s (WGS-84).
+pub const EARTH_RATE: f64 = 7.292_115e-5;
 
 /// What the PacMOD reports say at one instant (before encoding).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -138,7 +180,7 @@ pub struct Sensors {
     datum: Datum,
     rng: Rng,
     tick: u64,
-    bias: f64,
+    bias: [f64; 3],
     gnss_wander: [[f64; 2]; 2],
     ins_wander: [f64; 2],
     ins_rest_offset: [f64; 2],
@@ -176,6 +218,16 @@ impl Sensors {
         self.datum
     }
 
+    /// The Earth's rotation in body FLU on level ground with heading `yaw` (ENU):
+    /// Ω·[0, cos φ, sin φ] in ENU, rotated into the body.
+    fn earth_rate_body(&self, yaw: f64) -> [f64; 3] {
+        let lat = self.world.datum[0].to_radians();
+        let (n, u) = (EARTH_RATE * lat.cos(), EARTH_RATE * lat.sin());
+        let (s, c) = yaw.sin_cos();
+        // Body x = (cos ψ, sin ψ) in ENU, body y = (−sin ψ, cos ψ).
+        [n * s, n * c, u]
+    }
+
     fn point(t: &Truth, arm: [f64; 2]) -> [f64; 2] {
         let (s, c) = t.yaw.sin_cos();
         [
@@ -197,22 +249,29 @@ impl Sensors {
         let mut out = Vec::with_capacity(4);
         let n = self.tick;
         self.tick += 1;
-        self.bias += c.gyro_bias_walk * TICK_S.sqrt() * self.rng.normal();
+        self.bias[2] += c.gyro_bias_walk * TICK_S.sqrt() * self.rng.normal();
         // IMU, 100 Hz. Specific force in FLU: forward accel, centripetal, gravity.
         let vib = c.accel_sigma + c.vibration * t.speed.abs();
         let f = [t.accel, t.speed * t.yaw_rate, 9.80665];
-        let (ms, mc) = c.accel_misalignment.sin_cos();
-        let k = 1.0 + c.accel_scale;
-        let accel = [
-            k * (mc * f[0] - ms * f[1]) + vib * self.rng.normal(),
-            k * (ms * f[0] + mc * f[1]) + vib * self.rng.normal(),
-            f[2] + vib * self.rng.normal(),
-        ];
-        let gyro = [
-            c.gyro_sigma * self.rng.normal(),
-            c.gyro_sigma * self.rng.normal(),
-            t.yaw_rate + self.bias + c.gyro_sigma * self.rng.normal(),
-        ];
+        let m = &c.accel_matrix;
+        let mut accel = [0.0; 3];
+        for (i, a) in accel.iter_mut().enumerate() {
+            *a = m[i][0] * f[0]
+                + m[i][1] * f[1]
+                + m[i][2] * f[2]
+                + c.accel_bias[i]
+                + vib * self.rng.normal();
+        }
+        let earth = if c.earth_rate {
+            self.earth_rate_body(t.yaw)
+        } else {
+            [0.0; 3]
+        };
+        let rate = [0.0, 0.0, t.yaw_rate];
+        let mut gyro = [0.0; 3];
+        for (i, g) in gyro.iter_mut().enumerate() {
+            *g = rate[i] + earth[i] + self.bias[i] + c.gyro_sigma * self.rng.normal();
+        }
         let mut imu = ImuSample {
             accel,
             gyro,
@@ -307,7 +366,11 @@ impl Sensors {
                 lat_deg: lat,
                 lon_deg: lon,
                 alt_m: alt,
-                velocity_enu: [t.speed * cc, t.speed * s, 0.0],
+                velocity_enu: [
+                    t.speed * cc + c.ins_velocity_sigma * self.rng.normal(),
+                    t.speed * s + c.ins_velocity_sigma * self.rng.normal(),
+                    c.ins_velocity_sigma * self.rng.normal(),
+                ],
                 velocity_body: [t.speed, 0.0, 0.0],
                 position_std: 0.5,
                 velocity_std: 0.05,
@@ -383,7 +446,6 @@ impl Sensors {
                 out.push(Event::Gnss(fix));
             }
         }
-        let _ = self.world;
         out
     }
 }

@@ -2,11 +2,13 @@
 //! steering-wheel offset and the steering-report latency from recorded drives, by least
 //! squares of the bicycle-model yaw rate against the gyro (estimator.md §2.2):
 //! ω·L/v = (δ_sw − δ₀)/SR, the report shifted by the latency; the gyro bias is taken from the
-//! standstill segments first. Refuses when the data cannot support the estimate.
+//! standstill segments first. The speed is the INS's forward speed when the capture has it
+//! (the wheel speed's scale error would bias the ratio), and the wheel-speed scale is reported
+//! beside. The bicycle model's heading, integrated over 10 s windows from the INS heading, is
+//! reported before and after as a check. Refuses when the data cannot support the estimate.
 
-use crate::replay::load_inputs;
-use trolley_fusion::Input;
-use trolley_pacmod_proto::vehicle::VehicleConfig;
+use super::{Series, plot, refuse};
+use trolley_pacmod_proto::vehicle::SteeringMap;
 
 /// Gyro z samples: (time s, rad/s, body FLU).
 pub type GyroSeries = [(f64, f64)];
@@ -28,6 +30,12 @@ pub struct SteeringArgs {
     /// One JSON object on stdout instead of the table.
     #[arg(long)]
     pub json: bool,
+    /// Draw the yaw rate and the integrated heading, model vs reference, before and after.
+    #[arg(long, value_name = "FILE.png")]
+    pub plot: Option<std::path::PathBuf>,
+    /// The ratio assumed before calibration (for the plot and the heading check).
+    #[arg(long, default_value_t = 21.5)]
+    pub prior_ratio: f64,
 }
 
 /// The result of a steering calibration.
@@ -107,18 +115,20 @@ pub fn fit(
         // The report lags the yaw response: the wheel angle behind ω(t) is reported at t + lag.
         let mut rows = Vec::with_capacity(gyro.len());
         for &(t, w) in gyro {
-            let Some((v, sw)) = interp(vehicle, t + lag) else {
+            // Speed at the gyro's time, the hand-wheel angle `lag` later.
+            let (Some((v, _)), Some((_, sw))) = (interp(vehicle, t), interp(vehicle, t + lag))
+            else {
                 continue;
             };
             if v.abs() < 1.0 {
                 continue;
             }
-            rows.push((sw, (w - bias) * wheelbase / v, v));
+            rows.push((sw, ((w - bias) * wheelbase / v).atan(), v));
         }
         if rows.len() < 200 {
             continue;
         }
-        // y = a·sw + b (small angles: tan δ ≈ δ; δ ≤ 0.6 rad on a cart).
+        // δ = atan(ω·L/v) = a·sw + b, exactly linear in the hand-wheel angle for a ratio map.
         let n = rows.len() as f64;
         let (sx, sy) = rows.iter().fold((0.0, 0.0), |(a, b), r| (a + r.0, b + r.1));
         let (mx, my) = (sx / n, sy / n);
@@ -136,7 +146,7 @@ pub fn fit(
         let cov_ab = -mx * s2 / sxx;
         let ratio = 1.0 / a;
         let offset = -b / a;
-        // Yaw-rate residual (rad/s): y residual × v / L.
+        // Yaw-rate residual (rad/s): road-wheel residual × v / L (dω/dδ ≈ v/L near centre).
         let resid_w = (rows
             .iter()
             .zip(&resid)
@@ -170,7 +180,9 @@ fn speed_at(vehicle: &VehicleSeries, t: f64) -> Option<f64> {
     interp(vehicle, t).map(|(v, _)| v)
 }
 
-fn interp(vehicle: &VehicleSeries, t: f64) -> Option<(f64, f64)> {
+/// Speed and steering-wheel angle at `t`, linearly interpolated (None outside or across a
+/// gap of more than 0.2 s).
+pub(crate) fn interp(vehicle: &VehicleSeries, t: f64) -> Option<(f64, f64)> {
     let i = vehicle.partition_point(|v| v.0 < t);
     if i == 0 || i >= vehicle.len() {
         return None;
@@ -183,59 +195,164 @@ fn interp(vehicle: &VehicleSeries, t: f64) -> Option<(f64, f64)> {
     Some((a.1 + f * (b.1 - a.1), a.2 + f * (b.2 - a.2)))
 }
 
+/// What the report adds to the fit: the wheel-speed scale and the heading check.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct SteeringReport {
+    /// The fit.
+    #[serde(flatten)]
+    pub fit: SteeringFit,
+    /// PacMOD wheel speed / INS forward speed (1 = exact); absent without the INS.
+    pub wheel_speed_scale: Option<f64>,
+    /// RMS heading error of the bicycle model integrated over 10 s windows from the INS
+    /// heading, with the prior ratio (no offset, no latency) and with the fit, rad.
+    pub heading_rms_rad: Option<[f64; 2]>,
+}
+
+/// The vehicle series the fit uses: the INS's forward speed at each report when the capture
+/// has the INS (zero where the wheels say standstill: the standstill test stays the wheels'),
+/// and the wheel-speed scale PacMOD / INS over the reports above 1 m/s.
+pub fn with_reference_speed(s: &Series) -> (Vec<(f64, f64, f64)>, Option<f64>) {
+    if s.ins.len() < 100 {
+        return (s.vehicle.clone(), None);
+    }
+    let (mut num, mut den) = (0.0, 0.0);
+    let series = s
+        .vehicle
+        .iter()
+        .filter_map(|&(t, v, sw)| {
+            let r = if v.abs() < 0.01 {
+                0.0
+            } else {
+                s.ins_at(t)?.forward_speed()
+            };
+            if r.abs() > 1.0 {
+                num += v * r;
+                den += r * r;
+            }
+            Some((t, r, sw))
+        })
+        .collect();
+    (series, (den > 0.0).then(|| num / den))
+}
+
+/// Model yaw rate (rad/s) at `t` for a ratio, offset and latency.
+fn model_rate(vehicle: &VehicleSeries, t: f64, wheelbase: f64, m: (f64, f64, f64)) -> f64 {
+    let (ratio, offset, lag) = m;
+    interp(vehicle, t + lag).map_or(0.0, |(v, sw)| v / wheelbase * ((sw - offset) / ratio).tan())
+}
+
+/// RMS heading error of the model integrated from the INS heading over 10 s windows, rad.
+fn heading_rms(s: &Series, vehicle: &VehicleSeries, wheelbase: f64, m: (f64, f64, f64)) -> f64 {
+    let (mut sum, mut n) = (0.0, 0usize);
+    let mut anchor: Option<(f64, f64)> = None; // (window start, model heading)
+    let mut last_t = None;
+    for r in &s.ins {
+        let (start, mut heading) = *anchor.get_or_insert((r.t, r.ypr[0]));
+        if r.t - start >= 10.0 {
+            anchor = Some((r.t, r.ypr[0]));
+            last_t = Some(r.t);
+            continue;
+        }
+        if let Some(t0) = last_t {
+            let dt: f64 = r.t - t0;
+            heading += model_rate(vehicle, 0.5 * (t0 + r.t), wheelbase, m) * dt;
+            anchor = Some((start, heading));
+            let e = trolley_fusion::ekf::wrap(heading - r.ypr[0]);
+            sum += e * e;
+            n += 1;
+        }
+        last_t = Some(r.t);
+    }
+    (sum / n.max(1) as f64).sqrt()
+}
+
 /// Runs the command; exit code 3 when the data cannot support the estimate.
 pub fn run_steering(args: &SteeringArgs) -> Result<i32, String> {
-    let inputs = load_inputs(Some(&args.vn300), Some(&args.can), VehicleConfig::default())?;
-    let mut gyro = Vec::new();
-    let mut vehicle = Vec::new();
-    for i in &inputs {
-        match i {
-            Input::Imu(m) => gyro.push((m.header.host_mono_ns as f64 * 1e-9, m.gyro[2])),
-            Input::Vehicle(m) => vehicle.push((
-                m.header.host_mono_ns as f64 * 1e-9,
-                m.speed_mps,
-                m.steering_wheel_manual_rad,
-            )),
-            _ => {}
+    let s = Series::load(&args.vn300, Some(&args.can))?;
+    let gyro: Vec<(f64, f64)> = s.imu.iter().map(|r| (r.t, r.gyro[2])).collect();
+    let (vehicle, scale) = with_reference_speed(&s);
+    let f = match fit(&gyro, &vehicle, args.wheelbase) {
+        Ok(f) => f,
+        Err(reason) => return Ok(refuse("steering", &reason, args.json)),
+    };
+    let prior = (args.prior_ratio, 0.0, 0.0);
+    let fitted = (f.steering_ratio, f.steering_offset_rad, f.latency_s);
+    let report = SteeringReport {
+        heading_rms_rad: (s.ins.len() >= 100).then(|| {
+            [
+                heading_rms(&s, &vehicle, args.wheelbase, prior),
+                heading_rms(&s, &vehicle, args.wheelbase, fitted),
+            ]
+        }),
+        wheel_speed_scale: scale,
+        fit: f.clone(),
+    };
+    if args.json {
+        println!("{}", serde_json::to_string(&report).unwrap());
+    } else {
+        println!(
+            " steering ratio      {:.3} ± {:.3}",
+            f.steering_ratio, f.steering_ratio_std
+        );
+        println!(
+            " steering offset     {:.4} ± {:.4} rad ({:.2}°)",
+            f.steering_offset_rad,
+            f.steering_offset_std_rad,
+            f.steering_offset_rad.to_degrees()
+        );
+        println!(" report latency      {:.3} s", f.latency_s);
+        println!(
+            " yaw-rate residual   {:.4} rad/s over {} samples (gyro bias {:.5} rad/s removed)",
+            f.residual_rad_s, f.samples, f.gyro_bias_rad_s
+        );
+        match scale {
+            Some(k) => println!(" wheel-speed scale   {k:.4} (PacMOD / INS forward speed)"),
+            None => println!(" wheel-speed scale   – (no INS in the capture: PacMOD speed used)"),
         }
+        if let Some([before, after]) = report.heading_rms_rad {
+            println!(
+                " heading, 10 s model runs vs INS: RMS {:.2}° with ratio {:.2} → {:.2}° fitted",
+                before.to_degrees(),
+                args.prior_ratio,
+                after.to_degrees()
+            );
+        }
+        println!("\n# for deploy/config/trolley-pacmod.toml and trolley-estimator.toml");
+        println!(
+            "[vehicle]\nsteering_map = \"ratio\"\nsteering_ratio = {:.3}\nsteering_offset_rad = {:.4}\n",
+            f.steering_ratio, f.steering_offset_rad
+        );
+        println!("[estimator]\nsteering_latency_s = {:.3}", f.latency_s);
     }
-    match fit(&gyro, &vehicle, args.wheelbase) {
-        Ok(f) => {
-            if args.json {
-                println!("{}", serde_json::to_string(&f).unwrap());
-            } else {
-                println!(
-                    " steering ratio      {:.3} ± {:.3}",
-                    f.steering_ratio, f.steering_ratio_std
-                );
-                println!(
-                    " steering offset     {:.4} ± {:.4} rad ({:.2}°)",
-                    f.steering_offset_rad,
-                    f.steering_offset_std_rad,
-                    f.steering_offset_rad.to_degrees()
-                );
-                println!(" report latency      {:.3} s", f.latency_s);
-                println!(
-                    " yaw-rate residual   {:.4} rad/s over {} samples (gyro bias {:.5} rad/s removed)",
-                    f.residual_rad_s, f.samples, f.gyro_bias_rad_s
-                );
-                println!("\n# for deploy/config/trolley-pacmod.toml and trolley-estimator.toml");
-                println!(
-                    "[vehicle]\nsteering_map = \"ratio\"\nsteering_ratio = {:.3}\nsteering_offset_rad = {:.4}\n",
-                    f.steering_ratio, f.steering_offset_rad
-                );
-                println!("[estimator]\nsteering_latency_s = {:.3}", f.latency_s);
-            }
-            Ok(0)
-        }
-        Err(reason) => {
-            if args.json {
-                println!("{}", serde_json::json!({ "refused": reason }));
-            } else {
-                eprintln!("trolley calibrate steering: refused: {reason}");
-            }
-            Ok(3)
-        }
+    if let Some(path) = &args.plot {
+        let rate = |m: (f64, f64, f64)| -> Vec<(f64, f64)> {
+            gyro.iter()
+                .step_by(5)
+                .map(|&(t, _)| (t, model_rate(&vehicle, t, args.wheelbase, m)))
+                .collect()
+        };
+        let reference: Vec<(f64, f64)> = gyro
+            .iter()
+            .step_by(5)
+            .map(|&(t, w)| (t, w - f.gyro_bias_rad_s))
+            .collect();
+        plot::panels(
+            path,
+            &[&[
+                (reference, plot::REFERENCE),
+                (rate(prior), plot::BEFORE),
+                (rate(fitted), plot::AFTER),
+            ]],
+        )?;
+    }
+    Ok(0)
+}
+
+/// The steering map of a fit, for the PacMOD vehicle view.
+pub fn steering_map(f: &SteeringFit) -> SteeringMap {
+    SteeringMap::Ratio {
+        ratio: f.steering_ratio,
+        offset_rad: f.steering_offset_rad,
     }
 }
 
