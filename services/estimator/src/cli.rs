@@ -234,6 +234,8 @@ fn publish_health(
         }
         h.set("invalid_inputs", s.invalid.iter().sum::<u64>() as f64);
         h.set("too_old", s.too_old.iter().sum::<u64>() as f64);
+        h.set("from_future", s.from_future.iter().sum::<u64>() as f64);
+        h.set("time_jumps", s.time_jumps as f64);
         h.set("rolled_back", s.rolled_back as f64);
         h.set("gnss_rejected", s.gnss_pos.rejected as f64);
         h.set("ins_rejected", s.ins.rejected as f64);

@@ -98,6 +98,10 @@ pub struct Stats {
     pub invalid: [u64; 4],
     /// Inputs older than the history window, per source.
     pub too_old: [u64; 4],
+    /// Inputs more than `max_lead_s` ahead of the filter (a clock or stamp fault), per source.
+    pub from_future: [u64; 4],
+    /// Times the whole input stream moved ahead and the filter followed it.
+    pub time_jumps: u64,
     /// Inputs merged by rolling back.
     pub rolled_back: u64,
     /// Prediction steps clamped to `max_dt_s`.
@@ -171,7 +175,13 @@ pub struct Estimator {
     /// filter state before it.
     history: VecDeque<Entry>,
     since_snapshot: usize,
+    /// Inputs far ahead of the filter, as a run: (first, last) time of validity, ns.
+    ahead: Option<(u64, u64)>,
 }
+
+/// How long (of their own timeline) inputs must keep arriving far ahead of the filter, with
+/// nothing in between at the filter's time, before the filter follows them, ns.
+const FOLLOW_AHEAD_AFTER_NS: u64 = 500_000_000;
 
 impl Estimator {
     /// An estimator with `cfg` (validate it first).
@@ -229,6 +239,7 @@ impl Estimator {
             cfg,
             history: VecDeque::new(),
             since_snapshot: 0,
+            ahead: None,
         }
     }
 
@@ -329,6 +340,25 @@ impl Estimator {
     fn push_valid(&mut self, input: &Input) -> bool {
         let src = input.source();
         let t = self.time_of(input);
+        let lead = (self.cfg.max_lead_s * 1e9) as u64;
+        if self.core.t > 0 && t > self.core.t.saturating_add(lead) {
+            // One stamp far ahead is a fault; the whole stream ahead for a while is a gap of
+            // every sensor (or a clock step): follow it, dropping the history behind.
+            let (first, last) = match self.ahead {
+                Some((f, l)) if t.abs_diff(l) <= lead => (f, l.max(t)),
+                _ => (t, t),
+            };
+            if last - first < FOLLOW_AHEAD_AFTER_NS {
+                self.ahead = Some((first, last));
+                self.core.stats.from_future[src] += 1;
+                return false;
+            }
+            self.ahead = None;
+            self.history.clear();
+            self.core.stats.time_jumps += 1;
+        } else {
+            self.ahead = None;
+        }
         let window = (self.cfg.history_s * 1e9) as u64;
         if self.core.ekf.is_some() && t + window < self.core.t {
             self.core.stats.too_old[src] += 1;

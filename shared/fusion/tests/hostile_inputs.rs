@@ -148,3 +148,28 @@ fn refusals_are_counted() {
     est.push(&build(0, [0.0; 6], 1_000_000));
     assert_eq!(est.stats().too_old[0], 1);
 }
+
+#[test]
+fn a_stamp_an_hour_ahead_is_refused_but_a_whole_stream_ahead_is_followed() {
+    let mut est = Estimator::new(FusionConfig::default());
+    let t0 = 10_000_000_000u64;
+    for k in 0..100u64 {
+        est.push(&build(3, [0.5; 6], t0 + k * 20_000_000));
+    }
+    assert!(est.initialized());
+    let hour = 3_600_000_000_000u64;
+    // One input an hour ahead: refused, and the filter goes on at its own time.
+    assert!(!est.push(&build(3, [0.5; 6], t0 + 2_000_000_000 + hour)));
+    assert_eq!(est.stats().from_future.iter().sum::<u64>(), 1);
+    assert!(est.push(&build(3, [0.5; 6], t0 + 2_020_000_000)));
+    // Every input 10 s ahead from now on (all sensors were away): refused for 0.5 s of their
+    // timeline, then followed.
+    let ahead = t0 + 12_000_000_000;
+    let accepted: Vec<bool> = (0..40u64)
+        .map(|k| est.push(&build(3, [0.5; 6], ahead + k * 20_000_000)))
+        .collect();
+    let first = accepted.iter().position(|a| *a).expect("followed");
+    assert_eq!(first, 25, "after 0.5 s of inputs ahead: {accepted:?}");
+    assert!(accepted[first..].iter().all(|a| *a));
+    assert_eq!(est.stats().time_jumps, 1);
+}

@@ -1,0 +1,328 @@
+//! Fault injection on the whole live pipeline (simulator on a pty and a unix CAN socket,
+//! `trolley-vn300`, `trolley-pacmod`, `trolley-estimator`, this test as the consumer):
+//!
+//! * each driver SIGKILLed at a random moment and restarted, `TROLLEY_FAULT_CYCLES` times
+//!   each (default 50): the estimator never stops publishing, flags the missing input while the
+//!   driver is dead, and resumes fusing soon after the driver publishes again;
+//! * a driver SIGSTOPped: treated as gone; SIGCONT: back;
+//! * the estimator SIGKILLed: the pose ages, fresh poses after the restart;
+//! * the iceoryx2 resources of the domain are back to their count before the faults.
+//!
+//! Times are reported, not asserted against wall-clock targets, except for generous bounds
+//! that only a real defect exceeds (machines are shared and noisy).
+
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+use trolley_bus::{Bus, BusConfig, Topic};
+use trolley_msgs::{ImuSample, Pose, VehicleState, now_monotonic_ns, pose_flags};
+use trolley_tests::{PATIENCE, Proc, workspace_bin};
+
+/// What the consumer saw: each pose's arrival, publication stamp and flags.
+#[derive(Default)]
+struct Seen {
+    poses: Vec<(Instant, u64, u32)>,
+    /// First IMU sample and first vehicle state after each mark (driver back on the bus).
+    first_imu_after: Vec<Option<Instant>>,
+    first_vehicle_after: Vec<Option<Instant>>,
+}
+
+struct Rng(u64);
+impl Rng {
+    fn uniform(&mut self, lo: f64, hi: f64) -> f64 {
+        self.0 = self
+            .0
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        lo + (hi - lo) * ((self.0 >> 11) as f64 / (1u64 << 53) as f64)
+    }
+}
+
+struct Pipeline {
+    dir: PathBuf,
+    domain: BusConfig,
+    link: PathBuf,
+    sock: PathBuf,
+    cfg: PathBuf,
+}
+
+impl Pipeline {
+    fn vn300(&self) -> Proc {
+        Proc::spawn(
+            &workspace_bin("trolley-vn300"),
+            &["--port", self.link.to_str().unwrap(), "--configure"],
+            &self.domain,
+        )
+    }
+    fn pacmod(&self) -> Proc {
+        let can = format!("unix:{}", self.sock.display());
+        Proc::spawn(
+            &workspace_bin("trolley-pacmod"),
+            &["--can", &can],
+            &self.domain,
+        )
+    }
+    fn estimator(&self) -> Proc {
+        Proc::spawn(
+            &workspace_bin("trolley-estimator"),
+            &["--config", self.cfg.to_str().unwrap()],
+            &self.domain,
+        )
+    }
+}
+
+fn wait_until(what: &str, mut f: impl FnMut() -> bool) {
+    let end = Instant::now() + PATIENCE;
+    while !f() {
+        assert!(Instant::now() < end, "timed out waiting for {what}");
+        std::thread::sleep(Duration::from_millis(5));
+    }
+}
+
+fn percentile(v: &mut [f64], q: f64) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v.get(((v.len().max(1) - 1) as f64 * q).round() as usize)
+        .copied()
+        .unwrap_or(f64::NAN)
+}
+
+#[test]
+fn drivers_killed_hung_and_restarted_the_pose_keeps_flowing() {
+    let cycles: usize = std::env::var("TROLLEY_FAULT_CYCLES")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(50);
+    let dir = std::env::temp_dir().join(format!("trolley-faults-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let w = trolley_sim::WorldConfig::default();
+    let cfg = dir.join("estimator.toml");
+    std::fs::write(
+        &cfg,
+        format!(
+            "[estimator]\ndatum_lat_deg = {}\ndatum_lon_deg = {}\ndatum_alt_m = {}\ninput_timeout_s = 0.2\n",
+            w.datum[0], w.datum[1], w.datum[2]
+        ),
+    )
+    .unwrap();
+    let p = Pipeline {
+        domain: BusConfig::isolated(),
+        link: dir.join("vn300"),
+        sock: dir.join("can.sock"),
+        cfg,
+        dir,
+    };
+    let mut est = p.estimator();
+    let mut pacmod = p.pacmod();
+    wait_until("the PacMOD socket", || p.sock.exists());
+    let sim = Proc::spawn(
+        &workspace_bin("trolley"),
+        &[
+            "sim",
+            "--vn300",
+            p.link.to_str().unwrap(),
+            "--can",
+            p.sock.to_str().unwrap(),
+            "--seconds",
+            "3600",
+            "--out",
+            p.dir.to_str().unwrap(),
+        ],
+        &p.domain,
+    );
+    wait_until("the simulator's pty", || p.link.exists());
+    let mut vn300 = p.vn300();
+
+    // The consumer: every pose, and the drivers' first samples after each restart mark.
+    let seen = Arc::new(Mutex::new(Seen::default()));
+    let stop = Arc::new(AtomicBool::new(false));
+    let consumer = {
+        let (seen, stop, domain) = (seen.clone(), stop.clone(), p.domain.clone());
+        std::thread::spawn(move || {
+            let bus = Bus::open("fault_consumer", &domain).unwrap();
+            let poses = bus.subscriber::<Pose>(Topic::Pose).unwrap();
+            let imu = bus.subscriber::<ImuSample>(Topic::Imu).unwrap();
+            let veh = bus.subscriber::<VehicleState>(Topic::Vehicle).unwrap();
+            let mut last_cleanup = Instant::now();
+            while !stop.load(Ordering::Relaxed) {
+                let now = Instant::now();
+                let mut s = seen.lock().unwrap();
+                let _ = poses.drain(|x| s.poses.push((now, x.header.host_mono_ns, x.flags)));
+                let got_imu = imu.drain(|_| {}).map(|d| d.samples).unwrap_or(0) > 0;
+                let got_veh = veh.drain(|_| {}).map(|d| d.samples).unwrap_or(0) > 0;
+                if got_imu && let Some(slot @ None) = s.first_imu_after.last_mut() {
+                    *slot = Some(now);
+                }
+                if got_veh && let Some(slot @ None) = s.first_vehicle_after.last_mut() {
+                    *slot = Some(now);
+                }
+                drop(s);
+                if last_cleanup.elapsed() > Duration::from_millis(100) {
+                    bus.cleanup_dead_nodes();
+                    last_cleanup = Instant::now();
+                }
+                std::thread::sleep(Duration::from_millis(1));
+            }
+        })
+    };
+    let poses_since = |t: Instant| -> Vec<(Instant, u64, u32)> {
+        let s = seen.lock().unwrap();
+        s.poses.iter().filter(|x| x.0 >= t).copied().collect()
+    };
+    let fused_clean =
+        |x: &(Instant, u64, u32), mask: u32| x.2 & (mask | pose_flags::INITIALIZING) == 0;
+    let vn_mask = pose_flags::IMU_TIMEOUT | pose_flags::INS_TIMEOUT;
+    let veh_mask = pose_flags::VEHICLE_TIMEOUT;
+    let started = Instant::now();
+    wait_until("fused poses from the whole pipeline", || {
+        poses_since(started)
+            .iter()
+            .any(|x| fused_clean(x, vn_mask | veh_mask))
+    });
+    std::thread::sleep(Duration::from_millis(500));
+    let resources_before = p.domain.resource_files().len();
+
+    let mut rng = Rng(std::process::id() as u64 ^ 0x5eed);
+    let (mut flagged, mut resume_ms, mut restart_ms) = (0usize, Vec::new(), Vec::new());
+    let faults_from = Instant::now();
+    for cycle in 0..2 * cycles {
+        let is_vn = cycle % 2 == 0;
+        std::thread::sleep(Duration::from_secs_f64(rng.uniform(0.15, 0.5)));
+        let killed_at = Instant::now();
+        if is_vn {
+            vn300.signal(libc::SIGKILL);
+            let _ = vn300.wait_exit(PATIENCE);
+        } else {
+            pacmod.signal(libc::SIGKILL);
+            let _ = pacmod.wait_exit(PATIENCE);
+        }
+        std::thread::sleep(Duration::from_secs_f64(rng.uniform(0.3, 0.5)));
+        {
+            let mut s = seen.lock().unwrap();
+            s.first_imu_after.push(None);
+            s.first_vehicle_after.push(None);
+        }
+        let mask = if is_vn { vn_mask } else { veh_mask };
+        let dead: Vec<_> = poses_since(killed_at);
+        if dead.iter().any(|x| x.2 & mask != 0) {
+            flagged += 1;
+        }
+        let spawned = Instant::now();
+        if is_vn {
+            vn300 = p.vn300();
+        } else {
+            pacmod = p.pacmod();
+        }
+        // Back on the bus, then fused again.
+        let back = {
+            let end = Instant::now() + PATIENCE;
+            loop {
+                let s = seen.lock().unwrap();
+                let first = if is_vn {
+                    s.first_imu_after.last().copied().flatten()
+                } else {
+                    s.first_vehicle_after.last().copied().flatten()
+                };
+                drop(s);
+                if let Some(t) = first {
+                    break t;
+                }
+                assert!(
+                    Instant::now() < end,
+                    "cycle {cycle}: the driver never published"
+                );
+                std::thread::sleep(Duration::from_millis(2));
+            }
+        };
+        let fused_at = {
+            let end = Instant::now() + PATIENCE;
+            loop {
+                if let Some(x) = poses_since(back).iter().find(|x| x.2 & mask == 0) {
+                    break x.0;
+                }
+                assert!(Instant::now() < end, "cycle {cycle}: fusion never resumed");
+                std::thread::sleep(Duration::from_millis(2));
+            }
+        };
+        resume_ms.push((fused_at - back).as_secs_f64() * 1e3);
+        restart_ms.push((back - spawned).as_secs_f64() * 1e3);
+    }
+    let faults_took = faults_from.elapsed();
+
+    // Publication gaps over the whole fault phase (the estimator's own stamps).
+    let stamps: Vec<u64> = poses_since(faults_from).iter().map(|x| x.1).collect();
+    let mut gaps: Vec<f64> = stamps
+        .windows(2)
+        .map(|w| w[1].saturating_sub(w[0]) as f64 * 1e-6)
+        .collect();
+    let poses_in_faults = stamps.len();
+    let max_gap = gaps.iter().copied().fold(0.0, f64::max);
+    let p999_gap = percentile(&mut gaps, 0.999);
+    let over_two_periods = gaps.iter().filter(|g| **g > 20.0).count();
+
+    // SIGSTOP the VN-300 driver: gone; SIGCONT: back.
+    let stopped_at = Instant::now();
+    vn300.signal(libc::SIGSTOP);
+    std::thread::sleep(Duration::from_millis(600));
+    let hung_flagged = poses_since(stopped_at).iter().any(|x| x.2 & vn_mask != 0);
+    let cont_at = Instant::now();
+    vn300.signal(libc::SIGCONT);
+    wait_until("fusion after SIGCONT", || {
+        poses_since(cont_at + Duration::from_millis(50))
+            .iter()
+            .any(|x| fused_clean(x, vn_mask))
+    });
+    let hang_resume = cont_at.elapsed();
+
+    // SIGKILL the estimator: no fresh poses (the pose ages); restart: fresh poses.
+    est.signal(libc::SIGKILL);
+    let _ = est.wait_exit(PATIENCE);
+    let killed = Instant::now();
+    std::thread::sleep(Duration::from_millis(400));
+    let during = poses_since(killed + Duration::from_millis(50)).len();
+    let age_ms = (now_monotonic_ns() - seen.lock().unwrap().poses.last().map(|x| x.1).unwrap_or(0))
+        as f64
+        * 1e-6;
+    let _est2 = p.estimator();
+    let restarted = Instant::now();
+    wait_until("poses from the restarted estimator", || {
+        poses_since(restarted)
+            .iter()
+            .any(|x| fused_clean(x, vn_mask | veh_mask))
+    });
+    let est_back = restarted.elapsed();
+    let resources_after = p.domain.resource_files().len();
+
+    stop.store(true, Ordering::Relaxed);
+    consumer.join().unwrap();
+    drop((vn300, pacmod, sim));
+    let r50 = percentile(&mut resume_ms.clone(), 0.5);
+    let rmax = resume_ms.iter().copied().fold(0.0, f64::max);
+    let s50 = percentile(&mut restart_ms.clone(), 0.5);
+    eprintln!(
+        "{} SIGKILL/restart cycles ({cycles} per driver) in {:.1} s: missing input flagged in {flagged}; \
+         driver back on the bus p50 {s50:.0} ms after spawn; fusion resumed after the driver's \
+         first sample p50 {r50:.1} ms, max {rmax:.1} ms; {poses_in_faults} poses, publication gap \
+         p99.9 {p999_gap:.1} ms, max {max_gap:.1} ms, {over_two_periods} gaps > 20 ms; \
+         SIGSTOP flagged {hung_flagged}, fused again {hang_resume:?} after SIGCONT; estimator \
+         killed: {during} poses, pose age {age_ms:.0} ms, fresh poses {est_back:?} after restart; \
+         iceoryx2 files {resources_before} → {resources_after}",
+        2 * cycles,
+        faults_took.as_secs_f64()
+    );
+    assert_eq!(flagged, 2 * cycles, "every dead driver is flagged");
+    assert!(rmax < 200.0, "fusion resumed after {rmax:.1} ms");
+    assert!(
+        max_gap < 250.0,
+        "the estimator stopped publishing for {max_gap:.1} ms"
+    );
+    assert!(hung_flagged, "a SIGSTOPped driver counts as gone");
+    assert_eq!(during, 0, "no poses while the estimator is dead");
+    assert!(age_ms >= 350.0, "the consumer sees the pose age grow");
+    assert!(
+        resources_after <= resources_before,
+        "iceoryx2 resources {resources_before} → {resources_after}"
+    );
+    let _ = std::fs::remove_dir_all(Path::new(&p.dir));
+}
