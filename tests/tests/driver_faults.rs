@@ -166,7 +166,7 @@ fn vn300_driver_survives_garbage_cut_packets_and_reopen_publishing_only_whole_pa
     );
     let h = latest_health(&health, |h| h.get("connects").unwrap_or(0.0) >= 2.0);
     eprintln!(
-        "published {} of {} whole packets; crc failures {:?}, bad headers {:?}, bytes skipped {:?}, connects {:?}",
+        "{whole_len}-byte packet cut at each position; published {} of {} whole packets; crc failures {:?}, bad headers {:?}, bytes skipped {:?}, connects {:?}",
         published.len(),
         sent.len(),
         h.get("crc_failures"),

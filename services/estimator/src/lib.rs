@@ -34,6 +34,24 @@ pub struct EstimatorConfig {
     pub output: OutputSection,
     /// Bus domain.
     pub bus: BusSection,
+    /// `[serial]` of the other processes: accepted so that one vehicle file serves every process; ignored here.
+    #[doc(hidden)]
+    pub serial: Option<serde::de::IgnoredAny>,
+    /// `[sensor]` of the other processes: accepted so that one vehicle file serves every process; ignored here.
+    #[doc(hidden)]
+    pub sensor: Option<serde::de::IgnoredAny>,
+    /// `[health]` of the other processes: accepted so that one vehicle file serves every process; ignored here.
+    #[doc(hidden)]
+    pub health: Option<serde::de::IgnoredAny>,
+    /// `[can]` of the other processes: accepted so that one vehicle file serves every process; ignored here.
+    #[doc(hidden)]
+    pub can: Option<serde::de::IgnoredAny>,
+    /// `[pacmod]` of the other processes: accepted so that one vehicle file serves every process; ignored here.
+    #[doc(hidden)]
+    pub pacmod: Option<serde::de::IgnoredAny>,
+    /// `[vehicle]` of the other processes: accepted so that one vehicle file serves every process; ignored here.
+    #[doc(hidden)]
+    pub vehicle: Option<serde::de::IgnoredAny>,
 }
 
 impl EstimatorConfig {

@@ -104,6 +104,21 @@ pub struct PacmodConfig {
     pub vehicle: VehicleSection,
     /// Bus domain.
     pub bus: BusSection,
+    /// `[serial]` of the other processes: accepted so that one vehicle file serves every process; ignored here.
+    #[doc(hidden)]
+    pub serial: Option<serde::de::IgnoredAny>,
+    /// `[sensor]` of the other processes: accepted so that one vehicle file serves every process; ignored here.
+    #[doc(hidden)]
+    pub sensor: Option<serde::de::IgnoredAny>,
+    /// `[health]` of the other processes: accepted so that one vehicle file serves every process; ignored here.
+    #[doc(hidden)]
+    pub health: Option<serde::de::IgnoredAny>,
+    /// `[estimator]` of the other processes: accepted so that one vehicle file serves every process; ignored here.
+    #[doc(hidden)]
+    pub estimator: Option<serde::de::IgnoredAny>,
+    /// `[output]` of the other processes: accepted so that one vehicle file serves every process; ignored here.
+    #[doc(hidden)]
+    pub output: Option<serde::de::IgnoredAny>,
 }
 
 impl PacmodConfig {

@@ -17,6 +17,21 @@ pub struct CliConfig {
     pub vehicle: trolley_pacmod::config::VehicleSection,
     /// `[output]` of the estimator's file (accepted so one file serves both; unused here).
     pub output: Option<toml::Value>,
+    /// `[serial]` of the drivers: accepted so that one vehicle file serves every process; ignored here.
+    #[doc(hidden)]
+    pub serial: Option<serde::de::IgnoredAny>,
+    /// `[sensor]` of the drivers: accepted so that one vehicle file serves every process; ignored here.
+    #[doc(hidden)]
+    pub sensor: Option<serde::de::IgnoredAny>,
+    /// `[health]` of the drivers: accepted so that one vehicle file serves every process; ignored here.
+    #[doc(hidden)]
+    pub health: Option<serde::de::IgnoredAny>,
+    /// `[can]` of the drivers: accepted so that one vehicle file serves every process; ignored here.
+    #[doc(hidden)]
+    pub can: Option<serde::de::IgnoredAny>,
+    /// `[pacmod]` of the drivers: accepted so that one vehicle file serves every process; ignored here.
+    #[doc(hidden)]
+    pub pacmod: Option<serde::de::IgnoredAny>,
 }
 
 impl CliConfig {

@@ -2,6 +2,7 @@
 //! the pseudo-terminal helper (shared with the multi-process tests).
 
 pub mod calibrate;
+pub mod cli_config;
 pub mod demo;
 pub mod demo_report;
 pub mod pty;

@@ -1,6 +1,6 @@
 //! `trolley`: the user's front door to the pipeline.
 
-mod cli_config;
+use trolley::cli_config;
 mod echo;
 mod hz;
 mod pacmod_decode;

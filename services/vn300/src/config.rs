@@ -98,6 +98,21 @@ pub struct Vn300Config {
     pub health: HealthSection,
     /// Bus domain.
     pub bus: BusSection,
+    /// `[can]` of the other processes: accepted so that one vehicle file serves every process; ignored here.
+    #[doc(hidden)]
+    pub can: Option<serde::de::IgnoredAny>,
+    /// `[pacmod]` of the other processes: accepted so that one vehicle file serves every process; ignored here.
+    #[doc(hidden)]
+    pub pacmod: Option<serde::de::IgnoredAny>,
+    /// `[vehicle]` of the other processes: accepted so that one vehicle file serves every process; ignored here.
+    #[doc(hidden)]
+    pub vehicle: Option<serde::de::IgnoredAny>,
+    /// `[estimator]` of the other processes: accepted so that one vehicle file serves every process; ignored here.
+    #[doc(hidden)]
+    pub estimator: Option<serde::de::IgnoredAny>,
+    /// `[output]` of the other processes: accepted so that one vehicle file serves every process; ignored here.
+    #[doc(hidden)]
+    pub output: Option<serde::de::IgnoredAny>,
 }
 
 impl Vn300Config {

@@ -11,6 +11,9 @@ pub const ENV_PREFIX: &str = "TROLLEY_BUS_PREFIX";
 /// `/tmp/iceoryx2/`). Keep it short: listener socket paths must fit in 108 bytes.
 pub const ENV_ROOT: &str = "TROLLEY_BUS_ROOT";
 
+/// iceoryx2's compiled-in root path.
+pub const DEFAULT_ROOT: &str = "/tmp/iceoryx2/";
+
 /// The iceoryx2 domain: processes with the same prefix and root see each other, others do not.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct BusConfig {
@@ -89,11 +92,62 @@ impl BusConfig {
         Ok(c)
     }
 
+    /// The root path in effect (ours or iceoryx2's built-in `/tmp/iceoryx2/`), with a slash.
+    pub fn root_path(&self) -> String {
+        let mut r = self.root.clone().unwrap_or_else(|| DEFAULT_ROOT.into());
+        if !r.ends_with('/') {
+            r.push('/');
+        }
+        r
+    }
+
+    /// Makes sure the root path (event sockets, node and service files) belongs to this user and
+    /// nobody else can write it: creates it `rwxr-x---` when missing; refuses a directory owned
+    /// by another user or writable by group or others (someone could replace the sockets).
+    pub fn secure_root(&self) -> Result<(), BusError> {
+        use std::os::unix::fs::{DirBuilderExt, MetadataExt, PermissionsExt};
+        let root = self.root_path();
+        let refuse = |why: String| BusError {
+            context: format!("bus root {root}"),
+            cause: why,
+        };
+        // Without the trailing slash, so that a symlink is seen as one.
+        let dir = match root.trim_end_matches('/') {
+            "" => "/",
+            d => d,
+        };
+        match std::fs::symlink_metadata(dir) {
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => std::fs::DirBuilder::new()
+                .recursive(true)
+                .mode(0o750)
+                .create(dir)
+                .map_err(|e| refuse(format!("cannot create it: {e}"))),
+            Err(e) => Err(refuse(e.to_string())),
+            Ok(m) if !m.is_dir() => Err(refuse("not a directory (a symlink or a file)".into())),
+            Ok(m) => {
+                // SAFETY: geteuid(2) has no arguments and cannot fail.
+                let me = unsafe { libc::geteuid() };
+                if m.uid() != me {
+                    return Err(refuse(format!(
+                        "owned by uid {}, not by this process's uid {me}: another user controls it; remove it or set another root",
+                        m.uid()
+                    )));
+                }
+                let mode = m.permissions().mode() & 0o7777;
+                if mode & 0o022 != 0 {
+                    return Err(refuse(format!(
+                        "mode {mode:o} lets group or others write it: chmod go-w, or set another root"
+                    )));
+                }
+                Ok(())
+            }
+        }
+    }
+
     /// The files of this domain under /dev/shm and the root path (for leak checks in tests).
     pub fn resource_files(&self) -> Vec<std::path::PathBuf> {
         let mut out = Vec::new();
-        let root = self.root.clone().unwrap_or_else(|| "/tmp/iceoryx2/".into());
-        for dir in ["/dev/shm".to_string(), root] {
+        for dir in ["/dev/shm".to_string(), self.root_path()] {
             collect_prefixed(std::path::Path::new(&dir), &self.prefix, &mut out);
         }
         out.sort();
@@ -118,6 +172,35 @@ fn collect_prefixed(dir: &std::path::Path, prefix: &str, out: &mut Vec<std::path
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn root_is_created_private_and_foreign_or_open_roots_are_refused() {
+        use std::os::unix::fs::PermissionsExt;
+        let base = std::env::temp_dir().join(format!("trolley-root-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&base);
+        let cfg = |p: &std::path::Path| BusConfig {
+            prefix: "x_".into(),
+            root: Some(p.display().to_string()),
+        };
+        let fresh = base.join("fresh");
+        cfg(&fresh).secure_root().unwrap();
+        let mode = std::fs::metadata(&fresh).unwrap().permissions().mode() & 0o777;
+        assert_eq!(mode, 0o750);
+        cfg(&fresh).secure_root().unwrap();
+        std::fs::set_permissions(&fresh, std::fs::Permissions::from_mode(0o777)).unwrap();
+        let e = cfg(&fresh).secure_root().unwrap_err().to_string();
+        assert!(e.contains("group or others write"), "{e}");
+        let file = base.join("file");
+        std::fs::write(&file, b"").unwrap();
+        assert!(
+            cfg(&file)
+                .secure_root()
+                .unwrap_err()
+                .to_string()
+                .contains("not a directory")
+        );
+        let _ = std::fs::remove_dir_all(&base);
+    }
 
     #[test]
     fn isolated_configs_differ_and_build() {

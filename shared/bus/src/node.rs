@@ -39,8 +39,10 @@ pub struct NodeCensus {
 }
 
 impl Bus {
-    /// Joins the domain of `config` as node `name` (e.g. `vn300`, `estimator`).
+    /// Joins the domain of `config` as node `name` (e.g. `vn300`, `estimator`), after checking
+    /// that the root path is this user's alone ([`BusConfig::secure_root`]).
     pub fn open(name: &str, config: &BusConfig) -> Result<Bus, BusError> {
+        config.secure_root()?;
         let iox_config = config.iceoryx2()?;
         let node_name =
             NodeName::new(name).map_err(|e| BusError::new(format!("node name {name:?}"), e))?;
