@@ -1,7 +1,8 @@
 //! `trolley demo` headless for 30 s of simulated driving: the fused pose beats the INS and raw
 //! GNSS, stays put at rest while the INS wanders, no input is lost between the processes; a
 //! replay of the demo's captures is deterministic and reproduces the demo's offline raw-mode
-//! result byte for byte.
+//! result byte for byte; the estimator's record of the live run replays to the live
+//! `poses.csv` byte for byte.
 
 use trolley_tests::workspace_bin;
 
@@ -97,6 +98,38 @@ fn demo_summary_and_replay() {
         std::fs::read(out.join("poses_raw.csv")).unwrap(),
         "replay differs from the demo's raw pass"
     );
+    // The live run itself: the estimator's record replays to the consumer's poses.csv, byte
+    // for byte (same inputs in the same order, poses at the same instants).
+    let live = out.join("replayed_live.csv");
+    let st = std::process::Command::new(workspace_bin("trolley"))
+        .args([
+            "--config",
+            out.join("estimator.toml").to_str().unwrap(),
+            "replay",
+            "--record",
+            out.join("estimator.rec").to_str().unwrap(),
+            "--out",
+            live.to_str().unwrap(),
+        ])
+        .status()
+        .unwrap();
+    assert!(st.success());
+    let (replayed, consumed) = (
+        std::fs::read_to_string(&live).unwrap(),
+        std::fs::read_to_string(out.join("poses.csv")).unwrap(),
+    );
+    assert!(consumed.lines().count() > 2000, "live poses");
+    if replayed != consumed {
+        let first = replayed
+            .lines()
+            .zip(consumed.lines())
+            .position(|(a, b)| a != b);
+        panic!(
+            "the record does not reproduce the live poses: {} vs {} rows, first difference at row {first:?}",
+            replayed.lines().count(),
+            consumed.lines().count()
+        );
+    }
     let head = String::from_utf8_lossy(&a[..200]).to_string();
     assert!(head.starts_with("t,lat,lon,alt,east,north,up,yaw,pitch,roll,v_east,v_north,v_up,yaw_rate,std_east,std_north,std_yaw,mode,flags\n"));
 

@@ -3,7 +3,9 @@
 //! the publish time) and after each batch of fused inputs, and health once a second.
 
 use crate::EstimatorConfig;
+use crate::record::{Event, RECORD_MAGIC};
 use clap::Parser;
+use std::io::Write;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 use trolley_bus::health::{HealthReporter, RateMeter};
@@ -26,6 +28,38 @@ struct Args {
     /// Mode: auto, ins, raw, dead_reckoning (overrides estimator.mode).
     #[arg(long)]
     mode: Option<String>,
+    /// Record every input and publication instant (JSON Lines) for an exact
+    /// `trolley replay --record FILE`.
+    #[arg(long, value_name = "FILE")]
+    record: Option<PathBuf>,
+}
+
+/// Where the record goes (nothing without `--record`).
+struct Recorder(Option<std::io::BufWriter<std::fs::File>>);
+
+impl Recorder {
+    fn create(path: Option<&std::path::Path>) -> Result<Self, String> {
+        let Some(path) = path else {
+            return Ok(Recorder(None));
+        };
+        let f =
+            std::fs::File::create(path).map_err(|e| format!("--record {}: {e}", path.display()))?;
+        let mut w = std::io::BufWriter::new(f);
+        writeln!(w, "{RECORD_MAGIC}").map_err(|e| format!("--record {}: {e}", path.display()))?;
+        Ok(Recorder(Some(w)))
+    }
+
+    fn event(&mut self, ev: impl FnOnce() -> Event) {
+        if let Some(w) = self.0.as_mut() {
+            let _ = writeln!(w, "{}", ev().to_line());
+        }
+    }
+
+    fn flush(&mut self) {
+        if let Some(w) = self.0.as_mut() {
+            let _ = w.flush();
+        }
+    }
 }
 
 fn load(args: &Args) -> Result<EstimatorConfig, String> {
@@ -52,7 +86,9 @@ pub fn main(args: impl IntoIterator<Item = String>) -> i32 {
     let args = Args::parse_from(args);
     process::init_logging();
     let cfg = load(&args).unwrap_or_else(|e| process::exit_usage("trolley-estimator", e));
-    if let Err(e) = run(&cfg) {
+    let recorder = Recorder::create(args.record.as_deref())
+        .unwrap_or_else(|e| process::exit_usage("trolley-estimator", e));
+    if let Err(e) = run(&cfg, recorder) {
         tracing::error!("{e}");
         eprintln!("trolley-estimator: {e}");
         return EXIT_RUNTIME;
@@ -69,11 +105,17 @@ struct Inputs {
 
 impl Inputs {
     /// Drains every subscriber into the estimator; returns how many inputs were fused.
-    fn drain_all(&self, est: &mut Estimator, rates: &mut [RateMeter; 4]) -> usize {
+    fn drain_all(
+        &self,
+        est: &mut Estimator,
+        rates: &mut [RateMeter; 4],
+        rec: &mut Recorder,
+    ) -> usize {
         let now = now_monotonic_ns();
         let mut n = 0;
         let mut feed = |i: Input, k: usize| {
             rates[k].tick(now);
+            rec.event(|| Event::input(&i));
             est.push(&i);
             n += 1;
         };
@@ -86,30 +128,26 @@ impl Inputs {
     }
 }
 
-fn publish(est: &Estimator, publisher: &mut Publisher<Pose>, rate: &mut RateMeter) -> bool {
-    let now_mono = now_monotonic_ns();
-    let Some(mut pose) = est.pose_at(now_mono) else {
+fn publish(
+    est: &Estimator,
+    publisher: &mut Publisher<Pose>,
+    rate: &mut RateMeter,
+    rec: &mut Recorder,
+) -> bool {
+    let (mono_ns, real_ns) = (now_monotonic_ns(), now_realtime_ns());
+    let Some(pose) = crate::record::pose_at(est, mono_ns, real_ns) else {
         return false;
     };
-    let now_real = now_realtime_ns();
-    pose.header.host_mono_ns = now_mono;
-    // The real time of the pose's instant (the filter runs on the monotonic clock).
-    pose.header.host_real_ns =
-        now_real.saturating_sub(now_mono.saturating_sub(pose.header.sensor_time_ns));
-    pose.flags |= if est.initialized() {
-        0
-    } else {
-        trolley_msgs::pose_flags::INITIALIZING
-    };
+    rec.event(|| Event::Publish { mono_ns, real_ns });
     if publisher.publish(&pose).is_ok() {
-        rate.tick(now_mono);
+        rate.tick(mono_ns);
         true
     } else {
         false
     }
 }
 
-fn run(cfg: &EstimatorConfig) -> Result<(), String> {
+fn run(cfg: &EstimatorConfig, mut rec: Recorder) -> Result<(), String> {
     let shutdown = Shutdown::install().map_err(|e| format!("signal handlers: {e}"))?;
     let bus = Bus::open("estimator", &cfg.bus.domain()).map_err(|e| e.to_string())?;
     let e = |e: trolley_bus::BusError| e.to_string();
@@ -154,9 +192,9 @@ fn run(cfg: &EstimatorConfig) -> Result<(), String> {
         }
         match wake {
             Wake::Data(_) => {
-                if inputs.drain_all(&mut est, &mut rates) > 0
+                if inputs.drain_all(&mut est, &mut rates, &mut rec) > 0
                     && cfg.output.publish_on_input
-                    && publish(&est, &mut publisher, &mut pose_rate)
+                    && publish(&est, &mut publisher, &mut pose_rate, &mut rec)
                 {
                     last_publish = Instant::now();
                 }
@@ -164,15 +202,16 @@ fn run(cfg: &EstimatorConfig) -> Result<(), String> {
             Wake::Deadline(i) => missed[i] += 1,
             Wake::Tick | Wake::Idle => {
                 // A restarted driver is picked up here even before its first notification.
-                inputs.drain_all(&mut est, &mut rates);
+                inputs.drain_all(&mut est, &mut rates, &mut rec);
                 if last_publish.elapsed() >= period.mul_f64(0.9)
-                    && publish(&est, &mut publisher, &mut pose_rate)
+                    && publish(&est, &mut publisher, &mut pose_rate, &mut rec)
                 {
                     last_publish = Instant::now();
                 }
             }
         }
         if health.due() {
+            rec.flush();
             let now = now_monotonic_ns();
             sd.status(&format!(
                 "mode {} | pose {:.0} Hz | imu {:.0}, gnss {:.0}, ins {:.0}, vehicle {:.0} Hz",
@@ -199,6 +238,7 @@ fn run(cfg: &EstimatorConfig) -> Result<(), String> {
         Flow::Continue
     })
     .map_err(|e| e.to_string())?;
+    rec.flush();
     sd.stopping();
     tracing::info!(stats = ?est.stats(), "stopped");
     Ok(())

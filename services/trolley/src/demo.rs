@@ -214,6 +214,8 @@ pub fn run(args: &DemoArgs) -> Result<(), String> {
             s("trolley-estimator"),
             s("--config"),
             p(&est_path),
+            s("--record"),
+            p(&out.join("estimator.rec")),
         ],
         &domain,
         &logs,

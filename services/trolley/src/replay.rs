@@ -65,6 +65,23 @@ pub struct ReplayArgs {
     /// Estimator mode (overrides the configuration).
     #[arg(long)]
     pub mode: Option<String>,
+    /// A record of a live run (`trolley-estimator --record`): its inputs in the order the
+    /// filter took them and its publication instants; reproduces the live poses exactly.
+    #[arg(long, value_name = "FILE", conflicts_with_all = ["vn300", "can"])]
+    pub record: Option<PathBuf>,
+}
+
+/// Replays a record of a live run: the live `poses.csv`, row for row (the consumer's rows are
+/// stamped with each pose's real time).
+pub fn replay_record(text: &str, cfg: FusionConfig) -> Result<String, String> {
+    let mut est = Estimator::new(cfg);
+    let mut out = String::from(POSES_HEADER);
+    out.push('\n');
+    trolley_estimator::record::replay(text, &mut est, |p| {
+        out.push_str(&pose_row(p.header.host_real_ns as f64 * 1e-9, p));
+        out.push('\n');
+    })?;
+    Ok(out)
 }
 
 /// Reads the captures into time-ordered inputs. Capture timestamps (CLOCK_REALTIME µs) serve
@@ -175,8 +192,16 @@ pub fn replay(inputs: &[Input], cfg: FusionConfig) -> String {
 
 /// Runs the command.
 pub fn run(args: &ReplayArgs, cfg: FusionConfig, vehicle: VehicleConfig) -> Result<(), String> {
+    if let Some(path) = &args.record {
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| format!("--record {}: {e}", path.display()))?;
+        let csv =
+            replay_record(&text, cfg).map_err(|e| format!("--record {}: {e}", path.display()))?;
+        std::fs::write(&args.out, csv).map_err(|e| format!("--out {}: {e}", args.out.display()))?;
+        return Ok(());
+    }
     if args.vn300.is_none() && args.can.is_none() {
-        return Err("give --vn300 and/or --can".into());
+        return Err("give --vn300 and/or --can, or --record".into());
     }
     let inputs = load_inputs(args.vn300.as_deref(), args.can.as_deref(), vehicle)?;
     let csv = replay(&inputs, cfg);

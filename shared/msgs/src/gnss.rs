@@ -2,7 +2,7 @@
 
 use crate::header::{Header, impl_message};
 use iceoryx2::prelude::ZeroCopySend;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 /// Validity bits of [`GnssFix`] (`header.valid`).
 pub mod gnss_valid {
@@ -65,7 +65,7 @@ impl GnssFixType {
 
 /// One GNSS receiver's solution. `header.source` = 1 for receiver A (GNSS1), 2 for B (GNSS2).
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize)]
 #[type_name("trolley::GnssFix/v1")]
 pub struct GnssFix {
     /// Common header (`source` = receiver number).

@@ -1,11 +1,11 @@
 //! The common header that starts every trolley message.
 
 use iceoryx2::prelude::ZeroCopySend;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 /// Common header of every message. 40 bytes.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend, Serialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend, Serialize, Deserialize)]
 #[type_name("trolley::Header/v1")]
 pub struct Header {
     /// Sequence number per publisher, starting at 0 when the publisher starts; set by the bus.

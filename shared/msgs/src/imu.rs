@@ -2,7 +2,7 @@
 
 use crate::header::{Header, impl_message};
 use iceoryx2::prelude::ZeroCopySend;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 /// Validity bits of [`ImuSample`] (`header.valid`).
 pub mod imu_valid {
@@ -25,7 +25,7 @@ pub mod imu_valid {
 
 /// One IMU sample. Body frame FLU; `header.sensor_time_ns` is the sensor clock (VN-300 TimeStartup).
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize)]
 #[type_name("trolley::ImuSample/v1")]
 pub struct ImuSample {
     /// Common header.

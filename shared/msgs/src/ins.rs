@@ -2,7 +2,7 @@
 
 use crate::header::{Header, impl_message};
 use iceoryx2::prelude::ZeroCopySend;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 /// Validity bits of [`InsSolution`] (`header.valid`).
 pub mod ins_valid {
@@ -72,7 +72,7 @@ impl InsMode {
 
 /// The VN-300 INS solution at the VN-300's location.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize)]
 #[type_name("trolley::InsSolution/v1")]
 pub struct InsSolution {
     /// Common header (`sensor_time_ns` = TimeStartup).

@@ -2,7 +2,7 @@
 
 use crate::header::{Header, impl_message};
 use iceoryx2::prelude::ZeroCopySend;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 /// Index of each signal in [`VehicleState::signal_time_ns`], and its bit in `header.valid`
 /// (`1 << index`: the signal has been received at least once) and in `stale` (`1 << index`:
@@ -64,7 +64,7 @@ pub enum Gear {
 
 /// The cart's drive-by-wire state. Angles CCW positive (left turn positive), rad.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, Serialize, Deserialize)]
 #[type_name("trolley::VehicleState/v1")]
 pub struct VehicleState {
     /// Common header (`host_*` = receive time of the newest frame in this update).
