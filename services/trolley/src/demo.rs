@@ -95,12 +95,14 @@ pub fn consume(args: &ConsumerArgs, bus_cfg: &BusConfig) -> Result<(), String> {
     Ok(())
 }
 
-struct Proc {
-    name: &'static str,
-    child: Child,
+/// A child process of the demo or the benchmark.
+pub(crate) struct Proc {
+    pub(crate) name: &'static str,
+    pub(crate) child: Child,
 }
 
-fn spawn(
+/// Spawns this binary with `args` in `domain`, stderr to `logs/<name>.log`.
+pub(crate) fn spawn(
     name: &'static str,
     args: &[String],
     domain: &BusConfig,
@@ -118,7 +120,8 @@ fn spawn(
     Ok(Proc { name, child })
 }
 
-fn stop(p: &mut Proc) {
+/// SIGTERM, then SIGKILL after 3 s.
+pub(crate) fn stop(p: &mut Proc) {
     // SAFETY: kill(2) on our own child.
     unsafe { libc::kill(p.child.id() as i32, libc::SIGTERM) };
     let end = Instant::now() + Duration::from_secs(3);

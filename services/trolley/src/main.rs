@@ -57,6 +57,22 @@ enum Command {
     /// The demo's pose consumer.
     #[command(hide = true, name = "demo-consumer")]
     DemoConsumer(trolley::demo::ConsumerArgs),
+    /// Record the live bus (inputs and pose instants) for `trolley replay --record`.
+    Record(trolley::record::RecordArgs),
+    /// Plot a poses.csv (with the truth and the sensors when given) as a PNG map.
+    Plot(trolley::demo_report::PlotArgs),
+    /// Benchmarks across the real processes.
+    #[command(subcommand)]
+    Bench(BenchCommand),
+    /// The single-hop publisher of `trolley bench pipeline`.
+    #[command(hide = true, name = "bench-hop")]
+    BenchHop(trolley::bench::HopArgs),
+}
+
+#[derive(Subcommand, Debug)]
+enum BenchCommand {
+    /// End-to-end latency driver → estimator → consumer, the iceoryx2 single hop, CPU and RSS.
+    Pipeline(trolley::bench::PipelineArgs),
 }
 
 #[derive(Subcommand, Debug)]
@@ -131,6 +147,16 @@ fn main() {
             Ok(code) => std::process::exit(code),
             Err(e) => Err(e),
         },
+        Command::Bench(BenchCommand::Pipeline(a)) => trolley::bench::run_pipeline(&a).map(|r| {
+            if a.json {
+                println!("{}", serde_json::to_string(&r).unwrap());
+            } else {
+                trolley::bench::print(&r);
+            }
+        }),
+        Command::Record(a) => trolley::record::run(&a, &config.bus()),
+        Command::Plot(a) => trolley::demo_report::plot_files(&a),
+        Command::BenchHop(a) => trolley::bench::hop_publisher(&a, &config.bus()),
         Command::DemoConsumer(a) => trolley::demo::consume(&a, &config.bus()),
         Command::Exec { .. } => unreachable!("handled before parsing"),
     };

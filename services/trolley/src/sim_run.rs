@@ -19,6 +19,7 @@ use trolley_capture::candump::{self, CanFrame};
 use trolley_capture::serial;
 use trolley_fusion::geo::Datum;
 use trolley_msgs::now_realtime_ns;
+use trolley_pacmod_proto::Profile;
 use trolley_sim::sensors::{Event, SensorConfig, Sensors, TICK_S};
 use trolley_sim::{Scenario, Truth, World, WorldConfig, responder, wire};
 use trolley_vn300_proto::{FrameKind, Framer};
@@ -42,6 +43,13 @@ pub struct SimArgs {
     /// Random seed.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
+    /// PacMOD generation the simulated cart carries: 3 (DBC 12.3) or 2 (DBC 2.0.1).
+    #[arg(long, default_value_t = 3, value_parser = clap::value_parser!(u8).range(2..=3))]
+    pub pacmod: u8,
+    /// A scenario file (TOML: `name`, then `[[segments]]` with `seconds`, `speed` m/s,
+    /// `steering` rad of hand wheel, optional `gnss_outage`) instead of the campus loop.
+    #[arg(long, value_name = "FILE")]
+    pub scenario: Option<PathBuf>,
     /// Directory for truth.csv, sensors.csv, pacmod.log (and vn300.cap with `--fast`).
     #[arg(long, value_name = "DIR", default_value = ".")]
     pub out: PathBuf,
@@ -95,6 +103,8 @@ fn spawn_responder(
 
 /// Where a tick's VN-300 bytes and CAN frames go, and the CSV logs every mode writes.
 struct Logs {
+    /// The PacMOD DBC the frames are encoded in.
+    pacmod: Profile,
     truth: BufWriter<File>,
     sensors: BufWriter<File>,
     can: BufWriter<File>,
@@ -114,6 +124,7 @@ impl Logs {
                 .map_err(|e| format!("{name}: {e}"))
         };
         let mut logs = Logs {
+            pacmod: Profile::Pacmod3V12_3_0,
             truth: create("truth.csv")?,
             sensors: create("sensors.csv")?,
             can: create("pacmod.log")?,
@@ -168,7 +179,7 @@ impl Logs {
                 }
                 Event::Gnss(m) => fixes.push(m),
                 Event::Pacmod(p) => frames.extend(
-                    wire::pacmod_frames(&p)
+                    wire::pacmod_frames_for(self.pacmod, &p)
                         .into_iter()
                         .map(|(id, data)| CanFrame::new(id as u32, &data)),
                 ),
@@ -217,11 +228,45 @@ impl Logs {
 
 /// The simulated world and sensors of `trolley sim` (default cart, campus loop).
 pub fn default_world(seed: u64) -> (World, Sensors) {
+    world_with(Scenario::campus_loop(), seed)
+}
+
+fn world_with(scenario: Scenario, seed: u64) -> (World, Sensors) {
     let wcfg = WorldConfig::default();
     (
-        World::new(wcfg, Scenario::campus_loop()),
+        World::new(wcfg, scenario),
         Sensors::new(SensorConfig::default(), wcfg, seed),
     )
+}
+
+/// A scenario from a TOML file; the error names the file and the problem.
+pub fn load_scenario(path: &Path) -> Result<Scenario, String> {
+    let text =
+        std::fs::read_to_string(path).map_err(|e| format!("--scenario {}: {e}", path.display()))?;
+    let s: Scenario =
+        toml::from_str(&text).map_err(|e| format!("--scenario {}: {e}", path.display()))?;
+    if s.segments.is_empty()
+        || s.segments.iter().any(|g| {
+            !(g.seconds > 0.0
+                && g.seconds.is_finite()
+                && g.speed.is_finite()
+                && g.steering.is_finite())
+        })
+    {
+        return Err(format!(
+            "--scenario {}: needs segments with positive seconds and finite speed and steering",
+            path.display()
+        ));
+    }
+    Ok(s)
+}
+
+fn profile_of(generation: u8) -> Profile {
+    if generation == 2 {
+        Profile::Pacmod2V2_0_1
+    } else {
+        Profile::Pacmod3V12_3_0
+    }
 }
 
 /// First timestamp of an offline run: 1 700 000 000 s (CLOCK_REALTIME µs, as captures use).
@@ -233,10 +278,22 @@ pub const OFFLINE_EPOCH_US: i64 = 1_700_000_000_000_000;
 pub fn write_offline(
     dir: &Path,
     seconds: f64,
+    world: World,
+    sensors: Sensors,
+) -> Result<(), String> {
+    write_offline_with(dir, seconds, world, sensors, Profile::Pacmod3V12_3_0)
+}
+
+/// [`write_offline`] with the PacMOD frames in the DBC of `pacmod`.
+pub fn write_offline_with(
+    dir: &Path,
+    seconds: f64,
     mut world: World,
     mut sensors: Sensors,
+    pacmod: Profile,
 ) -> Result<(), String> {
     let mut logs = Logs::create(dir, true)?;
+    logs.pacmod = pacmod;
     let datum = sensors.datum();
     let scfg = sensors.cfg;
     let ticks = (seconds / TICK_S).round() as u64;
@@ -263,9 +320,19 @@ pub fn write_offline(
 
 /// Runs the simulator until `seconds` have passed or shutdown (or, with `--fast`, offline).
 pub fn run(args: &SimArgs, bus_cfg: &BusConfig, shutdown: &Shutdown) -> Result<(), String> {
-    let (world, sensors) = default_world(args.seed);
+    let scenario = match &args.scenario {
+        Some(p) => load_scenario(p)?,
+        None => Scenario::campus_loop(),
+    };
+    let (world, sensors) = world_with(scenario, args.seed);
     let (Some(vn300), Some(can_path)) = (&args.vn300, &args.can) else {
-        return write_offline(&args.out, args.seconds, world, sensors);
+        return write_offline_with(
+            &args.out,
+            args.seconds,
+            world,
+            sensors,
+            profile_of(args.pacmod),
+        );
     };
     run_live(args, vn300, can_path, bus_cfg, shutdown, world, sensors)
 }
@@ -280,6 +347,7 @@ fn run_live(
     mut sensors: Sensors,
 ) -> Result<(), String> {
     let mut logs = Logs::create(&args.out, false)?;
+    logs.pacmod = profile_of(args.pacmod);
     let pty = Pty::open(vn300);
     let writer = Arc::new(Mutex::new(
         pty.master.try_clone().map_err(|e| e.to_string())?,

@@ -187,6 +187,8 @@ pub struct Sensors {
     ins_outage_offset: [f64; 2],
     outage_dir: Option<f64>,
     jump: Option<(u64, [f64; 2])>,
+    /// Ticks since the last GNSS outage ended (the receiver re-acquires with a degraded fix).
+    since_outage: u64,
     steering_history: VecDeque<(f64, f64)>,
 }
 
@@ -209,6 +211,7 @@ impl Sensors {
             ins_outage_offset: [0.0; 2],
             outage_dir: None,
             jump: None,
+            since_outage: u64::MAX / 2,
             steering_history: VecDeque::new(),
         }
     }
@@ -387,7 +390,14 @@ impl Sensors {
                 | ins_valid::ATTITUDE_STD;
             out.push(Event::Ins(ins));
         }
-        // GNSS, 5 Hz, both receivers.
+        // GNSS, 5 Hz, both receivers; for 3 s after an outage only a degraded 2D fix with
+        // few satellites and a large σ (re-acquisition).
+        self.since_outage = if t.gnss_outage {
+            0
+        } else {
+            self.since_outage.saturating_add(1)
+        };
+        let degraded = self.since_outage < 300;
         if n.is_multiple_of(20) && !t.gnss_outage {
             let a = (-0.2f64 / 60.0).exp();
             if self.jump.is_some_and(|(until, _)| n >= until) {
@@ -410,15 +420,20 @@ impl Sensors {
                 } else {
                     [0.0; 2]
                 };
-                let e = p[0] + self.gnss_wander[i][0] + j[0] + c.gnss_sigma * self.rng.normal();
-                let nn = p[1] + self.gnss_wander[i][1] + j[1] + c.gnss_sigma * self.rng.normal();
+                let sigma = if degraded {
+                    3.0 * c.gnss_sigma
+                } else {
+                    c.gnss_sigma
+                };
+                let e = p[0] + self.gnss_wander[i][0] + j[0] + sigma * self.rng.normal();
+                let nn = p[1] + self.gnss_wander[i][1] + j[1] + sigma * self.rng.normal();
                 let (lat, lon, alt) = self.datum.to_lla([e, nn, 0.0]);
                 let (s, cc) = t.yaw.sin_cos();
                 let mut fix = GnssFix {
                     tow_ns: (t.t * 1e9) as u64,
                     week: 2345,
-                    fix_type: 3,
-                    num_sats: 12,
+                    fix_type: if degraded { 2 } else { 3 },
+                    num_sats: if degraded { 5 } else { 12 },
                     time_status: 7,
                     leap_seconds: 18,
                     lat_deg: lat,
@@ -429,7 +444,11 @@ impl Sensors {
                         t.speed * s + 0.05 * self.rng.normal(),
                         0.0,
                     ],
-                    position_std_enu: [1.2, 1.2, 2.5],
+                    position_std_enu: if degraded {
+                        [4.0, 4.0, 9.0]
+                    } else {
+                        [1.2, 1.2, 2.5]
+                    },
                     velocity_std: 0.1,
                     dop: [1.8, 1.5, 0.9, 1.2, 0.9, 0.7, 0.6],
                     ..GnssFix::default()

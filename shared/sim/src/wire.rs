@@ -121,14 +121,24 @@ pub fn gnss_packet(a: &GnssFix, b: Option<&GnssFix>) -> Vec<u8> {
 
 /// The PacMOD 3 (DBC 12.3) reports of one 30 Hz cycle, in bus order.
 pub fn pacmod_frames(p: &PacmodSample) -> Vec<(u16, Vec<u8>)> {
-    let pr = Profile::Pacmod3V12_3_0;
-    let mut out = Vec::with_capacity(5);
+    pacmod_frames_for(Profile::Pacmod3V12_3_0, p)
+}
+
+/// The reports of one 30 Hz cycle in the DBC of `profile` (PacMOD 2 names its steering report
+/// STEERING_RPT_1 and its status PACMOD_STATUS), in bus order.
+pub fn pacmod_frames_for(profile: Profile, p: &PacmodSample) -> Vec<(u16, Vec<u8>)> {
+    let pacmod2 = profile == Profile::Pacmod2V2_0_1;
+    let mut out = Vec::with_capacity(6);
     let mut push = |name: &str, values: &[(&str, f64)]| {
-        if let Some(f) = encode_frame(pr, name, values) {
+        if let Some(f) = encode_frame(profile, name, values) {
             out.push(f);
         }
     };
-    push("GLOBAL_RPT", &[("PACMOD_SYSTEM_ENABLED", 0.0)]);
+    if pacmod2 {
+        push("GLOBAL_RPT", &[("PACMOD_STATUS", 0.0)]);
+    } else {
+        push("GLOBAL_RPT", &[("PACMOD_SYSTEM_ENABLED", 0.0)]);
+    }
     push("ACCEL_RPT", &[("MANUAL_INPUT", 0.2), ("OUTPUT_VALUE", 0.2)]);
     push("BRAKE_RPT", &[]);
     push(
@@ -139,7 +149,11 @@ pub fn pacmod_frames(p: &PacmodSample) -> Vec<(u16, Vec<u8>)> {
         ],
     );
     push(
-        "STEERING_RPT",
+        if pacmod2 {
+            "STEERING_RPT_1"
+        } else {
+            "STEERING_RPT"
+        },
         &[
             ("MANUAL_INPUT", p.steering_wheel),
             ("OUTPUT_VALUE", p.steering_wheel),

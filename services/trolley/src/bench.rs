@@ -1,0 +1,436 @@
+//! `trolley bench pipeline`: end-to-end latency across the real processes. This process is the
+//! VN-300 (binary packets on a pseudo-terminal, IMU at `--rate`, INS 50 Hz, GNSS 5 Hz, from the
+//! simulated cart) and the PacMOD (30 Hz reports on a unix CAN socket); `trolley-vn300`,
+//! `trolley-pacmod` and `trolley-estimator` run as separate processes; this process is also the
+//! pose consumer. Latency of an input = the moment this process holds the first pose that
+//! includes it − the driver's host receive time of the packet (CLOCK_MONOTONIC is shared).
+//! In the same run a child process publishes stamped samples at the same rate on a second
+//! domain: the single-hop iceoryx2 event latency, the floor (the pipeline has two hops: driver →
+//! estimator → consumer). CPU time and peak RSS per process come from `/proc`.
+
+use crate::demo::{Proc, spawn, stop};
+use crate::pty::Pty;
+use std::io::Write;
+use std::os::unix::net::UnixDatagram;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+use trolley_bus::process::Shutdown;
+use trolley_bus::wait::{self, Input as WaitInput};
+use trolley_bus::{Bus, BusConfig, Flow, Topic, Wake};
+use trolley_capture::candump::CanFrame;
+use trolley_msgs::{ImuSample, Pose, now_monotonic_ns, pose_inputs};
+use trolley_sim::sensors::{Event, SensorConfig, Sensors, TICK_S};
+use trolley_sim::{Scenario, World, WorldConfig, wire};
+
+/// Arguments of `trolley bench pipeline`.
+#[derive(clap::Args, Debug, Clone)]
+pub struct PipelineArgs {
+    /// IMU rate, Hz (100 = the golf-cart configuration; 1000 = the stress rate).
+    #[arg(long, default_value_t = 100.0)]
+    pub rate: f64,
+    /// Latency samples to collect (all inputs together).
+    #[arg(long, default_value_t = 100_000)]
+    pub samples: usize,
+    /// Stop after this many seconds even with fewer samples.
+    #[arg(long, default_value_t = 1200.0)]
+    pub max_seconds: f64,
+    /// Print one JSON object instead of the table.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// Arguments of the hidden single-hop publisher.
+#[derive(clap::Args, Debug, Clone)]
+pub struct HopArgs {
+    /// Samples per second.
+    #[arg(long)]
+    pub rate: f64,
+}
+
+/// The child of the floor measurement: publishes `ImuSample`s stamped with CLOCK_MONOTONIC at
+/// the publish call, at `rate`, until SIGTERM.
+pub fn hop_publisher(args: &HopArgs, bus_cfg: &BusConfig) -> Result<(), String> {
+    let shutdown = Shutdown::install().map_err(|e| e.to_string())?;
+    let bus = Bus::open("bench_hop", bus_cfg).map_err(|e| e.to_string())?;
+    let mut publisher = bus
+        .publisher::<ImuSample>(Topic::Imu)
+        .map_err(|e| e.to_string())?;
+    let period = Duration::from_secs_f64(1.0 / args.rate);
+    let start = Instant::now();
+    let mut k = 0u32;
+    while !shutdown.requested() {
+        k += 1;
+        if let Some(w) = (start + period * k).checked_duration_since(Instant::now()) {
+            std::thread::sleep(w);
+        }
+        let _ = publisher.publish_with(|m| m.header.host_mono_ns = now_monotonic_ns());
+    }
+    Ok(())
+}
+
+/// Latency statistics, µs.
+#[derive(Debug, Clone, Copy, Default, serde::Serialize)]
+pub struct Percentiles {
+    /// Samples.
+    pub n: usize,
+    /// Median, µs.
+    pub p50: f64,
+    /// 99th percentile, µs.
+    pub p99: f64,
+    /// 99.9th percentile, µs.
+    pub p999: f64,
+    /// Largest, µs.
+    pub max: f64,
+}
+
+impl Percentiles {
+    /// From samples in µs.
+    pub fn of(mut v: Vec<f64>) -> Self {
+        v.sort_by(f64::total_cmp);
+        let q = |q: f64| {
+            v.get(((v.len().max(1) - 1) as f64 * q).round() as usize)
+                .copied()
+                .unwrap_or(f64::NAN)
+        };
+        Percentiles {
+            n: v.len(),
+            p50: q(0.5),
+            p99: q(0.99),
+            p999: q(0.999),
+            max: v.last().copied().unwrap_or(f64::NAN),
+        }
+    }
+}
+
+/// CPU use and peak memory of one process over the measurement.
+#[derive(Debug, Clone, Default, serde::Serialize)]
+pub struct ProcessCost {
+    /// Process name.
+    pub name: String,
+    /// CPU time / wall time over the measurement, % of one core.
+    pub cpu_percent: f64,
+    /// Peak resident set (VmHWM), MiB.
+    pub peak_rss_mib: f64,
+}
+
+/// (utime + stime) of `pid`, s.
+fn cpu_seconds(pid: u32) -> f64 {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).unwrap_or_default();
+    // Fields after the ")" of the command name: state is field 3; utime 14, stime 15.
+    let rest = stat.rsplit_once(')').map_or("", |(_, r)| r);
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    let tick = |i: usize| f.get(i).and_then(|v| v.parse::<f64>().ok()).unwrap_or(0.0);
+    // SAFETY: sysconf has no memory effects.
+    let hz = unsafe { libc::sysconf(libc::_SC_CLK_TCK) } as f64;
+    (tick(11) + tick(12)) / hz.max(1.0)
+}
+
+fn peak_rss_mib(pid: u32) -> f64 {
+    std::fs::read_to_string(format!("/proc/{pid}/status"))
+        .unwrap_or_default()
+        .lines()
+        .find_map(|l| l.strip_prefix("VmHWM:"))
+        .and_then(|v| v.split_whitespace().next()?.parse::<f64>().ok())
+        .map_or(f64::NAN, |kib| kib / 1024.0)
+}
+
+/// The result of one run.
+#[derive(Debug, Clone, Default, serde::Serialize)]
+pub struct PipelineReport {
+    /// IMU rate, Hz.
+    pub imu_rate_hz: f64,
+    /// Seconds measured.
+    pub seconds: f64,
+    /// End to end, every input.
+    pub end_to_end_us: Percentiles,
+    /// End to end per input (`imu`, `gnss`, `ins`, `vehicle`).
+    pub per_input_us: Vec<(String, Percentiles)>,
+    /// The iceoryx2 single hop in the same run.
+    pub single_hop_us: Percentiles,
+    /// End-to-end p50 / (2 × single-hop p50) of the IMU path.
+    pub imu_p50_over_two_hops: f64,
+    /// Processes.
+    pub processes: Vec<ProcessCost>,
+}
+
+/// Writes the sensors' wire formats until `stop`: IMU at `rate`, the rest at their own rates.
+fn feed_sensors(mut pty: Pty, can: PathBuf, rate: f64, stop: Arc<AtomicBool>) {
+    let w = WorldConfig::default();
+    let mut world = World::new(w, Scenario::campus_loop());
+    let mut sensors = Sensors::new(SensorConfig::default(), w, 3);
+    let tx = UnixDatagram::unbound().expect("unix socket");
+    let period = Duration::from_secs_f64(1.0 / rate);
+    let per_tick = (TICK_S * rate).round().max(1.0) as u64;
+    let start = Instant::now();
+    let mut last_imu: Option<ImuSample> = None;
+    let mut k = 0u64;
+    while !stop.load(Ordering::Relaxed) {
+        if let Some(wait) = (start + period * k as u32).checked_duration_since(Instant::now()) {
+            std::thread::sleep(wait);
+        }
+        let mut bytes = Vec::with_capacity(512);
+        if k.is_multiple_of(per_tick) {
+            world.step(TICK_S);
+            let truth = world.truth();
+            let mut fixes = Vec::new();
+            for ev in sensors.step(&truth) {
+                match ev {
+                    Event::Imu(m) => last_imu = Some(m),
+                    Event::Ins(m) => bytes.extend(wire::ins_packet(&m)),
+                    Event::Gnss(m) => fixes.push(m),
+                    Event::Pacmod(p) => {
+                        for (id, data) in wire::pacmod_frames(&p) {
+                            let _ = tx.send_to(&CanFrame::new(id as u32, &data).to_bytes(), &can);
+                        }
+                    }
+                }
+            }
+            if let Some(a) = fixes.iter().find(|f| f.header.source == 1) {
+                bytes.extend(wire::gnss_packet(
+                    a,
+                    fixes.iter().find(|f| f.header.source == 2),
+                ));
+            }
+        }
+        if let Some(mut m) = last_imu {
+            m.header.sensor_time_ns = 1_000_000_000 + (k as f64 / rate * 1e9) as u64;
+            bytes.extend(wire::imu_packet(&m));
+        }
+        let _ = pty.master.write_all(&bytes);
+        k += 1;
+    }
+    let _ = pty.master.flush();
+}
+
+/// Runs the benchmark.
+pub fn run_pipeline(args: &PipelineArgs) -> Result<PipelineReport, String> {
+    if !(args.rate.is_finite() && (10.0..=5000.0).contains(&args.rate)) {
+        return Err(format!("--rate {}: must be within 10 … 5000 Hz", args.rate));
+    }
+    let shutdown = Shutdown::install().map_err(|e| e.to_string())?;
+    let pid = std::process::id();
+    let run_dir = PathBuf::from(format!("/tmp/tbench{pid}"));
+    std::fs::create_dir_all(&run_dir).map_err(|e| e.to_string())?;
+    let logs = run_dir.join("logs");
+    std::fs::create_dir_all(&logs).map_err(|e| e.to_string())?;
+    let domain = BusConfig {
+        prefix: format!("bench{pid}_"),
+        root: Some(format!("{}/", run_dir.display())),
+    };
+    let hop_domain = BusConfig {
+        prefix: format!("hop{pid}_"),
+        root: Some(format!("{}/", run_dir.display())),
+    };
+    let (link, sock) = (run_dir.join("vectornav"), run_dir.join("can.sock"));
+    let w = WorldConfig::default();
+    let est_cfg = run_dir.join("estimator.toml");
+    std::fs::write(
+        &est_cfg,
+        format!(
+            "[estimator]\ndatum_lat_deg = {}\ndatum_lon_deg = {}\ndatum_alt_m = {}\n",
+            w.datum[0], w.datum[1], w.datum[2]
+        ),
+    )
+    .map_err(|e| e.to_string())?;
+    let p = |x: &Path| x.display().to_string();
+    let s = |x: &str| x.to_string();
+
+    let bus = Bus::open("bench_consumer", &domain).map_err(|e| e.to_string())?;
+    let poses = bus
+        .subscriber::<Pose>(Topic::Pose)
+        .map_err(|e| e.to_string())?;
+    let pty = Pty::open(&link);
+    let mut procs: Vec<Proc> = Vec::new();
+    procs.push(spawn(
+        "estimator",
+        &[
+            s("exec"),
+            s("trolley-estimator"),
+            s("--config"),
+            p(&est_cfg),
+        ],
+        &domain,
+        &logs,
+    )?);
+    procs.push(spawn(
+        "pacmod",
+        &[
+            s("exec"),
+            s("trolley-pacmod"),
+            s("--can"),
+            format!("unix:{}", sock.display()),
+        ],
+        &domain,
+        &logs,
+    )?);
+    let t0 = Instant::now();
+    while !sock.exists() && t0.elapsed() < Duration::from_secs(10) {
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    procs.push(spawn(
+        "vn300",
+        &[s("exec"), s("trolley-vn300"), s("--port"), p(&link)],
+        &domain,
+        &logs,
+    )?);
+    procs.push(spawn(
+        "hop-publisher",
+        &[s("bench-hop"), s("--rate"), args.rate.to_string()],
+        &hop_domain,
+        &logs,
+    )?);
+    let stop_feed = Arc::new(AtomicBool::new(false));
+    let feeder = {
+        let (stop, can, rate) = (stop_feed.clone(), sock.clone(), args.rate);
+        std::thread::spawn(move || feed_sensors(pty, can, rate, stop))
+    };
+    // The floor: the single hop, in a thread of this process with its own node.
+    let hops = Arc::new(Mutex::new(Vec::<f64>::new()));
+    let stop_hop = Arc::new(AtomicBool::new(false));
+    let hop_thread = {
+        let (hops, stop, domain) = (hops.clone(), stop_hop.clone(), hop_domain.clone());
+        std::thread::spawn(move || -> Result<(), String> {
+            let bus = Bus::open("bench_hop_rx", &domain).map_err(|e| e.to_string())?;
+            let sub = bus
+                .subscriber::<ImuSample>(Topic::Imu)
+                .map_err(|e| e.to_string())?;
+            let inputs = [WaitInput {
+                listener: sub.listener(),
+                deadline: None,
+            }];
+            let never = Shutdown::new();
+            wait::run(&inputs, Some(Duration::from_millis(50)), &never, |_| {
+                let _ = sub.drain(|m| {
+                    let now = now_monotonic_ns();
+                    hops.lock()
+                        .unwrap()
+                        .push(now.saturating_sub(m.header.host_mono_ns) as f64 * 1e-3);
+                });
+                if stop.load(Ordering::Relaxed) {
+                    Flow::Stop
+                } else {
+                    Flow::Continue
+                }
+            })
+            .map_err(|e| e.to_string())
+        })
+    };
+
+    // Warm-up: the estimator initialises; then measure.
+    std::thread::sleep(Duration::from_secs(3));
+    let _ = poses.drain(|_| {});
+    hops.lock().unwrap().clear();
+    let cpu0: Vec<f64> = procs.iter().map(|p| cpu_seconds(p.child.id())).collect();
+    let started = Instant::now();
+    let mut per_input: [Vec<f64>; 4] = Default::default();
+    let mut seen = [u64::MAX; 4];
+    let inputs = [WaitInput {
+        listener: poses.listener(),
+        deadline: None,
+    }];
+    let max = Duration::from_secs_f64(args.max_seconds);
+    wait::run(
+        &inputs,
+        Some(Duration::from_millis(100)),
+        &shutdown,
+        |wake| {
+            if let Wake::Data(_) = wake {
+                let _ = poses.drain(|pz| {
+                    let now = now_monotonic_ns();
+                    for (k, samples) in per_input.iter_mut().enumerate() {
+                        if pz.input_seq[k] != seen[k] && pz.input_host_mono_ns[k] != 0 {
+                            if seen[k] != u64::MAX {
+                                samples.push(
+                                    now.saturating_sub(pz.input_host_mono_ns[k]) as f64 * 1e-3,
+                                );
+                            }
+                            seen[k] = pz.input_seq[k];
+                        }
+                    }
+                });
+            }
+            let n: usize = per_input.iter().map(Vec::len).sum();
+            if n >= args.samples || started.elapsed() >= max {
+                Flow::Stop
+            } else {
+                Flow::Continue
+            }
+        },
+    )
+    .map_err(|e| e.to_string())?;
+    let seconds = started.elapsed().as_secs_f64();
+    let processes: Vec<ProcessCost> = procs
+        .iter()
+        .zip(&cpu0)
+        .map(|(p, c0)| ProcessCost {
+            name: p.name.to_string(),
+            cpu_percent: (cpu_seconds(p.child.id()) - c0) / seconds * 100.0,
+            peak_rss_mib: peak_rss_mib(p.child.id()),
+        })
+        .collect();
+    stop_feed.store(true, Ordering::Relaxed);
+    stop_hop.store(true, Ordering::Relaxed);
+    let _ = feeder.join();
+    let _ = hop_thread.join();
+    for pr in procs.iter_mut().rev() {
+        stop(pr);
+    }
+    drop((poses, bus));
+    let _ = std::fs::remove_dir_all(&run_dir);
+
+    let names = ["imu", "gnss", "ins", "vehicle"];
+    debug_assert_eq!(pose_inputs::VEHICLE, 3);
+    let all: Vec<f64> = per_input.iter().flatten().copied().collect();
+    let single_hop = Percentiles::of(std::mem::take(&mut *hops.lock().unwrap()));
+    let per: Vec<(String, Percentiles)> = names
+        .iter()
+        .zip(per_input)
+        .map(|(n, v)| (n.to_string(), Percentiles::of(v)))
+        .collect();
+    let imu_p50 = per[0].1.p50;
+    Ok(PipelineReport {
+        imu_rate_hz: args.rate,
+        seconds,
+        end_to_end_us: Percentiles::of(all),
+        imu_p50_over_two_hops: imu_p50 / (2.0 * single_hop.p50),
+        per_input_us: per,
+        single_hop_us: single_hop,
+        processes,
+    })
+}
+
+/// Prints the report.
+pub fn print(r: &PipelineReport) {
+    println!(
+        "trolley bench pipeline: IMU {} Hz, {:.1} s, {} samples",
+        r.imu_rate_hz, r.seconds, r.end_to_end_us.n
+    );
+    println!(
+        " {:<22} {:>8} {:>9} {:>9} {:>9} {:>9}",
+        "latency [µs]", "n", "p50", "p99", "p99.9", "max"
+    );
+    let row = |name: &str, p: &Percentiles| {
+        println!(
+            " {name:<22} {:>8} {:>9.1} {:>9.1} {:>9.1} {:>9.1}",
+            p.n, p.p50, p.p99, p.p999, p.max
+        )
+    };
+    row("end to end, all", &r.end_to_end_us);
+    for (n, p) in &r.per_input_us {
+        row(&format!("  {n}"), p);
+    }
+    row("iceoryx2 single hop", &r.single_hop_us);
+    println!(
+        " IMU p50 / (2 × single hop p50) = {:.2}",
+        r.imu_p50_over_two_hops
+    );
+    println!(" {:<22} {:>8} {:>12}", "process", "CPU %", "peak RSS MiB");
+    for p in &r.processes {
+        println!(
+            " {:<22} {:>8.2} {:>12.1}",
+            p.name, p.cpu_percent, p.peak_rss_mib
+        );
+    }
+}

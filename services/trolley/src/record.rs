@@ -1,0 +1,98 @@
+//! `trolley record --out FILE [--seconds S]`: a recording of the live bus — every IMU sample,
+//! GNSS fix, INS solution and vehicle state in the order this process received them, and the
+//! publication instant of every pose the live estimator published — in the estimator's record
+//! format (`trolley_estimator::record`). `trolley replay --record FILE` runs the estimator over
+//! it; its poses match the live ones closely but not bit for bit, because this process and
+//! the estimator see the inputs interleave differently (the estimator's own `--record` is the
+//! exact one).
+
+use std::io::Write;
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+use trolley_bus::process::Shutdown;
+use trolley_bus::wait::{self, Input as WaitInput};
+use trolley_bus::{Bus, BusConfig, Flow, Topic};
+use trolley_estimator::record::{Event, RECORD_MAGIC};
+use trolley_msgs::{GnssFix, ImuSample, InsSolution, Pose, VehicleState};
+
+/// Arguments of `trolley record`.
+#[derive(clap::Args, Debug, Clone)]
+pub struct RecordArgs {
+    /// Record file to write (JSON Lines).
+    #[arg(long, value_name = "FILE")]
+    pub out: PathBuf,
+    /// Stop after this many seconds (default: until Ctrl-C).
+    #[arg(long)]
+    pub seconds: Option<f64>,
+}
+
+/// The real time of a pose's publication: its stamp is the real time of its filter instant.
+fn publish_event(p: &Pose) -> Event {
+    let lead = p
+        .header
+        .host_mono_ns
+        .saturating_sub(p.header.sensor_time_ns);
+    Event::Publish {
+        mono_ns: p.header.host_mono_ns,
+        real_ns: p.header.host_real_ns.saturating_add(lead),
+    }
+}
+
+/// Records until `--seconds` or SIGINT/SIGTERM; prints what it wrote.
+pub fn run(args: &RecordArgs, bus_cfg: &BusConfig) -> Result<(), String> {
+    let shutdown = Shutdown::install().map_err(|e| e.to_string())?;
+    let bus = Bus::open("recorder", bus_cfg).map_err(|e| e.to_string())?;
+    let e = |e: trolley_bus::BusError| e.to_string();
+    let imu = bus.subscriber::<ImuSample>(Topic::Imu).map_err(e)?;
+    let gnss = bus.subscriber::<GnssFix>(Topic::Gnss).map_err(e)?;
+    let ins = bus.subscriber::<InsSolution>(Topic::Ins).map_err(e)?;
+    let vehicle = bus.subscriber::<VehicleState>(Topic::Vehicle).map_err(e)?;
+    let poses = bus.subscriber::<Pose>(Topic::Pose).map_err(e)?;
+    let file = std::fs::File::create(&args.out)
+        .map_err(|e| format!("--out {}: {e}", args.out.display()))?;
+    let mut w = std::io::BufWriter::new(file);
+    writeln!(w, "{RECORD_MAGIC}").map_err(|e| e.to_string())?;
+    let inputs = [
+        imu.listener(),
+        gnss.listener(),
+        ins.listener(),
+        vehicle.listener(),
+        poses.listener(),
+    ]
+    .map(|listener| WaitInput {
+        listener,
+        deadline: None,
+    });
+    let end = args
+        .seconds
+        .map(|s| Instant::now() + Duration::from_secs_f64(s.max(0.0)));
+    let mut counts = [0u64; 5];
+    let mut put = |w: &mut std::io::BufWriter<std::fs::File>, k: usize, ev: Event| {
+        counts[k] += 1;
+        let _ = writeln!(w, "{}", ev.to_line());
+    };
+    wait::run(&inputs, Some(Duration::from_millis(100)), &shutdown, |_| {
+        let _ = imu.drain(|m| put(&mut w, 0, Event::Imu(*m)));
+        let _ = vehicle.drain(|m| put(&mut w, 3, Event::Vehicle(*m)));
+        let _ = ins.drain(|m| put(&mut w, 2, Event::Ins(*m)));
+        let _ = gnss.drain(|m| put(&mut w, 1, Event::Gnss(*m)));
+        let _ = poses.drain(|p| put(&mut w, 4, publish_event(p)));
+        if end.is_some_and(|e| Instant::now() >= e) {
+            Flow::Stop
+        } else {
+            Flow::Continue
+        }
+    })
+    .map_err(|e| e.to_string())?;
+    w.flush().map_err(|e| e.to_string())?;
+    eprintln!(
+        "recorded {} IMU, {} GNSS, {} INS, {} vehicle, {} poses → {}",
+        counts[0],
+        counts[1],
+        counts[2],
+        counts[3],
+        counts[4],
+        args.out.display()
+    );
+    Ok(())
+}

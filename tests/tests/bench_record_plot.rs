@@ -1,0 +1,169 @@
+//! The `trolley` tools around the pipeline: `bench pipeline` runs the real processes and
+//! reports latency, the floor, CPU and RSS (no timing is asserted: machines are noisy);
+//! `record` writes what is on the bus in the record format `replay --record` reads; `plot`
+//! draws a poses.csv with the truth and the sensors.
+
+use std::process::Command;
+use std::time::{Duration, Instant};
+use trolley_bus::{Bus, BusConfig, Topic};
+use trolley_estimator::record::Event;
+use trolley_msgs::{ImuSample, Pose};
+use trolley_tests::{PATIENCE, Proc, workspace_bin};
+
+fn tmp(name: &str) -> std::path::PathBuf {
+    let d = std::env::temp_dir().join(format!("trolley-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+#[test]
+fn bench_pipeline_reports_every_figure() {
+    let out = Command::new(workspace_bin("trolley"))
+        .args(["bench", "pipeline", "--samples", "400", "--json"])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let r: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    eprintln!("{r}");
+    assert!(r["end_to_end_us"]["n"].as_u64().unwrap() >= 400);
+    for k in ["p50", "p99", "p999", "max"] {
+        let v = r["end_to_end_us"][k].as_f64().unwrap();
+        assert!(v > 0.0 && v < 5e6, "{k} = {v}");
+    }
+    assert!(r["single_hop_us"]["n"].as_u64().unwrap() > 10);
+    assert!(r["imu_p50_over_two_hops"].as_f64().unwrap() > 0.0);
+    let procs = r["processes"].as_array().unwrap();
+    let names: Vec<&str> = procs.iter().map(|p| p["name"].as_str().unwrap()).collect();
+    assert_eq!(names, ["estimator", "pacmod", "vn300", "hop-publisher"]);
+    assert!(
+        procs
+            .iter()
+            .all(|p| p["peak_rss_mib"].as_f64().unwrap() > 1.0)
+    );
+    let bad = Command::new(workspace_bin("trolley"))
+        .args(["bench", "pipeline", "--rate", "0"])
+        .output()
+        .unwrap();
+    assert!(!bad.status.success());
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("--rate"));
+}
+
+#[test]
+fn record_writes_the_bus_in_the_replay_format() {
+    let dir = tmp("record");
+    let file = dir.join("bus.rec");
+    let domain = BusConfig::isolated();
+    let mut rec = Proc::spawn(
+        &workspace_bin("trolley"),
+        &["record", "--out", file.to_str().unwrap(), "--seconds", "2"],
+        &domain,
+    );
+    let bus = Bus::open("record_test", &domain).unwrap();
+    let mut imu = bus.publisher::<ImuSample>(Topic::Imu).unwrap();
+    let mut pose = bus.publisher::<Pose>(Topic::Pose).unwrap();
+    std::thread::sleep(Duration::from_millis(500)); // the recorder subscribes
+    let t0 = Instant::now();
+    for k in 0..50 {
+        imu.publish_with(|m| m.accel = [k as f64, 0.0, 9.8])
+            .unwrap();
+        if k % 10 == 0 {
+            pose.publish_with(|p| {
+                p.header.host_mono_ns = 2_000;
+                p.header.sensor_time_ns = 1_500;
+                p.header.host_real_ns = 10_000;
+            })
+            .unwrap();
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    assert!(t0.elapsed() < Duration::from_secs(2), "published in time");
+    assert!(rec.wait_exit(PATIENCE).unwrap().success());
+    let text = std::fs::read_to_string(&file).unwrap();
+    let events: Vec<Event> = text
+        .lines()
+        .filter_map(Event::parse)
+        .map(Result::unwrap)
+        .collect();
+    let imus: Vec<f64> = events
+        .iter()
+        .filter_map(|e| match e {
+            Event::Imu(m) => Some(m.accel[0]),
+            _ => None,
+        })
+        .collect();
+    assert_eq!(imus, (0..50).map(f64::from).collect::<Vec<_>>());
+    let publishes: Vec<&Event> = events
+        .iter()
+        .filter(|e| matches!(e, Event::Publish { .. }))
+        .collect();
+    assert_eq!(publishes.len(), 5);
+    assert_eq!(
+        publishes[0],
+        &Event::Publish {
+            mono_ns: 2_000,
+            real_ns: 10_500
+        },
+        "the publication's real time is the pose stamp plus its lead"
+    );
+    let st = Command::new(workspace_bin("trolley"))
+        .args(["replay", "--record", file.to_str().unwrap(), "--out"])
+        .arg(dir.join("p.csv"))
+        .status()
+        .unwrap();
+    assert!(st.success());
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn plot_draws_a_png_of_poses_truth_and_sensors() {
+    let dir = tmp("plot");
+    let run = |args: &[&str]| {
+        let st = Command::new(workspace_bin("trolley"))
+            .args(args)
+            .status()
+            .unwrap();
+        assert!(st.success(), "{args:?}");
+    };
+    let d = dir.to_str().unwrap();
+    run(&["sim", "--fast", "--seconds", "20", "--out", d]);
+    let (cap, log, poses) = (
+        dir.join("vn300.cap"),
+        dir.join("pacmod.log"),
+        dir.join("poses.csv"),
+    );
+    run(&[
+        "replay",
+        "--vn300",
+        cap.to_str().unwrap(),
+        "--can",
+        log.to_str().unwrap(),
+        "--out",
+        poses.to_str().unwrap(),
+    ]);
+    let png = dir.join("map.png");
+    run(&[
+        "plot",
+        "--poses",
+        poses.to_str().unwrap(),
+        "--truth",
+        dir.join("truth.csv").to_str().unwrap(),
+        "--sensors",
+        dir.join("sensors.csv").to_str().unwrap(),
+        "--out",
+        png.to_str().unwrap(),
+    ]);
+    let bytes = std::fs::read(&png).unwrap();
+    assert!(bytes.len() > 10_000 && bytes.starts_with(b"\x89PNG"));
+    let bad = Command::new(workspace_bin("trolley"))
+        .args(["plot", "--poses", "/nonexistent.csv", "--out"])
+        .arg(&png)
+        .output()
+        .unwrap();
+    assert!(!bad.status.success());
+    let _ = std::fs::remove_dir_all(&dir);
+}
