@@ -162,5 +162,9 @@ fn demo_summary_and_replay() {
     assert!((g("steering_offset_rad") - 0.01).abs() < 0.01, "{c}");
     assert!((g("latency_s") - 0.06).abs() < 0.03, "{c}");
     assert!((g("wheel_speed_scale") - 1.02).abs() < 0.005, "{c}");
+    // The baseline's criterion (the running heading error of the integrated model) agrees.
+    assert!((g("steering_ratio_heading") - 21.2).abs() < 0.5, "{c}");
+    let h = &c["heading_rms_rad"];
+    assert!(h[1].as_f64().unwrap() < h[0].as_f64().unwrap(), "{c}");
     let _ = std::fs::remove_dir_all(&out);
 }

@@ -206,6 +206,51 @@ pub struct SteeringReport {
     /// RMS heading error of the bicycle model integrated over 10 s windows from the INS
     /// heading, with the prior ratio (no offset, no latency) and with the fit, rad.
     pub heading_rms_rad: Option<[f64; 2]>,
+    /// The ratio that minimises that running heading error instead (offset and latency from
+    /// the fit): the baseline design's criterion, as a cross-check of the yaw-rate fit.
+    pub steering_ratio_heading: Option<f64>,
+    /// Heading error at the end of the whole drive, the model integrated from the INS heading
+    /// at its start, with the prior ratio and with the fit, rad.
+    pub final_heading_error_rad: Option<[f64; 2]>,
+}
+
+/// The ratio in [0.8, 1.2]·`ratio0` with the smallest running heading error (golden section).
+fn heading_ratio(s: &Series, vehicle: &VehicleSeries, wheelbase: f64, m: (f64, f64, f64)) -> f64 {
+    let (_, offset, lag) = m;
+    let cost = |r: f64| heading_rms(s, vehicle, wheelbase, (r, offset, lag));
+    let g = (5f64.sqrt() - 1.0) / 2.0;
+    let (mut a, mut b) = (0.8 * m.0, 1.2 * m.0);
+    let (mut c, mut d) = (b - g * (b - a), a + g * (b - a));
+    let (mut fc, mut fd) = (cost(c), cost(d));
+    for _ in 0..40 {
+        if fc < fd {
+            (b, d, fd) = (d, c, fc);
+            c = b - g * (b - a);
+            fc = cost(c);
+        } else {
+            (a, c, fc) = (c, d, fd);
+            d = a + g * (b - a);
+            fd = cost(d);
+        }
+    }
+    0.5 * (a + b)
+}
+
+/// Heading error at the end of the drive, the model integrated from the first INS heading, rad.
+fn final_heading_error(
+    s: &Series,
+    vehicle: &VehicleSeries,
+    wheelbase: f64,
+    m: (f64, f64, f64),
+) -> f64 {
+    let (Some(first), Some(last)) = (s.ins.first(), s.ins.last()) else {
+        return f64::NAN;
+    };
+    let mut heading = first.ypr[0];
+    for w in s.ins.windows(2) {
+        heading += model_rate(vehicle, 0.5 * (w[0].t + w[1].t), wheelbase, m) * (w[1].t - w[0].t);
+    }
+    trolley_fusion::ekf::wrap(heading - last.ypr[0])
 }
 
 /// The vehicle series the fit uses: the INS's forward speed at each report when the capture
@@ -277,11 +322,20 @@ pub fn run_steering(args: &SteeringArgs) -> Result<i32, String> {
     };
     let prior = (args.prior_ratio, 0.0, 0.0);
     let fitted = (f.steering_ratio, f.steering_offset_rad, f.latency_s);
+    let has_ins = s.ins.len() >= 100;
     let report = SteeringReport {
-        heading_rms_rad: (s.ins.len() >= 100).then(|| {
+        heading_rms_rad: has_ins.then(|| {
             [
                 heading_rms(&s, &vehicle, args.wheelbase, prior),
                 heading_rms(&s, &vehicle, args.wheelbase, fitted),
+            ]
+        }),
+        steering_ratio_heading: has_ins
+            .then(|| heading_ratio(&s, &vehicle, args.wheelbase, fitted)),
+        final_heading_error_rad: has_ins.then(|| {
+            [
+                final_heading_error(&s, &vehicle, args.wheelbase, prior),
+                final_heading_error(&s, &vehicle, args.wheelbase, fitted),
             ]
         }),
         wheel_speed_scale: scale,
@@ -308,6 +362,17 @@ pub fn run_steering(args: &SteeringArgs) -> Result<i32, String> {
         match scale {
             Some(k) => println!(" wheel-speed scale   {k:.4} (PacMOD / INS forward speed)"),
             None => println!(" wheel-speed scale   – (no INS in the capture: PacMOD speed used)"),
+        }
+        if let (Some(r), Some([b, a])) = (
+            report.steering_ratio_heading,
+            report.final_heading_error_rad,
+        ) {
+            println!(
+                " heading criterion   ratio {r:.3} (running heading error minimised); heading error at the end of the drive {:.1}° with ratio {:.2} → {:.1}° fitted",
+                b.to_degrees(),
+                args.prior_ratio,
+                a.to_degrees()
+            );
         }
         if let Some([before, after]) = report.heading_rms_rad {
             println!(
