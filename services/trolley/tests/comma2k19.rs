@@ -1,0 +1,279 @@
+//! Real data: the comma2k19 highway minute (a Toyota RAV4: CAN speed and steering, a phone
+//! IMU, the u-blox fix, and comma's post-processed camera pose as the reference).
+//!
+//! * The steering calibration refuses (steering never beyond a few degrees; estimator.md §2.2:
+//!   a fit there gives ≈ 27 against the car's 16.88).
+//! * Mode `raw` (u-blox fix + IMU + CAN bicycle model) beats the u-blox fix alone. The fixes are
+//!   stamped on receipt, about 0.1 s after the instant they describe (at 17 m/s that alone is
+//!   1.5 m RMS); the receiver's latency is a configuration value (`gnss_latency_s`). It is
+//!   calibrated here as the receiver's timing: the latency (0–250 ms, 50 ms steps) at which the
+//!   fixes alone best match the reference. The filter is run with it and both are scored at it,
+//!   so the comparison is between equally timed fixes. (The filter's own mean GNSS NIS does not
+//!   pick the latency out: with PosU 1.5 m it is ≈ 0.02–0.09 at every latency.)
+
+use std::path::{Path, PathBuf};
+use trolley_fusion::geo::{Datum, ecef_to_lla};
+use trolley_fusion::{Estimator, FusionConfig, Input, ModeSetting};
+use trolley_msgs::{
+    GnssFix, Header, ImuSample, VehicleState, gnss_valid, imu_valid, vehicle_flags, vehicle_signal,
+};
+
+fn npy(path: &Path) -> (Vec<usize>, Vec<f64>) {
+    let b = std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    assert_eq!(&b[..6], b"\x93NUMPY");
+    let hlen = u16::from_le_bytes([b[8], b[9]]) as usize;
+    let header = std::str::from_utf8(&b[10..10 + hlen]).unwrap();
+    assert!(header.contains("'<f8'"), "{header}");
+    let fortran = header.contains("'fortran_order': True");
+    let shape_txt = &header[header.find("'shape': (").unwrap() + 10..];
+    let shape: Vec<usize> = shape_txt[..shape_txt.find(')').unwrap()]
+        .split(',')
+        .filter_map(|s| s.trim().parse().ok())
+        .collect();
+    let raw: Vec<f64> = b[10 + hlen..]
+        .chunks_exact(8)
+        .map(|c| f64::from_le_bytes(c.try_into().unwrap()))
+        .collect();
+    if fortran && shape.len() == 2 {
+        let (n, m) = (shape[0], shape[1]);
+        let mut rm = vec![0.0; n * m];
+        for i in 0..n {
+            for j in 0..m {
+                rm[i * m + j] = raw[j * n + i];
+            }
+        }
+        return (shape, rm);
+    }
+    (shape, raw)
+}
+
+fn dataset() -> Option<PathBuf> {
+    let d = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("../../../shared/data/datasets/comma2k19_example1");
+    if d.is_dir() {
+        Some(d)
+    } else {
+        eprintln!("SKIP: {} not found", d.display());
+        None
+    }
+}
+
+#[test]
+fn steering_calibration_refuses_the_highway_minute() {
+    let Some(d) = dataset() else { return };
+    let d = d.join("processed_log");
+    let (_, gt) = npy(&d.join("IMU/gyro/t"));
+    let (_, g) = npy(&d.join("IMU/gyro/value"));
+    // [forward, right, down] → FLU z = −down.
+    let gyro: Vec<(f64, f64)> = gt
+        .iter()
+        .enumerate()
+        .map(|(i, t)| (*t, -g[3 * i + 2]))
+        .collect();
+    let (_, st) = npy(&d.join("CAN/speed/t"));
+    let (_, sv) = npy(&d.join("CAN/speed/value"));
+    let (_, sa) = npy(&d.join("CAN/steering_angle/value"));
+    let vehicle: Vec<(f64, f64, f64)> = (0..st.len())
+        .map(|i| (st[i], sv[i], sa[i].to_radians()))
+        .collect();
+    let refused = trolley::calibrate::fit(&gyro, &vehicle, 2.65).unwrap_err();
+    eprintln!("refused: {refused}");
+    assert!(refused.contains("few degrees"), "{refused}");
+}
+
+fn stamp(t: f64) -> Header {
+    let ns = (t * 1e9).round() as u64;
+    Header {
+        host_mono_ns: ns,
+        host_real_ns: ns,
+        ..Header::default()
+    }
+}
+
+/// The drive as estimator inputs (time-ordered), the u-blox fixes in ENU with their receipt
+/// times, the reference track in ENU, and the datum (the first reference pose).
+struct Drive {
+    inputs: Vec<Input>,
+    fixes: Vec<(f64, [f64; 3])>,
+    reference: Vec<(f64, [f64; 3])>,
+    datum: (f64, f64, f64),
+}
+
+fn load_drive(d: &Path) -> Drive {
+    let pl = d.join("processed_log");
+    let (_, ref_t) = npy(&d.join("global_pose/frame_times"));
+    let (_, ref_p) = npy(&d.join("global_pose/frame_positions"));
+    let ecef = |i: usize| nalgebra::Vector3::new(ref_p[3 * i], ref_p[3 * i + 1], ref_p[3 * i + 2]);
+    let datum = ecef_to_lla(&ecef(0));
+    let enu = Datum::new(datum.0, datum.1, datum.2);
+    let reference = (0..ref_t.len())
+        .map(|i| {
+            let (la, lo, h) = ecef_to_lla(&ecef(i));
+            (ref_t[i], enu.to_enu(la, lo, h))
+        })
+        .collect();
+    let mut timed: Vec<(f64, u8, Input)> = Vec::new();
+    let (_, gt) = npy(&pl.join("IMU/gyro/t"));
+    let (_, g) = npy(&pl.join("IMU/gyro/value"));
+    let (_, a) = npy(&pl.join("IMU/accelerometer/value"));
+    for (i, t) in gt.iter().enumerate() {
+        // [forward, right, down] → FLU.
+        let mut m = ImuSample {
+            accel: [a[3 * i], -a[3 * i + 1], -a[3 * i + 2]],
+            gyro: [g[3 * i], -g[3 * i + 1], -g[3 * i + 2]],
+            ..ImuSample::default()
+        };
+        m.header = stamp(*t);
+        m.header.valid = imu_valid::ACCEL | imu_valid::GYRO;
+        timed.push((*t, 0, Input::Imu(m)));
+    }
+    let (_, st) = npy(&pl.join("CAN/speed/t"));
+    let (_, sv) = npy(&pl.join("CAN/speed/value"));
+    let (_, sa) = npy(&pl.join("CAN/steering_angle/value"));
+    for i in 0..st.len() {
+        // Steering-wheel degrees, positive left (openpilot); the RAV4's ratio 16.88.
+        let sw = sa[i].to_radians();
+        let mut v = VehicleState {
+            steering_wheel_manual_rad: sw,
+            road_wheel_angle_rad: sw / 16.88,
+            speed_mps: sv[i],
+            flags: vehicle_flags::SPEED_VALID,
+            ..VehicleState::default()
+        };
+        v.header = stamp(st[i]);
+        v.header.valid = (1 << vehicle_signal::STEERING) | (1 << vehicle_signal::SPEED);
+        timed.push((st[i], 1, Input::Vehicle(v)));
+    }
+    let (_, ft) = npy(&pl.join("GNSS/live_gnss_ublox/t"));
+    let (_, fv) = npy(&pl.join("GNSS/live_gnss_ublox/value"));
+    let mut fixes = Vec::new();
+    for (i, t) in ft.iter().enumerate() {
+        // [lat, lon, speed, utc ms, alt, bearing °].
+        let r = &fv[6 * i..6 * i + 6];
+        let bearing = r[5].to_radians();
+        let mut f = GnssFix {
+            lat_deg: r[0],
+            lon_deg: r[1],
+            alt_m: r[4],
+            fix_type: 3,
+            num_sats: 10,
+            velocity_enu: [r[2] * bearing.sin(), r[2] * bearing.cos(), 0.0],
+            position_std_enu: [1.5, 1.5, 3.0],
+            velocity_std: 0.3,
+            ..GnssFix::default()
+        };
+        f.header = stamp(*t);
+        f.header.source = 1;
+        f.header.valid = gnss_valid::FIX
+            | gnss_valid::POSITION
+            | gnss_valid::VELOCITY
+            | gnss_valid::POSITION_STD
+            | gnss_valid::VELOCITY_STD;
+        fixes.push((*t, enu.to_enu(r[0], r[1], r[4])));
+        timed.push((*t, 3, Input::Gnss(f)));
+    }
+    timed.sort_by(|x, y| (x.0, x.1).partial_cmp(&(y.0, y.1)).unwrap());
+    Drive {
+        inputs: timed.into_iter().map(|x| x.2).collect(),
+        fixes,
+        reference,
+        datum,
+    }
+}
+
+fn interp(track: &[(f64, [f64; 3])], t: f64) -> Option<[f64; 2]> {
+    let i = track.partition_point(|r| r.0 < t);
+    (i > 0 && i < track.len()).then(|| {
+        let (a, b) = (&track[i - 1], &track[i]);
+        let f = (t - a.0) / (b.0 - a.0);
+        [
+            a.1[0] + f * (b.1[0] - a.1[0]),
+            a.1[1] + f * (b.1[1] - a.1[1]),
+        ]
+    })
+}
+
+fn rms(v: &[f64]) -> f64 {
+    (v.iter().map(|x| x * x).sum::<f64>() / v.len().max(1) as f64).sqrt()
+}
+
+/// Mode `raw` with fix latency `latency`: (horizontal RMS against the reference from 5 s on,
+/// poses scored, mean GNSS position NIS).
+fn fused(drive: &Drive, latency: f64) -> (f64, usize, f64) {
+    let cfg = FusionConfig {
+        mode: ModeSetting::Raw,
+        datum_lat_deg: Some(drive.datum.0),
+        datum_lon_deg: Some(drive.datum.1),
+        datum_alt_m: Some(drive.datum.2),
+        wheelbase_m: 2.65,
+        gnss_lever_arm_m: [0.0, 0.0],
+        steering_latency_s: 0.0,
+        gnss_latency_s: latency,
+        gnss_pos_sigma_floor: 1.0,
+        ..FusionConfig::default()
+    };
+    let mut est = Estimator::new(cfg);
+    let mut order: Vec<&Input> = drive.inputs.iter().collect();
+    order.sort_by_key(|i| (est.validity_time(i), i.priority()));
+    let start = drive.reference[0].0 + 5.0;
+    let (mut ri, mut err) = (0, Vec::new());
+    for input in order {
+        let t = est.validity_time(input) as f64 * 1e-9;
+        while ri < drive.reference.len() && drive.reference[ri].0 <= t {
+            let (rt, r) = drive.reference[ri];
+            if rt > start
+                && let Some(p) = est.pose_at((rt * 1e9).round() as u64)
+            {
+                err.push((p.position_enu[0] - r[0]).hypot(p.position_enu[1] - r[1]));
+            }
+            ri += 1;
+        }
+        est.push(input);
+    }
+    let g = est.stats().gnss_pos;
+    (rms(&err), err.len(), g.nis_sum / g.applied.max(1) as f64)
+}
+
+/// The u-blox fixes alone, each scored at its receipt time minus `latency`.
+fn gnss_alone(drive: &Drive, latency: f64) -> f64 {
+    let start = drive.reference[0].0 + 5.0;
+    let err: Vec<f64> = drive
+        .fixes
+        .iter()
+        .filter(|(t, _)| t - latency > start)
+        .filter_map(|(t, p)| {
+            interp(&drive.reference, t - latency).map(|r| (p[0] - r[0]).hypot(p[1] - r[1]))
+        })
+        .collect();
+    rms(&err)
+}
+
+#[test]
+fn raw_mode_beats_the_ublox_fix_on_a_real_car() {
+    let Some(d) = dataset() else { return };
+    let drive = load_drive(&d);
+    let scan: Vec<(f64, f64, (f64, usize, f64))> = (0..=5)
+        .map(|k| {
+            let l = k as f64 * 0.05;
+            (l, gnss_alone(&drive, l), fused(&drive, l))
+        })
+        .collect();
+    for (l, g, (f, n, nis)) in &scan {
+        eprintln!(
+            "gnss_latency_s {l:.2}: u-blox fix alone {g:.3} m RMS; raw mode {f:.3} m over {n} poses (mean GNSS NIS {nis:.2})"
+        );
+    }
+    // The receiver's timing: the latency at which the fixes alone fit the reference best.
+    let (latency, g, (f, n, _)) = scan
+        .iter()
+        .min_by(|a, b| a.1.total_cmp(&b.1))
+        .copied()
+        .unwrap();
+    eprintln!(
+        "u-blox latency {latency:.2} s: raw mode {f:.3} m RMS vs the fix alone {g:.3} m (fixes at their receipt time: {:.3} m)",
+        scan[0].1
+    );
+    assert!((0.05..=0.15).contains(&latency), "latency {latency}");
+    assert!(n > 900, "{n} poses scored");
+    assert!(f < g, "raw mode {f:.3} m vs GNSS alone {g:.3} m");
+}
