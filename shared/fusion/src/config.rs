@@ -104,6 +104,9 @@ pub struct FusionConfig {
     pub input_timeout_s: f64,
     /// Longest single prediction step, s (longer gaps are clamped and counted).
     pub max_dt_s: f64,
+    /// Without a compass or a GNSS course, the heading comes from the GNSS track once the fixes
+    /// have moved this far in a straight line, m.
+    pub track_heading_m: f64,
     /// An input more than this far ahead of the filter's time is refused as a stamp fault
     /// (counted `from_future`) unless the whole stream stays ahead for 0.5 s, s.
     pub max_lead_s: f64,
@@ -162,6 +165,7 @@ impl Default for FusionConfig {
             input_timeout_s: 0.5,
             max_dt_s: 1.0,
             max_lead_s: 2.0,
+            track_heading_m: 10.0,
             max_variance: 1e8,
             imu_gyro_bias_rad_s: [0.0; 3],
             imu_accel_bias_mps2: [0.0; 3],
@@ -202,6 +206,7 @@ impl FusionConfig {
             ("input_timeout_s", self.input_timeout_s),
             ("max_dt_s", self.max_dt_s),
             ("max_lead_s", self.max_lead_s),
+            ("track_heading_m", self.track_heading_m),
             ("max_variance", self.max_variance),
         ];
         for (k, v) in pos {

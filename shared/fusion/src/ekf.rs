@@ -85,6 +85,10 @@ pub struct Ekf {
     pub x: State,
     /// Covariance.
     pub p: Cov,
+    /// States that updates leave alone (their gain rows are zeroed; the Joseph form keeps P
+    /// consistent for any gain): the position while the cart stands still, so that speed and
+    /// zero-velocity updates cannot nudge it through their correlations.
+    pub frozen: [bool; N],
 }
 
 impl Ekf {
@@ -93,7 +97,14 @@ impl Ekf {
         Ekf {
             x,
             p: Cov::from_diagonal(&SVector::from(var)),
+            frozen: [false; N],
         }
+    }
+
+    /// Freezes (or releases) the position states against updates.
+    pub fn freeze_position(&mut self, on: bool) {
+        self.frozen[E] = on;
+        self.frozen[NO] = on;
     }
 
     /// Motion model over `dt` (s): constant speed and yaw rate, midpoint heading.
@@ -182,7 +193,12 @@ impl Ekf {
         }
         // K = P Hᵀ S⁻¹, through the Cholesky factor.
         let pht = self.p * hm.transpose();
-        let k = chol.solve(&pht.transpose()).transpose();
+        let mut k = chol.solve(&pht.transpose()).transpose();
+        for (i, frozen) in self.frozen.iter().enumerate() {
+            if *frozen {
+                k.row_mut(i).fill(0.0);
+            }
+        }
         self.x += k * y;
         self.x[TH] = wrap(self.x[TH]);
         let ikh = Cov::identity() - k * hm;

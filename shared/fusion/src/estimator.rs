@@ -147,6 +147,10 @@ struct Core {
     last_ins_rejected: bool,
     last_speed: Option<(u64, f64)>,
     pending_heading: Option<f64>,
+    /// Before initialisation without a heading source: where the GNSS track started
+    /// (time, ENU) and the gyro's yaw change since, rad.
+    track: Option<(u64, [f64; 2], f64)>,
+    last_imu_t: Option<u64>,
     mode: PoseMode,
     stats: Stats,
 }
@@ -233,6 +237,8 @@ impl Estimator {
                 last_ins_rejected: false,
                 last_speed: None,
                 pending_heading: None,
+                track: None,
+                last_imu_t: None,
                 mode: PoseMode::Initializing,
                 stats: Stats::default(),
             },
@@ -456,6 +462,10 @@ impl Estimator {
             ekf.predict(dt, &self.q, &self.lim);
         }
         c.t = c.t.max(t);
+        let at_rest = c.stationary.is_stationary();
+        if let Some(ekf) = c.ekf.as_mut() {
+            ekf.freeze_position(at_rest);
+        }
         match input {
             Input::Imu(m) => self.on_imu(t, m),
             Input::Vehicle(m) => self.on_vehicle(t, m),
@@ -464,6 +474,9 @@ impl Estimator {
         }
         self.select_mode(t);
         if self.core.stationary.is_stationary() {
+            if let Some(ekf) = self.core.ekf.as_mut() {
+                ekf.freeze_position(true);
+            }
             self.zero_motion();
         }
         if self.core.ekf.as_ref().is_some_and(|e| !e.is_finite()) {
@@ -553,6 +566,13 @@ impl Estimator {
     fn on_imu(&mut self, t: u64, m: &ImuSample) {
         let (accel, gyro) = self.cfg.correct_imu(m.accel, m.gyro);
         self.core.stationary.imu(t, accel, gyro);
+        let last = self.core.last_imu_t.replace(t);
+        if self.core.ekf.is_none()
+            && m.header.has(imu_valid::GYRO)
+            && let (Some((_, _, yaw)), Some(l)) = (self.core.track.as_mut(), last)
+        {
+            *yaw += gyro[2] * (t.saturating_sub(l) as f64 * 1e-9).min(0.1);
+        }
         if self.core.ekf.is_none() || !m.header.has(imu_valid::GYRO) {
             return;
         }
@@ -794,6 +814,8 @@ impl Estimator {
         if self.core.ekf.is_none() {
             if let Some(h) = self.core.pending_heading.take().or(moving_course) {
                 self.initialize(t, [enu[0], enu[1]], sigma[0].max(sigma[1]), arm, h, 0.2);
+            } else if let Some((h, hs)) = self.track_heading([enu[0], enu[1]], t) {
+                self.initialize(t, [enu[0], enu[1]], sigma[0].max(sigma[1]), arm, h, hs);
             }
             return;
         }
@@ -848,6 +870,34 @@ impl Estimator {
             );
             record(&mut self.core.stats.gnss_vel, out, 2);
         }
+    }
+
+    /// A heading from the GNSS track for a slow vehicle with no compass and no GNSS course:
+    /// once the fixes have moved `track_heading_m` from where the track started while the gyro
+    /// turned less than 0.1 rad, the bearing of that displacement (reversed when reversing),
+    /// with σ = atan(2·σ_fix / distance). A turn or a stop restarts the track.
+    fn track_heading(&mut self, enu: [f64; 2], t: u64) -> Option<(f64, f64)> {
+        let moving = self.core.last_speed.is_none_or(|(_, v)| v.abs() > 0.2);
+        let Some((_, start, yaw)) = self.core.track.filter(|_| moving) else {
+            self.core.track = Some((t, enu, 0.0));
+            return None;
+        };
+        if yaw.abs() > 0.1 {
+            self.core.track = Some((t, enu, 0.0));
+            return None;
+        }
+        let (de, dn) = (enu[0] - start[0], enu[1] - start[1]);
+        let dist = de.hypot(dn);
+        if dist < self.cfg.track_heading_m {
+            return None;
+        }
+        self.core.track = None;
+        let reversing = self.core.last_speed.is_some_and(|(_, v)| v < 0.0);
+        let bearing = dn.atan2(de) + if reversing { std::f64::consts::PI } else { 0.0 };
+        let sigma = (2.0 * self.cfg.gnss_pos_sigma_floor / dist)
+            .atan()
+            .max(0.05);
+        Some((wrap(bearing), sigma))
     }
 
     fn fresh_ins(&self, t: u64) -> bool {

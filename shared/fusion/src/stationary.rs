@@ -6,7 +6,8 @@
 pub struct StationaryConfig {
     /// Speed below, m/s.
     pub speed: f64,
-    /// Gyro norm below, rad/s.
+    /// Norm of the mean gyro vector over the last 0.5 s below, rad/s (the mean, so that a
+    /// noisy gyro at rest still counts as quiet).
     pub gyro: f64,
     /// Accelerometer-norm std below, m/s².
     pub accel_std: f64,
@@ -22,9 +23,10 @@ pub struct Stationary {
     cfg: StationaryConfig,
     /// Accelerometer norms of the last 0.5 s (a fixed ring: snapshots for roll-back are plain
     /// copies, no allocation).
-    accel_norms: Ring,
+    accel_norms: Ring<f64>,
+    /// Gyro vectors of the last 0.5 s.
+    gyros: Ring<[f64; 3]>,
     speed: Option<(u64, f64)>,
-    gyro_norm: f64,
     quiet_since: Option<u64>,
     stationary: bool,
 }
@@ -34,24 +36,24 @@ const WINDOW_NS: u64 = 500_000_000;
 const RING: usize = 64;
 
 #[derive(Debug, Clone, PartialEq)]
-struct Ring {
+struct Ring<V> {
     t: [u64; RING],
-    v: [f64; RING],
+    v: [V; RING],
     head: usize,
     len: usize,
 }
 
-impl Ring {
+impl<V: Copy + Default> Ring<V> {
     fn new() -> Self {
         Ring {
             t: [0; RING],
-            v: [0.0; RING],
+            v: [V::default(); RING],
             head: 0,
             len: 0,
         }
     }
 
-    fn push(&mut self, t: u64, v: f64) {
+    fn push(&mut self, t: u64, v: V) {
         let i = (self.head + self.len) % RING;
         self.t[i] = t;
         self.v[i] = v;
@@ -69,7 +71,7 @@ impl Ring {
         }
     }
 
-    fn values(&self) -> impl Iterator<Item = f64> + '_ {
+    fn values(&self) -> impl Iterator<Item = V> + '_ {
         (0..self.len).map(|k| self.v[(self.head + k) % RING])
     }
 }
@@ -80,8 +82,8 @@ impl Stationary {
         Stationary {
             cfg,
             accel_norms: Ring::new(),
+            gyros: Ring::new(),
             speed: None,
-            gyro_norm: 0.0,
             quiet_since: None,
             stationary: false,
         }
@@ -103,8 +105,18 @@ impl Stationary {
         let n = (accel[0] * accel[0] + accel[1] * accel[1] + accel[2] * accel[2]).sqrt();
         self.accel_norms.push(t, n);
         self.accel_norms.expire_before(t.saturating_sub(WINDOW_NS));
-        self.gyro_norm = (gyro[0] * gyro[0] + gyro[1] * gyro[1] + gyro[2] * gyro[2]).sqrt();
+        self.gyros.push(t, gyro);
+        self.gyros.expire_before(t.saturating_sub(WINDOW_NS));
         self.evaluate(t);
+    }
+
+    /// Norm of the mean gyro vector over the window, rad/s.
+    fn gyro_norm(&self) -> f64 {
+        let n = self.gyros.len.max(1) as f64;
+        let m = self.gyros.values().fold([0.0; 3], |a, g| {
+            [a[0] + g[0] / n, a[1] + g[1] / n, a[2] + g[2] / n]
+        });
+        (m[0] * m[0] + m[1] * m[1] + m[2] * m[2]).sqrt()
     }
 
     fn accel_std(&self) -> Option<f64> {
@@ -131,8 +143,9 @@ impl Stationary {
             .filter(|(ts, _)| t.saturating_sub(*ts) < 1_000_000_000)
             .map(|(_, v)| v.abs());
         let std = self.accel_std();
-        let imu_quiet = self.gyro_norm < c.gyro && std.is_none_or(|s| s < c.accel_std);
-        let imu_loud = self.gyro_norm > 2.0 * c.gyro || std.is_some_and(|s| s > 2.0 * c.accel_std);
+        let gyro = self.gyro_norm();
+        let imu_quiet = gyro < c.gyro && std.is_none_or(|s| s < c.accel_std);
+        let imu_loud = gyro > 2.0 * c.gyro || std.is_some_and(|s| s > 2.0 * c.accel_std);
         let quiet = match speed {
             Some(v) => v < c.speed && imu_quiet,
             None => imu_quiet && std.is_some(),
@@ -186,6 +199,20 @@ mod tests {
         assert!(s.is_stationary(), "between the thresholds: stays");
         s.speed(810_000_000, 0.2);
         assert!(!s.is_stationary());
+    }
+
+    #[test]
+    fn a_noisy_gyro_at_rest_is_quiet() {
+        // ±0.02 rad/s of white noise per axis (a consumer-grade IMU): each sample's norm is
+        // above the threshold, the 0.5 s mean is not.
+        let mut s = Stationary::new(cfg());
+        for i in 0..200u64 {
+            let t = i * 10_000_000;
+            let n = if i % 2 == 0 { 0.02 } else { -0.02 };
+            s.imu(t, [0.0, 0.0, 9.81], [n, -n, n]);
+            s.speed(t, 0.0);
+        }
+        assert!(s.is_stationary());
     }
 
     #[test]
