@@ -113,3 +113,49 @@ pub fn json(line: &str) -> serde_json::Value {
 
 /// Generous upper bound for things that normally take milliseconds (a shared, noisy machine).
 pub const PATIENCE: Duration = Duration::from_secs(10);
+
+/// A small deterministic generator for fault injection (xorshift64; the seed must not be 0).
+pub struct Rng(pub u64);
+
+impl Rng {
+    /// The next 64 random bits.
+    pub fn next_u64(&mut self) -> u64 {
+        self.0 ^= self.0 << 13;
+        self.0 ^= self.0 >> 7;
+        self.0 ^= self.0 << 17;
+        self.0
+    }
+
+    /// Uniform in [0, 1).
+    pub fn unit(&mut self) -> f64 {
+        (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
+    }
+
+    /// True with probability `p`.
+    pub fn chance(&mut self, p: f64) -> bool {
+        self.unit() < p
+    }
+
+    /// Uniform in 0..n (0 when n is 0).
+    pub fn below(&mut self, n: usize) -> usize {
+        (self.next_u64() % n.max(1) as u64) as usize
+    }
+
+    /// Uniform in [lo, hi).
+    pub fn uniform(&mut self, lo: f64, hi: f64) -> f64 {
+        lo + (hi - lo) * self.unit()
+    }
+
+    /// `n` random bytes, every `sync_every`th one (if > 0) a VN-300 sync byte 0xFA.
+    pub fn bytes(&mut self, n: usize, sync_every: usize) -> Vec<u8> {
+        (0..n)
+            .map(|i| {
+                if sync_every > 0 && i % sync_every == 0 {
+                    0xFA
+                } else {
+                    self.next_u64() as u8
+                }
+            })
+            .collect()
+    }
+}

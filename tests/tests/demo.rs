@@ -166,6 +166,9 @@ fn demo_summary_and_replay() {
     assert!((g("steering_ratio_heading") - 21.2).abs() < 0.5, "{c}");
     // (The 10 s heading runs are reported, not compared: 30 s is three noisy windows.)
     let h = &c["heading_rms_rad"];
-    assert!(h[0].as_f64().unwrap() > 0.0 && h[1].as_f64().unwrap() > 0.0, "{c}");
+    assert!(
+        h[0].as_f64().unwrap() > 0.0 && h[1].as_f64().unwrap() > 0.0,
+        "{c}"
+    );
     let _ = std::fs::remove_dir_all(&out);
 }

@@ -14,28 +14,7 @@ use trolley_bus::{Bus, BusConfig, ProcessName, Topic};
 use trolley_capture::candump::{CanFrame, ERR_FLAG};
 use trolley_msgs::{Health, ImuSample, VehicleState};
 use trolley_tests::pty::Pty;
-use trolley_tests::{PATIENCE, Proc, workspace_bin};
-
-struct Rng(u64);
-impl Rng {
-    fn next(&mut self) -> u64 {
-        self.0 ^= self.0 << 13;
-        self.0 ^= self.0 >> 7;
-        self.0 ^= self.0 << 17;
-        self.0
-    }
-    fn bytes(&mut self, n: usize, sync_every: usize) -> Vec<u8> {
-        (0..n)
-            .map(|i| {
-                if sync_every > 0 && i % sync_every == 0 {
-                    0xFA
-                } else {
-                    self.next() as u8
-                }
-            })
-            .collect()
-    }
-}
+use trolley_tests::{PATIENCE, Proc, Rng, workspace_bin};
 
 /// The golf-cart IMU packet tagged with `tag` in accel x (FLU = FRD x), m/s².
 fn tagged_imu(tag: u32) -> Vec<u8> {
@@ -214,7 +193,7 @@ fn pacmod_driver_counts_a_10k_frames_per_second_burst_of_mixed_frames() {
     let start = Instant::now();
     let total = 10_000u64;
     for k in 0..total {
-        let frame = match rng.next() % 10 {
+        let frame = match rng.next_u64() % 10 {
             0 => {
                 unknown += 1;
                 CanFrame::new(0x6F0 + (k % 7) as u32, &[1, 2, 3])

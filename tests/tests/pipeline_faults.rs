@@ -17,7 +17,7 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 use trolley_bus::{Bus, BusConfig, Topic};
 use trolley_msgs::{ImuSample, Pose, VehicleState, now_monotonic_ns, pose_flags};
-use trolley_tests::{PATIENCE, Proc, workspace_bin};
+use trolley_tests::{PATIENCE, Proc, Rng, workspace_bin};
 
 /// What the consumer saw: each pose's arrival, publication stamp and flags.
 #[derive(Default)]
@@ -26,17 +26,6 @@ struct Seen {
     /// First IMU sample and first vehicle state after each mark (driver back on the bus).
     first_imu_after: Vec<Option<Instant>>,
     first_vehicle_after: Vec<Option<Instant>>,
-}
-
-struct Rng(u64);
-impl Rng {
-    fn uniform(&mut self, lo: f64, hi: f64) -> f64 {
-        self.0 = self
-            .0
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        lo + (hi - lo) * ((self.0 >> 11) as f64 / (1u64 << 53) as f64)
-    }
 }
 
 struct Pipeline {

@@ -13,24 +13,9 @@ use trolley_pacmod::source::Received;
 use trolley_pacmod_proto::vehicle::VehicleConfig;
 use trolley_sim::sensors::{Event, SensorConfig, Sensors, TICK_S};
 use trolley_sim::{Scenario, World, WorldConfig, wire};
+use trolley_tests::Rng;
 use trolley_vn300::convert::{HostTime, convert};
 use trolley_vn300_proto::Framer;
-
-struct Rng(u64);
-impl Rng {
-    fn next(&mut self) -> u64 {
-        self.0 ^= self.0 << 13;
-        self.0 ^= self.0 >> 7;
-        self.0 ^= self.0 << 17;
-        self.0
-    }
-    fn chance(&mut self, p: f64) -> bool {
-        (self.next() >> 11) as f64 / (1u64 << 53) as f64 <= p
-    }
-    fn below(&mut self, n: usize) -> usize {
-        (self.next() % n.max(1) as u64) as usize
-    }
-}
 
 fn resident_kib() -> u64 {
     let statm = std::fs::read_to_string("/proc/self/statm").unwrap_or_default();
@@ -142,7 +127,9 @@ fn an_hour_of_driving_with_random_faults_stays_finite_and_flat() {
                 bytes.truncate(cut);
             }
             40..=49 => {
-                let burst: Vec<u8> = (0..1 + rng.below(500)).map(|_| rng.next() as u8).collect();
+                let burst: Vec<u8> = (0..1 + rng.below(500))
+                    .map(|_| rng.next_u64() as u8)
+                    .collect();
                 bytes.splice(0..0, burst);
             }
             50..=59 => {

@@ -8,7 +8,7 @@
 //! domain: the single-hop iceoryx2 event latency, the floor (the pipeline has two hops: driver →
 //! estimator → consumer). CPU time and peak RSS per process come from `/proc`.
 
-use crate::demo::{Proc, spawn, stop};
+use crate::demo::{Proc, spawn, spawn_pacmod, stop};
 use crate::pty::Pty;
 use std::io::Write;
 use std::os::unix::net::UnixDatagram;
@@ -242,8 +242,7 @@ pub fn run_pipeline(args: &PipelineArgs) -> Result<PipelineReport, String> {
         .subscriber::<Pose>(Topic::Pose)
         .map_err(|e| e.to_string())?;
     let pty = Pty::open(&link);
-    let mut procs: Vec<Proc> = Vec::new();
-    procs.push(spawn(
+    let estimator = spawn(
         "estimator",
         &[
             s("exec"),
@@ -253,34 +252,21 @@ pub fn run_pipeline(args: &PipelineArgs) -> Result<PipelineReport, String> {
         ],
         &domain,
         &logs,
-    )?);
-    procs.push(spawn(
-        "pacmod",
-        &[
-            s("exec"),
-            s("trolley-pacmod"),
-            s("--can"),
-            format!("unix:{}", sock.display()),
-        ],
-        &domain,
-        &logs,
-    )?);
-    let t0 = Instant::now();
-    while !sock.exists() && t0.elapsed() < Duration::from_secs(10) {
-        std::thread::sleep(Duration::from_millis(10));
-    }
-    procs.push(spawn(
+    )?;
+    let pacmod = spawn_pacmod(&sock, &domain, &logs)?;
+    let vn300 = spawn(
         "vn300",
         &[s("exec"), s("trolley-vn300"), s("--port"), p(&link)],
         &domain,
         &logs,
-    )?);
-    procs.push(spawn(
+    )?;
+    let hop = spawn(
         "hop-publisher",
         &[s("bench-hop"), s("--rate"), args.rate.to_string()],
         &hop_domain,
         &logs,
-    )?);
+    )?;
+    let mut procs: Vec<Proc> = vec![estimator, pacmod, vn300, hop];
     let stop_feed = Arc::new(AtomicBool::new(false));
     let feeder = {
         let (stop, can, rate) = (stop_feed.clone(), sock.clone(), args.rate);

@@ -120,6 +120,26 @@ pub(crate) fn spawn(
     Ok(Proc { name, child })
 }
 
+/// `trolley-pacmod` on the unix CAN socket `sock`, once the socket exists (at most 10 s).
+pub(crate) fn spawn_pacmod(sock: &Path, domain: &BusConfig, logs: &Path) -> Result<Proc, String> {
+    let p = spawn(
+        "pacmod",
+        &[
+            s("exec"),
+            s("trolley-pacmod"),
+            s("--can"),
+            format!("unix:{}", sock.display()),
+        ],
+        domain,
+        logs,
+    )?;
+    let t0 = Instant::now();
+    while !sock.exists() && t0.elapsed() < Duration::from_secs(10) {
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    Ok(p)
+}
+
 /// SIGTERM, then SIGKILL after 3 s.
 pub(crate) fn stop(p: &mut Proc) {
     // SAFETY: kill(2) on our own child.
@@ -223,21 +243,8 @@ pub fn run(args: &DemoArgs) -> Result<(), String> {
         &domain,
         &logs,
     )?;
-    let mut pacmod = spawn(
-        "pacmod",
-        &[
-            s("exec"),
-            s("trolley-pacmod"),
-            s("--can"),
-            format!("unix:{}", sock.display()),
-        ],
-        &domain,
-        &logs,
-    )?;
+    let mut pacmod = spawn_pacmod(&sock, &domain, &logs)?;
     let t0 = Instant::now();
-    while !sock.exists() && t0.elapsed() < Duration::from_secs(10) {
-        std::thread::sleep(Duration::from_millis(10));
-    }
     let mut sim = spawn(
         "sim",
         &[
