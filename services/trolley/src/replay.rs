@@ -159,14 +159,7 @@ pub fn load_inputs(
 /// filter never has to roll back; the result is the same as the live order would give.
 pub fn replay(inputs: &[Input], cfg: FusionConfig) -> String {
     let mut est = Estimator::new(cfg);
-    // Vehicle reports split into their speed and steering parts (different latencies).
-    let mut order: Vec<Input> = Vec::with_capacity(inputs.len() + inputs.len() / 4);
-    for i in inputs {
-        let (a, b) = est.split(i);
-        order.push(a);
-        order.extend(b);
-    }
-    order.sort_by_key(|i| (est.validity_time(i), i.priority()));
+    let order = est.replay_order(inputs);
     let mut out = String::from(POSES_HEADER);
     out.push('\n');
     const STEP: u64 = 10_000_000;

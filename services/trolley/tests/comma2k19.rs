@@ -213,11 +213,10 @@ fn fused(drive: &Drive, latency: f64) -> (f64, usize, f64) {
         ..FusionConfig::default()
     };
     let mut est = Estimator::new(cfg);
-    let mut order: Vec<&Input> = drive.inputs.iter().collect();
-    order.sort_by_key(|i| (est.validity_time(i), i.priority()));
+    let order = est.replay_order(&drive.inputs);
     let start = drive.reference[0].0 + 5.0;
     let (mut ri, mut err) = (0, Vec::new());
-    for input in order {
+    for input in &order {
         let t = est.validity_time(input) as f64 * 1e-9;
         while ri < drive.reference.len() && drive.reference[ri].0 <= t {
             let (rt, r) = drive.reference[ri];

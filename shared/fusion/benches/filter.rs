@@ -53,10 +53,10 @@ fn cfg(mode: ModeSetting) -> FusionConfig {
 }
 
 fn bench(c: &mut Criterion) {
-    let mut all = inputs(120.0);
-    // As `trolley replay` does: in order of time of validity (no roll-backs).
+    // As `trolley replay` does: vehicle reports split, in order of time of validity (no
+    // roll-backs).
     let probe = Estimator::new(cfg(ModeSetting::Raw));
-    all.sort_by_key(|i| probe.validity_time(i));
+    let all = probe.replay_order(&inputs(120.0));
     let mut g = c.benchmark_group("fusion");
     for (name, mode) in [
         ("replay_ins", ModeSetting::Ins),
@@ -73,38 +73,40 @@ fn bench(c: &mut Criterion) {
             })
         });
     }
-    // One input of each kind on a warmed-up filter (predict + update; the roll-back of the
-    // 60 ms-late vehicle input included).
-    let mut warm = Estimator::new(cfg(ModeSetting::Raw));
-    for i in &all[..all.len() / 2] {
-        warm.push(i);
-    }
-    let next = &all[all.len() / 2..];
-    for (name, pick) in [("imu", 0usize), ("vehicle", 1), ("ins", 2), ("gnss", 3)] {
-        let Some(sample) = next.iter().find(|i| {
-            matches!(
-                (pick, i),
-                (0, Input::Imu(_))
-                    | (1, Input::Vehicle(_))
-                    | (2, Input::Ins(_))
-                    | (3, Input::Gnss(_))
-            )
-        }) else {
-            continue;
-        };
-        g.throughput(Throughput::Elements(1));
-        g.bench_function(format!("one_{name}"), |b| {
-            b.iter_batched(
-                || warm.clone(),
-                |mut e| {
-                    e.push(sample);
-                    black_box(e.time())
-                },
-                criterion::BatchSize::SmallInput,
-            )
-        });
-    }
     g.finish();
+    per_kind(&all);
+}
+
+/// Predict + update per input kind, on the real mixed stream (warm caches, every prediction as
+/// long as in live operation): each push of 20 replays timed with `Instant` (≈ 25 ns of timer
+/// overhead included), medians and 90th percentiles printed.
+fn per_kind(all: &[Input]) {
+    let mut ns: [Vec<f64>; 4] = Default::default();
+    for _ in 0..20 {
+        let mut e = Estimator::new(cfg(ModeSetting::Raw));
+        for i in all {
+            let t0 = std::time::Instant::now();
+            e.push(black_box(i));
+            let dt = t0.elapsed().as_nanos() as f64;
+            let k = match i {
+                Input::Imu(_) => 0,
+                Input::Vehicle(_) => 1,
+                Input::Ins(_) => 2,
+                Input::Gnss(_) => 3,
+            };
+            ns[k].push(dt);
+        }
+    }
+    for (name, v) in ["imu", "vehicle", "ins", "gnss"].iter().zip(ns.iter_mut()) {
+        v.sort_by(f64::total_cmp);
+        let q = |q: f64| v[((v.len() - 1) as f64 * q) as usize];
+        println!(
+            "fusion/push_{name:<8} median {:>6.0} ns, p90 {:>6.0} ns over {} pushes (raw mode, replay order)",
+            q(0.5),
+            q(0.9),
+            v.len()
+        );
+    }
 }
 
 criterion_group!(benches, bench);

@@ -201,8 +201,11 @@ impl Ekf {
         }
         self.x += k * y;
         self.x[TH] = wrap(self.x[TH]);
-        let ikh = Cov::identity() - k * hm;
-        self.p = ikh * self.p * ikh.transpose() + k * r * k.transpose();
+        // Joseph form, expanded: (I − KH)P(I − KH)ᵀ + KRKᵀ = P − K·HP − (K·HP)ᵀ + K·S·Kᵀ with
+        // S = HPHᵀ + R. Exact for any gain (the frozen rows make K non-optimal), and O(N²M)
+        // instead of O(N³).
+        let khp = k * pht.transpose();
+        self.p = self.p - khp - khp.transpose() + k * s * k.transpose();
         self.condition(lim);
         UpdateOutcome::Applied(d2)
     }

@@ -270,6 +270,7 @@ impl Estimator {
     }
 
     /// True once position and heading are initialised.
+    /// True once the filter has a state.
     pub fn initialized(&self) -> bool {
         self.core.ekf.is_some()
     }
@@ -308,6 +309,20 @@ impl Estimator {
             }
             _ => (*input, None),
         }
+    }
+
+    /// Inputs as an offline replay applies them: vehicle reports split into their speed and
+    /// steering parts ([`Estimator::split`]), ordered by (time of validity, source priority),
+    /// so that nothing has to be rolled back (the result equals the live order's).
+    pub fn replay_order<'a>(&self, inputs: impl IntoIterator<Item = &'a Input>) -> Vec<Input> {
+        let mut order: Vec<Input> = Vec::new();
+        for i in inputs {
+            let (a, b) = self.split(i);
+            order.push(a);
+            order.extend(b);
+        }
+        order.sort_by_key(|i| (self.validity_time(i), i.priority()));
+        order
     }
 
     fn time_of(&self, input: &Input) -> u64 {

@@ -142,6 +142,12 @@ impl Stationary {
             .speed
             .filter(|(ts, _)| t.saturating_sub(*ts) < 1_000_000_000)
             .map(|(_, v)| v.abs());
+        // The IMU statistics cost two passes over the window: only when they can matter (not
+        // while driving).
+        if !self.stationary && speed.is_some_and(|v| v >= c.speed) {
+            self.quiet_since = None;
+            return;
+        }
         let std = self.accel_std();
         let gyro = self.gyro_norm();
         let imu_quiet = gyro < c.gyro && std.is_none_or(|s| s < c.accel_std);
