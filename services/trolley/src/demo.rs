@@ -32,6 +32,9 @@ pub struct DemoArgs {
     /// No live status line (CI).
     #[arg(long)]
     pub quiet: bool,
+    /// PacMOD generation of the simulated cart (the driver detects it): 3 or 2.
+    #[arg(long, default_value_t = 3, value_parser = clap::value_parser!(u8).range(2..=3))]
+    pub pacmod: u8,
 }
 
 /// Arguments of the hidden pose consumer.
@@ -255,6 +258,8 @@ pub fn run(args: &DemoArgs) -> Result<(), String> {
             p(&sock),
             s("--seconds"),
             s(args.seconds),
+            s("--pacmod"),
+            s(args.pacmod),
             s("--out"),
             p(out),
         ],
