@@ -14,16 +14,8 @@ use trolley_sim::{Scenario, World, WorldConfig};
 use trolley_tests::{PATIENCE, Proc, workspace_bin};
 
 fn config(dir: &std::path::Path) -> std::path::PathBuf {
-    let w = WorldConfig::default();
     let p = dir.join("estimator.toml");
-    std::fs::write(
-        &p,
-        format!(
-            "[estimator]\ndatum_lat_deg = {}\ndatum_lon_deg = {}\ndatum_alt_m = {}\n",
-            w.datum[0], w.datum[1], w.datum[2]
-        ),
-    )
-    .unwrap();
+    std::fs::write(&p, trolley::demo::estimator_toml_for_sim("auto")).unwrap();
     p
 }
 

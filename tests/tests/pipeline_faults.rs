@@ -85,16 +85,9 @@ fn drivers_killed_hung_and_restarted_the_pose_keeps_flowing() {
     let dir = std::env::temp_dir().join(format!("trolley-faults-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
-    let w = trolley_sim::WorldConfig::default();
     let cfg = dir.join("estimator.toml");
-    std::fs::write(
-        &cfg,
-        format!(
-            "[estimator]\ndatum_lat_deg = {}\ndatum_lon_deg = {}\ndatum_alt_m = {}\ninput_timeout_s = 0.2\n",
-            w.datum[0], w.datum[1], w.datum[2]
-        ),
-    )
-    .unwrap();
+    let toml = trolley::demo::estimator_toml_for_sim("auto") + "input_timeout_s = 0.2\n";
+    std::fs::write(&cfg, toml).unwrap();
     let p = Pipeline {
         domain: BusConfig::isolated(),
         link: dir.join("vn300"),

@@ -8,7 +8,7 @@
 //! domain: the single-hop iceoryx2 event latency, the floor (the pipeline has two hops: driver →
 //! estimator → consumer). CPU time and peak RSS per process come from `/proc`.
 
-use crate::demo::{Proc, spawn, spawn_pacmod, stop};
+use crate::demo::{Proc, estimator_toml_for_sim, spawn, spawn_pacmod, stop};
 use crate::pty::Pty;
 use std::io::Write;
 use std::os::unix::net::UnixDatagram;
@@ -224,16 +224,8 @@ pub fn run_pipeline(args: &PipelineArgs) -> Result<PipelineReport, String> {
         root: Some(format!("{}/", run_dir.display())),
     };
     let (link, sock) = (run_dir.join("vectornav"), run_dir.join("can.sock"));
-    let w = WorldConfig::default();
     let est_cfg = run_dir.join("estimator.toml");
-    std::fs::write(
-        &est_cfg,
-        format!(
-            "[estimator]\ndatum_lat_deg = {}\ndatum_lon_deg = {}\ndatum_alt_m = {}\n",
-            w.datum[0], w.datum[1], w.datum[2]
-        ),
-    )
-    .map_err(|e| e.to_string())?;
+    std::fs::write(&est_cfg, estimator_toml_for_sim("auto")).map_err(|e| e.to_string())?;
     let p = |x: &Path| x.display().to_string();
     let s = |x: &str| x.to_string();
 

@@ -143,6 +143,23 @@ pub(crate) fn spawn_pacmod(sock: &Path, domain: &BusConfig, logs: &Path) -> Resu
     Ok(p)
 }
 
+/// The `[estimator]` section that matches the simulated cart: its datum (so that `truth.csv`
+/// and the poses share the ENU origin), its antenna and VN-300 lever arms, and `mode`.
+pub fn estimator_toml_for_sim(mode: &str) -> String {
+    let w = WorldConfig::default();
+    let sc = SensorConfig::default();
+    format!(
+        "[estimator]\nmode = \"{mode}\"\ndatum_lat_deg = {}\ndatum_lon_deg = {}\ndatum_alt_m = {}\ngnss_lever_arm_m = [{}, {}]\nins_lever_arm_m = [{}, {}]\n",
+        w.datum[0],
+        w.datum[1],
+        w.datum[2],
+        sc.antenna_a[0],
+        sc.antenna_a[1],
+        sc.ins_point[0],
+        sc.ins_point[1]
+    )
+}
+
 /// SIGTERM, then SIGKILL after 3 s.
 pub(crate) fn stop(p: &mut Proc) {
     // SAFETY: kill(2) on our own child.
@@ -178,21 +195,7 @@ pub fn run(args: &DemoArgs) -> Result<(), String> {
     };
     let (link, sock) = (run_dir.join("vectornav"), run_dir.join("can.sock"));
 
-    // The estimator's configuration: the sim's datum (so truth.csv and poses.csv share the ENU
-    // origin) and lever arms.
-    let w = WorldConfig::default();
-    let sc = SensorConfig::default();
-    let est_cfg = format!(
-        "[estimator]\nmode = \"{}\"\ndatum_lat_deg = {}\ndatum_lon_deg = {}\ndatum_alt_m = {}\ngnss_lever_arm_m = [{}, {}]\nins_lever_arm_m = [{}, {}]\n",
-        args.mode,
-        w.datum[0],
-        w.datum[1],
-        w.datum[2],
-        sc.antenna_a[0],
-        sc.antenna_a[1],
-        sc.ins_point[0],
-        sc.ins_point[1]
-    );
+    let est_cfg = estimator_toml_for_sim(&args.mode);
     let est_path = out.join("estimator.toml");
     std::fs::write(&est_path, &est_cfg).map_err(|e| e.to_string())?;
     let fusion: FusionConfig =
