@@ -127,6 +127,12 @@ fn steering_calibration_recovers_ratio_offset_and_lag_and_improves_the_estimator
     assert!((f.steering_ratio - 21.2).abs() < 0.15, "{f:?}");
     assert!((f.steering_offset_rad - 0.01).abs() < 0.01, "{f:?}");
     assert!((f.latency_s - 0.06).abs() <= 0.02, "{f:?}");
+    // The quadratic map of a constant-ratio cart: a1 = the ratio, a2 ≈ 0.
+    let gyro: Vec<(f64, f64)> = s.imu.iter().map(|r| (r.t, r.gyro[2])).collect();
+    let (vehicle, _) = calibrate::with_reference_speed(&s);
+    let m = calibrate::fit_map(&gyro, &vehicle, 3.404, &f).expect("turns beyond 5°");
+    eprintln!("{m:?}");
+    assert!((m.a1 - 21.2).abs() < 0.3 && m.a2.abs() < 0.02, "{m:?}");
     let g = imu::fit(&s, 1.0).unwrap();
 
     // The uncalibrated cart: the baseline design's ratio, no latency, no gyro bias known.

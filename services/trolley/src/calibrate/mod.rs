@@ -9,7 +9,9 @@ mod plot;
 pub mod steering;
 
 pub use imu::{ImuArgs, ImuFit, run_imu};
-pub use steering::{SteeringArgs, SteeringFit, fit, run_steering, with_reference_speed};
+pub use steering::{
+    SteeringArgs, SteeringFit, SteeringMapFit, fit, fit_map, run_steering, with_reference_speed,
+};
 
 use crate::replay::load_inputs;
 use std::path::Path;

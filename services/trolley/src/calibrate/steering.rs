@@ -176,6 +176,66 @@ pub fn fit(
         .ok_or_else(|| "no usable moving samples".into())
 }
 
+/// The GEM-form steering map fitted with the ratio fit's offset, latency and gyro bias:
+/// hand-wheel° − offset = a1·δ° + a2·δ°·|δ°| (the quadratic mirrored for negative angles,
+/// `pacmod.md` §8.2), δ = atan(ω·L/v). `None` when the road-wheel angles stay within 5°.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct SteeringMapFit {
+    /// Linear coefficient (the ratio near centre).
+    pub a1: f64,
+    /// Quadratic coefficient, 1/deg.
+    pub a2: f64,
+    /// 1σ of a1.
+    pub a1_std: f64,
+    /// 1σ of a2, 1/deg.
+    pub a2_std: f64,
+    /// Largest road-wheel angle in the data, deg.
+    pub max_road_deg: f64,
+}
+
+/// Fits [`SteeringMapFit`] (see there).
+pub fn fit_map(
+    gyro: &GyroSeries,
+    vehicle: &VehicleSeries,
+    wheelbase: f64,
+    f: &SteeringFit,
+) -> Option<SteeringMapFit> {
+    let mut rows = Vec::new();
+    for &(t, w) in gyro {
+        let (Some((v, _)), Some((_, sw))) = (interp(vehicle, t), interp(vehicle, t + f.latency_s))
+        else {
+            continue;
+        };
+        if v.abs() < 1.0 {
+            continue;
+        }
+        let d = ((w - f.gyro_bias_rad_s) * wheelbase / v)
+            .atan()
+            .to_degrees();
+        rows.push(([d, d * d.abs()], (sw - f.steering_offset_rad).to_degrees()));
+    }
+    let max_road_deg = rows.iter().map(|r| r.0[0].abs()).fold(0.0, f64::max);
+    if rows.len() < 200 || max_road_deg < 5.0 {
+        return None;
+    }
+    let m = nalgebra::Matrix2::from_fn(|i, j| rows.iter().map(|r| r.0[i] * r.0[j]).sum::<f64>());
+    let b = nalgebra::Vector2::from_fn(|i, _| rows.iter().map(|r| r.0[i] * r.1).sum::<f64>());
+    let inv = m.try_inverse()?;
+    let a = inv * b;
+    let s2 = rows
+        .iter()
+        .map(|r| (r.1 - a[0] * r.0[0] - a[1] * r.0[1]).powi(2))
+        .sum::<f64>()
+        / (rows.len() - 2) as f64;
+    Some(SteeringMapFit {
+        a1: a[0],
+        a2: a[1],
+        a1_std: (s2 * inv[(0, 0)]).max(0.0).sqrt(),
+        a2_std: (s2 * inv[(1, 1)]).max(0.0).sqrt(),
+        max_road_deg,
+    })
+}
+
 fn speed_at(vehicle: &VehicleSeries, t: f64) -> Option<f64> {
     interp(vehicle, t).map(|(v, _)| v)
 }
@@ -212,6 +272,8 @@ pub struct SteeringReport {
     /// Heading error at the end of the whole drive, the model integrated from the INS heading
     /// at its start, with the prior ratio and with the fit, rad.
     pub final_heading_error_rad: Option<[f64; 2]>,
+    /// The quadratic steering map, when the road wheel went beyond 5°.
+    pub steering_map_quadratic: Option<SteeringMapFit>,
 }
 
 /// The ratio in [0.8, 1.2]·`ratio0` with the smallest running heading error (golden section).
@@ -339,6 +401,7 @@ pub fn run_steering(args: &SteeringArgs) -> Result<i32, String> {
             ]
         }),
         wheel_speed_scale: scale,
+        steering_map_quadratic: fit_map(&gyro, &vehicle, args.wheelbase, &f),
         fit: f.clone(),
     };
     if args.json {
@@ -388,6 +451,16 @@ pub fn run_steering(args: &SteeringArgs) -> Result<i32, String> {
             f.steering_ratio, f.steering_offset_rad
         );
         println!("[estimator]\nsteering_latency_s = {:.3}", f.latency_s);
+        if let Some(m) = report.steering_map_quadratic {
+            println!(
+                "\n# or the steering map (hand-wheel° = a2·δ°·|δ°| + a1·δ°; a1 {:.3} ± {:.3}, a2 {:.5} ± {:.5} /°, δ up to {:.1}°)",
+                m.a1, m.a1_std, m.a2, m.a2_std, m.max_road_deg
+            );
+            println!(
+                "[vehicle]\nsteering_map = \"quadratic\"\nsteering_a1 = {:.3}\nsteering_a2 = {:.5}\nsteering_offset_rad = {:.4}",
+                m.a1, m.a2, f.steering_offset_rad
+            );
+        }
     }
     if let Some(path) = &args.plot {
         let rate = |m: (f64, f64, f64)| -> Vec<(f64, f64)> {
