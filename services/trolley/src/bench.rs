@@ -89,11 +89,7 @@ impl Percentiles {
     /// From samples in µs.
     pub fn of(mut v: Vec<f64>) -> Self {
         v.sort_by(f64::total_cmp);
-        let q = |q: f64| {
-            v.get(((v.len().max(1) - 1) as f64 * q).round() as usize)
-                .copied()
-                .unwrap_or(f64::NAN)
-        };
+        let q = |q: f64| crate::demo_report::percentile(&v, q);
         Percentiles {
             n: v.len(),
             p50: q(0.5),

@@ -149,7 +149,8 @@ fn motion_at_rest(track: &Track, rests: &[(f64, f64)]) -> f64 {
     worst
 }
 
-fn percentile(sorted: &[f64], q: f64) -> f64 {
+/// The `q` quantile of sorted samples (nearest rank); NaN when empty.
+pub(crate) fn percentile(sorted: &[f64], q: f64) -> f64 {
     if sorted.is_empty() {
         return f64::NAN;
     }

@@ -95,7 +95,22 @@ struct Window {
 }
 
 fn theta_identity() -> SVector<f64, 9> {
-    SVector::<f64, 9>::from_column_slice(&[1.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0])
+    pack(&Matrix3::identity(), &Vector3::zeros())
+}
+
+/// θ from A (its fixed third column left out) and c; the inverse of [`unpack`].
+fn pack(a: &Matrix3<f64>, c: &Vector3<f64>) -> SVector<f64, 9> {
+    SVector::<f64, 9>::from_column_slice(&[
+        a[(0, 0)],
+        a[(0, 1)],
+        a[(1, 0)],
+        a[(1, 1)],
+        a[(2, 0)],
+        a[(2, 1)],
+        c[0],
+        c[1],
+        c[2],
+    ])
 }
 
 /// A and c from θ.
@@ -439,18 +454,7 @@ pub fn run_imu(args: &ImuArgs) -> Result<i32, String> {
         };
         let after_ws = windows(&s, period, args.window, f.time_offset_s);
         let a = Matrix3::from_fn(|r, k| f.misalignment[r][k]);
-        let c = -(a * Vector3::from(f.accel_bias));
-        let th = SVector::<f64, 9>::from_column_slice(&[
-            a[(0, 0)],
-            a[(0, 1)],
-            a[(1, 0)],
-            a[(1, 1)],
-            a[(2, 0)],
-            a[(2, 1)],
-            c[0],
-            c[1],
-            c[2],
-        ]);
+        let th = pack(&a, &-(a * Vector3::from(f.accel_bias)));
         let reference: Vec<(f64, f64)> = s.ins.iter().map(|r| (r.t, r.forward_speed())).collect();
         plot::panels(
             path,
