@@ -1,4 +1,5 @@
-//! The planar EKF: state, prediction, and the gated Joseph-form update.
+//! The Kalman filter core shared by both models (the gated Joseph-form update, covariance
+//! conditioning) and the planar model: state, prediction.
 //!
 //! State (rear-axle reference point, local ENU): `[e, n, θ, v, ω, b_g, s, δ₀]` — east and north
 //! (m), heading (rad, 0 = east, CCW), forward speed (m/s, signed), yaw rate (rad/s), gyro z bias
@@ -78,27 +79,31 @@ pub enum UpdateOutcome {
     Singular,
 }
 
-/// The filter.
+/// A Kalman filter over `S` states: state, covariance, and the update shared by the planar
+/// model ([`Ekf`]) and the strapdown model ([`crate::strapdown::Strapdown`]).
 #[derive(Debug, Clone, PartialEq)]
-pub struct Ekf {
+pub struct Kalman<const S: usize> {
     /// State.
-    pub x: State,
+    pub x: SVector<f64, S>,
     /// Covariance.
-    pub p: Cov,
+    pub p: SMatrix<f64, S, S>,
     /// States that updates leave alone (their gain rows are zeroed; the Joseph form keeps P
     /// consistent for any gain): the position while the cart stands still, so that speed and
     /// zero-velocity updates cannot nudge it through their correlations.
-    pub frozen: [bool; N],
+    pub frozen: [bool; S],
+    /// Angle states, re-wrapped to (−π, π] after every update.
+    pub angles: [bool; S],
 }
 
+/// The planar filter.
+pub type Ekf = Kalman<N>;
+
 impl Ekf {
-    /// A filter at `x` with diagonal covariance `var`.
+    /// A planar filter at `x` with diagonal covariance `var`.
     pub fn new(x: State, var: [f64; N]) -> Self {
-        Ekf {
-            x,
-            p: Cov::from_diagonal(&SVector::from(var)),
-            frozen: [false; N],
-        }
+        let mut angles = [false; N];
+        angles[TH] = true;
+        Kalman::with_angles(x, var, angles)
     }
 
     /// Freezes (or releases) the position states against updates.
@@ -159,6 +164,18 @@ impl Ekf {
         self.p = f * self.p * f.transpose() + qm;
         self.condition(lim);
     }
+}
+
+impl<const S: usize> Kalman<S> {
+    /// A filter at `x` with diagonal covariance `var`; `angles` marks the angle states.
+    pub fn with_angles(x: SVector<f64, S>, var: [f64; S], angles: [bool; S]) -> Self {
+        Kalman {
+            x,
+            p: SMatrix::from_diagonal(&SVector::from(var)),
+            frozen: [false; S],
+            angles,
+        }
+    }
 
     /// Gated update with measurement `z`, prediction `h` (angle rows listed in `angles` are
     /// wrapped), Jacobian `hm` and noise `r`. Rejected when d² > `gate`.
@@ -167,7 +184,7 @@ impl Ekf {
         &mut self,
         z: SVector<f64, M>,
         h: SVector<f64, M>,
-        hm: SMatrix<f64, M, N>,
+        hm: SMatrix<f64, M, S>,
         r: SMatrix<f64, M, M>,
         angles: &[usize],
         gate: f64,
@@ -200,7 +217,11 @@ impl Ekf {
             }
         }
         self.x += k * y;
-        self.x[TH] = wrap(self.x[TH]);
+        for (i, angle) in self.angles.iter().enumerate() {
+            if *angle {
+                self.x[i] = wrap(self.x[i]);
+            }
+        }
         // Joseph form, expanded: (I − KH)P(I − KH)ᵀ + KRKᵀ = P − K·HP − (K·HP)ᵀ + K·S·Kᵀ with
         // S = HPHᵀ + R. Exact for any gain (the frozen rows make K non-optimal), and O(N²M)
         // instead of O(N³).
@@ -211,15 +232,15 @@ impl Ekf {
     }
 
     /// Symmetrises P and clamps its diagonal.
-    fn condition(&mut self, lim: &Limits) {
+    pub fn condition(&mut self, lim: &Limits) {
         self.p = (self.p + self.p.transpose()) * 0.5;
-        for i in 0..N {
+        for i in 0..S {
             let d = self.p[(i, i)];
             if d.is_nan() || d < lim.min_variance {
                 self.p[(i, i)] = lim.min_variance;
             } else if d > lim.max_variance {
                 let scale = (lim.max_variance / d).sqrt();
-                for j in 0..N {
+                for j in 0..S {
                     self.p[(i, j)] *= scale;
                     self.p[(j, i)] *= scale;
                 }

@@ -11,6 +11,7 @@ pub mod ekf;
 mod estimator;
 pub mod geo;
 pub mod stationary;
+pub mod strapdown;
 
 pub use config::{FusionConfig, ModeSetting};
 pub use estimator::{Estimator, Input, Stats, UpdateStats};
