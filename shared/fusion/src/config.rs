@@ -22,6 +22,9 @@ pub enum ModeSetting {
 pub struct FusionConfig {
     /// Mode.
     pub mode: ModeSetting,
+    /// 2: the planar filter (position, heading, speed, yaw rate); 3: the strapdown filter
+    /// (position, velocity, attitude, IMU biases; the IMU as control input).
+    pub dimensions: u8,
     /// Datum latitude, °; `None` = the first accepted fix.
     pub datum_lat_deg: Option<f64>,
     /// Datum longitude, °.
@@ -36,6 +39,21 @@ pub struct FusionConfig {
     pub ins_lever_arm_m: [f64; 2],
     /// Output reference point in the body frame from the rear axle, m.
     pub output_point_m: [f64; 2],
+    /// Height of GNSS antenna A above the reference point, m (3D filter).
+    pub gnss_lever_arm_up_m: f64,
+    /// Height of the VN-300 (INS solution point) above the reference point, m (3D filter).
+    pub ins_lever_arm_up_m: f64,
+    /// IMU position in the body frame (x forward, y left, z up) from the rear axle, m: the 3D
+    /// filter removes the centripetal acceleration of that offset, ω × (ω × r).
+    pub imu_lever_arm_m: [f64; 3],
+    /// 3D filter: accelerometer white noise and unmodelled acceleration, m/s²/√Hz.
+    pub imu_accel_noise: f64,
+    /// 3D filter: gyro white noise, rad/s/√Hz.
+    pub imu_gyro_noise: f64,
+    /// 3D filter: accelerometer bias random walk, m/s²/√s.
+    pub q_accel_bias: f64,
+    /// 3D filter: non-holonomic constraint σ (lateral and vertical body speed), m/s.
+    pub nhc_sigma: f64,
     /// Longitudinal acceleration noise, m/s²/√Hz.
     pub q_accel: f64,
     /// Yaw acceleration noise, rad/s²/√Hz.
@@ -124,6 +142,7 @@ impl Default for FusionConfig {
     fn default() -> Self {
         FusionConfig {
             mode: ModeSetting::Auto,
+            dimensions: 2,
             datum_lat_deg: None,
             datum_lon_deg: None,
             datum_alt_m: None,
@@ -131,6 +150,13 @@ impl Default for FusionConfig {
             gnss_lever_arm_m: [1.0, 0.5],
             ins_lever_arm_m: [1.0, 0.0],
             output_point_m: [0.0, 0.0],
+            gnss_lever_arm_up_m: 0.0,
+            ins_lever_arm_up_m: 0.0,
+            imu_lever_arm_m: [0.0; 3],
+            imu_accel_noise: 0.05,
+            imu_gyro_noise: 3e-4,
+            q_accel_bias: 1e-4,
+            nhc_sigma: 0.1,
             q_accel: 1.0,
             q_yaw_accel: 0.5,
             q_gyro_bias: 5e-5,
@@ -208,6 +234,10 @@ impl FusionConfig {
             ("max_lead_s", self.max_lead_s),
             ("track_heading_m", self.track_heading_m),
             ("max_variance", self.max_variance),
+            ("imu_accel_noise", self.imu_accel_noise),
+            ("imu_gyro_noise", self.imu_gyro_noise),
+            ("q_accel_bias", self.q_accel_bias),
+            ("nhc_sigma", self.nhc_sigma),
         ];
         for (k, v) in pos {
             if !(v.is_finite() && v > 0.0) {
@@ -256,6 +286,23 @@ impl FusionConfig {
                         }
                     ));
                 }
+            }
+        }
+        if !matches!(self.dimensions, 2 | 3) {
+            return Err(format!(
+                "estimator.dimensions = {}: must be 2 (planar) or 3 (strapdown)",
+                self.dimensions
+            ));
+        }
+        for (k, v) in [
+            ("gnss_lever_arm_up_m", self.gnss_lever_arm_up_m),
+            ("ins_lever_arm_up_m", self.ins_lever_arm_up_m),
+            ("imu_lever_arm_m[0]", self.imu_lever_arm_m[0]),
+            ("imu_lever_arm_m[1]", self.imu_lever_arm_m[1]),
+            ("imu_lever_arm_m[2]", self.imu_lever_arm_m[2]),
+        ] {
+            if !(v.is_finite() && v.abs() <= 10.0) {
+                return Err(format!("estimator.{k} = {v}: must be within −10 … 10 m"));
             }
         }
         if !(self.gate_p > 0.0 && self.gate_p < 0.5) {

@@ -4,13 +4,20 @@
 //! Each input is applied at its own timestamp. An input older than the newest one but within
 //! `history_s` rolls the filter back to the snapshot before it and re-applies what followed;
 //! older inputs are rejected and counted.
+//!
+//! With `dimensions = 3` the same logic drives the strapdown filter ([`crate::strapdown`]);
+//! its handlers are in `three_d`.
+
+mod three_d;
 
 use crate::config::{FusionConfig, ModeSetting, chi2_quantile};
 use crate::ekf::{
-    BG, Cov, DO, E, Ekf, Limits, N, NO, ProcessNoise, SC, State, TH, UpdateOutcome, V, W, wrap,
+    BG, Cov, DO, E, Ekf, Kalman, Limits, N, NO, ProcessNoise, SC, State, TH, UpdateOutcome, V, W,
+    wrap,
 };
 use crate::geo::Datum;
 use crate::stationary::{Stationary, StationaryConfig};
+use crate::strapdown::{ImuNoise, Strapdown};
 use nalgebra::{SMatrix, SVector};
 use std::collections::VecDeque;
 use trolley_msgs::{
@@ -124,6 +131,10 @@ pub struct Stats {
     pub compass: UpdateStats,
     /// Zero-velocity / zero-rate updates.
     pub zupt: UpdateStats,
+    /// Non-holonomic constraint updates (3D filter: lateral and vertical body speed).
+    pub nhc: UpdateStats,
+    /// INS attitude updates (3D filter in mode `ins`: roll, pitch, yaw).
+    pub attitude: UpdateStats,
     /// Absolute fixes held back at standstill (position kept).
     pub held_at_rest: u64,
 }
@@ -132,6 +143,10 @@ pub struct Stats {
 #[derive(Debug, Clone, PartialEq)]
 struct Core {
     ekf: Option<Ekf>,
+    /// The 3D filter (`dimensions = 3`; then `ekf` stays `None`).
+    sd: Option<Strapdown>,
+    /// The newest IMU sample, corrected: (time, specific force at the reference point, rate).
+    imu: Option<(u64, [f64; 3], [f64; 3])>,
     t: u64,
     datum: Option<Datum>,
     stationary: Stationary,
@@ -172,6 +187,7 @@ struct Entry {
 pub struct Estimator {
     cfg: FusionConfig,
     q: ProcessNoise,
+    q3: ImuNoise,
     lim: Limits,
     gates: [f64; 4],
     core: Core,
@@ -210,6 +226,15 @@ impl Estimator {
                 speed_scale: cfg.q_speed_scale,
                 steer_offset: cfg.q_steer_offset,
             },
+            q3: ImuNoise {
+                accel: cfg.imu_accel_noise,
+                gyro: cfg.imu_gyro_noise,
+                accel_bias: cfg.q_accel_bias,
+                gyro_bias: cfg.q_gyro_bias,
+                position: cfg.q_position,
+                speed_scale: cfg.q_speed_scale,
+                steer_offset: cfg.q_steer_offset,
+            },
             lim: Limits {
                 max_variance: cfg.max_variance,
                 min_variance: 1e-12,
@@ -222,6 +247,8 @@ impl Estimator {
             ],
             core: Core {
                 ekf: None,
+                sd: None,
+                imu: None,
                 t: 0,
                 datum,
                 stationary: Stationary::new(st),
@@ -269,10 +296,9 @@ impl Estimator {
         self.core.t
     }
 
-    /// True once position and heading are initialised.
     /// True once the filter has a state.
     pub fn initialized(&self) -> bool {
-        self.core.ekf.is_some()
+        self.core.ekf.is_some() || self.core.sd.is_some()
     }
 
     /// True while stationary.
@@ -280,9 +306,14 @@ impl Estimator {
         self.core.stationary.is_stationary()
     }
 
-    /// The filter's state and covariance (tests, diagnostics).
+    /// The planar filter's state and covariance (tests, diagnostics).
     pub fn filter(&self) -> Option<&Ekf> {
         self.core.ekf.as_ref()
+    }
+
+    /// The 3D filter's state and covariance (`dimensions = 3`; tests, diagnostics).
+    pub fn strapdown(&self) -> Option<&Strapdown> {
+        self.core.sd.as_ref()
     }
 
     /// The input's time of validity: host receive time minus the configured latency (offline
@@ -381,7 +412,7 @@ impl Estimator {
             self.ahead = None;
         }
         let window = (self.cfg.history_s * 1e9) as u64;
-        if self.core.ekf.is_some() && t + window < self.core.t {
+        if self.initialized() && t + window < self.core.t {
             self.core.stats.too_old[src] += 1;
             return false;
         }
@@ -466,21 +497,22 @@ impl Estimator {
         c.last_seq[src] = input.header().seq;
         c.last_host[src] = input.header().host_mono_ns;
         // Predict to the input's time (never backwards; long gaps clamped).
-        if let Some(ekf) = c.ekf.as_mut()
-            && t > c.t
-        {
+        if (c.ekf.is_some() || c.sd.is_some()) && t > c.t {
             let mut dt = (t - c.t) as f64 * 1e-9;
             if dt > self.cfg.max_dt_s {
                 dt = self.cfg.max_dt_s;
                 c.stats.dt_clamped += 1;
             }
-            ekf.predict(dt, &self.q, &self.lim);
+            if let Some(ekf) = c.ekf.as_mut() {
+                ekf.predict(dt, &self.q, &self.lim);
+            }
+            let u = self.control(t);
+            if let Some(sd) = self.core.sd.as_mut() {
+                sd.predict(dt, &u, &self.q3, &self.lim);
+            }
         }
-        c.t = c.t.max(t);
-        let at_rest = c.stationary.is_stationary();
-        if let Some(ekf) = c.ekf.as_mut() {
-            ekf.freeze_position(at_rest);
-        }
+        self.core.t = self.core.t.max(t);
+        self.freeze_position(self.core.stationary.is_stationary());
         match input {
             Input::Imu(m) => self.on_imu(t, m),
             Input::Vehicle(m) => self.on_vehicle(t, m),
@@ -489,14 +521,24 @@ impl Estimator {
         }
         self.select_mode(t);
         if self.core.stationary.is_stationary() {
-            if let Some(ekf) = self.core.ekf.as_mut() {
-                ekf.freeze_position(true);
-            }
+            self.freeze_position(true);
             self.zero_motion();
         }
-        if self.core.ekf.as_ref().is_some_and(|e| !e.is_finite()) {
+        if self.core.ekf.as_ref().is_some_and(|e| !e.is_finite())
+            || self.core.sd.as_ref().is_some_and(|e| !e.is_finite())
+        {
             // Never publish NaN: start over from the next absolute fix.
             self.core.ekf = None;
+            self.core.sd = None;
+        }
+    }
+
+    fn freeze_position(&mut self, on: bool) {
+        if let Some(ekf) = self.core.ekf.as_mut() {
+            ekf.freeze_position(on);
+        }
+        if let Some(sd) = self.core.sd.as_mut() {
+            sd.freeze_position(on);
         }
     }
 
@@ -515,7 +557,7 @@ impl Estimator {
             .core
             .gnss_usable_at
             .is_some_and(|u| t.saturating_sub(u) <= 2 * timeout);
-        self.core.mode = if self.core.ekf.is_none() {
+        self.core.mode = if !self.initialized() {
             PoseMode::Initializing
         } else {
             match self.cfg.mode {
@@ -545,18 +587,19 @@ impl Estimator {
         let Some(ekf) = self.core.ekf.as_mut() else {
             return UpdateOutcome::Singular;
         };
-        let hm = SMatrix::<f64, 1, N>::from_row_slice(&hrow);
-        let out = ekf.update(
-            SVector::from([z]),
-            SVector::from([h]),
-            hm,
-            SMatrix::from([[r]]),
-            if angle { &[0] } else { &[] },
+        gated(
+            ekf,
+            which(&mut self.core.stats),
+            Measurement {
+                z: SVector::from([z]),
+                h: SVector::from([h]),
+                hm: SMatrix::from_row_slice(&hrow),
+                r: SMatrix::from([[r]]),
+                angles: if angle { &[0] } else { &[] },
+            },
             gate,
             &self.lim,
-        );
-        record(which(&mut self.core.stats), out, 1);
-        out
+        )
     }
 
     /// A scalar update observing state `i` directly (`z` in that state's units, variance
@@ -582,11 +625,17 @@ impl Estimator {
         let (accel, gyro) = self.cfg.correct_imu(m.accel, m.gyro);
         self.core.stationary.imu(t, accel, gyro);
         let last = self.core.last_imu_t.replace(t);
-        if self.core.ekf.is_none()
+        if !self.initialized()
             && m.header.has(imu_valid::GYRO)
             && let (Some((_, _, yaw)), Some(l)) = (self.core.track.as_mut(), last)
         {
             *yaw += gyro[2] * (t.saturating_sub(l) as f64 * 1e-9).min(0.1);
+        }
+        if self.cfg.dimensions == 3 {
+            if m.header.has(imu_valid::GYRO) && m.header.has(imu_valid::ACCEL) {
+                self.imu_3d(t, accel, gyro);
+            }
+            return;
         }
         if self.core.ekf.is_none() || !m.header.has(imu_valid::GYRO) {
             return;
@@ -615,6 +664,12 @@ impl Estimator {
             self.core.stationary.speed(t, m.speed_mps);
             self.core.last_speed = Some((t, m.speed_mps));
         }
+        let steering_ok = m.header.valid & (1 << vehicle_signal::STEERING) != 0
+            && m.stale & (1 << vehicle_signal::STEERING) == 0;
+        if self.core.sd.is_some() {
+            self.vehicle_3d(m, speed_ok, steering_ok);
+            return;
+        }
         if self.core.ekf.is_none() {
             return;
         }
@@ -632,8 +687,6 @@ impl Estimator {
                 false,
             );
         }
-        let steering_ok = m.header.valid & (1 << vehicle_signal::STEERING) != 0
-            && m.stale & (1 << vehicle_signal::STEERING) == 0;
         let moving = self.core.ekf.as_ref().unwrap().x[V].abs() > 0.3;
         if steering_ok && moving && !self.core.stationary.is_stationary() {
             // Bicycle constraint: ω − v/L · tan(δ_measured − δ₀) = 0.
@@ -662,15 +715,32 @@ impl Estimator {
             .get_or_insert_with(|| Datum::new(lat, lon, alt))
     }
 
-    /// Position update of a point at `arm` (body x, y from the rear axle) measured at `z` (ENU).
+    /// Position update of a point at `arm` (body x, y, z from the rear axle) measured at `z`
+    /// (ENU) with σ `sigma` (m); the planar filter uses the horizontal parts.
     fn position_update(
         &mut self,
-        z: [f64; 2],
-        sigma: [f64; 2],
-        arm: [f64; 2],
+        z: [f64; 3],
+        sigma: [f64; 3],
+        arm: [f64; 3],
         is_ins: bool,
         t: u64,
     ) -> UpdateOutcome {
+        let out = if self.core.sd.is_some() {
+            self.position_3d(z, sigma, arm)
+        } else {
+            self.position_2d([z[0], z[1]], [sigma[0], sigma[1]], [arm[0], arm[1]])
+        };
+        let stats = if is_ins {
+            &mut self.core.stats.ins
+        } else {
+            &mut self.core.stats.gnss_pos
+        };
+        record(stats, out, if self.core.sd.is_some() { 3 } else { 2 });
+        self.after_absolute(out, z, sigma, arm, is_ins, t);
+        out
+    }
+
+    fn position_2d(&mut self, z: [f64; 2], sigma: [f64; 2], arm: [f64; 2]) -> UpdateOutcome {
         let gate = self.gate(2);
         let ekf = self.core.ekf.as_mut().unwrap();
         let (s, c) = ekf.x[TH].sin_cos();
@@ -700,7 +770,7 @@ impl Estimator {
             sigma[0] * sigma[0],
             sigma[1] * sigma[1],
         ]));
-        let out = ekf.update(
+        ekf.update(
             SVector::from(z),
             SVector::from(h),
             hm,
@@ -708,24 +778,16 @@ impl Estimator {
             &[],
             gate,
             &self.lim,
-        );
-        let stats = if is_ins {
-            &mut self.core.stats.ins
-        } else {
-            &mut self.core.stats.gnss_pos
-        };
-        record(stats, out, 2);
-        self.after_absolute(out, z, sigma, arm, is_ins, t);
-        out
+        )
     }
 
     /// Re-anchoring after a run of rejections while moving.
     fn after_absolute(
         &mut self,
         out: UpdateOutcome,
-        z: [f64; 2],
-        sigma: [f64; 2],
-        arm: [f64; 2],
+        z: [f64; 3],
+        sigma: [f64; 3],
+        arm: [f64; 3],
         is_ins: bool,
         t: u64,
     ) {
@@ -738,18 +800,11 @@ impl Estimator {
                 }
                 let since = *self.core.reject_run_since.get_or_insert(t);
                 if (t - since) as f64 * 1e-9 >= self.cfg.reanchor_after_s {
-                    let ekf = self.core.ekf.as_mut().unwrap();
-                    let (s, c) = ekf.x[TH].sin_cos();
-                    ekf.x[E] = z[0] - (c * arm[0] - s * arm[1]);
-                    ekf.x[NO] = z[1] - (s * arm[0] + c * arm[1]);
-                    for i in [E, NO] {
-                        for j in 0..N {
-                            ekf.p[(i, j)] = 0.0;
-                            ekf.p[(j, i)] = 0.0;
-                        }
+                    if self.core.sd.is_some() {
+                        self.reanchor_3d(z, sigma, arm);
+                    } else {
+                        self.reanchor_2d(z, sigma, arm);
                     }
-                    ekf.p[(E, E)] = (2.0 * sigma[0]).powi(2);
-                    ekf.p[(NO, NO)] = (2.0 * sigma[1]).powi(2);
                     self.core.stats.reanchors += 1;
                     self.core.last_reanchor = Some(t);
                     self.core.reject_run_since = None;
@@ -767,15 +822,34 @@ impl Estimator {
         }
     }
 
+    /// Moves the planar position onto the fix, with twice its σ.
+    fn reanchor_2d(&mut self, z: [f64; 3], sigma: [f64; 3], arm: [f64; 3]) {
+        let ekf = self.core.ekf.as_mut().unwrap();
+        let (s, c) = ekf.x[TH].sin_cos();
+        ekf.x[E] = z[0] - (c * arm[0] - s * arm[1]);
+        ekf.x[NO] = z[1] - (s * arm[0] + c * arm[1]);
+        reset_states(ekf, &[(E, 2.0 * sigma[0]), (NO, 2.0 * sigma[1])]);
+    }
+
+    /// Starts the filter at a fix `pos` (ENU, m, σ `pos_sigma`) of the point at `arm` (body,
+    /// m) with `heading` (rad, σ `heading_sigma`); the 3D filter also takes roll and pitch
+    /// (`tilt`, rad; from the accelerometer when `None`).
+    #[allow(clippy::too_many_arguments)]
     fn initialize(
         &mut self,
         t: u64,
-        pos: [f64; 2],
-        pos_sigma: f64,
-        arm: [f64; 2],
+        pos: [f64; 3],
+        pos_sigma: [f64; 3],
+        arm: [f64; 3],
         heading: f64,
         heading_sigma: f64,
+        tilt: Option<(f64, f64)>,
     ) {
+        if self.cfg.dimensions == 3 {
+            self.initialize_3d(t, pos, pos_sigma, arm, heading, heading_sigma, tilt);
+            return;
+        }
+        let pos_sigma = pos_sigma[0].max(pos_sigma[1]);
         let (s, c) = heading.sin_cos();
         let x = State::from([
             pos[0] - (c * arm[0] - s * arm[1]),
@@ -818,19 +892,21 @@ impl Estimator {
             [
                 m.position_std_enu[0].max(floor),
                 m.position_std_enu[1].max(floor),
+                m.position_std_enu[2].max(floor),
             ]
         } else {
-            [2.5, 2.5]
+            [2.5, 2.5, 4.0]
         };
-        let arm = self.cfg.gnss_lever_arm_m;
+        let [ax, ay] = self.cfg.gnss_lever_arm_m;
+        let arm = [ax, ay, self.cfg.gnss_lever_arm_up_m];
         let moving_course = (m.header.has(gnss_valid::VELOCITY)
             && m.velocity_enu[0].hypot(m.velocity_enu[1]) > 1.5)
             .then(|| m.velocity_enu[1].atan2(m.velocity_enu[0]));
-        if self.core.ekf.is_none() {
+        if !self.initialized() {
             if let Some(h) = self.core.pending_heading.take().or(moving_course) {
-                self.initialize(t, [enu[0], enu[1]], sigma[0].max(sigma[1]), arm, h, 0.2);
+                self.initialize(t, enu, sigma, arm, h, 0.2, None);
             } else if let Some((h, hs)) = self.track_heading([enu[0], enu[1]], t) {
-                self.initialize(t, [enu[0], enu[1]], sigma[0].max(sigma[1]), arm, h, hs);
+                self.initialize(t, enu, sigma, arm, h, hs, None);
             }
             return;
         }
@@ -844,13 +920,17 @@ impl Estimator {
             self.core.stats.held_at_rest += 1;
             return;
         }
-        self.position_update([enu[0], enu[1]], sigma, arm, false, t);
+        self.position_update(enu, sigma, arm, false, t);
         if m.header.has(gnss_valid::VELOCITY) {
             let sv = if m.header.has(gnss_valid::VELOCITY_STD) {
                 m.velocity_std.max(self.cfg.gnss_vel_sigma_floor)
             } else {
                 0.2
             };
+            if self.core.sd.is_some() {
+                self.velocity_3d(m.velocity_enu, sv, arm);
+                return;
+            }
             let gate = self.gate(2);
             let ekf = self.core.ekf.as_mut().unwrap();
             let (s, c) = ekf.x[TH].sin_cos();
@@ -932,7 +1012,7 @@ impl Estimator {
         } else {
             2f64.to_radians()
         };
-        if self.core.ekf.is_none() {
+        if !self.initialized() {
             if has_att {
                 self.core.pending_heading = Some(m.ypr[0]);
             }
@@ -946,11 +1026,12 @@ impl Estimator {
                 let sigma = m.position_std.max(self.cfg.ins_pos_sigma_floor);
                 self.initialize(
                     t,
-                    [enu[0], enu[1]],
-                    sigma,
-                    self.cfg.ins_lever_arm_m,
+                    enu,
+                    [sigma; 3],
+                    self.ins_arm(),
                     m.ypr[0],
                     yaw_sigma,
+                    Some((m.ypr[2], m.ypr[1])),
                 );
             }
             return;
@@ -975,34 +1056,46 @@ impl Estimator {
             let datum = self.ensure_datum(m.lat_deg, m.lon_deg, m.alt_m);
             let enu = datum.to_enu(m.lat_deg, m.lon_deg, m.alt_m);
             let sp = m.position_std.max(self.cfg.ins_pos_sigma_floor) * self.cfg.ins_inflation;
-            let out = self.position_update(
-                [enu[0], enu[1]],
-                [sp, sp],
-                self.cfg.ins_lever_arm_m,
-                true,
-                t,
-            );
+            let out = self.position_update(enu, [sp; 3], self.ins_arm(), true, t);
             if has_att && matches!(out, UpdateOutcome::Applied(_)) {
-                let r = (yaw_sigma * self.cfg.ins_inflation).powi(2);
-                self.direct(|s| &mut s.compass, TH, m.ypr[0], r, true);
+                if self.core.sd.is_some() {
+                    self.attitude_3d(m);
+                } else {
+                    let r = (yaw_sigma * self.cfg.ins_inflation).powi(2);
+                    self.direct(|s| &mut s.compass, TH, m.ypr[0], r, true);
+                }
             }
         } else if compass
             && !self.core.stationary.is_stationary()
             && (self.cfg.mode == ModeSetting::Raw || self.core.mode == PoseMode::Raw)
         {
             // Dual-antenna heading in raw mode.
-            self.direct(
-                |s| &mut s.compass,
-                TH,
-                m.ypr[0],
-                yaw_sigma * yaw_sigma,
-                true,
-            );
+            if self.core.sd.is_some() {
+                self.yaw_3d(m.ypr[0], yaw_sigma * yaw_sigma);
+            } else {
+                self.direct(
+                    |s| &mut s.compass,
+                    TH,
+                    m.ypr[0],
+                    yaw_sigma * yaw_sigma,
+                    true,
+                );
+            }
         }
+    }
+
+    /// The VN-300's position in the body frame from the reference point, m.
+    fn ins_arm(&self) -> [f64; 3] {
+        let [x, y] = self.cfg.ins_lever_arm_m;
+        [x, y, self.cfg.ins_lever_arm_up_m]
     }
 
     /// Zero-velocity (ZUPT, on `V`) and zero-angular-rate (ZARU, on `W`) updates.
     fn zero_motion(&mut self) {
+        if self.core.sd.is_some() {
+            self.zero_motion_3d();
+            return;
+        }
         let (zv, zw) = (self.cfg.zupt_sigma, self.cfg.zaru_sigma);
         self.direct(|s| &mut s.zupt, V, 0.0, zv * zv, false);
         self.direct(|s| &mut s.zupt, W, 0.0, zw * zw, false);
@@ -1011,6 +1104,9 @@ impl Estimator {
     /// The pose predicted to `t` ns (the newest input's time when `t` is older), at the
     /// configured output point. `None` before initialisation.
     pub fn pose_at(&self, t: u64) -> Option<Pose> {
+        if self.core.sd.is_some() {
+            return self.pose_3d(t);
+        }
         let ekf = self.core.ekf.as_ref()?;
         let datum = self.core.datum?;
         let dt = (t.saturating_sub(self.core.t) as f64 * 1e-9).min(self.cfg.max_dt_s);
@@ -1021,7 +1117,6 @@ impl Estimator {
         } else {
             (ekf.x, ekf.p)
         };
-        let stationary = self.core.stationary.is_stationary();
         let (s, c) = x[TH].sin_cos();
         let arm = self.cfg.output_point_m;
         let east = x[E] + c * arm[0] - s * arm[1];
@@ -1068,6 +1163,13 @@ impl Estimator {
         pose.velocity_covariance[3][3] = 0.01;
         pose.velocity_covariance[4][4] = 0.01;
         pose.velocity_covariance[5][5] = p[(W, W)];
+        self.mark(&mut pose, t);
+        Some(pose)
+    }
+
+    /// Flags, input times and sequence numbers of a pose at `t` ns (both filters).
+    fn mark(&self, pose: &mut Pose, t: u64) {
+        let stationary = self.core.stationary.is_stationary();
         let mut flags = 0;
         if stationary {
             flags |= pose_flags::STATIONARY;
@@ -1101,12 +1203,46 @@ impl Estimator {
             pose.input_host_mono_ns[i] = self.core.last_host[i];
             pose.input_seq[i] = self.core.last_seq[i];
         }
-        Some(pose)
     }
 
     /// Covariance of the planar state (diagnostics).
     pub fn covariance(&self) -> Option<Cov> {
         self.core.ekf.as_ref().map(|e| e.p)
+    }
+}
+
+/// One measurement for [`gated`]: value, prediction, Jacobian, noise, angle rows.
+struct Measurement<'a, const S: usize, const M: usize> {
+    z: SVector<f64, M>,
+    h: SVector<f64, M>,
+    hm: SMatrix<f64, M, S>,
+    r: SMatrix<f64, M, M>,
+    angles: &'a [usize],
+}
+
+/// The gated update of either filter, counted in `stats`.
+fn gated<const S: usize, const M: usize>(
+    kf: &mut Kalman<S>,
+    stats: &mut UpdateStats,
+    m: Measurement<S, M>,
+    gate: f64,
+    lim: &Limits,
+) -> UpdateOutcome {
+    let out = kf.update(m.z, m.h, m.hm, m.r, m.angles, gate, lim);
+    record(stats, out, M);
+    out
+}
+
+/// Sets states `(index, σ)` to σ² with no correlation (re-anchoring).
+fn reset_states<const S: usize>(kf: &mut Kalman<S>, states: &[(usize, f64)]) {
+    for &(i, _) in states {
+        for j in 0..S {
+            kf.p[(i, j)] = 0.0;
+            kf.p[(j, i)] = 0.0;
+        }
+    }
+    for &(i, sigma) in states {
+        kf.p[(i, i)] = sigma * sigma;
     }
 }
 

@@ -9,6 +9,9 @@ use trolley_sim::{Scenario, Segment, World, WorldConfig};
 
 const T0_NS: u64 = 1_000_000_000;
 
+/// Every test runs the planar (2) and the strapdown (3) filter.
+const DIMENSIONS: [u8; 2] = [2, 3];
+
 struct Run {
     /// (truth east, north, estimate east, north, stationary) per 10 Hz sample.
     samples: Vec<(f64, f64, f64, f64, bool)>,
@@ -135,299 +138,339 @@ fn errors(r: &Run) -> Vec<f64> {
 
 #[test]
 fn ins_mode_beats_the_ins_on_the_campus_loop() {
-    let r = run(
-        Scenario::campus_loop(),
-        120.0,
-        FusionConfig {
-            mode: ModeSetting::Ins,
-            ..Default::default()
-        },
-        SensorConfig::default(),
-        |_, i| Some(i),
-    );
-    let e = errors(&r);
-    for (k, chunk) in e.chunks(100).enumerate() {
-        eprintln!(
-            "  {:3}–{:3} s: fused RMS {:.2}",
-            k * 10,
-            k * 10 + 10,
-            rms(chunk.iter().copied())
+    for dims in DIMENSIONS {
+        let r = run(
+            Scenario::campus_loop(),
+            120.0,
+            FusionConfig {
+                dimensions: dims,
+                mode: ModeSetting::Ins,
+                ..Default::default()
+            },
+            SensorConfig::default(),
+            |_, i| Some(i),
         );
+        let e = errors(&r);
+        for (k, chunk) in e.chunks(100).enumerate() {
+            eprintln!(
+                "  {:3}–{:3} s: fused RMS {:.2}",
+                k * 10,
+                k * 10 + 10,
+                rms(chunk.iter().copied())
+            );
+        }
+        let fused = rms(e.into_iter().skip(50));
+        let ins = rms(r.ins_err.iter().copied());
+        eprintln!(
+            "{dims}D ins mode: fused RMS {fused:.3} m, INS RMS {ins:.3} m, stats {:?}",
+            r.est.stats().ins
+        );
+        assert!(fused < ins, "fused {fused} vs INS {ins}");
     }
-    let fused = rms(e.into_iter().skip(50));
-    let ins = rms(r.ins_err.iter().copied());
-    eprintln!(
-        "ins mode: fused RMS {fused:.3} m, INS RMS {ins:.3} m, stats {:?}",
-        r.est.stats().ins
-    );
-    assert!(fused < ins, "fused {fused} vs INS {ins}");
 }
 
 #[test]
 fn raw_mode_beats_gnss_alone_on_the_campus_loop() {
-    let r = run(
-        Scenario::campus_loop(),
-        120.0,
-        FusionConfig {
-            mode: ModeSetting::Raw,
-            ..Default::default()
-        },
-        SensorConfig::default(),
-        |_, i| Some(i),
-    );
-    let fused = rms(errors(&r).into_iter().skip(50));
-    let gnss = rms(r.gnss_err.iter().copied());
-    eprintln!(
-        "raw mode: fused RMS {fused:.3} m, GNSS RMS {gnss:.3} m, gnss_pos {:?}",
-        r.est.stats().gnss_pos
-    );
-    assert!(fused < gnss, "fused {fused} vs GNSS {gnss}");
+    for dims in DIMENSIONS {
+        let r = run(
+            Scenario::campus_loop(),
+            120.0,
+            FusionConfig {
+                dimensions: dims,
+                mode: ModeSetting::Raw,
+                ..Default::default()
+            },
+            SensorConfig::default(),
+            |_, i| Some(i),
+        );
+        let fused = rms(errors(&r).into_iter().skip(50));
+        let gnss = rms(r.gnss_err.iter().copied());
+        eprintln!(
+            "{dims}D raw mode: fused RMS {fused:.3} m, GNSS RMS {gnss:.3} m, gnss_pos {:?}",
+            r.est.stats().gnss_pos
+        );
+        assert!(fused < gnss, "fused {fused} vs GNSS {gnss}");
+    }
 }
 
 #[test]
 fn parked_ten_minutes_with_a_wandering_ins_the_pose_moves_less_than_a_centimetre() {
-    let scenario = Scenario {
-        name: "parked".into(),
-        segments: vec![
-            Segment {
-                seconds: 10.0,
-                speed: 3.0,
-                steering: 1.0,
-                gnss_outage: false,
+    for dims in DIMENSIONS {
+        let scenario = Scenario {
+            name: "parked".into(),
+            segments: vec![
+                Segment {
+                    seconds: 10.0,
+                    speed: 3.0,
+                    steering: 1.0,
+                    gnss_outage: false,
+                },
+                Segment {
+                    seconds: 3600.0,
+                    speed: 0.0,
+                    steering: 0.0,
+                    gnss_outage: false,
+                },
+            ],
+        };
+        let sensors = SensorConfig {
+            ins_rest_walk: 0.06,
+            ..SensorConfig::default()
+        };
+        let r = run(
+            scenario,
+            625.0,
+            FusionConfig {
+                dimensions: dims,
+                ..Default::default()
             },
-            Segment {
-                seconds: 3600.0,
-                speed: 0.0,
-                steering: 0.0,
-                gnss_outage: false,
-            },
-        ],
-    };
-    let sensors = SensorConfig {
-        ins_rest_walk: 0.06,
-        ..SensorConfig::default()
-    };
-    let r = run(scenario, 625.0, FusionConfig::default(), sensors, |_, i| {
-        Some(i)
-    });
-    // From 15 s (stopped and settled) to the end.
-    let parked: Vec<_> = r.samples.iter().skip(150).collect();
-    assert!(parked.iter().all(|s| s.4), "stationary detected throughout");
-    let (e0, n0) = (parked[0].2, parked[0].3);
-    let motion = parked
-        .iter()
-        .map(|s| (s.2 - e0).hypot(s.3 - n0))
-        .fold(0.0, f64::max);
-    let ins_span = r.ins_err.iter().skip(750).fold(0.0f64, |m, e| m.max(*e));
-    eprintln!(
-        "parked: pose motion {:.4} m, INS error up to {ins_span:.2} m",
-        motion
-    );
-    assert!(
-        ins_span > 0.5,
-        "the INS must wander for the test to mean anything"
-    );
-    assert!(motion < 0.01, "pose moved {motion} m at rest");
+            sensors,
+            |_, i| Some(i),
+        );
+        // From 15 s (stopped and settled) to the end.
+        let parked: Vec<_> = r.samples.iter().skip(150).collect();
+        assert!(parked.iter().all(|s| s.4), "stationary detected throughout");
+        let (e0, n0) = (parked[0].2, parked[0].3);
+        let motion = parked
+            .iter()
+            .map(|s| (s.2 - e0).hypot(s.3 - n0))
+            .fold(0.0, f64::max);
+        let ins_span = r.ins_err.iter().skip(750).fold(0.0f64, |m, e| m.max(*e));
+        eprintln!(
+            "{dims}D parked: pose motion {:.4} m, INS error up to {ins_span:.2} m",
+            motion
+        );
+        assert!(
+            ins_span > 0.5,
+            "the INS must wander for the test to mean anything"
+        );
+        assert!(motion < 0.01, "pose moved {motion} m at rest");
+    }
 }
 
 #[test]
 fn a_ten_metre_gnss_outlier_is_rejected() {
-    let mut injected = false;
-    let r = run(
-        Scenario::campus_loop(),
-        60.0,
-        FusionConfig {
-            mode: ModeSetting::Raw,
-            ..Default::default()
-        },
-        SensorConfig {
-            gnss_jump_prob: 0.0,
-            ..Default::default()
-        },
-        |t, i| match i {
-            Input::Gnss(mut g) if (33.0..33.25).contains(&t) && g.header.source == 1 => {
-                g.lat_deg += 10.0 / 111_000.0;
-                injected = true;
-                Some(Input::Gnss(g))
-            }
-            i => Some(i),
-        },
-    );
-    assert!(injected);
-    assert!(
-        r.est.stats().gnss_pos.rejected >= 1,
-        "{:?}",
-        r.est.stats().gnss_pos
-    );
-    let worst = errors(&r).into_iter().skip(200).fold(0.0, f64::max);
-    assert!(worst < 2.0, "worst error {worst}");
+    for dims in DIMENSIONS {
+        let mut injected = false;
+        let r = run(
+            Scenario::campus_loop(),
+            60.0,
+            FusionConfig {
+                dimensions: dims,
+                mode: ModeSetting::Raw,
+                ..Default::default()
+            },
+            SensorConfig {
+                gnss_jump_prob: 0.0,
+                ..Default::default()
+            },
+            |t, i| match i {
+                Input::Gnss(mut g) if (33.0..33.25).contains(&t) && g.header.source == 1 => {
+                    g.lat_deg += 10.0 / 111_000.0;
+                    injected = true;
+                    Some(Input::Gnss(g))
+                }
+                i => Some(i),
+            },
+        );
+        assert!(injected);
+        assert!(
+            r.est.stats().gnss_pos.rejected >= 1,
+            "{:?}",
+            r.est.stats().gnss_pos
+        );
+        let worst = errors(&r).into_iter().skip(200).fold(0.0, f64::max);
+        assert!(worst < 2.0, "worst error {worst}");
+    }
 }
 
 #[test]
 fn gnss_outage_of_30_s_dead_reckons_and_recovers() {
-    let mut dropped = 0;
-    let r = run(
-        Scenario::campus_loop(),
-        110.0,
-        FusionConfig {
-            mode: ModeSetting::Raw,
-            ..Default::default()
-        },
-        SensorConfig {
-            gnss_jump_prob: 0.0,
-            ..Default::default()
-        },
-        |t, i| match i {
-            Input::Gnss(_) | Input::Ins(_) if (40.0..70.0).contains(&t) => {
-                dropped += 1;
-                None
-            }
-            i => Some(i),
-        },
-    );
-    assert!(dropped > 100);
-    let e = errors(&r);
-    let during = e[680..700].iter().copied().fold(0.0, f64::max);
-    let after = rms(e[900..1050].iter().copied());
-    eprintln!("outage: error at its end {during:.2} m, RMS 20–35 s after {after:.2} m");
-    assert!(during < 15.0, "dead reckoning over 30 s drifted {during} m");
-    assert!(after < 1.5, "did not recover: {after} m");
+    for dims in DIMENSIONS {
+        let mut dropped = 0;
+        let r = run(
+            Scenario::campus_loop(),
+            110.0,
+            FusionConfig {
+                dimensions: dims,
+                mode: ModeSetting::Raw,
+                ..Default::default()
+            },
+            SensorConfig {
+                gnss_jump_prob: 0.0,
+                ..Default::default()
+            },
+            |t, i| match i {
+                Input::Gnss(_) | Input::Ins(_) if (40.0..70.0).contains(&t) => {
+                    dropped += 1;
+                    None
+                }
+                i => Some(i),
+            },
+        );
+        assert!(dropped > 100);
+        let e = errors(&r);
+        let during = e[680..700].iter().copied().fold(0.0, f64::max);
+        let after = rms(e[900..1050].iter().copied());
+        eprintln!("{dims}D outage: error at its end {during:.2} m, RMS 20–35 s after {after:.2} m");
+        assert!(during < 15.0, "dead reckoning over 30 s drifted {during} m");
+        assert!(after < 1.5, "did not recover: {after} m");
+    }
 }
 
 #[test]
 fn non_finite_inputs_are_refused_and_the_state_stays_finite() {
-    let mut n = 0u32;
-    let r = run(
-        Scenario::campus_loop(),
-        30.0,
-        FusionConfig::default(),
-        SensorConfig::default(),
-        |_, i| {
-            n += 1;
-            Some(match (n % 50, i) {
-                (0, Input::Imu(mut m)) => {
-                    m.gyro[2] = f64::NAN;
-                    Input::Imu(m)
-                }
-                (1, Input::Vehicle(mut m)) => {
-                    m.speed_mps = f64::INFINITY;
-                    Input::Vehicle(m)
-                }
-                (2, Input::Ins(mut m)) => {
-                    m.lat_deg = f64::NAN;
-                    Input::Ins(m)
-                }
-                (3, Input::Gnss(mut m)) => {
-                    m.position_std_enu[0] = -1.0;
-                    Input::Gnss(m)
-                }
-                (_, i) => i,
-            })
-        },
-    );
-    let s = r.est.stats();
-    assert!(s.invalid.iter().sum::<u64>() > 10, "{:?}", s.invalid);
-    assert!(r.est.filter().unwrap().is_finite());
+    for dims in DIMENSIONS {
+        let mut n = 0u32;
+        let r = run(
+            Scenario::campus_loop(),
+            30.0,
+            FusionConfig {
+                dimensions: dims,
+                ..Default::default()
+            },
+            SensorConfig::default(),
+            |_, i| {
+                n += 1;
+                Some(match (n % 50, i) {
+                    (0, Input::Imu(mut m)) => {
+                        m.gyro[2] = f64::NAN;
+                        Input::Imu(m)
+                    }
+                    (1, Input::Vehicle(mut m)) => {
+                        m.speed_mps = f64::INFINITY;
+                        Input::Vehicle(m)
+                    }
+                    (2, Input::Ins(mut m)) => {
+                        m.lat_deg = f64::NAN;
+                        Input::Ins(m)
+                    }
+                    (3, Input::Gnss(mut m)) => {
+                        m.position_std_enu[0] = -1.0;
+                        Input::Gnss(m)
+                    }
+                    (_, i) => i,
+                })
+            },
+        );
+        let s = r.est.stats();
+        assert!(s.invalid.iter().sum::<u64>() > 10, "{:?}", s.invalid);
+        assert!(
+            r.est.filter().is_some_and(|f| f.is_finite())
+                || r.est.strapdown().is_some_and(|f| f.is_finite())
+        );
+    }
 }
 
 #[test]
 fn late_measurements_within_the_window_are_merged_by_rolling_back() {
-    let cfg = FusionConfig {
-        mode: ModeSetting::Raw,
-        ..Default::default()
-    };
-    let sensors = SensorConfig {
-        gnss_jump_prob: 0.0,
-        ..Default::default()
-    };
-    let in_order = run(
-        Scenario::campus_loop(),
-        60.0,
-        cfg.clone(),
-        sensors,
-        |_, i| Some(i),
-    );
-    // Hold every GNSS fix back by 0.2 s (its timestamp stays the time of validity).
-    let mut held: Vec<(f64, Input)> = Vec::new();
-    let mut late = run(
-        Scenario::campus_loop(),
-        60.0,
-        cfg,
-        sensors,
-        |t, i| match i {
-            Input::Gnss(g) => {
-                held.push((t, Input::Gnss(g)));
-                None
+    for dims in DIMENSIONS {
+        let cfg = FusionConfig {
+            dimensions: dims,
+            mode: ModeSetting::Raw,
+            ..Default::default()
+        };
+        let sensors = SensorConfig {
+            gnss_jump_prob: 0.0,
+            ..Default::default()
+        };
+        let in_order = run(
+            Scenario::campus_loop(),
+            60.0,
+            cfg.clone(),
+            sensors,
+            |_, i| Some(i),
+        );
+        // Hold every GNSS fix back by 0.2 s (its timestamp stays the time of validity).
+        let mut held: Vec<(f64, Input)> = Vec::new();
+        let mut late = run(
+            Scenario::campus_loop(),
+            60.0,
+            cfg,
+            sensors,
+            |t, i| match i {
+                Input::Gnss(g) => {
+                    held.push((t, Input::Gnss(g)));
+                    None
+                }
+                i => Some(i),
+            },
+        );
+        let _ = &mut late;
+        assert!(held.len() > 500);
+        // Replay with the delay: a fresh estimator fed in arrival order.
+        let mut est = Estimator::new(FusionConfig {
+            dimensions: dims,
+            mode: ModeSetting::Raw,
+            datum_lat_deg: Some(30.6187),
+            datum_lon_deg: Some(-96.3365),
+            datum_alt_m: Some(100.0),
+            ..Default::default()
+        });
+        let wcfg = WorldConfig::default();
+        let mut world = World::new(wcfg, Scenario::campus_loop());
+        let mut s = Sensors::new(sensors, wcfg, 7);
+        let mut queue: std::collections::VecDeque<(f64, Input)> = Default::default();
+        let mut last = None;
+        for _ in 0..6000 {
+            world.step(TICK_S);
+            let truth = world.truth();
+            let t = truth.t;
+            for ev in s.step(&truth) {
+                let i = input_of(ev, t);
+                if let Input::Gnss(_) = i {
+                    queue.push_back((t + 0.2, i));
+                    continue;
+                }
+                est.push(&i);
             }
-            i => Some(i),
-        },
-    );
-    let _ = &mut late;
-    assert!(held.len() > 500);
-    // Replay with the delay: a fresh estimator fed in arrival order.
-    let mut est = Estimator::new(FusionConfig {
-        mode: ModeSetting::Raw,
-        datum_lat_deg: Some(30.6187),
-        datum_lon_deg: Some(-96.3365),
-        datum_alt_m: Some(100.0),
-        ..Default::default()
-    });
-    let wcfg = WorldConfig::default();
-    let mut world = World::new(wcfg, Scenario::campus_loop());
-    let mut s = Sensors::new(sensors, wcfg, 7);
-    let mut queue: std::collections::VecDeque<(f64, Input)> = Default::default();
-    let mut last = None;
-    for _ in 0..6000 {
-        world.step(TICK_S);
-        let truth = world.truth();
-        let t = truth.t;
-        for ev in s.step(&truth) {
-            let i = input_of(ev, t);
-            if let Input::Gnss(_) = i {
-                queue.push_back((t + 0.2, i));
-                continue;
+            while queue.front().is_some_and(|(due, _)| *due <= t) {
+                est.push(&queue.pop_front().unwrap().1);
             }
+            last = est.pose_at(T0_NS + (t * 1e9).round() as u64);
+        }
+        // Deliver what is still held back, so both runs saw the same inputs.
+        while let Some((_, i)) = queue.pop_front() {
             est.push(&i);
+            last = est.pose_at(T0_NS + 60_000_000_000);
         }
-        while queue.front().is_some_and(|(due, _)| *due <= t) {
-            est.push(&queue.pop_front().unwrap().1);
-        }
-        last = est.pose_at(T0_NS + (t * 1e9).round() as u64);
+        let (p, q) = (
+            last.unwrap(),
+            in_order.est.pose_at(T0_NS + 60_000_000_000).unwrap(),
+        );
+        let d =
+            (p.position_enu[0] - q.position_enu[0]).hypot(p.position_enu[1] - q.position_enu[1]);
+        assert!(est.stats().rolled_back > 200, "{}", est.stats().rolled_back);
+        assert!(
+            d < 1e-6,
+            "late GNSS merged by roll-back gives the in-order result: {d} m apart"
+        );
     }
-    // Deliver what is still held back, so both runs saw the same inputs.
-    while let Some((_, i)) = queue.pop_front() {
-        est.push(&i);
-        last = est.pose_at(T0_NS + 60_000_000_000);
-    }
-    let (p, q) = (
-        last.unwrap(),
-        in_order.est.pose_at(T0_NS + 60_000_000_000).unwrap(),
-    );
-    let d = (p.position_enu[0] - q.position_enu[0]).hypot(p.position_enu[1] - q.position_enu[1]);
-    assert!(est.stats().rolled_back > 200, "{}", est.stats().rolled_back);
-    assert!(
-        d < 1e-6,
-        "late GNSS merged by roll-back gives the in-order result: {d} m apart"
-    );
 }
 
 #[test]
 fn normalised_innovations_are_consistent_with_white_gnss_noise() {
-    let sensors = SensorConfig {
-        gnss_wander: 0.0,
-        gnss_jump_prob: 0.0,
-        gnss_sigma: 1.2,
-        ..Default::default()
-    };
-    let cfg = FusionConfig {
-        mode: ModeSetting::Raw,
-        gnss_pos_sigma_floor: 0.5,
-        ..Default::default()
-    };
-    let r = run(Scenario::campus_loop(), 120.0, cfg, sensors, |_, i| Some(i));
-    let nis = r.est.stats().gnss_pos.nis_mean();
-    eprintln!("GNSS position NIS mean {nis:.2} (dim 2)");
-    assert!((1.0..3.5).contains(&nis), "NIS {nis}");
+    for dims in DIMENSIONS {
+        let sensors = SensorConfig {
+            gnss_wander: 0.0,
+            gnss_jump_prob: 0.0,
+            gnss_sigma: 1.2,
+            ..Default::default()
+        };
+        let cfg = FusionConfig {
+            dimensions: dims,
+            mode: ModeSetting::Raw,
+            gnss_pos_sigma_floor: 0.5,
+            ..Default::default()
+        };
+        let r = run(Scenario::campus_loop(), 120.0, cfg, sensors, |_, i| Some(i));
+        let nis = r.est.stats().gnss_pos.nis_mean();
+        eprintln!(
+            "{dims}D GNSS position NIS mean {nis:.2} (dim {})",
+            r.est.stats().gnss_pos.dim
+        );
+        assert!((1.0..3.5).contains(&nis), "NIS {nis}");
+    }
 }
 
 #[allow(dead_code)]
