@@ -8,7 +8,9 @@
 //!   1.5 m RMS); the receiver's latency is a configuration value (`gnss_latency_s`). It is
 //!   calibrated here as the receiver's timing: the latency (0–250 ms, 50 ms steps) at which the
 //!   fixes alone best match the reference. The filter is run with it and both are scored at it,
-//!   so the comparison is between equally timed fixes. (The filter's own mean GNSS NIS does not
+//!   so the comparison is between equally timed fixes. Both filters: planar, and the 3D
+//!   strapdown filter with the phone IMU as control input (the log has no vertical GNSS
+//!   velocity: `gnss_velocity_up = false`). (The filter's own mean GNSS NIS does not
 //!   pick the latency out: with PosU 1.5 m it is ≈ 0.02–0.09 at every latency.)
 
 use std::path::{Path, PathBuf};
@@ -197,11 +199,12 @@ fn rms(v: &[f64]) -> f64 {
     (v.iter().map(|x| x * x).sum::<f64>() / v.len().max(1) as f64).sqrt()
 }
 
-/// Mode `raw` with fix latency `latency`: (horizontal RMS against the reference from 5 s on,
-/// poses scored, mean GNSS position NIS).
-fn fused(drive: &Drive, latency: f64) -> (f64, usize, f64) {
+/// Mode `raw` with fix latency `latency` and the planar (2) or strapdown (3) filter:
+/// (horizontal RMS against the reference from 5 s on, poses scored, mean GNSS position NIS).
+fn fused(drive: &Drive, latency: f64, dimensions: u8) -> (f64, usize, f64) {
     let cfg = FusionConfig {
         mode: ModeSetting::Raw,
+        dimensions,
         datum_lat_deg: Some(drive.datum.0),
         datum_lon_deg: Some(drive.datum.1),
         datum_alt_m: Some(drive.datum.2),
@@ -210,6 +213,8 @@ fn fused(drive: &Drive, latency: f64) -> (f64, usize, f64) {
         steering_latency_s: 0.0,
         gnss_latency_s: latency,
         gnss_pos_sigma_floor: 1.0,
+        // The u-blox log has ground speed and course only.
+        gnss_velocity_up: false,
         ..FusionConfig::default()
     };
     let mut est = Estimator::new(cfg);
@@ -254,7 +259,7 @@ fn raw_mode_beats_the_ublox_fix_on_a_real_car() {
     let scan: Vec<(f64, f64, (f64, usize, f64))> = (0..=5)
         .map(|k| {
             let l = k as f64 * 0.05;
-            (l, gnss_alone(&drive, l), fused(&drive, l))
+            (l, gnss_alone(&drive, l), fused(&drive, l, 2))
         })
         .collect();
     for (l, g, (f, n, nis)) in &scan {
@@ -272,7 +277,15 @@ fn raw_mode_beats_the_ublox_fix_on_a_real_car() {
         "u-blox latency {latency:.2} s: raw mode {f:.3} m RMS vs the fix alone {g:.3} m (fixes at their receipt time: {:.3} m)",
         scan[0].1
     );
+    let (f3, n3, nis3) = fused(&drive, latency, 3);
+    eprintln!(
+        "u-blox latency {latency:.2} s: raw mode, 3D filter {f3:.3} m RMS over {n3} poses (mean GNSS NIS {nis3:.2})"
+    );
     assert!((0.05..=0.15).contains(&latency), "latency {latency}");
-    assert!(n > 900, "{n} poses scored");
+    assert!(n > 900 && n3 > 900, "{n}, {n3} poses scored");
     assert!(f < g, "raw mode {f:.3} m vs GNSS alone {g:.3} m");
+    assert!(
+        f3 < g,
+        "raw mode, 3D filter {f3:.3} m vs GNSS alone {g:.3} m"
+    );
 }

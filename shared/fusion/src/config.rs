@@ -52,6 +52,9 @@ pub struct FusionConfig {
     pub imu_gyro_noise: f64,
     /// 3D filter: accelerometer bias random walk, m/s²/√s.
     pub q_accel_bias: f64,
+    /// 3D filter: fuse the GNSS vertical velocity (the VN-300 reports NED velocity); false for
+    /// receivers that report only ground speed and course.
+    pub gnss_velocity_up: bool,
     /// 3D filter: non-holonomic constraint σ (lateral and vertical body speed), m/s.
     pub nhc_sigma: f64,
     /// Longitudinal acceleration noise, m/s²/√Hz.
@@ -157,6 +160,7 @@ impl Default for FusionConfig {
             imu_gyro_noise: 3e-4,
             q_accel_bias: 1e-4,
             nhc_sigma: 0.1,
+            gnss_velocity_up: true,
             q_accel: 1.0,
             q_yaw_accel: 0.5,
             q_gyro_bias: 5e-5,

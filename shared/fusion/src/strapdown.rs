@@ -54,7 +54,8 @@ pub struct Control {
     pub accel: [f64; 3],
     /// Angular rate, body FLU, rad/s (bias included).
     pub gyro: [f64; 3],
-    /// The vehicle is known not to rotate (standstill): the attitude is held.
+    /// The vehicle is known to stand still: position and attitude are held (the velocity
+    /// still integrates the force, so that zero-velocity updates observe tilt and bias).
     pub still: bool,
 }
 
@@ -164,8 +165,9 @@ pub fn f(x: &State3, u: &Control, dt: f64) -> State3 {
     let a = world_accel(x, u);
     let de = euler_rates(x) * u.rate(x) * dt;
     let mut y = *x;
+    let moving = if u.still { 0.0 } else { 1.0 };
     for k in 0..3 {
-        y[POS + k] += x[VEL + k] * dt + 0.5 * a[k] * dt * dt;
+        y[POS + k] += moving * (x[VEL + k] * dt + 0.5 * a[k] * dt * dt);
         y[VEL + k] += a[k] * dt;
         y[ATT + k] = crate::ekf::wrap(x[ATT + k] + de[k]);
     }
@@ -213,9 +215,14 @@ pub fn transition(x: &State3, u: &Control, dt: f64) -> Transition {
         u.accel[1] - x[BA + 1],
         u.accel[2] - x[BA + 2],
     );
-    let half = 0.5 * dt * dt;
+    // At standstill the position is held: no position rows.
+    let (half, dtp) = if u.still {
+        (0.0, 0.0)
+    } else {
+        (0.5 * dt * dt, dt)
+    };
     for k in 0..3 {
-        d.push(POS + k, VEL + k, dt);
+        d.push(POS + k, VEL + k, dtp);
     }
     for (a, dra) in dr.iter().enumerate() {
         let col = dra * fb;

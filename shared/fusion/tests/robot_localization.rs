@@ -195,64 +195,68 @@ fn husky_bag_stands_still_during_its_stop() {
             "IMU at rest: gyro norm mean {gn:.4} rad/s (mean vector {gm:?}), accel norm {am:.3} ± {asd:.4}"
         );
     }
-    let mut est = Estimator::new(FusionConfig {
-        mode: ModeSetting::Raw,
-        gnss_lever_arm_m: [0.0, 0.0],
-        ins_lever_arm_m: [0.0, 0.0],
-        ..FusionConfig::default()
-    });
-    let (mut first, mut at_rest, mut last) = (None, Vec::new(), None);
-    let mut next_pose = t0;
-    for (t, _, i) in &inputs {
-        while next_pose <= *t {
-            if let Some(p) = est.pose_at((next_pose * 1e9).round() as u64) {
-                let rel = next_pose - t0;
-                let xy = [p.position_enu[0], p.position_enu[1]];
-                first.get_or_insert((rel, xy));
-                // From 1.5 s into the stop (the dwell) to its end.
-                if rel > stop_from + 1.5 && rel < stop_to {
-                    at_rest.push(xy);
+    // Both filters: planar (2) and strapdown (3).
+    for dims in [2u8, 3] {
+        let mut est = Estimator::new(FusionConfig {
+            mode: ModeSetting::Raw,
+            dimensions: dims,
+            gnss_lever_arm_m: [0.0, 0.0],
+            ins_lever_arm_m: [0.0, 0.0],
+            ..FusionConfig::default()
+        });
+        let (mut first, mut at_rest, mut last) = (None, Vec::new(), None);
+        let mut next_pose = t0;
+        for (t, _, i) in &inputs {
+            while next_pose <= *t {
+                if let Some(p) = est.pose_at((next_pose * 1e9).round() as u64) {
+                    let rel = next_pose - t0;
+                    let xy = [p.position_enu[0], p.position_enu[1]];
+                    first.get_or_insert((rel, xy));
+                    // From 1.5 s into the stop (the dwell) to its end.
+                    if rel > stop_from + 1.5 && rel < stop_to {
+                        at_rest.push(xy);
+                    }
+                    assert!(p.position_enu.iter().all(|x| x.is_finite()));
+                    last = Some((rel, xy));
                 }
-                assert!(p.position_enu.iter().all(|x| x.is_finite()));
-                last = Some((rel, xy));
+                next_pose += 0.1;
             }
-            next_pose += 0.1;
+            est.push(i);
         }
-        est.push(i);
+        let (init_t, _) = first.expect("initialised from the GPS track");
+        let (_, end) = last.unwrap();
+        let moved = at_rest
+            .iter()
+            .map(|p| (p[0] - at_rest[0][0]).hypot(p[1] - at_rest[0][1]))
+            .fold(0.0, f64::max);
+        // The ENU origin is the first fix: the end's distance from it is the loop's closure.
+        let closure = end[0].hypot(end[1]);
+        let upstream = [-40.0454f64, -76.9988];
+        eprintln!(
+            "{dims}D: initialised at {init_t:.1} s from the GPS track; motion during the stop {:.2} mm over {} poses \
+             ({} fixes held at rest); the loop ends {closure:.1} m from its start (the GPS: 13.4 m); \
+             robot_localization's expected end (its odom frame, its own regression value, not truth): \
+             ({:.2}, {:.2}), {:.1} m from its start",
+            moved * 1e3,
+            at_rest.len(),
+            est.stats().held_at_rest,
+            upstream[0],
+            upstream[1],
+            upstream[0].hypot(upstream[1]),
+        );
+        assert!(
+            init_t < 60.0,
+            "heading from the GPS track only at {init_t:.1} s"
+        );
+        assert!(at_rest.len() > 50, "poses during the stop");
+        assert!(
+            moved < 0.01,
+            "the pose moved {:.1} mm during the stop",
+            moved * 1e3
+        );
+        assert!(
+            (closure - 13.4).abs() < 5.0,
+            "the loop closes {closure:.1} m from its start, the GPS says 13.4 m"
+        );
     }
-    let (init_t, _) = first.expect("initialised from the GPS track");
-    let (_, end) = last.unwrap();
-    let moved = at_rest
-        .iter()
-        .map(|p| (p[0] - at_rest[0][0]).hypot(p[1] - at_rest[0][1]))
-        .fold(0.0, f64::max);
-    // The ENU origin is the first fix: the end's distance from it is the loop's closure.
-    let closure = end[0].hypot(end[1]);
-    let upstream = [-40.0454f64, -76.9988];
-    eprintln!(
-        "initialised at {init_t:.1} s from the GPS track; motion during the stop {:.2} mm over {} poses \
-         ({} fixes held at rest); the loop ends {closure:.1} m from its start (the GPS: 13.4 m); \
-         robot_localization's expected end (its odom frame, its own regression value, not truth): \
-         ({:.2}, {:.2}), {:.1} m from its start",
-        moved * 1e3,
-        at_rest.len(),
-        est.stats().held_at_rest,
-        upstream[0],
-        upstream[1],
-        upstream[0].hypot(upstream[1]),
-    );
-    assert!(
-        init_t < 60.0,
-        "heading from the GPS track only at {init_t:.1} s"
-    );
-    assert!(at_rest.len() > 50, "poses during the stop");
-    assert!(
-        moved < 0.01,
-        "the pose moved {:.1} mm during the stop",
-        moved * 1e3
-    );
-    assert!(
-        (closure - 13.4).abs() < 5.0,
-        "the loop closes {closure:.1} m from its start, the GPS says 13.4 m"
-    );
 }

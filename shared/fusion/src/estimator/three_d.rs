@@ -142,7 +142,6 @@ impl Estimator {
 
     /// GNSS velocity (ENU, m/s, σ `sigma` per axis) of the antenna at `arm`.
     pub(super) fn velocity_3d(&mut self, vel: [f64; 3], sigma: f64, arm: [f64; 3]) {
-        let gate = self.gate(3);
         let lim = self.lim;
         let t = self.core.t;
         let x = self.kf3().x;
@@ -150,15 +149,14 @@ impl Estimator {
             .fresh_imu(t)
             .map_or([x[BG], x[BG + 1], x[BG + 2]], |(_, w)| w);
         let (h, hm) = sd::velocity(&x, arm, gyro);
-        let m = Measurement {
-            z: Vector3::from(vel),
-            h,
-            hm,
-            r: SMatrix::identity() * (sigma * sigma),
-            angles: &[],
-        };
+        let (z, r) = (Vector3::from(vel), sigma * sigma);
         let kf = self.core.sd.as_mut().unwrap();
-        gated(kf, &mut self.core.stats.gnss_vel, m, gate, &lim);
+        let stats = &mut self.core.stats.gnss_vel;
+        if self.cfg.gnss_velocity_up {
+            gated(kf, stats, first_rows::<3>(z, h, hm, r), self.gates[3], &lim);
+        } else {
+            gated(kf, stats, first_rows::<2>(z, h, hm, r), self.gates[2], &lim);
+        }
     }
 
     /// The INS attitude (roll, pitch, yaw; σ from the INS, floored and inflated).
@@ -342,6 +340,22 @@ fn scalar(z: f64, h: f64, hm: sd::Jac<1>, r: f64) -> Measurement<'static, NS, 1>
         h: SVector::from([h]),
         hm,
         r: SMatrix::from([[r]]),
+        angles: &[],
+    }
+}
+
+/// The first `M` rows of a 3-row measurement, each with variance `r`.
+fn first_rows<const M: usize>(
+    z: Vector3<f64>,
+    h: Vector3<f64>,
+    hm: sd::Jac<3>,
+    r: f64,
+) -> Measurement<'static, NS, M> {
+    Measurement {
+        z: z.fixed_rows::<M>(0).into_owned(),
+        h: h.fixed_rows::<M>(0).into_owned(),
+        hm: hm.fixed_rows::<M>(0).into_owned(),
+        r: SMatrix::identity() * r,
         angles: &[],
     }
 }
