@@ -71,8 +71,11 @@ fn header(t: f64) -> Header {
     }
 }
 
-/// Truth every 1 ms (time, ENU position, attitude) and the inputs in time order.
-fn drive(seconds: f64, datum: Datum) -> (Vec<(f64, Vector3<f64>, [f64; 3])>, Vec<Input>) {
+/// Truth at one instant: time (s), ENU position (m), attitude (roll, pitch, yaw; rad).
+type Truth = (f64, Vector3<f64>, [f64; 3]);
+
+/// Truth every 1 ms and the inputs in time order.
+fn drive(seconds: f64, datum: Datum) -> (Vec<Truth>, Vec<Input>) {
     let mut rng = Rng(0x9e37_79b9_7f4a_7c15);
     let gyro_bias = Vector3::new(0.002, -0.001, 0.003);
     let accel_bias = Vector3::from(ACCEL_BIAS);
