@@ -1,5 +1,6 @@
 //! Cost of the estimator: one input (predict to its time + update) per input type, and
-//! replay throughput (inputs/s) over 120 s of the simulated campus loop.
+//! replay throughput (inputs/s) over 120 s of the simulated campus loop; both filters (planar
+//! 2D and strapdown 3D).
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use std::hint::black_box;
@@ -41,10 +42,11 @@ fn inputs(seconds: f64) -> Vec<Input> {
     out
 }
 
-fn cfg(mode: ModeSetting) -> FusionConfig {
+fn cfg(mode: ModeSetting, dimensions: u8) -> FusionConfig {
     let w = WorldConfig::default();
     FusionConfig {
         mode,
+        dimensions,
         datum_lat_deg: Some(w.datum[0]),
         datum_lon_deg: Some(w.datum[1]),
         datum_alt_m: Some(w.datum[2]),
@@ -55,17 +57,19 @@ fn cfg(mode: ModeSetting) -> FusionConfig {
 fn bench(c: &mut Criterion) {
     // As `trolley replay` does: vehicle reports split, in order of time of validity (no
     // roll-backs).
-    let probe = Estimator::new(cfg(ModeSetting::Raw));
+    let probe = Estimator::new(cfg(ModeSetting::Raw, 2));
     let all = probe.replay_order(&inputs(120.0));
     let mut g = c.benchmark_group("fusion");
-    for (name, mode) in [
-        ("replay_ins", ModeSetting::Ins),
-        ("replay_raw", ModeSetting::Raw),
+    for (name, mode, dims) in [
+        ("replay_ins", ModeSetting::Ins, 2),
+        ("replay_raw", ModeSetting::Raw, 2),
+        ("replay_ins_3d", ModeSetting::Ins, 3),
+        ("replay_raw_3d", ModeSetting::Raw, 3),
     ] {
         g.throughput(Throughput::Elements(all.len() as u64));
         g.bench_function(name, |b| {
             b.iter(|| {
-                let mut e = Estimator::new(cfg(mode));
+                let mut e = Estimator::new(cfg(mode, dims));
                 for i in &all {
                     e.push(i);
                 }
@@ -74,16 +78,17 @@ fn bench(c: &mut Criterion) {
         });
     }
     g.finish();
-    per_kind(&all);
+    per_kind(&all, 2);
+    per_kind(&all, 3);
 }
 
 /// Predict + update per input kind, on the real mixed stream (warm caches, every prediction as
 /// long as in live operation): each push of 20 replays timed with `Instant` (≈ 25 ns of timer
 /// overhead included), medians and 90th percentiles printed.
-fn per_kind(all: &[Input]) {
+fn per_kind(all: &[Input], dims: u8) {
     let mut ns: [Vec<f64>; 4] = Default::default();
     for _ in 0..20 {
-        let mut e = Estimator::new(cfg(ModeSetting::Raw));
+        let mut e = Estimator::new(cfg(ModeSetting::Raw, dims));
         for i in all {
             let t0 = std::time::Instant::now();
             e.push(black_box(i));
@@ -101,7 +106,7 @@ fn per_kind(all: &[Input]) {
         v.sort_by(f64::total_cmp);
         let q = |q: f64| v[((v.len() - 1) as f64 * q) as usize];
         println!(
-            "fusion/push_{name:<8} median {:>6.0} ns, p90 {:>6.0} ns over {} pushes (raw mode, replay order)",
+            "fusion/push_{name:<8} median {:>6.0} ns, p90 {:>6.0} ns over {} pushes (raw mode, {dims}D, replay order)",
             q(0.5),
             q(0.9),
             v.len()

@@ -194,7 +194,20 @@ impl<const S: usize> Kalman<S> {
         for &a in angles {
             y[a] = wrap(y[a]);
         }
-        let s = hm * self.p * hm.transpose() + r;
+        // P·Hᵀ over H's non-zero entries only (measurement rows touch a few states).
+        let mut pht = SMatrix::<f64, S, M>::zeros();
+        for m in 0..M {
+            for j in 0..S {
+                let hv = hm[(m, j)];
+                if hv != 0.0 {
+                    let col = self.p.column(j);
+                    for (out, pv) in pht.column_mut(m).iter_mut().zip(col.iter()) {
+                        *out += pv * hv;
+                    }
+                }
+            }
+        }
+        let s = hm * pht + r;
         if !s.iter().all(|v| v.is_finite()) || !y.iter().all(|v| v.is_finite()) {
             return UpdateOutcome::Singular;
         }
@@ -209,7 +222,6 @@ impl<const S: usize> Kalman<S> {
             return UpdateOutcome::Rejected(d2);
         }
         // K = P Hᵀ S⁻¹, through the Cholesky factor.
-        let pht = self.p * hm.transpose();
         let mut k = chol.solve(&pht.transpose()).transpose();
         for (i, frozen) in self.frozen.iter().enumerate() {
             if *frozen {
@@ -224,16 +236,36 @@ impl<const S: usize> Kalman<S> {
         }
         // Joseph form, expanded: (I − KH)P(I − KH)ᵀ + KRKᵀ = P − K·HP − (K·HP)ᵀ + K·S·Kᵀ with
         // S = HPHᵀ + R. Exact for any gain (the frozen rows make K non-optimal), and O(N²M)
-        // instead of O(N³).
-        let khp = k * pht.transpose();
-        self.p = self.p - khp - khp.transpose() + k * s * k.transpose();
-        self.condition(lim);
+        // instead of O(N³). Element (i, j) is Σₘ (KS)ᵢₘKⱼₘ − KᵢₘPHᵀⱼₘ − PHᵀᵢₘKⱼₘ: computed on
+        // the upper triangle and mirrored, so P stays exactly symmetric.
+        let ks = k * s;
+        let (ks, kk, ph) = (ks.as_slice(), k.as_slice(), pht.as_slice());
+        let p = self.p.as_mut_slice();
+        for j in 0..S {
+            for i in 0..=j {
+                let mut d = 0.0;
+                for m in 0..M {
+                    let (im, jm) = (m * S + i, m * S + j);
+                    d += ks[im] * kk[jm] - kk[im] * ph[jm] - ph[im] * kk[jm];
+                }
+                let v = p[j * S + i] + d;
+                p[j * S + i] = v;
+                p[i * S + j] = v;
+            }
+        }
+        self.clamp(lim);
         UpdateOutcome::Applied(d2)
     }
 
     /// Symmetrises P and clamps its diagonal.
     pub fn condition(&mut self, lim: &Limits) {
         self.p = (self.p + self.p.transpose()) * 0.5;
+        self.clamp(lim);
+    }
+
+    /// Clamps the diagonal of P to the limits (a row and column scaled together, so P stays
+    /// symmetric).
+    pub fn clamp(&mut self, lim: &Limits) {
         for i in 0..S {
             let d = self.p[(i, i)];
             if d.is_nan() || d < lim.min_variance {
@@ -250,8 +282,25 @@ impl<const S: usize> Kalman<S> {
 
     /// True when state and covariance are finite.
     pub fn is_finite(&self) -> bool {
-        self.x.iter().all(|v| v.is_finite()) && self.p.iter().all(|v| v.is_finite())
+        all_finite(self.x.as_slice()) && all_finite(self.p.as_slice())
     }
+}
+
+/// True when every value is finite: v·0 is 0 for finite v and NaN for ±∞ or NaN, so the sum
+/// is 0 exactly when all are finite (four accumulators, no early exit: it vectorises).
+fn all_finite(v: &[f64]) -> bool {
+    let mut acc = [0.0f64; 4];
+    let chunks = v.chunks_exact(4);
+    let rest = chunks.remainder();
+    for c in chunks {
+        for k in 0..4 {
+            acc[k] += c[k] * 0.0;
+        }
+    }
+    for r in rest {
+        acc[0] += r * 0.0;
+    }
+    acc.iter().sum::<f64>() == 0.0
 }
 
 #[cfg(test)]
@@ -311,6 +360,22 @@ mod tests {
             &lim,
         );
         assert!(matches!(out, UpdateOutcome::Rejected(d) if d > 13.8));
+    }
+
+    #[test]
+    fn finiteness_check_sees_every_non_finite_value() {
+        let mut f = Ekf::new(State::zeros(), [1.0; N]);
+        assert!(f.is_finite());
+        for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+            for k in 0..N * N {
+                let mut g = f.clone();
+                g.p.as_mut_slice()[k] = bad;
+                assert!(!g.is_finite(), "{bad} at P[{k}]");
+            }
+            f.x[N - 1] = bad;
+            assert!(!f.is_finite());
+            f.x[N - 1] = 0.0;
+        }
     }
 
     #[test]

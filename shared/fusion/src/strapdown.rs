@@ -286,18 +286,35 @@ impl Strapdown {
         let d = transition(&self.x, u, dt);
         let e = euler_rates(&self.x);
         self.x = f(&self.x, u, dt);
-        // A = (I + D)·P, then P = A·(I + D)ᵀ.
-        let p = self.p;
-        let mut a = p;
+        // (I + D)·P·(I + D)ᵀ = P + DP + (DP)ᵀ + D·(DP)ᵀ. D's rows are the first 9 states
+        // (position, velocity, attitude), so DP has 9 non-zero rows and D·(DP)ᵀ is 9 × 9; P is
+        // symmetric, so row j of P is its (contiguous) column j.
+        const R9: usize = 9;
+        let mut dp = [[0.0; NS]; R9];
+        let ps = self.p.as_slice();
         for &(i, j, v) in d.entries() {
-            for c in 0..NS {
-                a[(i, c)] += v * p[(j, c)];
+            let col = &ps[j * NS..(j + 1) * NS];
+            for (out, pv) in dp[i].iter_mut().zip(col) {
+                *out += v * pv;
             }
         }
-        let mut b = a;
+        let mut ddp = [[0.0; R9]; R9];
         for &(i, j, v) in d.entries() {
-            for r in 0..NS {
-                b[(r, i)] += v * a[(r, j)];
+            for (out, row) in ddp[i].iter_mut().zip(dp.iter()) {
+                *out += v * row[j];
+            }
+        }
+        let mut b = self.p;
+        let bs = b.as_mut_slice();
+        for (i, row) in dp.iter().enumerate() {
+            for (c, v) in row.iter().enumerate() {
+                bs[c * NS + i] += v;
+                bs[i * NS + c] += v;
+            }
+        }
+        for i in 0..R9 {
+            for c in 0..R9 {
+                bs[c * NS + i] += 0.5 * (ddp[i][c] + ddp[c][i]);
             }
         }
         // Q: white specific force into (p, v); gyro noise through E; random walks.
@@ -321,7 +338,7 @@ impl Strapdown {
         b[(SC, SC)] += q.speed_scale * q.speed_scale * dt;
         b[(DO, DO)] += q.steer_offset * q.steer_offset * dt;
         self.p = b;
-        self.condition(lim);
+        self.clamp(lim);
     }
 }
 

@@ -110,8 +110,11 @@ proptest! {
     #![proptest_config(ProptestConfig::with_cases(200))]
 
     #[test]
-    fn state_stays_finite_whatever_comes_in(seq in proptest::collection::vec(input(), 1..400)) {
-        let mut est = Estimator::new(FusionConfig::default());
+    fn state_stays_finite_whatever_comes_in(
+        seq in proptest::collection::vec(input(), 1..400),
+        dimensions in 2u8..=3,
+    ) {
+        let mut est = Estimator::new(FusionConfig { dimensions, ..FusionConfig::default() });
         let mut t: i64 = 10_000_000_000;
         for (kind, v, dt) in seq {
             t = (t + dt).max(1);
@@ -119,9 +122,14 @@ proptest! {
             if let Some(f) = est.filter() {
                 prop_assert!(f.is_finite(), "state or covariance not finite");
             }
+            if let Some(f) = est.strapdown() {
+                prop_assert!(f.is_finite(), "3D state or covariance not finite");
+            }
             if let Some(p) = est.pose_at(t as u64 + 5_000_000) {
                 prop_assert!(p.position_enu.iter().chain(&p.ypr).chain(&p.velocity_enu).all(|x| x.is_finite()), "pose not finite");
                 prop_assert!(p.pose_covariance.iter().flatten().all(|x| x.is_finite()));
+                prop_assert!(p.velocity_covariance.iter().flatten().all(|x| x.is_finite()));
+                prop_assert!(p.orientation.iter().chain(&p.angular_rate_body).all(|x| x.is_finite()));
                 prop_assert!(p.lat_deg.is_finite() && p.lon_deg.is_finite());
             }
         }
