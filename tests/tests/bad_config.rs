@@ -88,12 +88,25 @@ fn bad_flags_exit_2() {
         ("trolley-vn300", vec!["--baud", "7"]),
         ("trolley-pacmod", vec!["--protocol", "x"]),
         ("trolley-estimator", vec!["--mode", "x"]),
+        ("trolley-estimator", vec!["--dimensions", "4"]),
         (
             "trolley",
             vec![
                 "replay",
                 "--mode",
                 "x",
+                "--out",
+                "/tmp/x.csv",
+                "--can",
+                "/dev/null",
+            ],
+        ),
+        (
+            "trolley",
+            vec![
+                "replay",
+                "--dimensions",
+                "1",
                 "--out",
                 "/tmp/x.csv",
                 "--can",

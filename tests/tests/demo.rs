@@ -42,7 +42,15 @@ fn demo_summary_and_replay() {
         f("horizontal_rms_m", "fused_raw") < f("horizontal_rms_m", "gnss"),
         "raw mode vs GNSS"
     );
+    assert!(
+        f("horizontal_rms_m", "fused_raw_3d") < f("horizontal_rms_m", "gnss"),
+        "raw mode, 3D filter vs GNSS"
+    );
     assert!(f("motion_at_rest_m", "fused") < 0.01, "fused moves at rest");
+    assert!(
+        f("motion_at_rest_m", "fused_raw_3d") < 0.01,
+        "3D filter moves at rest"
+    );
     assert!(
         f("motion_at_rest_m", "ins") > 0.05,
         "the INS must wander for the check to mean anything"
@@ -67,7 +75,7 @@ fn demo_summary_and_replay() {
     assert!(truth.lines().count() > 280, "truth at 10 Hz");
 
     // Replay: twice byte-identical, and equal to the demo's own raw-mode pass.
-    let replay = |name: &str| {
+    let replay = |name: &str, dimensions: &str| {
         let dest = out.join(name);
         let st = std::process::Command::new(workspace_bin("trolley"))
             .args([
@@ -76,6 +84,8 @@ fn demo_summary_and_replay() {
                 "replay",
                 "--mode",
                 "raw",
+                "--dimensions",
+                dimensions,
             ])
             .args([
                 "--vn300",
@@ -90,13 +100,30 @@ fn demo_summary_and_replay() {
         assert!(st.success());
         std::fs::read(dest).unwrap()
     };
-    let (a, b) = (replay("r1.csv"), replay("r2.csv"));
+    let (a, b) = (replay("r1.csv", "2"), replay("r2.csv", "2"));
     assert!(a.len() > 10_000);
     assert_eq!(a, b, "two replays differ");
     assert_eq!(
         a,
         std::fs::read(out.join("poses_raw.csv")).unwrap(),
         "replay differs from the demo's raw pass"
+    );
+    // The 3D filter: the same replay with `--dimensions 3` equals the demo's 3D pass, and
+    // every row carries the 3D flag (512).
+    let a3 = replay("r3.csv", "3");
+    assert_eq!(
+        a3,
+        std::fs::read(out.join("poses_raw_3d.csv")).unwrap(),
+        "3D replay differs from the demo's 3D pass"
+    );
+    let rows3 = String::from_utf8(a3).unwrap();
+    assert!(rows3.lines().count() > 2000);
+    assert!(
+        rows3
+            .lines()
+            .skip(1)
+            .all(|r| r.rsplit(',').next().unwrap().parse::<u32>().unwrap() & 512 != 0),
+        "3D flag on every row"
     );
     // The live run itself: the estimator's record replays to the consumer's poses.csv, byte
     // for byte (same inputs in the same order, poses at the same instants).

@@ -28,6 +28,9 @@ struct Args {
     /// Mode: auto, ins, raw, dead_reckoning (overrides estimator.mode).
     #[arg(long)]
     mode: Option<String>,
+    /// Filter: 2 (planar) or 3 (strapdown; overrides estimator.dimensions).
+    #[arg(long)]
+    dimensions: Option<u8>,
     /// Record every input and publication instant (JSON Lines) for an exact
     /// `trolley replay --record FILE`.
     #[arg(long, value_name = "FILE")]
@@ -65,19 +68,13 @@ impl Recorder {
 fn load(args: &Args) -> Result<EstimatorConfig, String> {
     let mut cfg: EstimatorConfig = process::load_toml(args.config.as_deref())?;
     if let Some(m) = &args.mode {
-        cfg.estimator.mode = match m.as_str() {
-            "auto" => ModeSetting::Auto,
-            "ins" => ModeSetting::Ins,
-            "raw" => ModeSetting::Raw,
-            "dead_reckoning" => ModeSetting::DeadReckoning,
-            other => {
-                return Err(format!(
-                    "--mode {other:?}: auto, ins, raw or dead_reckoning"
-                ));
-            }
-        };
+        cfg.estimator.mode = ModeSetting::parse(m).map_err(|e| format!("--mode {e}"))?;
     }
-    cfg.validate()?;
+    if let Some(d) = args.dimensions {
+        cfg.estimator.dimensions = d;
+    }
+    cfg.validate()
+        .map_err(|e| crate::dimensions_flag_named(e, args.dimensions.is_some()))?;
     Ok(cfg)
 }
 

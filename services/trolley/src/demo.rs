@@ -360,13 +360,17 @@ pub fn run(args: &DemoArgs) -> Result<(), String> {
         Some(&out.join("pacmod.log")),
         VehicleConfig::default(),
     )?;
-    let raw = replay(
-        &inputs,
-        FusionConfig {
-            mode: ModeSetting::Raw,
-            ..fusion
-        },
-    );
-    std::fs::write(out.join("poses_raw.csv"), &raw).map_err(|e| e.to_string())?;
+    // The raw mode, offline, with the planar and with the 3D filter.
+    for (file, dimensions) in [("poses_raw.csv", 2), ("poses_raw_3d.csv", 3)] {
+        let raw = replay(
+            &inputs,
+            FusionConfig {
+                mode: ModeSetting::Raw,
+                dimensions,
+                ..fusion.clone()
+            },
+        );
+        std::fs::write(out.join(file), &raw).map_err(|e| e.to_string())?;
+    }
     crate::demo_report::report(out, args.seconds, est_health.as_ref())
 }

@@ -195,6 +195,7 @@ pub fn report(out: &Path, seconds: f64, est_health: Option<&Health>) -> Result<(
     let (ins_err, ins_track) = sensor("ins");
     let fused = poses(&out.join("poses.csv"))?;
     let fused_raw = poses(&out.join("poses_raw.csv"))?;
+    let fused_raw_3d = poses(&out.join("poses_raw_3d.csv"))?;
     let errors = |track: &Track| -> Vec<f64> {
         track
             .iter()
@@ -202,13 +203,19 @@ pub fn report(out: &Path, seconds: f64, est_health: Option<&Health>) -> Result<(
             .filter_map(|p| truth_at(&truth, p.0).map(|(e, n)| (p.1 - e).hypot(p.2 - n)))
             .collect()
     };
-    let (fe, fre) = (errors(&fused), errors(&fused_raw));
-    let ((g_rms, g_max), (i_rms, i_max), (f_rms, f_max), (r_rms, r_max)) =
-        (stats(&gnss_err), stats(&ins_err), stats(&fe), stats(&fre));
-    let (m_ins, m_fused, m_raw) = (
+    let (fe, fre, f3e) = (errors(&fused), errors(&fused_raw), errors(&fused_raw_3d));
+    let ((g_rms, g_max), (i_rms, i_max), (f_rms, f_max), (r_rms, r_max), (r3_rms, r3_max)) = (
+        stats(&gnss_err),
+        stats(&ins_err),
+        stats(&fe),
+        stats(&fre),
+        stats(&f3e),
+    );
+    let (m_ins, m_fused, m_raw, m_raw_3d) = (
         motion_at_rest(&ins_track, &rests),
         motion_at_rest(&fused, &rests),
         motion_at_rest(&fused_raw, &rests),
+        motion_at_rest(&fused_raw_3d, &rests),
     );
 
     let samples: Vec<(usize, f64)> = std::fs::read_to_string(out.join("latency_us.txt"))
@@ -236,9 +243,9 @@ pub fn report(out: &Path, seconds: f64, est_health: Option<&Health>) -> Result<(
     let lost = est_health.and_then(|h| h.get("lost_inputs")).unwrap_or(0.0);
     let summary = serde_json::json!({
         "seconds": seconds,
-        "horizontal_rms_m": {"gnss": j(g_rms), "ins": j(i_rms), "fused": j(f_rms), "fused_raw": j(r_rms)},
-        "horizontal_max_m": {"gnss": j(g_max), "ins": j(i_max), "fused": j(f_max), "fused_raw": j(r_max)},
-        "motion_at_rest_m": {"ins": j(m_ins), "fused": j(m_fused), "fused_raw": j(m_raw)},
+        "horizontal_rms_m": {"gnss": j(g_rms), "ins": j(i_rms), "fused": j(f_rms), "fused_raw": j(r_rms), "fused_raw_3d": j(r3_rms)},
+        "horizontal_max_m": {"gnss": j(g_max), "ins": j(i_max), "fused": j(f_max), "fused_raw": j(r_max), "fused_raw_3d": j(r3_max)},
+        "motion_at_rest_m": {"ins": j(m_ins), "fused": j(m_fused), "fused_raw": j(m_raw), "fused_raw_3d": j(m_raw_3d)},
         "latency_us": {"p50": j(percentile(&lat, 0.5)), "p99": j(percentile(&lat, 0.99)), "max": j(lat.last().copied().unwrap_or(f64::NAN)), "samples": lat.len(), "per_input": per_source},
         "messages": {"published": est_health.and_then(|h| h.get("inputs_received")).unwrap_or(0.0) + lost, "received": est_health.and_then(|h| h.get("inputs_received")).unwrap_or(0.0), "lost_inputs": lost, "poses_received": received},
         "rest_periods": rests.len(),
@@ -270,6 +277,10 @@ pub fn report(out: &Path, seconds: f64, est_health: Option<&Health>) -> Result<(
         "fused (replay, raw)", r_rms, r_max, m_raw
     );
     println!(
+        " {:<22} {:>10.3} {:>10.3} {:>14.4} m",
+        "fused (replay, raw 3D)", r3_rms, r3_max, m_raw_3d
+    );
+    println!(
         "\n end-to-end latency (driver receipt → consumer holds the pose), {} samples: p50 {:.0} µs, p99 {:.0} µs, max {:.0} µs",
         lat.len(),
         percentile(&lat, 0.5),
@@ -278,7 +289,7 @@ pub fn report(out: &Path, seconds: f64, est_health: Option<&Health>) -> Result<(
     );
     println!(" inputs lost between processes: {lost}; poses received: {received}");
     println!(
-        " wrote {}/{{poses.csv, poses_raw.csv, truth.csv, sensors.csv, vn300.cap, pacmod.log, summary.json, trajectory.png}}",
+        " wrote {}/{{poses.csv, poses_raw.csv, poses_raw_3d.csv, truth.csv, sensors.csv, vn300.cap, pacmod.log, summary.json, trajectory.png}}",
         out.display()
     );
     plot(

@@ -169,18 +169,14 @@ fn main() {
 fn replay(config: &cli_config::CliConfig, a: &trolley::replay::ReplayArgs) -> Result<(), String> {
     let mut fusion = config.estimator.clone();
     if let Some(m) = &a.mode {
-        fusion.mode = match m.as_str() {
-            "auto" => trolley_fusion::ModeSetting::Auto,
-            "ins" => trolley_fusion::ModeSetting::Ins,
-            "raw" => trolley_fusion::ModeSetting::Raw,
-            "dead_reckoning" => trolley_fusion::ModeSetting::DeadReckoning,
-            other => process::exit_usage(
-                "trolley",
-                format!("--mode {other:?}: auto, ins, raw or dead_reckoning"),
-            ),
-        };
+        fusion.mode = trolley_fusion::ModeSetting::parse(m)
+            .unwrap_or_else(|e| process::exit_usage("trolley", format!("--mode {e}")));
+    }
+    if let Some(d) = a.dimensions {
+        fusion.dimensions = d;
     }
     if let Err(e) = fusion.validate() {
+        let e = trolley_estimator::dimensions_flag_named(e, a.dimensions.is_some());
         process::exit_usage("trolley", e);
     }
     let vehicle = config

@@ -65,6 +65,9 @@ pub struct ReplayArgs {
     /// Estimator mode (overrides the configuration).
     #[arg(long)]
     pub mode: Option<String>,
+    /// Filter: 2 (planar) or 3 (strapdown; overrides estimator.dimensions).
+    #[arg(long)]
+    pub dimensions: Option<u8>,
     /// A record of a live run (`trolley-estimator --record`): its inputs in the order the
     /// filter took them and its publication instants; reproduces the live poses exactly.
     #[arg(long, value_name = "FILE", conflicts_with_all = ["vn300", "can"])]

@@ -16,6 +16,20 @@ pub enum ModeSetting {
     DeadReckoning,
 }
 
+impl ModeSetting {
+    /// The mode of its configuration name (`auto`, `ins`, `raw`, `dead_reckoning`); the error
+    /// lists the names.
+    pub fn parse(name: &str) -> Result<Self, String> {
+        match name {
+            "auto" => Ok(ModeSetting::Auto),
+            "ins" => Ok(ModeSetting::Ins),
+            "raw" => Ok(ModeSetting::Raw),
+            "dead_reckoning" => Ok(ModeSetting::DeadReckoning),
+            other => Err(format!("{other:?}: auto, ins, raw or dead_reckoning")),
+        }
+    }
+}
+
 /// The whole configuration (`[estimator]` section of the process config).
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields, default)]
