@@ -285,6 +285,54 @@ fn a_ten_metre_gnss_outlier_is_rejected() {
 }
 
 #[test]
+fn a_lasting_gnss_shift_is_rejected_then_re_anchored() {
+    for dims in DIMENSIONS {
+        // From 40 s every fix is 15 m north of the truth (as after a datum or antenna fault):
+        // rejected at first, then after `reanchor_after_s` (5 s) the filter moves onto it.
+        let r = run(
+            Scenario::campus_loop(),
+            60.0,
+            FusionConfig {
+                dimensions: dims,
+                mode: ModeSetting::Raw,
+                ..Default::default()
+            },
+            SensorConfig {
+                gnss_jump_prob: 0.0,
+                ..Default::default()
+            },
+            |t, i| match i {
+                Input::Gnss(mut g) if t >= 40.0 => {
+                    g.lat_deg += 15.0 / 111_000.0;
+                    Some(Input::Gnss(g))
+                }
+                i => Some(i),
+            },
+        );
+        let s = r.est.stats();
+        let offset = |from: usize, to: usize| {
+            let w = &r.samples[from..to];
+            w.iter().map(|(_, tn, _, n, _)| n - tn).sum::<f64>() / w.len() as f64
+        };
+        let (before, held, after) = (offset(380, 400), offset(405, 440), offset(520, 590));
+        eprintln!(
+            "{dims}D GNSS shifted 15 m: north offset {before:.2} m before, {held:.2} m in the \
+             first 4 s, {after:.2} m from 52 s; {} re-anchors, {} fixes rejected",
+            s.reanchors, s.gnss_pos.rejected
+        );
+        assert!(s.reanchors >= 1, "no re-anchor");
+        assert!(
+            before.abs() < 1.5 && held.abs() < 2.0,
+            "followed the shift at once"
+        );
+        assert!(
+            (after - 15.0).abs() < 1.5,
+            "not re-anchored onto the fixes: {after}"
+        );
+    }
+}
+
+#[test]
 fn gnss_outage_of_30_s_dead_reckons_and_recovers() {
     for dims in DIMENSIONS {
         let mut dropped = 0;
