@@ -1,7 +1,8 @@
 //! `trolley-estimator` as a process, fed by this test acting as the drivers (the simulator's
 //! sensor models, published on the bus): it publishes poses, keeps publishing and flags the
 //! input when a "driver" goes silent, switches mode, and resumes fusing within 200 ms of the
-//! input's return; killed and restarted, the consumer sees the pose age grow, then fresh poses.
+//! input's return; killed and restarted (with the 3D filter), the consumer sees the pose age
+//! grow, then fresh poses.
 
 use std::time::{Duration, Instant};
 use trolley_bus::{Bus, BusConfig, Topic};
@@ -136,9 +137,10 @@ fn silent_input_is_flagged_and_fusion_resumes_quickly() {
         poses.latest().unwrap().is_none(),
         "nothing while the estimator is dead"
     );
+    // The restart runs the 3D filter (`--dimensions 3`): the live process with it.
     let _est2 = Proc::spawn(
         &workspace_bin("trolley-estimator"),
-        &["--config", cfg.to_str().unwrap()],
+        &["--config", cfg.to_str().unwrap(), "--dimensions", "3"],
         &domain,
     );
     let end = Instant::now() + PATIENCE;
@@ -152,9 +154,16 @@ fn silent_input_is_flagged_and_fusion_resumes_quickly() {
         std::thread::sleep(Duration::from_millis(10));
         got = poses.latest().unwrap();
     }
+    let got = got.expect("the restarted estimator publishes to the same subscriber");
     assert!(
-        got.is_some(),
-        "the restarted estimator publishes to the same subscriber"
+        got.flags & pose_flags::THREE_D != 0,
+        "3D filter after the restart"
+    );
+    assert!(
+        got.position_enu
+            .iter()
+            .chain(&got.ypr)
+            .all(|x| x.is_finite())
     );
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -263,6 +263,7 @@ fn publish_health(
     let _ = health.publish(|h| {
         h.state = state as u32;
         h.set("mode", mode as u8 as f64);
+        h.set("dimensions", est.config().dimensions as f64);
         h.set("pose_hz", pose_rate.rate_hz(now));
         for (k, n) in names.iter().enumerate() {
             h.set(&format!("{n}_hz"), rates[k].rate_hz(now));
@@ -279,6 +280,7 @@ fn publish_health(
         h.set("gnss_nis", s.gnss_pos.nis_mean());
         h.set("ins_nis", s.ins.nis_mean());
         h.set("reanchors", s.reanchors as f64);
+        h.set("nhc_rejected", s.nhc.rejected as f64);
         h.set("held_at_rest", s.held_at_rest as f64);
         h.set("stationary", est.stationary() as u8 as f64);
         h.set("dead_nodes", dead_nodes as f64);

@@ -276,6 +276,11 @@ impl Estimator {
         }
     }
 
+    /// The configuration it runs with.
+    pub fn config(&self) -> &FusionConfig {
+        &self.cfg
+    }
+
     /// Counters.
     pub fn stats(&self) -> &Stats {
         &self.core.stats
@@ -831,24 +836,20 @@ impl Estimator {
         reset_states(ekf, &[(E, 2.0 * sigma[0]), (NO, 2.0 * sigma[1])]);
     }
 
-    /// Starts the filter at a fix `pos` (ENU, m, σ `pos_sigma`) of the point at `arm` (body,
-    /// m) with `heading` (rad, σ `heading_sigma`); the 3D filter also takes roll and pitch
-    /// (`tilt`, rad; from the accelerometer when `None`).
-    #[allow(clippy::too_many_arguments)]
-    fn initialize(
-        &mut self,
-        t: u64,
-        pos: [f64; 3],
-        pos_sigma: [f64; 3],
-        arm: [f64; 3],
-        heading: f64,
-        heading_sigma: f64,
-        tilt: Option<(f64, f64)>,
-    ) {
+    /// Starts the filter at `t` ns from `start`.
+    fn initialize(&mut self, t: u64, start: Start) {
         if self.cfg.dimensions == 3 {
-            self.initialize_3d(t, pos, pos_sigma, arm, heading, heading_sigma, tilt);
+            self.initialize_3d(t, start);
             return;
         }
+        let Start {
+            pos,
+            pos_sigma,
+            arm,
+            heading,
+            heading_sigma,
+            ..
+        } = start;
         let pos_sigma = pos_sigma[0].max(pos_sigma[1]);
         let (s, c) = heading.sin_cos();
         let x = State::from([
@@ -904,9 +905,9 @@ impl Estimator {
             .then(|| m.velocity_enu[1].atan2(m.velocity_enu[0]));
         if !self.initialized() {
             if let Some(h) = self.core.pending_heading.take().or(moving_course) {
-                self.initialize(t, enu, sigma, arm, h, 0.2, None);
-            } else if let Some((h, hs)) = self.track_heading([enu[0], enu[1]], t) {
-                self.initialize(t, enu, sigma, arm, h, hs, None);
+                self.initialize(t, Start::new(enu, sigma, arm, (h, 0.2)));
+            } else if let Some(heading) = self.track_heading([enu[0], enu[1]], t) {
+                self.initialize(t, Start::new(enu, sigma, arm, heading));
             }
             return;
         }
@@ -1024,15 +1025,11 @@ impl Estimator {
                 let datum = self.ensure_datum(m.lat_deg, m.lon_deg, m.alt_m);
                 let enu = datum.to_enu(m.lat_deg, m.lon_deg, m.alt_m);
                 let sigma = m.position_std.max(self.cfg.ins_pos_sigma_floor);
-                self.initialize(
-                    t,
-                    enu,
-                    [sigma; 3],
-                    self.ins_arm(),
-                    m.ypr[0],
-                    yaw_sigma,
-                    Some((m.ypr[2], m.ypr[1])),
-                );
+                let start = Start {
+                    tilt: Some((m.ypr[2], m.ypr[1])),
+                    ..Start::new(enu, [sigma; 3], self.ins_arm(), (m.ypr[0], yaw_sigma))
+                };
+                self.initialize(t, start);
             }
             return;
         }
@@ -1208,6 +1205,36 @@ impl Estimator {
     /// Covariance of the planar state (diagnostics).
     pub fn covariance(&self) -> Option<Cov> {
         self.core.ekf.as_ref().map(|e| e.p)
+    }
+}
+
+/// Where a filter starts: a fix, the heading, and (3D) the tilt when known.
+#[derive(Debug, Clone, Copy)]
+struct Start {
+    /// The fix, ENU, m.
+    pos: [f64; 3],
+    /// Its σ (east, north, up), m.
+    pos_sigma: [f64; 3],
+    /// The fixed point in the body frame from the reference point, m.
+    arm: [f64; 3],
+    /// Heading, rad (ENU, 0 = east, CCW).
+    heading: f64,
+    /// Its σ, rad.
+    heading_sigma: f64,
+    /// Roll and pitch, rad; `None`: from the accelerometer.
+    tilt: Option<(f64, f64)>,
+}
+
+impl Start {
+    fn new(pos: [f64; 3], pos_sigma: [f64; 3], arm: [f64; 3], heading: (f64, f64)) -> Self {
+        Start {
+            pos,
+            pos_sigma,
+            arm,
+            heading: heading.0,
+            heading_sigma: heading.1,
+            tilt: None,
+        }
     }
 }
 

@@ -507,23 +507,8 @@ mod tests {
             let u = Control { still, ..control() };
             let dt = 0.01;
             let analytic = transition(&x, &u, dt).dense();
-            let mut num = SMatrix::<f64, NS, NS>::zeros();
-            for k in 0..NS {
-                let mut dx = State3::zeros();
-                dx[k] = 1e-6;
-                let d = (f(&(x + dx), &u, dt) - f(&(x - dx), &u, dt)) / 2e-6;
-                num.set_column(k, &d);
-            }
-            for i in 0..NS {
-                for k in 0..NS {
-                    assert!(
-                        (analytic[(i, k)] - num[(i, k)]).abs() < 1e-7,
-                        "still {still}: ∂f{i}/∂x{k}: {} vs {}",
-                        analytic[(i, k)],
-                        num[(i, k)]
-                    );
-                }
-            }
+            let what = format!("transition, still {still}");
+            assert_close(&what, &analytic, &numeric(&x, |x| f(x, &u, dt)));
         }
     }
 

@@ -124,6 +124,23 @@ fn run(
     out
 }
 
+/// Mode `raw` with the filter of `dims` dimensions.
+fn raw(dims: u8) -> FusionConfig {
+    FusionConfig {
+        dimensions: dims,
+        mode: ModeSetting::Raw,
+        ..Default::default()
+    }
+}
+
+/// The default sensors without the random GNSS multipath jumps.
+fn without_gnss_jumps() -> SensorConfig {
+    SensorConfig {
+        gnss_jump_prob: 0.0,
+        ..Default::default()
+    }
+}
+
 fn rms(v: impl Iterator<Item = f64>) -> f64 {
     let (s, n) = v.fold((0.0, 0usize), |(s, n), x| (s + x * x, n + 1));
     (s / n.max(1) as f64).sqrt()
@@ -175,11 +192,7 @@ fn raw_mode_beats_gnss_alone_on_the_campus_loop() {
         let r = run(
             Scenario::campus_loop(),
             120.0,
-            FusionConfig {
-                dimensions: dims,
-                mode: ModeSetting::Raw,
-                ..Default::default()
-            },
+            raw(dims),
             SensorConfig::default(),
             |_, i| Some(i),
         );
@@ -255,15 +268,8 @@ fn a_ten_metre_gnss_outlier_is_rejected() {
         let r = run(
             Scenario::campus_loop(),
             60.0,
-            FusionConfig {
-                dimensions: dims,
-                mode: ModeSetting::Raw,
-                ..Default::default()
-            },
-            SensorConfig {
-                gnss_jump_prob: 0.0,
-                ..Default::default()
-            },
+            raw(dims),
+            without_gnss_jumps(),
             |t, i| match i {
                 Input::Gnss(mut g) if (33.0..33.25).contains(&t) && g.header.source == 1 => {
                     g.lat_deg += 10.0 / 111_000.0;
@@ -292,15 +298,8 @@ fn a_lasting_gnss_shift_is_rejected_then_re_anchored() {
         let r = run(
             Scenario::campus_loop(),
             60.0,
-            FusionConfig {
-                dimensions: dims,
-                mode: ModeSetting::Raw,
-                ..Default::default()
-            },
-            SensorConfig {
-                gnss_jump_prob: 0.0,
-                ..Default::default()
-            },
+            raw(dims),
+            without_gnss_jumps(),
             |t, i| match i {
                 Input::Gnss(mut g) if t >= 40.0 => {
                     g.lat_deg += 15.0 / 111_000.0;
@@ -339,15 +338,8 @@ fn gnss_outage_of_30_s_dead_reckons_and_recovers() {
         let r = run(
             Scenario::campus_loop(),
             110.0,
-            FusionConfig {
-                dimensions: dims,
-                mode: ModeSetting::Raw,
-                ..Default::default()
-            },
-            SensorConfig {
-                gnss_jump_prob: 0.0,
-                ..Default::default()
-            },
+            raw(dims),
+            without_gnss_jumps(),
             |t, i| match i {
                 Input::Gnss(_) | Input::Ins(_) if (40.0..70.0).contains(&t) => {
                     dropped += 1;
@@ -413,15 +405,8 @@ fn non_finite_inputs_are_refused_and_the_state_stays_finite() {
 #[test]
 fn late_measurements_within_the_window_are_merged_by_rolling_back() {
     for dims in DIMENSIONS {
-        let cfg = FusionConfig {
-            dimensions: dims,
-            mode: ModeSetting::Raw,
-            ..Default::default()
-        };
-        let sensors = SensorConfig {
-            gnss_jump_prob: 0.0,
-            ..Default::default()
-        };
+        let cfg = raw(dims);
+        let sensors = without_gnss_jumps();
         let in_order = run(
             Scenario::campus_loop(),
             60.0,
@@ -448,12 +433,10 @@ fn late_measurements_within_the_window_are_merged_by_rolling_back() {
         assert!(held.len() > 500);
         // Replay with the delay: a fresh estimator fed in arrival order.
         let mut est = Estimator::new(FusionConfig {
-            dimensions: dims,
-            mode: ModeSetting::Raw,
             datum_lat_deg: Some(30.6187),
             datum_lon_deg: Some(-96.3365),
             datum_alt_m: Some(100.0),
-            ..Default::default()
+            ..raw(dims)
         });
         let wcfg = WorldConfig::default();
         let mut world = World::new(wcfg, Scenario::campus_loop());
@@ -501,15 +484,12 @@ fn normalised_innovations_are_consistent_with_white_gnss_noise() {
     for dims in DIMENSIONS {
         let sensors = SensorConfig {
             gnss_wander: 0.0,
-            gnss_jump_prob: 0.0,
             gnss_sigma: 1.2,
-            ..Default::default()
+            ..without_gnss_jumps()
         };
         let cfg = FusionConfig {
-            dimensions: dims,
-            mode: ModeSetting::Raw,
             gnss_pos_sigma_floor: 0.5,
-            ..Default::default()
+            ..raw(dims)
         };
         let r = run(Scenario::campus_loop(), 120.0, cfg, sensors, |_, i| Some(i));
         let nis = r.est.stats().gnss_pos.nis_mean();

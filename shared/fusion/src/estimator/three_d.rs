@@ -4,7 +4,7 @@
 //! apply what (modes, gates, standstill holds, re-anchoring) is decided in the parent module,
 //! the same for both filters.
 
-use super::{Estimator, Measurement, gated, reset_states};
+use super::{Estimator, Measurement, Start, gated, reset_states};
 use crate::ekf::UpdateOutcome;
 use crate::strapdown::{
     self as sd, ATT, BA, BG, Control, DO, NS, POS, SC, State3, Strapdown, VEL, YAW, rotation,
@@ -233,20 +233,19 @@ impl Estimator {
         }
     }
 
-    /// Starts the 3D filter: position from the fix, yaw `heading`, roll and pitch from `tilt`
-    /// or, without one, from the newest specific force (the cart is nearly unaccelerated when
-    /// the first fix arrives), velocity along the body axis at the wheel speed.
-    #[allow(clippy::too_many_arguments)]
-    pub(super) fn initialize_3d(
-        &mut self,
-        t: u64,
-        pos: [f64; 3],
-        pos_sigma: [f64; 3],
-        arm: [f64; 3],
-        heading: f64,
-        heading_sigma: f64,
-        tilt: Option<(f64, f64)>,
-    ) {
+    /// Starts the 3D filter: position from the fix, yaw from the heading, roll and pitch from
+    /// `start.tilt` or, without one, from the newest specific force (the cart is nearly
+    /// unaccelerated when the first fix arrives), velocity along the body axis at the wheel
+    /// speed.
+    pub(super) fn initialize_3d(&mut self, t: u64, start: Start) {
+        let Start {
+            pos,
+            pos_sigma,
+            arm,
+            heading,
+            heading_sigma,
+            tilt,
+        } = start;
         let (roll, pitch, tilt_sigma) = match (tilt, self.core.imu) {
             (Some((r, p)), _) => (r, p, 0.01),
             (None, Some((_, f, _))) => {
