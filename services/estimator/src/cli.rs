@@ -3,6 +3,7 @@
 //! the publish time) and after each batch of fused inputs, and health once a second.
 
 use crate::EstimatorConfig;
+use crate::janitor::Janitor;
 use crate::record::{Event, RECORD_MAGIC};
 use clap::Parser;
 use std::io::Write;
@@ -156,6 +157,8 @@ fn run(cfg: &EstimatorConfig, mut rec: Recorder) -> Result<(), String> {
     };
     let mut publisher = bus.publisher::<Pose>(Topic::Pose).map_err(e)?;
     let mut health = HealthReporter::new(&bus, ProcessName::Estimator).map_err(e)?;
+    // Dead drivers' nodes are removed on another thread, off the publish path.
+    let janitor = Janitor::spawn(&cfg.bus.domain(), Duration::from_secs(1))?;
     let mut est = Estimator::new(cfg.estimator.clone());
     let mut rates: [RateMeter; 4] = Default::default();
     let mut pose_rate = RateMeter::default();
@@ -219,7 +222,6 @@ fn run(cfg: &EstimatorConfig, mut rec: Recorder) -> Result<(), String> {
                 rates[2].rate_hz(now),
                 rates[3].rate_hz(now)
             ));
-            let census = bus.cleanup_dead_nodes();
             let lost =
                 inputs.imu.lost() + inputs.gnss.lost() + inputs.ins.lost() + inputs.vehicle.lost();
             publish_health(
@@ -228,7 +230,7 @@ fn run(cfg: &EstimatorConfig, mut rec: Recorder) -> Result<(), String> {
                 &mut rates,
                 &mut pose_rate,
                 &missed,
-                census.dead,
+                &janitor,
                 lost,
             );
         }
@@ -248,7 +250,7 @@ fn publish_health(
     rates: &mut [RateMeter; 4],
     pose_rate: &mut RateMeter,
     missed: &[u64; 4],
-    dead_nodes: usize,
+    janitor: &Janitor,
     lost: u64,
 ) {
     let now = now_monotonic_ns();
@@ -283,7 +285,8 @@ fn publish_health(
         h.set("nhc_rejected", s.nhc.rejected as f64);
         h.set("held_at_rest", s.held_at_rest as f64);
         h.set("stationary", est.stationary() as u8 as f64);
-        h.set("dead_nodes", dead_nodes as f64);
+        h.set("dead_nodes", janitor.dead() as f64);
+        h.set("cleanup_ms_max", janitor.slowest_ms());
         h.set("inputs_received", s.received.iter().sum::<u64>() as f64);
         h.set("lost_inputs", lost as f64);
     });

@@ -1,6 +1,7 @@
 //! Configuration of `trolley-estimator` (the filter itself is `trolley-fusion`).
 
 pub mod cli;
+pub mod janitor;
 pub mod record;
 use serde::Deserialize;
 use trolley_bus::BusSection;

@@ -1,0 +1,117 @@
+//! Dead-node cleanup off the publish path: a thread with its own bus node lists the domain's
+//! nodes once a period and removes the resources of dead ones (a SIGKILLed driver's). The
+//! cleanup takes up to ≈ 20 ms when there is something to remove; on the estimator's own loop
+//! that delayed the next pose by as much.
+
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+use trolley_bus::{Bus, BusConfig};
+
+/// The cleanup thread; stopped and joined on drop.
+pub struct Janitor {
+    dead: Arc<AtomicUsize>,
+    slowest_us: Arc<AtomicUsize>,
+    stop: Arc<AtomicBool>,
+    thread: Option<JoinHandle<()>>,
+}
+
+impl Janitor {
+    /// Starts the thread on `domain`, cleaning every `period`; fails when its node cannot be
+    /// created.
+    pub fn spawn(domain: &BusConfig, period: Duration) -> Result<Janitor, String> {
+        let (dead, slowest_us) = (Arc::new(AtomicUsize::new(0)), Arc::new(AtomicUsize::new(0)));
+        let stop = Arc::new(AtomicBool::new(false));
+        let (ready_tx, ready_rx) = std::sync::mpsc::channel();
+        let thread = {
+            let (dead, slowest_us, stop) = (dead.clone(), slowest_us.clone(), stop.clone());
+            let domain = domain.clone();
+            std::thread::Builder::new()
+                .name("janitor".into())
+                .spawn(move || {
+                    // The node lives on this thread.
+                    let bus = match Bus::open("estimator_janitor", &domain) {
+                        Ok(b) => {
+                            let _ = ready_tx.send(Ok(()));
+                            b
+                        }
+                        Err(e) => {
+                            let _ = ready_tx.send(Err(e.to_string()));
+                            return;
+                        }
+                    };
+                    while !stop.load(Ordering::Relaxed) {
+                        let started = Instant::now();
+                        let census = bus.cleanup_dead_nodes();
+                        let took = started.elapsed();
+                        dead.store(census.dead, Ordering::Relaxed);
+                        slowest_us.fetch_max(took.as_micros() as usize, Ordering::Relaxed);
+                        if census.cleaned > 0 {
+                            tracing::info!(cleaned = census.cleaned, ?took, "dead nodes removed");
+                        }
+                        let until = Instant::now() + period;
+                        while !stop.load(Ordering::Relaxed) && Instant::now() < until {
+                            std::thread::sleep(Duration::from_millis(20));
+                        }
+                    }
+                })
+                .map_err(|e| format!("janitor thread: {e}"))?
+        };
+        ready_rx
+            .recv()
+            .map_err(|_| "janitor thread ended before its node was created".to_string())??;
+        Ok(Janitor {
+            dead,
+            slowest_us,
+            stop,
+            thread: Some(thread),
+        })
+    }
+
+    /// Dead nodes found by the last pass.
+    pub fn dead(&self) -> usize {
+        self.dead.load(Ordering::Relaxed)
+    }
+
+    /// The slowest pass so far, ms.
+    pub fn slowest_ms(&self) -> f64 {
+        self.slowest_us.load(Ordering::Relaxed) as f64 * 1e-3
+    }
+}
+
+impl Drop for Janitor {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::Relaxed);
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Removal itself needs a dead process (`tests/tests/pipeline_faults.rs` and
+    /// `restart_cycles.rs` SIGKILL drivers and count the files left); here: it runs a pass and
+    /// stops promptly.
+    #[test]
+    fn runs_passes_and_stops_on_drop() {
+        let domain = BusConfig::isolated();
+        let janitor = Janitor::spawn(&domain, Duration::from_secs(10)).unwrap();
+        let end = Instant::now() + Duration::from_secs(5);
+        while janitor.slowest_ms() == 0.0 && Instant::now() < end {
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        assert!(janitor.slowest_ms() > 0.0, "a pass ran");
+        assert_eq!(janitor.dead(), 0);
+        // The thread sleeps in 20 ms steps: drop does not wait for the 10 s period.
+        let started = Instant::now();
+        drop(janitor);
+        assert!(
+            started.elapsed() < Duration::from_secs(2),
+            "joined promptly"
+        );
+    }
+}
