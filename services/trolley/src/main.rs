@@ -182,5 +182,5 @@ fn replay(config: &cli_config::CliConfig, a: &trolley::replay::ReplayArgs) -> Re
     let vehicle = config
         .vehicle_config()
         .unwrap_or_else(|e| process::exit_usage("trolley", e));
-    trolley::replay::run(a, fusion, vehicle)
+    trolley::replay::run(a, fusion, vehicle, &config.bus())
 }

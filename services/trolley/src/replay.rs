@@ -72,6 +72,11 @@ pub struct ReplayArgs {
     /// filter took them and its publication instants; reproduces the live poses exactly.
     #[arg(long, value_name = "FILE", conflicts_with_all = ["vn300", "can"])]
     pub record: Option<PathBuf>,
+    /// After writing `--out`, also publish the captures' inputs on the drivers' topics at
+    /// their recorded pace (restamped to this host's clocks), so that a live
+    /// `trolley-estimator` and every other subscriber see the drive as if live. Ctrl-C stops.
+    #[arg(long, conflicts_with = "record")]
+    pub realtime: bool,
 }
 
 /// Replays a record of a live run: the live `poses.csv`, row for row (the consumer's rows are
@@ -186,8 +191,13 @@ pub fn replay(inputs: &[Input], cfg: FusionConfig) -> String {
     out
 }
 
-/// Runs the command.
-pub fn run(args: &ReplayArgs, cfg: FusionConfig, vehicle: VehicleConfig) -> Result<(), String> {
+/// Runs the command (`bus`: where `--realtime` publishes).
+pub fn run(
+    args: &ReplayArgs,
+    cfg: FusionConfig,
+    vehicle: VehicleConfig,
+    bus: &trolley_bus::BusConfig,
+) -> Result<(), String> {
     if let Some(path) = &args.record {
         let text = std::fs::read_to_string(path)
             .map_err(|e| format!("--record {}: {e}", path.display()))?;
@@ -203,5 +213,74 @@ pub fn run(args: &ReplayArgs, cfg: FusionConfig, vehicle: VehicleConfig) -> Resu
     let csv = replay(&inputs, cfg);
     std::fs::write(&args.out, csv).map_err(|e| format!("--out {}: {e}", args.out.display()))?;
     eprintln!("replayed {} inputs", inputs.len());
+    if args.realtime {
+        let shutdown = trolley_bus::process::Shutdown::install().map_err(|e| e.to_string())?;
+        let sent = publish_realtime(&inputs, bus, &shutdown)?;
+        eprintln!("published {sent} inputs in real time");
+    }
     Ok(())
+}
+
+/// Publishes `inputs` (time-ordered) on the drivers' topics at their recorded pace: each keeps
+/// its offset from the first one, on this host's monotonic and real-time clocks; returns how
+/// many were published (fewer when `shutdown` is requested).
+pub fn publish_realtime(
+    inputs: &[Input],
+    domain: &trolley_bus::BusConfig,
+    shutdown: &trolley_bus::process::Shutdown,
+) -> Result<usize, String> {
+    use trolley_bus::{Bus, Topic};
+    let e = |e: trolley_bus::BusError| e.to_string();
+    let bus = Bus::open("replay", domain).map_err(e)?;
+    let mut imu = bus.publisher(Topic::Imu).map_err(e)?;
+    let mut gnss = bus.publisher(Topic::Gnss).map_err(e)?;
+    let mut ins = bus.publisher(Topic::Ins).map_err(e)?;
+    let mut vehicle = bus.publisher(Topic::Vehicle).map_err(e)?;
+    let Some(first) = inputs.first().map(|i| i.header().host_mono_ns) else {
+        return Ok(0);
+    };
+    let (start, mono0, real0) = (
+        std::time::Instant::now(),
+        trolley_msgs::now_monotonic_ns(),
+        trolley_msgs::now_realtime_ns(),
+    );
+    let mut sent = 0;
+    for input in inputs {
+        let offset = input.header().host_mono_ns.saturating_sub(first);
+        let due = start + std::time::Duration::from_nanos(offset);
+        loop {
+            if shutdown.requested() {
+                return Ok(sent);
+            }
+            let now = std::time::Instant::now();
+            if now >= due {
+                break;
+            }
+            std::thread::sleep((due - now).min(std::time::Duration::from_millis(100)));
+        }
+        let restamp = |h: &mut trolley_msgs::Header| {
+            h.host_mono_ns = mono0 + offset;
+            h.host_real_ns = real0 + offset;
+        };
+        match *input {
+            Input::Imu(mut m) => {
+                restamp(&mut m.header);
+                imu.publish(&m).map_err(e)?;
+            }
+            Input::Gnss(mut m) => {
+                restamp(&mut m.header);
+                gnss.publish(&m).map_err(e)?;
+            }
+            Input::Ins(mut m) => {
+                restamp(&mut m.header);
+                ins.publish(&m).map_err(e)?;
+            }
+            Input::Vehicle(mut m) => {
+                restamp(&mut m.header);
+                vehicle.publish(&m).map_err(e)?;
+            }
+        }
+        sent += 1;
+    }
+    Ok(sent)
 }
