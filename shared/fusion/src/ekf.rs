@@ -221,8 +221,9 @@ impl<const S: usize> Kalman<S> {
         if d2 > gate {
             return UpdateOutcome::Rejected(d2);
         }
-        // K = P Hᵀ S⁻¹, through the Cholesky factor.
-        let mut k = chol.solve(&pht.transpose()).transpose();
+        // K = P Hᵀ S⁻¹, with S⁻¹ from the Cholesky factor (M ≤ 3: one small inverse instead of
+        // S·M triangular solves).
+        let mut k = pht * chol.inverse();
         for (i, frozen) in self.frozen.iter().enumerate() {
             if *frozen {
                 k.row_mut(i).fill(0.0);
@@ -238,19 +239,28 @@ impl<const S: usize> Kalman<S> {
         // S = HPHᵀ + R. Exact for any gain (the frozen rows make K non-optimal), and O(N²M)
         // instead of O(N³). Element (i, j) is Σₘ (KS)ᵢₘKⱼₘ − KᵢₘPHᵀⱼₘ − PHᵀᵢₘKⱼₘ: computed on
         // the upper triangle and mirrored, so P stays exactly symmetric.
+        // Column j of the upper triangle is a sum of M contiguous axpys (vectorised); the lower
+        // triangle is then mirrored from it.
         let ks = k * s;
         let (ks, kk, ph) = (ks.as_slice(), k.as_slice(), pht.as_slice());
         let p = self.p.as_mut_slice();
         for j in 0..S {
-            for i in 0..=j {
-                let mut d = 0.0;
-                for m in 0..M {
-                    let (im, jm) = (m * S + i, m * S + j);
-                    d += ks[im] * kk[jm] - kk[im] * ph[jm] - ph[im] * kk[jm];
+            let col = &mut p[j * S..j * S + j + 1];
+            for m in 0..M {
+                let (kj, phj) = (kk[m * S + j], ph[m * S + j]);
+                let (ksm, km, phm) = (
+                    &ks[m * S..m * S + j + 1],
+                    &kk[m * S..m * S + j + 1],
+                    &ph[m * S..m * S + j + 1],
+                );
+                for (((out, a), b), c) in col.iter_mut().zip(ksm).zip(km).zip(phm) {
+                    *out += a * kj - b * phj - c * kj;
                 }
-                let v = p[j * S + i] + d;
-                p[j * S + i] = v;
-                p[i * S + j] = v;
+            }
+        }
+        for j in 0..S {
+            for i in 0..j {
+                p[i * S + j] = p[j * S + i];
             }
         }
         self.clamp(lim);
