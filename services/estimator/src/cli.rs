@@ -288,6 +288,11 @@ fn publish_health(
         h.set("dead_nodes", janitor.dead() as f64);
         h.set("cleanup_ms_max", janitor.slowest_ms());
         h.set("inputs_received", s.received.iter().sum::<u64>() as f64);
-        h.set("lost_inputs", lost as f64);
+        // The last metric: a full table (`MAX_METRICS`) would drop it silently.
+        let room = h.set("lost_inputs", lost as f64);
+        debug_assert!(room, "health metrics table full");
+        if !room {
+            tracing::warn!("health metrics table full: lost_inputs not published");
+        }
     });
 }
