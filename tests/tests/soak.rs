@@ -34,6 +34,12 @@ fn hostile(rng: &mut Rng) -> f64 {
 
 #[test]
 fn an_hour_of_driving_with_random_faults_stays_finite_and_flat() {
+    // The planar filter, then the 3D filter (one after the other: RSS is per process).
+    soak(2);
+    soak(3);
+}
+
+fn soak(dimensions: u8) {
     let minutes: f64 = std::env::var("TROLLEY_SOAK_MINUTES")
         .ok()
         .and_then(|v| v.parse().ok())
@@ -42,6 +48,7 @@ fn an_hour_of_driving_with_random_faults_stays_finite_and_flat() {
     let mut world = World::new(w, Scenario::campus_loop());
     let mut sensors = Sensors::new(SensorConfig::default(), w, 77);
     let mut est = Estimator::new(FusionConfig {
+        dimensions,
         datum_lat_deg: Some(w.datum[0]),
         datum_lon_deg: Some(w.datum[1]),
         datum_alt_m: Some(w.datum[2]),
@@ -196,7 +203,7 @@ fn an_hour_of_driving_with_random_faults_stays_finite_and_flat() {
     let rss_end = resident_kib();
     let s = est.stats();
     eprintln!(
-        "{minutes} min simulated: {inputs} inputs, {faults} value/time faults injected (+ serial and CAN faults), \
+        "{dimensions}D: {minutes} min simulated: {inputs} inputs, {faults} value/time faults injected (+ serial and CAN faults), \
          {poses} poses; refused invalid {:?}, too old {:?}, from the future {:?} ({} stream jumps followed); framer: {:?}; PacMOD: {:?}; \
          worst error in the last minute {worst_err_end:.2} m; RSS {rss_10min} KiB at 10 min → {rss_end} KiB",
         s.invalid,
