@@ -527,7 +527,12 @@ impl Estimator {
         self.select_mode(t);
         if self.core.stationary.is_stationary() {
             self.freeze_position(true);
-            self.zero_motion();
+            // Zero velocity only while the wheels say so: in the detector's hysteresis band the
+            // cart is already rolling, and a ZUPT there leaves the filter's speed behind (the 3D
+            // filter then blames the wheel-speed scale).
+            if self.wheels_stand() {
+                self.zero_motion();
+            }
         }
         if self.core.ekf.as_ref().is_some_and(|e| !e.is_finite())
             || self.core.sd.as_ref().is_some_and(|e| !e.is_finite())
@@ -536,6 +541,14 @@ impl Estimator {
             self.core.ekf = None;
             self.core.sd = None;
         }
+    }
+
+    /// The newest wheel speed is below the stationary threshold (the detector's hysteresis
+    /// keeps it stationary up to `moving_speed` while the cart starts to roll).
+    fn wheels_stand(&self) -> bool {
+        self.core
+            .last_speed
+            .is_none_or(|(_, v)| v.abs() < self.cfg.stationary_speed)
     }
 
     fn freeze_position(&mut self, on: bool) {
