@@ -1,10 +1,13 @@
 //! trolley's estimator, I/O-free and deterministic: measurements in (with their timestamps),
 //! poses out. The live `trolley-estimator` and `trolley replay` run exactly this code.
 //!
-//! A planar EKF over `[e, n, θ, v, ω, b_g]` at the rear axle, driven by the kinematic bicycle
-//! model (PacMOD speed and road-wheel angle) and the IMU yaw rate, corrected by the VN-300 INS
-//! (mode `ins`) or raw GNSS position/velocity and the dual-antenna heading (mode `raw`), with a
-//! stationary detector, χ² gating, re-anchoring, and roll-back for late measurements.
+//! Two filters behind one estimator (`dimensions`): a planar EKF over
+//! `[e, n, θ, v, ω, b_g, s, δ₀]` at the rear axle ([`ekf`]), and a 3D strapdown EKF over
+//! `[p, v, φ, θ, ψ, b_a, b_g, s, δ₀]` with the IMU as control input ([`strapdown`]). Both are
+//! driven by the kinematic bicycle model (PacMOD speed and road-wheel angle), corrected by the
+//! VN-300 INS (mode `ins`) or raw GNSS position/velocity and the dual-antenna heading (mode
+//! `raw`), with a stationary detector, χ² gating, re-anchoring, and roll-back for late
+//! measurements.
 
 pub mod config;
 pub mod ekf;
