@@ -142,6 +142,12 @@ fn rotation_derivatives(x: &State3) -> [Matrix3<f64>; 3] {
     [rz * ry * drx, rz * dry * rx, drz * ry * rx]
 }
 
+/// ∂(R·a)/∂(φ, θ, ψ) for a body vector `a`: column k is ∂R/∂(angle k)·a.
+fn rotated_derivative(x: &State3, a: &Vector3<f64>) -> Matrix3<f64> {
+    let [dr, dp, dy] = rotation_derivatives(x);
+    Matrix3::from_columns(&[dr * a, dp * a, dy * a])
+}
+
 /// Body rates → Euler-angle rates, E(φ, θ) (singular at θ = ±90°, irrelevant for a cart).
 fn euler_rates(x: &State3) -> Matrix3<f64> {
     let (sr, cr) = x[ATT].sin_cos();
@@ -209,12 +215,12 @@ pub fn transition(x: &State3, u: &Control, dt: f64) -> Transition {
         len: 0,
     };
     let r = rotation(x);
-    let dr = rotation_derivatives(x);
     let fb = Vector3::new(
         u.accel[0] - x[BA],
         u.accel[1] - x[BA + 1],
         u.accel[2] - x[BA + 2],
     );
+    let dfb = rotated_derivative(x, &fb);
     // At standstill the position is held: no position rows.
     let (half, dtp) = if u.still {
         (0.0, 0.0)
@@ -224,11 +230,10 @@ pub fn transition(x: &State3, u: &Control, dt: f64) -> Transition {
     for k in 0..3 {
         d.push(POS + k, VEL + k, dtp);
     }
-    for (a, dra) in dr.iter().enumerate() {
-        let col = dra * fb;
+    for a in 0..3 {
         for k in 0..3 {
-            d.push(POS + k, ATT + a, half * col[k]);
-            d.push(VEL + k, ATT + a, dt * col[k]);
+            d.push(POS + k, ATT + a, half * dfb[(k, a)]);
+            d.push(VEL + k, ATT + a, dt * dfb[(k, a)]);
         }
     }
     for i in 0..3 {
@@ -347,15 +352,10 @@ pub fn position(x: &State3, arm: [f64; 3]) -> (SVector<f64, 3>, Jac<3>) {
     let a = Vector3::from(arm);
     let h = Vector3::new(x[POS], x[POS + 1], x[POS + 2]) + rotation(x) * a;
     let mut hm = Jac::<3>::zeros();
-    for k in 0..3 {
-        hm[(k, POS + k)] = 1.0;
-    }
-    for (j, dr) in rotation_derivatives(x).iter().enumerate() {
-        let col = dr * a;
-        for k in 0..3 {
-            hm[(k, ATT + j)] = col[k];
-        }
-    }
+    hm.fixed_view_mut::<3, 3>(0, POS)
+        .copy_from(&Matrix3::identity());
+    hm.fixed_view_mut::<3, 3>(0, ATT)
+        .copy_from(&rotated_derivative(x, &a));
     (h, hm)
 }
 
@@ -368,22 +368,13 @@ pub fn velocity(x: &State3, arm: [f64; 3], gyro: [f64; 3]) -> (SVector<f64, 3>, 
     let wa = w.cross(&a);
     let h = Vector3::new(x[VEL], x[VEL + 1], x[VEL + 2]) + r * wa;
     let mut hm = Jac::<3>::zeros();
-    for k in 0..3 {
-        hm[(k, VEL + k)] = 1.0;
-    }
-    for (j, dr) in rotation_derivatives(x).iter().enumerate() {
-        let col = dr * wa;
-        for k in 0..3 {
-            hm[(k, ATT + j)] = col[k];
-        }
-    }
+    hm.fixed_view_mut::<3, 3>(0, VEL)
+        .copy_from(&Matrix3::identity());
+    hm.fixed_view_mut::<3, 3>(0, ATT)
+        .copy_from(&rotated_derivative(x, &wa));
     // ∂(ω × a)/∂b_g = [a]×.
-    let rax = r * a.cross_matrix();
-    for i in 0..3 {
-        for j in 0..3 {
-            hm[(i, BG + j)] = rax[(i, j)];
-        }
-    }
+    hm.fixed_view_mut::<3, 3>(0, BG)
+        .copy_from(&(r * a.cross_matrix()));
     (h, hm)
 }
 
@@ -392,18 +383,15 @@ pub fn body_velocity(x: &State3) -> (SVector<f64, 3>, Jac<3>) {
     let v = Vector3::new(x[VEL], x[VEL + 1], x[VEL + 2]);
     let rt = rotation(x).transpose();
     let h = rt * v;
+    let [dr, dp, dy] = rotation_derivatives(x);
     let mut hm = Jac::<3>::zeros();
-    for i in 0..3 {
-        for j in 0..3 {
-            hm[(i, VEL + j)] = rt[(i, j)];
-        }
-    }
-    for (j, dr) in rotation_derivatives(x).iter().enumerate() {
-        let col = dr.transpose() * v;
-        for k in 0..3 {
-            hm[(k, ATT + j)] = col[k];
-        }
-    }
+    hm.fixed_view_mut::<3, 3>(0, VEL).copy_from(&rt);
+    hm.fixed_view_mut::<3, 3>(0, ATT)
+        .copy_from(&Matrix3::from_columns(&[
+            dr.transpose() * v,
+            dp.transpose() * v,
+            dy.transpose() * v,
+        ]));
     (h, hm)
 }
 
