@@ -502,17 +502,17 @@ impl Estimator {
         c.last_seq[src] = input.header().seq;
         c.last_host[src] = input.header().host_mono_ns;
         // Predict to the input's time (never backwards; long gaps clamped).
-        if (c.ekf.is_some() || c.sd.is_some()) && t > c.t {
-            let mut dt = (t - c.t) as f64 * 1e-9;
+        if self.initialized() && t > self.core.t {
+            let mut dt = (t - self.core.t) as f64 * 1e-9;
             if dt > self.cfg.max_dt_s {
                 dt = self.cfg.max_dt_s;
-                c.stats.dt_clamped += 1;
+                self.core.stats.dt_clamped += 1;
             }
-            if let Some(ekf) = c.ekf.as_mut() {
+            if let Some(ekf) = self.core.ekf.as_mut() {
                 ekf.predict(dt, &self.q, &self.lim);
-            }
-            let u = self.control(t);
-            if let Some(sd) = self.core.sd.as_mut() {
+            } else {
+                let u = self.control(t);
+                let sd = self.core.sd.as_mut().expect("initialised");
                 sd.predict(dt, &u, &self.q3, &self.lim);
             }
         }
@@ -713,8 +713,7 @@ impl Estimator {
             let d = m.road_wheel_angle_rad - x[DO];
             let (t, sec2) = (d.tan(), 1.0 / d.cos().powi(2));
             let h = x[W] - x[V] / l * t;
-            let sd = x[V].abs() / l * self.cfg.road_wheel_sigma * sec2;
-            let r = self.cfg.bicycle_yaw_rate_sigma.powi(2) + sd * sd;
+            let r = self.bicycle_variance(x[V], d);
             self.scalar(
                 |s| &mut s.bicycle,
                 0.0,
@@ -724,6 +723,14 @@ impl Estimator {
                 false,
             );
         }
+    }
+
+    /// Variance of the bicycle yaw rate (rad²/s²) at forward speed `v` (m/s) and road-wheel
+    /// angle `d` (rad, offset removed): the model's own σ plus the road-wheel σ through
+    /// ∂(v/L·tan d)/∂d.
+    fn bicycle_variance(&self, v: f64, d: f64) -> f64 {
+        let sd = v.abs() / self.cfg.wheelbase_m * self.cfg.road_wheel_sigma / d.cos().powi(2);
+        self.cfg.bicycle_yaw_rate_sigma.powi(2) + sd * sd
     }
 
     fn ensure_datum(&mut self, lat: f64, lon: f64, alt: f64) -> Datum {

@@ -74,14 +74,7 @@ impl Estimator {
             gated(kf, stats, scalar(v, h, hm, sv * sv), gate, &lim);
             if !stationary {
                 let (h, hm) = sd::lateral_vertical(&kf.x);
-                let r = self.cfg.nhc_sigma.powi(2);
-                let m = Measurement {
-                    z: SVector::zeros(),
-                    h,
-                    hm,
-                    r: SMatrix::identity() * r,
-                    angles: &[],
-                };
+                let m = isotropic(SVector::zeros(), h, hm, self.cfg.nhc_sigma.powi(2));
                 gated(kf, &mut self.core.stats.nhc, m, gate2, &lim);
             }
         }
@@ -92,10 +85,9 @@ impl Estimator {
             // Bicycle constraint: ω_z − b_gz − v/L · tan(δ_measured − δ₀) = 0.
             let l = self.cfg.wheelbase_m;
             let (h, hm) = sd::bicycle(&x, gyro_z, m.road_wheel_angle_rad, l);
-            let sec2 = 1.0 / (m.road_wheel_angle_rad - x[DO]).cos().powi(2);
-            let sd_ = forward.abs() / l * self.cfg.road_wheel_sigma * sec2;
-            let r =
-                self.cfg.bicycle_yaw_rate_sigma.powi(2) + sd_ * sd_ + self.cfg.gyro_sigma.powi(2);
+            // The gyro sample is part of this pseudo-measurement: its noise too.
+            let r = self.bicycle_variance(forward, m.road_wheel_angle_rad - x[DO])
+                + self.cfg.gyro_sigma.powi(2);
             let gate = self.gate(1);
             let kf = self.core.sd.as_mut().unwrap();
             gated(
@@ -212,23 +204,11 @@ impl Estimator {
             return;
         };
         let (h, hm) = sd::direct::<3>(&kf.x, VEL);
-        let m = Measurement {
-            z: SVector::zeros(),
-            h,
-            hm,
-            r: SMatrix::identity() * (zv * zv),
-            angles: &[],
-        };
+        let m = isotropic(SVector::zeros(), h, hm, zv * zv);
         gated(kf, &mut self.core.stats.zupt, m, gate, &lim);
         if let Some(w) = gyro {
             let (h, hm) = sd::direct::<3>(&kf.x, BG);
-            let m = Measurement {
-                z: Vector3::from(w),
-                h,
-                hm,
-                r: SMatrix::identity() * (zw * zw + gs * gs),
-                angles: &[],
-            };
+            let m = isotropic(Vector3::from(w), h, hm, zw * zw + gs * gs);
             gated(kf, &mut self.core.stats.zupt, m, gate, &lim);
         }
     }
@@ -334,11 +314,21 @@ impl Estimator {
 
 /// A scalar measurement of the 3D filter.
 fn scalar(z: f64, h: f64, hm: sd::Jac<1>, r: f64) -> Measurement<'static, NS, 1> {
+    isotropic(SVector::from([z]), SVector::from([h]), hm, r)
+}
+
+/// A measurement of the 3D filter whose `M` components are independent with variance `r`.
+fn isotropic<const M: usize>(
+    z: SVector<f64, M>,
+    h: SVector<f64, M>,
+    hm: sd::Jac<M>,
+    r: f64,
+) -> Measurement<'static, NS, M> {
     Measurement {
-        z: SVector::from([z]),
-        h: SVector::from([h]),
+        z,
+        h,
         hm,
-        r: SMatrix::from([[r]]),
+        r: SMatrix::identity() * r,
         angles: &[],
     }
 }
@@ -350,13 +340,12 @@ fn first_rows<const M: usize>(
     hm: sd::Jac<3>,
     r: f64,
 ) -> Measurement<'static, NS, M> {
-    Measurement {
-        z: z.fixed_rows::<M>(0).into_owned(),
-        h: h.fixed_rows::<M>(0).into_owned(),
-        hm: hm.fixed_rows::<M>(0).into_owned(),
-        r: SMatrix::identity() * r,
-        angles: &[],
-    }
+    isotropic(
+        z.fixed_rows::<M>(0).into_owned(),
+        h.fixed_rows::<M>(0).into_owned(),
+        hm.fixed_rows::<M>(0).into_owned(),
+        r,
+    )
 }
 
 /// The unit quaternion [x, y, z, w] of ZYX Euler angles (rad).
