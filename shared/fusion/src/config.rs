@@ -20,13 +20,10 @@ impl ModeSetting {
     /// The mode of its configuration name (`auto`, `ins`, `raw`, `dead_reckoning`); the error
     /// lists the names.
     pub fn parse(name: &str) -> Result<Self, String> {
-        match name {
-            "auto" => Ok(ModeSetting::Auto),
-            "ins" => Ok(ModeSetting::Ins),
-            "raw" => Ok(ModeSetting::Raw),
-            "dead_reckoning" => Ok(ModeSetting::DeadReckoning),
-            other => Err(format!("{other:?}: auto, ins, raw or dead_reckoning")),
-        }
+        // Through serde, so that the names are the configuration file's (`rename_all`).
+        use serde::de::value::{Error, StrDeserializer};
+        ModeSetting::deserialize(StrDeserializer::<Error>::new(name))
+            .map_err(|_| format!("{name:?}: auto, ins, raw or dead_reckoning"))
     }
 }
 
@@ -466,6 +463,17 @@ mod tests {
                 .unwrap_err()
                 .contains("estimator.imu_accel_matrix[1][1]")
         );
+    }
+
+    #[test]
+    fn mode_names_parse_as_in_the_configuration() {
+        assert_eq!(
+            ModeSetting::parse("dead_reckoning"),
+            Ok(ModeSetting::DeadReckoning)
+        );
+        assert_eq!(ModeSetting::parse("ins"), Ok(ModeSetting::Ins));
+        let e = ModeSetting::parse("Raw").unwrap_err();
+        assert!(e.contains("\"Raw\"") && e.contains("dead_reckoning"), "{e}");
     }
 
     #[test]

@@ -208,7 +208,7 @@ impl<const S: usize> Kalman<S> {
             }
         }
         let s = hm * pht + r;
-        if !s.iter().all(|v| v.is_finite()) || !y.iter().all(|v| v.is_finite()) {
+        if !all_finite(s.as_slice()) || !all_finite(y.as_slice()) {
             return UpdateOutcome::Singular;
         }
         let Some(chol) = s.cholesky() else {
@@ -237,10 +237,9 @@ impl<const S: usize> Kalman<S> {
         }
         // Joseph form, expanded: (I − KH)P(I − KH)ᵀ + KRKᵀ = P − K·HP − (K·HP)ᵀ + K·S·Kᵀ with
         // S = HPHᵀ + R. Exact for any gain (the frozen rows make K non-optimal), and O(N²M)
-        // instead of O(N³). Element (i, j) is Σₘ (KS)ᵢₘKⱼₘ − KᵢₘPHᵀⱼₘ − PHᵀᵢₘKⱼₘ: computed on
-        // the upper triangle and mirrored, so P stays exactly symmetric.
-        // Column j of the upper triangle is a sum of M contiguous axpys (vectorised); the lower
-        // triangle is then mirrored from it.
+        // instead of O(N³). Element (i, j) is Σₘ (KS)ᵢₘKⱼₘ − KᵢₘPHᵀⱼₘ − PHᵀᵢₘKⱼₘ: column j of
+        // the upper triangle as M contiguous axpys (vectorised), then mirrored into the lower
+        // one, so P stays exactly symmetric.
         let ks = k * s;
         let (ks, kk, ph) = (ks.as_slice(), k.as_slice(), pht.as_slice());
         let p = self.p.as_mut_slice();
