@@ -4,7 +4,8 @@
 //! that delayed the next pose by as much.
 
 use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::mpsc::{self, RecvTimeoutError, Sender};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 use trolley_bus::{Bus, BusConfig};
@@ -13,7 +14,8 @@ use trolley_bus::{Bus, BusConfig};
 pub struct Janitor {
     dead: Arc<AtomicUsize>,
     slowest_us: Arc<AtomicUsize>,
-    stop: Arc<AtomicBool>,
+    /// Dropping it wakes the thread and ends it.
+    stop: Option<Sender<()>>,
     thread: Option<JoinHandle<()>>,
 }
 
@@ -22,10 +24,10 @@ impl Janitor {
     /// created.
     pub fn spawn(domain: &BusConfig, period: Duration) -> Result<Janitor, String> {
         let (dead, slowest_us) = (Arc::new(AtomicUsize::new(0)), Arc::new(AtomicUsize::new(0)));
-        let stop = Arc::new(AtomicBool::new(false));
-        let (ready_tx, ready_rx) = std::sync::mpsc::channel();
+        let (stop, stopped) = mpsc::channel::<()>();
+        let (ready_tx, ready_rx) = mpsc::channel();
         let thread = {
-            let (dead, slowest_us, stop) = (dead.clone(), slowest_us.clone(), stop.clone());
+            let (dead, slowest_us) = (dead.clone(), slowest_us.clone());
             let domain = domain.clone();
             std::thread::Builder::new()
                 .name("janitor".into())
@@ -41,7 +43,7 @@ impl Janitor {
                             return;
                         }
                     };
-                    while !stop.load(Ordering::Relaxed) {
+                    loop {
                         let started = Instant::now();
                         let census = bus.cleanup_dead_nodes();
                         let took = started.elapsed();
@@ -50,9 +52,9 @@ impl Janitor {
                         if census.cleaned > 0 {
                             tracing::info!(cleaned = census.cleaned, ?took, "dead nodes removed");
                         }
-                        let until = Instant::now() + period;
-                        while !stop.load(Ordering::Relaxed) && Instant::now() < until {
-                            std::thread::sleep(Duration::from_millis(20));
+                        // Asleep until the next pass, or until the Janitor is dropped.
+                        if stopped.recv_timeout(period) != Err(RecvTimeoutError::Timeout) {
+                            break;
                         }
                     }
                 })
@@ -64,7 +66,7 @@ impl Janitor {
         Ok(Janitor {
             dead,
             slowest_us,
-            stop,
+            stop: Some(stop),
             thread: Some(thread),
         })
     }
@@ -82,7 +84,7 @@ impl Janitor {
 
 impl Drop for Janitor {
     fn drop(&mut self) {
-        self.stop.store(true, Ordering::Relaxed);
+        drop(self.stop.take());
         if let Some(t) = self.thread.take() {
             let _ = t.join();
         }
@@ -106,7 +108,7 @@ mod tests {
         }
         assert!(janitor.slowest_ms() > 0.0, "a pass ran");
         assert_eq!(janitor.dead(), 0);
-        // The thread sleeps in 20 ms steps: drop does not wait for the 10 s period.
+        // Drop wakes the thread: it does not wait for the 10 s period.
         let started = Instant::now();
         drop(janitor);
         assert!(
