@@ -258,28 +258,17 @@ pub fn publish_realtime(
             }
             std::thread::sleep((due - now).min(std::time::Duration::from_millis(100)));
         }
-        let restamp = |h: &mut trolley_msgs::Header| {
-            h.host_mono_ns = mono0 + offset;
-            h.host_real_ns = real0 + offset;
-        };
-        match *input {
-            Input::Imu(mut m) => {
-                restamp(&mut m.header);
-                imu.publish(&m).map_err(e)?;
-            }
-            Input::Gnss(mut m) => {
-                restamp(&mut m.header);
-                gnss.publish(&m).map_err(e)?;
-            }
-            Input::Ins(mut m) => {
-                restamp(&mut m.header);
-                ins.publish(&m).map_err(e)?;
-            }
-            Input::Vehicle(mut m) => {
-                restamp(&mut m.header);
-                vehicle.publish(&m).map_err(e)?;
-            }
+        let mut input = *input;
+        let h = input.header_mut();
+        h.host_mono_ns = mono0 + offset;
+        h.host_real_ns = real0 + offset;
+        match &input {
+            Input::Imu(m) => imu.publish(m),
+            Input::Gnss(m) => gnss.publish(m),
+            Input::Ins(m) => ins.publish(m),
+            Input::Vehicle(m) => vehicle.publish(m),
         }
+        .map_err(e)?;
         sent += 1;
     }
     Ok(sent)

@@ -68,6 +68,16 @@ impl Input {
             Input::Vehicle(m) => &m.header,
         }
     }
+
+    /// The message header, to restamp it.
+    pub fn header_mut(&mut self) -> &mut trolley_msgs::Header {
+        match self {
+            Input::Imu(m) => &mut m.header,
+            Input::Gnss(m) => &mut m.header,
+            Input::Ins(m) => &mut m.header,
+            Input::Vehicle(m) => &mut m.header,
+        }
+    }
 }
 
 /// Per measurement type: applied, rejected, normalised innovation statistics.
