@@ -13,7 +13,7 @@ use trolley_bus::health::{HealthReporter, RateMeter};
 use trolley_bus::process::{self, EXIT_RUNTIME, Shutdown, SystemdNotify};
 use trolley_bus::wait::{self, Input as WaitInput};
 use trolley_bus::{Bus, Flow, ProcessName, Publisher, Subscriber, Topic, Wake};
-use trolley_fusion::{Estimator, Input, ModeSetting};
+use trolley_fusion::{Estimator, Input};
 use trolley_msgs::{
     GnssFix, HealthState, ImuSample, InsSolution, Pose, PoseMode, VehicleState, now_monotonic_ns,
     now_realtime_ns,
@@ -68,14 +68,9 @@ impl Recorder {
 
 fn load(args: &Args) -> Result<EstimatorConfig, String> {
     let mut cfg: EstimatorConfig = process::load_toml(args.config.as_deref())?;
-    if let Some(m) = &args.mode {
-        cfg.estimator.mode = ModeSetting::parse(m).map_err(|e| format!("--mode {e}"))?;
-    }
-    if let Some(d) = args.dimensions {
-        cfg.estimator.dimensions = d;
-    }
-    cfg.validate()
-        .map_err(|e| crate::dimensions_flag_named(e, args.dimensions.is_some()))?;
+    cfg.estimator
+        .apply_flags(args.mode.as_deref(), args.dimensions)?;
+    cfg.validate()?;
     Ok(cfg)
 }
 

@@ -70,16 +70,6 @@ impl EstimatorConfig {
     }
 }
 
-/// A configuration error about `estimator.dimensions` names the `--dimensions` flag instead when
-/// the flag set the key (`trolley-estimator`, `trolley replay`).
-pub fn dimensions_flag_named(e: String, from_flag: bool) -> String {
-    if from_flag && e.starts_with("estimator.dimensions") {
-        e.replacen("estimator.dimensions", "--dimensions", 1)
-    } else {
-        e
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;

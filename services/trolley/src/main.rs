@@ -168,15 +168,7 @@ fn main() {
 
 fn replay(config: &cli_config::CliConfig, a: &trolley::replay::ReplayArgs) -> Result<(), String> {
     let mut fusion = config.estimator.clone();
-    if let Some(m) = &a.mode {
-        fusion.mode = trolley_fusion::ModeSetting::parse(m)
-            .unwrap_or_else(|e| process::exit_usage("trolley", format!("--mode {e}")));
-    }
-    if let Some(d) = a.dimensions {
-        fusion.dimensions = d;
-    }
-    if let Err(e) = fusion.validate() {
-        let e = trolley_estimator::dimensions_flag_named(e, a.dimensions.is_some());
+    if let Err(e) = fusion.apply_flags(a.mode.as_deref(), a.dimensions) {
         process::exit_usage("trolley", e);
     }
     let vehicle = config

@@ -344,6 +344,27 @@ impl FusionConfig {
 }
 
 impl FusionConfig {
+    /// Applies the `--mode` and `--dimensions` flags of `trolley-estimator` and `trolley
+    /// replay`, then validates; errors name the flag that set a bad value.
+    pub fn apply_flags(
+        &mut self,
+        mode: Option<&str>,
+        dimensions: Option<u8>,
+    ) -> Result<(), String> {
+        if let Some(m) = mode {
+            self.mode = ModeSetting::parse(m).map_err(|e| format!("--mode {e}"))?;
+        }
+        if let Some(d) = dimensions {
+            self.dimensions = d;
+        }
+        self.validate().map_err(|e| match dimensions {
+            Some(_) if e.starts_with("estimator.dimensions") => {
+                e.replacen("estimator.dimensions", "--dimensions", 1)
+            }
+            _ => e,
+        })
+    }
+
     /// An IMU sample corrected with the configured calibration: (A·(f − b), ω − b_g), body FLU.
     pub fn correct_imu(&self, accel: [f64; 3], gyro: [f64; 3]) -> ([f64; 3], [f64; 3]) {
         let a = &self.imu_accel_matrix;
