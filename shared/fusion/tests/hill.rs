@@ -11,6 +11,7 @@ use trolley_fusion::{Estimator, FusionConfig, Input, ModeSetting};
 use trolley_msgs::{
     GnssFix, Header, ImuSample, VehicleState, gnss_valid, imu_valid, vehicle_flags, vehicle_signal,
 };
+use trolley_sim::rng::Rng;
 
 const SPEED: f64 = 4.0;
 const WHEELBASE: f64 = 2.4;
@@ -46,22 +47,6 @@ fn body_rate(t: f64) -> Vector3<f64> {
     Matrix3::new(1.0, 0.0, -sp, 0.0, cr, sr * cp, 0.0, -sr, cr * cp) * de
 }
 
-struct Rng(u64);
-
-impl Rng {
-    fn uniform(&mut self) -> f64 {
-        self.0 ^= self.0 << 13;
-        self.0 ^= self.0 >> 7;
-        self.0 ^= self.0 << 17;
-        (self.0 >> 11) as f64 / (1u64 << 53) as f64
-    }
-
-    fn normal(&mut self) -> f64 {
-        let (u, v) = (self.uniform().max(1e-300), self.uniform());
-        (-2.0 * u.ln()).sqrt() * (2.0 * std::f64::consts::PI * v).cos()
-    }
-}
-
 fn header(t: f64) -> Header {
     let ns = T0_NS + (t * 1e9).round() as u64;
     Header {
@@ -76,7 +61,7 @@ type Truth = (f64, Vector3<f64>, [f64; 3]);
 
 /// Truth every 1 ms and the inputs in time order.
 fn drive(seconds: f64, datum: Datum) -> (Vec<Truth>, Vec<Input>) {
-    let mut rng = Rng(0x9e37_79b9_7f4a_7c15);
+    let mut rng = Rng::new(0x9e37_79b9_7f4a_7c15);
     let gyro_bias = Vector3::new(0.002, -0.001, 0.003);
     let accel_bias = Vector3::from(ACCEL_BIAS);
     let mut p = Vector3::zeros();
