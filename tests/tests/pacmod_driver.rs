@@ -2,24 +2,15 @@
 //! published states, health counters, SIGKILL and restart (stale socket file), bad usage.
 
 use std::os::unix::net::UnixDatagram;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::time::{Duration, Instant};
 use trolley_bus::{Bus, BusConfig, ProcessName, Topic};
 use trolley_capture::candump;
 use trolley_msgs::{Health, VehicleState, vehicle_flags};
 use trolley_tests::{PATIENCE, Proc, workspace_bin};
 
-fn log(name: &str) -> Option<Vec<candump::Record>> {
-    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("../../shared/data/pacmod/logs")
-        .join(name);
-    match std::fs::read_to_string(&p) {
-        Ok(t) => Some(candump::read_all(&t).unwrap()),
-        Err(_) => {
-            eprintln!("SKIP: {} not found", p.display());
-            None
-        }
-    }
+fn log(name: &str) -> Vec<candump::Record> {
+    candump::read_all(&trolley_testdata::read_to_string(&format!("pacmod/logs/{name}"))).unwrap()
 }
 
 fn wait_socket(path: &Path) {
@@ -50,9 +41,7 @@ fn play(records: &[candump::Record], to: &Path) {
 
 #[test]
 fn unix_source_publishes_vehicle_state_and_survives_restart() {
-    let Some(records) = log("synthetic_gem_pacmod3_dbc12.3.0.log") else {
-        return;
-    };
+    let records = log("synthetic_gem_pacmod3_dbc12.3.0.log");
     let dir = std::env::temp_dir().join(format!("trolley-pacmod-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let sock = dir.join("can.sock");
@@ -162,17 +151,14 @@ fn unix_source_publishes_vehicle_state_and_survives_restart() {
 
 #[test]
 fn candump_replay_ends_cleanly_and_bad_usage_exits_2() {
-    let log = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("../../shared/data/pacmod/logs/synthetic_gem_pacmod2_dbc2.0.1.log");
-    if log.exists() {
-        let domain = BusConfig::isolated();
-        let mut p = Proc::spawn(
-            &workspace_bin("trolley-pacmod"),
-            &["--can", &format!("candump:{}", log.display())],
-            &domain,
-        );
-        assert!(p.wait_exit(PATIENCE).expect("replay ends").success());
-    }
+    let log = trolley_testdata::path("pacmod/logs/synthetic_gem_pacmod2_dbc2.0.1.log");
+    let domain = BusConfig::isolated();
+    let mut p = Proc::spawn(
+        &workspace_bin("trolley-pacmod"),
+        &["--can", &format!("candump:{}", log.display())],
+        &domain,
+    );
+    assert!(p.wait_exit(PATIENCE).expect("replay ends").success());
     for (args, needle) in [
         (vec!["--can", "bad/name"], "--can"),
         (vec!["--protocol", "pacmod9"], "--protocol"),
@@ -193,11 +179,7 @@ fn candump_replay_ends_cleanly_and_bad_usage_exits_2() {
 
 #[test]
 fn pacmod_decode_cli_follows_the_contract() {
-    let log = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("../../shared/data/pacmod/logs/synthetic_gem_pacmod2_dbc2.0.1.log");
-    if !log.exists() {
-        return;
-    }
+    let log = trolley_testdata::path("pacmod/logs/synthetic_gem_pacmod2_dbc2.0.1.log");
     let out = std::process::Command::new(workspace_bin("trolley"))
         .args(["pacmod", "decode", log.to_str().unwrap()])
         .output()

@@ -2,19 +2,13 @@
 //! valid output, sends STATUS= lines, pings the watchdog from its main loop and says STOPPING=1.
 
 use std::os::unix::net::UnixDatagram;
-use std::path::PathBuf;
 use std::time::Duration;
 use trolley_bus::BusConfig;
 use trolley_tests::workspace_bin;
 
 #[test]
 fn pacmod_driver_speaks_sd_notify() {
-    let log = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("../../shared/data/pacmod/logs/synthetic_gem_pacmod2_dbc2.0.1.log");
-    if !log.exists() {
-        eprintln!("SKIP: {} not found", log.display());
-        return;
-    }
+    let log = trolley_testdata::path("pacmod/logs/synthetic_gem_pacmod2_dbc2.0.1.log");
     let dir = std::env::temp_dir().join(format!("trolley-sd-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let sock = dir.join("notify");

@@ -4,16 +4,8 @@
 use std::path::PathBuf;
 use trolley_tests::{json, workspace_bin};
 
-fn data(name: &str) -> Option<PathBuf> {
-    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("../../shared/data/vn300")
-        .join(name);
-    if p.exists() {
-        Some(p)
-    } else {
-        eprintln!("SKIP: {} not found", p.display());
-        None
-    }
+fn data(name: &str) -> PathBuf {
+    trolley_testdata::path(&format!("vn300/{name}"))
 }
 
 fn decode(path: &std::path::Path) -> (Vec<serde_json::Value>, String) {
@@ -36,9 +28,7 @@ fn decode(path: &std::path::Path) -> (Vec<serde_json::Value>, String) {
 
 #[test]
 fn raw_and_capture_inputs_agree_and_follow_the_contract() {
-    let Some(bin) = data("stream_mixed.bin") else {
-        return;
-    };
+    let bin = data("stream_mixed.bin");
     let (raw, summary) = decode(&bin);
     assert_eq!(
         raw.iter()

@@ -9,18 +9,12 @@ use trolley_pacmod::core::Core;
 use trolley_pacmod::source::{CandumpSource, Event, FrameSource};
 use trolley_pacmod_proto::vehicle::VehicleConfig;
 
-fn logs() -> Option<PathBuf> {
-    let d = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/pacmod/logs");
-    if d.is_dir() {
-        Some(d)
-    } else {
-        eprintln!("SKIP: {} not found", d.display());
-        None
-    }
+fn logs() -> PathBuf {
+    trolley_testdata::path("pacmod/logs")
 }
 
-fn run(stem: &str) -> Option<(Vec<VehicleState>, Core)> {
-    let dir = logs()?;
+fn run(stem: &str) -> (Vec<VehicleState>, Core) {
+    let dir = logs();
     let mut src = CandumpSource::open(
         dir.join(format!("{stem}.log")),
         false,
@@ -39,7 +33,7 @@ fn run(stem: &str) -> Option<(Vec<VehicleState>, Core)> {
         }
     }
     core.flush(&mut out);
-    Some((out, core))
+    (out, core)
 }
 
 struct Truth {
@@ -50,7 +44,7 @@ struct Truth {
 }
 
 fn truth(stem: &str) -> Vec<Truth> {
-    let text = std::fs::read_to_string(logs().unwrap().join(format!("{stem}_truth.csv"))).unwrap();
+    let text = std::fs::read_to_string(logs().join(format!("{stem}_truth.csv"))).unwrap();
     let mut lines = text.lines();
     let head: Vec<&str> = lines.next().unwrap().split(',').collect();
     let col = |n: &str| head.iter().position(|h| *h == n).unwrap();
@@ -72,9 +66,7 @@ fn truth(stem: &str) -> Vec<Truth> {
 }
 
 fn check(stem: &str, protocol: u8) {
-    let Some((states, core)) = run(stem) else {
-        return;
-    };
+    let (states, core) = run(stem);
     let truth = truth(stem);
     // One update per 33 ms burst: about one per truth row.
     assert!(
@@ -130,9 +122,7 @@ fn pacmod3_3_4_1_matches_truth() {
 #[test]
 fn pacmod3_12_3_0_matches_truth_and_reports_the_dropout() {
     check("synthetic_gem_pacmod3_dbc12.3.0", 3);
-    let Some((states, _)) = run("synthetic_gem_pacmod3_dbc12.3.0") else {
-        return;
-    };
+    let (states, _) = run("synthetic_gem_pacmod3_dbc12.3.0");
     let t0 = 1_700_000_000.0;
     let stale_during_dropout = states.iter().any(|s| {
         let t = s.header.sensor_time_ns as f64 * 1e-9 - t0;
@@ -157,8 +147,6 @@ fn pacmod3_14_1_0_matches_truth() {
 #[test]
 fn pacmod2_matches_truth() {
     check("synthetic_gem_pacmod2_dbc2.0.1", 2);
-    let Some((_, core)) = run("synthetic_gem_pacmod2_dbc2.0.1") else {
-        return;
-    };
+    let (_, core) = run("synthetic_gem_pacmod2_dbc2.0.1");
     assert_eq!(core.counters().unknown, 1, "the unknown id 0x5A5");
 }

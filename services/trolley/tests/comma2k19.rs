@@ -49,20 +49,13 @@ fn npy(path: &Path) -> (Vec<usize>, Vec<f64>) {
     (shape, raw)
 }
 
-fn dataset() -> Option<PathBuf> {
-    let d = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("../../../shared/data/datasets/comma2k19_example1");
-    if d.is_dir() {
-        Some(d)
-    } else {
-        eprintln!("SKIP: {} not found", d.display());
-        None
-    }
+fn dataset() -> PathBuf {
+    trolley_testdata::path("datasets/comma2k19_example1")
 }
 
 #[test]
 fn steering_calibration_refuses_the_highway_minute() {
-    let Some(d) = dataset() else { return };
+    let d = dataset();
     let d = d.join("processed_log");
     let (_, gt) = npy(&d.join("IMU/gyro/t"));
     let (_, g) = npy(&d.join("IMU/gyro/value"));
@@ -254,7 +247,7 @@ fn gnss_alone(drive: &Drive, latency: f64) -> f64 {
 
 #[test]
 fn raw_mode_beats_the_ublox_fix_on_a_real_car() {
-    let Some(d) = dataset() else { return };
+    let d = dataset();
     let drive = load_drive(&d);
     let scan: Vec<(f64, f64, (f64, usize, f64))> = (0..=5)
         .map(|k| {

@@ -45,15 +45,8 @@ impl Ros<'_> {
     }
 }
 
-fn bag() -> Option<PathBuf> {
-    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("../../../shared/data/datasets/robot_localization/test1.bag");
-    if p.is_file() {
-        Some(p)
-    } else {
-        eprintln!("SKIP: {} not found", p.display());
-        None
-    }
+fn bag() -> PathBuf {
+    trolley_testdata::path("datasets/robot_localization/test1.bag")
 }
 
 fn stamp(t: f64) -> Header {
@@ -67,7 +60,7 @@ fn stamp(t: f64) -> Header {
 
 #[test]
 fn husky_bag_stands_still_during_its_stop() {
-    let Some(path) = bag() else { return };
+    let path = bag();
     let bag = rosbag::RosBag::new(&path).unwrap();
     // base_link → imu_link: yaw −π/2, pitch 0, roll +π/2 (the upstream test's static TF).
     let imu_to_base = Rotation3::from_euler_angles(

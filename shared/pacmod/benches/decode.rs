@@ -6,11 +6,7 @@ use std::hint::black_box;
 use trolley_pacmod_proto::{Profile, decode};
 
 fn frames() -> Vec<(u16, Vec<u8>)> {
-    let path = concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../../../shared/data/pacmod/logs/synthetic_gem_pacmod3_dbc12.3.0.log"
-    );
-    let text = std::fs::read_to_string(path).expect("../shared/data/pacmod logs (reference data)");
+    let text = trolley_testdata::read_to_string("pacmod/logs/synthetic_gem_pacmod3_dbc12.3.0.log");
     trolley_capture::candump::read_all(&text)
         .unwrap()
         .into_iter()

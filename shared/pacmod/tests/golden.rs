@@ -1,4 +1,4 @@
-//! The shipped PacMOD data (`../shared/data/pacmod`): 92 golden single frames, and the five
+//! The shipped PacMOD data (`testdata/pacmod`): 92 golden single frames, and the five
 //! synthetic logs against their independent cantools decodes (`_expected.csv`), row by row;
 //! truncated frames, unknown ids and error frames counted, never decoded.
 
@@ -7,17 +7,8 @@ use std::path::PathBuf;
 use trolley_capture::candump;
 use trolley_pacmod_proto::{DecodeError, Detection, Detector, Profile, decode, decode_message};
 
-fn data_dir() -> Option<PathBuf> {
-    let d = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/pacmod");
-    if d.is_dir() {
-        Some(d)
-    } else {
-        eprintln!(
-            "SKIP: {} not found (reference data beside the checkout)",
-            d.display()
-        );
-        None
-    }
+fn data_dir() -> PathBuf {
+    trolley_testdata::path("pacmod")
 }
 
 fn hex(s: &str) -> Vec<u8> {
@@ -28,7 +19,7 @@ fn hex(s: &str) -> Vec<u8> {
 
 #[test]
 fn golden_vectors_decode_every_signal() {
-    let Some(dir) = data_dir() else { return };
+    let dir = data_dir();
     let mut checked = 0;
     for file in ["vectors.json", "vectors_pacmod2.json"] {
         let v: serde_json::Value =
@@ -86,8 +77,8 @@ struct Counts {
     commands: usize,
 }
 
-fn check_log(stem: &str, dbc: &str) -> Option<Counts> {
-    let dir = data_dir()?;
+fn check_log(stem: &str, dbc: &str) -> Counts {
+    let dir = data_dir();
     let log = std::fs::read_to_string(dir.join(format!("logs/{stem}.log"))).unwrap();
     let expected = std::fs::read_to_string(dir.join(format!("logs/{stem}_expected.csv"))).unwrap();
     let want: Vec<(i64, u16, String, BTreeMap<String, f64>)> = expected
@@ -164,47 +155,37 @@ fn check_log(stem: &str, dbc: &str) -> Option<Counts> {
         }
         c.rows += 1;
     }
-    Some(c)
+    c
 }
 
 #[test]
 fn pacmod3_dbc_3_4_1_log() {
-    let Some(c) = check_log("synthetic_gem_pacmod3_dbc3.4.1", "3.4.1") else {
-        return;
-    };
+    let c = check_log("synthetic_gem_pacmod3_dbc3.4.1", "3.4.1");
     assert_eq!((c.too_short, c.errors), (1, 1));
     assert!(c.commands > 0);
 }
 
 #[test]
 fn pacmod3_dbc_12_3_0_log() {
-    let Some(c) = check_log("synthetic_gem_pacmod3_dbc12.3.0", "12.3.0") else {
-        return;
-    };
+    let c = check_log("synthetic_gem_pacmod3_dbc12.3.0", "12.3.0");
     assert_eq!((c.too_short, c.errors), (1, 1));
 }
 
 #[test]
 fn pacmod3_dbc_14_1_0_log() {
-    let Some(c) = check_log("synthetic_gem_pacmod3_dbc14.1.0", "14.1.0") else {
-        return;
-    };
+    let c = check_log("synthetic_gem_pacmod3_dbc14.1.0", "14.1.0");
     assert_eq!((c.too_short, c.errors), (1, 1));
 }
 
 #[test]
 fn pacmod3_full_log_with_wheel_speed_and_yaw_rate() {
-    let Some(c) = check_log("synthetic_full_pacmod3_dbc12.3.0", "12.3.0") else {
-        return;
-    };
+    let c = check_log("synthetic_full_pacmod3_dbc12.3.0", "12.3.0");
     assert!(c.rows > 0);
 }
 
 #[test]
 fn pacmod2_log() {
-    let Some(c) = check_log("synthetic_gem_pacmod2_dbc2.0.1", "2.0.1") else {
-        return;
-    };
+    let c = check_log("synthetic_gem_pacmod2_dbc2.0.1", "2.0.1");
     assert_eq!(c.rows, 4320);
     assert_eq!((c.too_short, c.unknown, c.errors), (1, 1, 1));
     assert!(c.commands > 0, "GLOBAL_CMD / STEERING_CMD on the bus");

@@ -1,18 +1,12 @@
 //! `ascii_vectors.tsv`: the 31 good lines are accepted with the right checksum kind, the 5
 //! `BAD-*` lines are rejected (and their stated correct checksum is what we compute).
 
-use std::path::PathBuf;
 use trolley_vn300_proto::ascii::{AsciiError, Checksum, verify_line};
 use trolley_vn300_proto::{FrameKind, Framer};
 
 #[test]
 fn every_ascii_vector() {
-    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("../../../shared/data/vn300/ascii_vectors.tsv");
-    let Ok(text) = std::fs::read_to_string(&path) else {
-        eprintln!("SKIP: {} not found", path.display());
-        return;
-    };
+    let text = trolley_testdata::read_to_string("vn300/ascii_vectors.tsv");
     let (mut good, mut bad) = (0, 0);
     for row in text
         .lines()

@@ -1,4 +1,4 @@
-//! Every vector in `../shared/data/vn300` decodes to its expected values: the reference decodes
+//! Every vector in `testdata/vn300` decodes to its expected values: the reference decodes
 //! (`*.expected.jsonl`, exact), INSTINCT's independent CSV decode (8 significant digits), the
 //! resynchronisation stream, whole files and random chunk sizes.
 
@@ -6,17 +6,8 @@ use serde_json::Value;
 use std::path::PathBuf;
 use trolley_vn300_proto::{Frame, FrameKind, Framer, Packet, PacketView};
 
-fn data_dir() -> Option<PathBuf> {
-    let d = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/vn300");
-    if d.is_dir() {
-        Some(d)
-    } else {
-        eprintln!(
-            "SKIP: {} not found (the reference data lives beside the checkout)",
-            d.display()
-        );
-        None
-    }
+fn data_dir() -> PathBuf {
+    trolley_testdata::path("vn300")
 }
 
 struct Found {
@@ -103,7 +94,7 @@ fn same_number(mine: &Value, expected: &Value) -> bool {
 }
 
 fn check_expected(stem: &str) {
-    let Some(dir) = data_dir() else { return };
+    let dir = data_dir();
     let data = std::fs::read(dir.join(format!("{stem}.bin"))).unwrap();
     let expected: Vec<Value> = std::fs::read_to_string(dir.join(format!("{stem}.expected.jsonl")))
         .unwrap()
@@ -199,7 +190,7 @@ fn vn310_gnss_ins_packets() {
 
 #[test]
 fn stream_mixed_gives_exactly_the_manifests_packets() {
-    let Some(dir) = data_dir() else { return };
+    let dir = data_dir();
     let data = std::fs::read(dir.join("stream_mixed.bin")).unwrap();
     let manifest: Value = serde_json::from_str(
         &std::fs::read_to_string(dir.join("stream_mixed.manifest.json")).unwrap(),
@@ -331,7 +322,7 @@ fn instinct_value(packet: &Value, column: &str) -> Option<f64> {
 }
 
 fn check_instinct(stem: &str, csv: &str, rows: usize) {
-    let Some(dir) = data_dir() else { return };
+    let dir = data_dir();
     let data = std::fs::read(dir.join(format!("{stem}.bin"))).unwrap();
     let (frames, _) = frame_all(&data, &mut || usize::MAX);
     let text = std::fs::read_to_string(dir.join(csv)).unwrap();
