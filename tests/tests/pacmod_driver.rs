@@ -10,7 +10,10 @@ use trolley_msgs::{Health, VehicleState, vehicle_flags};
 use trolley_tests::{PATIENCE, Proc, workspace_bin};
 
 fn log(name: &str) -> Vec<candump::Record> {
-    candump::read_all(&trolley_testdata::read_to_string(&format!("pacmod/logs/{name}"))).unwrap()
+    candump::read_all(&trolley_testdata::read_to_string(&format!(
+        "pacmod/logs/{name}"
+    )))
+    .unwrap()
 }
 
 fn wait_socket(path: &Path) {

@@ -8,13 +8,13 @@
 
 use trolley_capture::candump::{CanFrame, ERR_FLAG};
 use trolley_fusion::{Estimator, FusionConfig, Input};
-use trolley_pacmod::core::Core;
-use trolley_pacmod::source::Received;
+use trolley_ingest::pacmod::Core;
+use trolley_ingest::pacmod::Received;
+use trolley_ingest::vn300::{HostTime, convert};
 use trolley_pacmod_proto::vehicle::VehicleConfig;
 use trolley_sim::sensors::{Event, SensorConfig, Sensors, TICK_S};
 use trolley_sim::{Scenario, World, WorldConfig, wire};
 use trolley_tests::Rng;
-use trolley_vn300::convert::{HostTime, convert};
 use trolley_vn300_proto::Framer;
 
 fn resident_kib() -> u64 {

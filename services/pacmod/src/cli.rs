@@ -3,7 +3,6 @@
 //! `VehicleState` once per CAN burst, with health once a second.
 
 use crate::config::PacmodConfig;
-use crate::core::Core;
 use crate::source::{CandumpSource, Event, FrameSource, SocketCanSource, SourceSpec, UnixSource};
 use clap::Parser;
 use std::path::PathBuf;
@@ -11,6 +10,7 @@ use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 use trolley_bus::health::{HealthReporter, RateMeter};
 use trolley_bus::process::{self, EXIT_RUNTIME, Shutdown, SystemdNotify};
 use trolley_bus::{Bus, ProcessName, Topic};
+use trolley_ingest::pacmod::Core;
 use trolley_msgs::{HealthState, VehicleState, now_monotonic_ns};
 use trolley_pacmod_proto::Profile;
 
@@ -177,9 +177,12 @@ fn run(cfg: &PacmodConfig, spec: &SourceSpec) -> Result<(), String> {
                 meters.frames.tick(now_monotonic_ns());
                 meters.last_frame_us = rx.t_us;
                 if core.on_frame(rx, &mut out)
-                    && let (Some(p), Some(s)) = (core.profile(), source.as_mut())
+                    && let Some(p) = core.profile()
                 {
-                    narrow(s.as_mut(), p);
+                    tracing::info!(protocol = ?p.protocol(), dbc = p.dbc(), "PacMOD protocol detected");
+                    if let Some(s) = source.as_mut() {
+                        narrow(s.as_mut(), p);
+                    }
                 }
             }
             Ok(Event::Idle) => core.on_idle(

@@ -8,17 +8,7 @@ use std::os::unix::net::UnixDatagram;
 use std::path::PathBuf;
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 use trolley_capture::candump::{self, CanFrame};
-
-/// A received frame with its receive times.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct Received {
-    /// Receive time, µs since the epoch (kernel timestamp for SocketCAN, log time for replays).
-    pub t_us: i64,
-    /// Host CLOCK_MONOTONIC at the read, ns (0 when replaying offline).
-    pub mono_ns: u64,
-    /// The frame.
-    pub frame: CanFrame,
-}
+pub use trolley_ingest::pacmod::Received;
 
 /// What a read gave.
 #[derive(Debug, Clone, PartialEq, Eq)]

@@ -4,8 +4,8 @@
 
 use std::path::PathBuf;
 use std::time::Duration;
+use trolley_ingest::pacmod::Core;
 use trolley_msgs::VehicleState;
-use trolley_pacmod::core::Core;
 use trolley_pacmod::source::{CandumpSource, Event, FrameSource};
 use trolley_pacmod_proto::vehicle::VehicleConfig;
 

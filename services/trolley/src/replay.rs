@@ -1,18 +1,14 @@
 //! `trolley replay`: the estimator over recorded captures, as fast as the CPU allows, with the
-//! live service's code (`trolley-fusion`, the VN-300 conversion, the PacMOD core). Deterministic:
+//! live service's code (`trolley-fusion`; `trolley-ingest`'s VN-300 conversion and PacMOD core). Deterministic:
 //! inputs are ordered by (time, source priority, arrival); poses are written every 10 ms of
 //! data time; the same input gives byte-identical `poses.csv`.
 
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
-use trolley_capture::{candump, serial};
 use trolley_fusion::{Estimator, FusionConfig, Input};
+use trolley_ingest::captures;
 use trolley_msgs::{Pose, PoseMode, pose_flags};
-use trolley_pacmod::core::Core;
-use trolley_pacmod::source::Received;
 use trolley_pacmod_proto::vehicle::VehicleConfig;
-use trolley_vn300::convert::{HostTime, convert};
-use trolley_vn300_proto::Framer;
 
 /// The `poses.csv` header (contract columns).
 pub const POSES_HEADER: &str = "t,lat,lon,alt,east,north,up,yaw,pitch,roll,v_east,v_north,v_up,yaw_rate,std_east,std_north,std_yaw,mode,flags";
@@ -92,8 +88,8 @@ pub fn replay_record(text: &str, cfg: FusionConfig) -> Result<String, String> {
     Ok(out)
 }
 
-/// Reads the captures into time-ordered inputs. Capture timestamps (CLOCK_REALTIME µs) serve
-/// as both host times; raw binary VN-300 files use the sensor's TimeStartup.
+/// Reads the captures into time-ordered inputs (`trolley_ingest::captures`); errors name the
+/// flag and the file.
 pub fn load_inputs(
     vn300: Option<&Path>,
     can: Option<&Path>,
@@ -102,63 +98,18 @@ pub fn load_inputs(
     let mut inputs: Vec<Input> = Vec::new();
     if let Some(path) = vn300 {
         let data = std::fs::read(path).map_err(|e| format!("--vn300 {}: {e}", path.display()))?;
-        let chunks =
-            serial::read_all(&data).map_err(|e| format!("--vn300 {}: {e}", path.display()))?;
-        let mut framer = Framer::new();
-        let mut push = |t: Option<i64>, f: trolley_vn300_proto::Frame<'_>| {
-            let Some(Ok(p)) = f.packet().map(|v| v.decode()) else {
-                return;
-            };
-            let sensor = p
-                .common
-                .as_ref()
-                .and_then(|c| c.time_startup)
-                .or(p.time.as_ref().and_then(|t| t.time_startup))
-                .unwrap_or(0);
-            let ns = t.map_or(sensor, |us| (us.max(0) as u64) * 1000);
-            let c = convert(
-                &p,
-                HostTime {
-                    mono_ns: ns,
-                    real_ns: ns,
-                },
-            );
-            inputs.extend(c.imu.map(Input::Imu));
-            inputs.extend(c.ins.map(Input::Ins));
-            inputs.extend(c.gnss.into_iter().map(Input::Gnss));
-        };
-        for ch in &chunks {
-            let t = ch.t.map(|m| m.0);
-            framer.push(&ch.bytes, |f| push(t, f));
-        }
-        let last = chunks.last().and_then(|c| c.t).map(|m| m.0);
-        framer.flush(|f| push(last, f));
+        inputs = captures::vn300_inputs(&data)
+            .map_err(|e| format!("--vn300 {}: {e}", path.display()))?;
     }
     if let Some(path) = can {
         let text =
             std::fs::read_to_string(path).map_err(|e| format!("--can {}: {e}", path.display()))?;
-        let records =
-            candump::read_all(&text).map_err(|e| format!("--can {}: {e}", path.display()))?;
-        let mut core = Core::new(None, vehicle, 5_000);
-        let mut out = Vec::new();
-        for r in &records {
-            core.on_frame(
-                Received {
-                    t_us: r.t.0,
-                    mono_ns: 0,
-                    frame: r.frame,
-                },
-                &mut out,
-            );
-        }
-        core.flush(&mut out);
-        for mut s in out {
-            s.header.host_mono_ns = s.header.sensor_time_ns;
-            inputs.push(Input::Vehicle(s));
-        }
+        inputs.extend(
+            captures::can_inputs(&text, vehicle)
+                .map_err(|e| format!("--can {}: {e}", path.display()))?,
+        );
     }
-    // Stable sort: equal (time, priority) keep their capture order.
-    inputs.sort_by_key(|i| (i.header().host_mono_ns, i.priority()));
+    captures::order_by_time(&mut inputs);
     Ok(inputs)
 }
 

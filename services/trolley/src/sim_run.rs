@@ -17,7 +17,7 @@ use trolley_bus::{Bus, BusConfig, ProcessName};
 use trolley_capture::Micros;
 use trolley_capture::candump::{self, CanFrame};
 use trolley_capture::serial;
-use trolley_fusion::geo::Datum;
+use trolley_geo::Datum;
 use trolley_msgs::now_realtime_ns;
 use trolley_pacmod_proto::Profile;
 use trolley_sim::sensors::{Event, SensorConfig, Sensors, TICK_S};

@@ -14,8 +14,8 @@
 //!   pick the latency out: with PosU 1.5 m it is ≈ 0.02–0.09 at every latency.)
 
 use std::path::{Path, PathBuf};
-use trolley_fusion::geo::{Datum, ecef_to_lla};
 use trolley_fusion::{Estimator, FusionConfig, Input, ModeSetting};
+use trolley_geo::{Datum, ecef_to_lla};
 use trolley_msgs::{
     GnssFix, Header, ImuSample, VehicleState, gnss_valid, imu_valid, vehicle_flags, vehicle_signal,
 };

@@ -3,7 +3,6 @@
 
 use crate::config::Vn300Config;
 use crate::configure::{Dialogue, configure_sensor};
-use crate::convert::{HostTime, convert};
 use crate::link::{Link, SerialLink};
 use clap::Parser;
 use std::fs::File;
@@ -14,6 +13,7 @@ use trolley_bus::health::{HealthReporter, RateMeter};
 use trolley_bus::process::{self, EXIT_RUNTIME, Shutdown, SystemdNotify};
 use trolley_bus::{Bus, ProcessName, Publisher, Topic};
 use trolley_capture::{Micros, serial};
+use trolley_ingest::vn300::{HostTime, convert};
 use trolley_msgs::{
     GnssFix, HealthState, ImuSample, InsSolution, now_monotonic_ns, now_realtime_ns,
 };

@@ -1,9 +1,9 @@
-//! The VN-300 driver's logic, usable without the process: conversion of decoded packets to
-//! trolley messages ([`convert`]), the configuration dialogue ([`configure`]), the driver
-//! configuration ([`config`]). `trolley replay` and `trolley sim` use the same code.
+//! The `trolley-vn300` process: the serial link ([`link`]), the configuration dialogue with
+//! the sensor ([`configure`]), the driver configuration ([`config`]) and the main loop
+//! ([`cli`]). Decoding is `trolley-vn300-proto`'s, the conversion to messages
+//! `trolley-ingest`'s (`trolley_ingest::vn300`), the same code `trolley replay` runs.
 
 pub mod cli;
 pub mod config;
 pub mod configure;
-pub mod convert;
 pub mod link;

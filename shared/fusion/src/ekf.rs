@@ -7,6 +7,7 @@
 //! three are slow states: the filter calibrates them online.
 
 use nalgebra::{SMatrix, SVector};
+use trolley_geo::wrap;
 
 /// Number of states.
 pub const N: usize = 8;
@@ -31,16 +32,6 @@ pub const DO: usize = 7;
 pub type State = SVector<f64, N>;
 /// Covariance.
 pub type Cov = SMatrix<f64, N, N>;
-
-/// Wraps to (−π, π].
-pub fn wrap(a: f64) -> f64 {
-    use std::f64::consts::PI;
-    let mut x = (a + PI).rem_euclid(2.0 * PI) - PI;
-    if x <= -PI {
-        x += 2.0 * PI;
-    }
-    x
-}
 
 /// Process noise densities.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -13,72 +13,18 @@ mod three_d;
 use crate::config::{FusionConfig, ModeSetting, chi2_quantile};
 use crate::ekf::{
     BG, Cov, DO, E, Ekf, Kalman, Limits, N, NO, ProcessNoise, SC, State, TH, UpdateOutcome, V, W,
-    wrap,
 };
-use crate::geo::Datum;
 use crate::stationary::{Stationary, StationaryConfig};
 use crate::strapdown::{ImuNoise, Strapdown};
 use nalgebra::{SMatrix, SVector};
 use std::collections::VecDeque;
+use trolley_geo::Datum;
+use trolley_geo::wrap;
 use trolley_msgs::{
-    GnssFix, GnssFixType, ImuSample, InsMode, InsSolution, Pose, PoseMode, VehicleState,
+    GnssFix, GnssFixType, ImuSample, Input, InsMode, InsSolution, Pose, PoseMode, VehicleState,
     gnss_valid, imu_valid, ins_flags, ins_valid, pose_flags, pose_inputs, vehicle_flags,
     vehicle_signal,
 };
-
-/// One input.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub enum Input {
-    /// IMU sample.
-    Imu(ImuSample),
-    /// GNSS fix.
-    Gnss(GnssFix),
-    /// INS solution.
-    Ins(InsSolution),
-    /// Vehicle state.
-    Vehicle(VehicleState),
-}
-
-impl Input {
-    /// Fixed order of inputs with equal timestamps (deterministic processing).
-    pub fn priority(&self) -> u8 {
-        match self {
-            Input::Imu(_) => 0,
-            Input::Vehicle(_) => 1,
-            Input::Ins(_) => 2,
-            Input::Gnss(_) => 3,
-        }
-    }
-
-    fn source(&self) -> usize {
-        match self {
-            Input::Imu(_) => pose_inputs::IMU,
-            Input::Gnss(_) => pose_inputs::GNSS,
-            Input::Ins(_) => pose_inputs::INS,
-            Input::Vehicle(_) => pose_inputs::VEHICLE,
-        }
-    }
-
-    /// The message header (times, validity, source).
-    pub fn header(&self) -> &trolley_msgs::Header {
-        match self {
-            Input::Imu(m) => &m.header,
-            Input::Gnss(m) => &m.header,
-            Input::Ins(m) => &m.header,
-            Input::Vehicle(m) => &m.header,
-        }
-    }
-
-    /// The message header, to restamp it.
-    pub fn header_mut(&mut self) -> &mut trolley_msgs::Header {
-        match self {
-            Input::Imu(m) => &mut m.header,
-            Input::Gnss(m) => &mut m.header,
-            Input::Ins(m) => &mut m.header,
-            Input::Vehicle(m) => &mut m.header,
-        }
-    }
-}
 
 /// Per measurement type: applied, rejected, normalised innovation statistics.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]

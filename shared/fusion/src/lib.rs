@@ -12,9 +12,9 @@
 pub mod config;
 pub mod ekf;
 mod estimator;
-pub mod geo;
 pub mod stationary;
 pub mod strapdown;
 
 pub use config::{FusionConfig, ModeSetting};
-pub use estimator::{Estimator, Input, Stats, UpdateStats};
+pub use estimator::{Estimator, Stats, UpdateStats};
+pub use trolley_msgs::Input;

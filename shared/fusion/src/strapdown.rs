@@ -15,6 +15,7 @@
 
 use crate::ekf::{Kalman, Limits};
 use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
+use trolley_geo::GRAVITY;
 
 /// Number of states.
 pub const NS: usize = 17;
@@ -34,9 +35,6 @@ pub const BG: usize = 12;
 pub const SC: usize = 15;
 /// Index of the road-wheel angle offset.
 pub const DO: usize = 16;
-
-/// Standard gravity, m/s².
-pub const GRAVITY: f64 = 9.80665;
 
 /// State vector.
 pub type State3 = SVector<f64, NS>;
@@ -175,7 +173,7 @@ pub fn f(x: &State3, u: &Control, dt: f64) -> State3 {
     for k in 0..3 {
         y[POS + k] += moving * (x[VEL + k] * dt + 0.5 * a[k] * dt * dt);
         y[VEL + k] += a[k] * dt;
-        y[ATT + k] = crate::ekf::wrap(x[ATT + k] + de[k]);
+        y[ATT + k] = trolley_geo::wrap(x[ATT + k] + de[k]);
     }
     y
 }

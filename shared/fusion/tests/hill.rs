@@ -5,9 +5,9 @@
 //! them; the planar filter runs the same drive for comparison.
 
 use nalgebra::{Matrix3, Vector3};
-use trolley_fusion::geo::Datum;
-use trolley_fusion::strapdown::{GRAVITY, rotation_of};
+use trolley_fusion::strapdown::rotation_of;
 use trolley_fusion::{Estimator, FusionConfig, Input, ModeSetting};
+use trolley_geo::{Datum, GRAVITY};
 use trolley_msgs::{
     GnssFix, Header, ImuSample, VehicleState, gnss_valid, imu_valid, vehicle_flags, vehicle_signal,
 };
@@ -186,7 +186,7 @@ fn run(dimensions: u8) -> Errors {
             u.push(e[2] - pos[2]);
             r.push(pose.ypr[2] - att[0]);
             p.push(pose.ypr[1] - att[1]);
-            y.push(trolley_fusion::ekf::wrap(pose.ypr[0] - att[2]));
+            y.push(trolley_geo::wrap(pose.ypr[0] - att[2]));
         }
     }
     assert!(h.len() > 1500, "{} poses scored", h.len());

@@ -5,7 +5,7 @@
 use crate::rng::Rng;
 use crate::world::{Truth, WorldConfig};
 use std::collections::VecDeque;
-use trolley_fusion::geo::Datum;
+use trolley_geo::{Datum, EARTH_RATE};
 use trolley_msgs::{GnssFix, Header, ImuSample, InsSolution, gnss_valid, imu_valid, ins_valid};
 
 /// Noise and rates.
@@ -124,9 +124,6 @@ impl SensorConfig {
         ([rows(0), rows(1), rows(2)], [b[0], b[1], b[2]])
     }
 }
-
-/// Earth's rotation rate, rad/s (WGS-84).
-pub const EARTH_RATE: f64 = 7.292_115e-5;
 
 /// What the PacMOD reports say at one instant (before encoding).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -353,7 +350,7 @@ impl Sensors {
                 + self.ins_outage_offset[1]
                 + c.ins_noise * self.rng.normal();
             let (lat, lon, alt) = self.datum.to_lla([e, nn, 0.0]);
-            let yaw = trolley_fusion::ekf::wrap(t.yaw + c.ins_yaw_sigma * self.rng.normal());
+            let yaw = trolley_geo::wrap(t.yaw + c.ins_yaw_sigma * self.rng.normal());
             let (s, cc) = t.yaw.sin_cos();
             let mode: u16 = if t.gnss_outage { 1 } else { 2 };
             let status = mode | (1 << 2) | (1 << 8) | (1 << 9);

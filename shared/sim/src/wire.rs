@@ -1,19 +1,19 @@
 //! The sensors' own wire formats: VN-300 binary packets in the golf-cart configuration (BO1 IMU,
 //! BO2 attitude + INS, BO3 both receivers) and PacMOD 3 (DBC 12.3) report frames. The ENU/FLU →
-//! NED/FRD maps are the driver's own (`ned_to_enu` and `frd_to_flu` are involutions).
+//! NED/FRD maps are `trolley_geo::frames`', the same as the driver's.
 
 use crate::sensors::PacmodSample;
-use std::f64::consts::FRAC_PI_2;
+use trolley_geo::frames;
 use trolley_msgs::{GnssFix, ImuSample, InsSolution};
 use trolley_pacmod_proto::{Profile, encode_frame};
 use trolley_vn300_proto::{Attitude, Common, Gnss, Imu, Ins, Packet, TimeInfo};
 
 fn ned(v: [f64; 3]) -> [f32; 3] {
-    [v[1] as f32, v[0] as f32, -v[2] as f32]
+    frames::enu_to_ned(v).map(|x| x as f32)
 }
 
 fn frd(v: [f64; 3]) -> [f32; 3] {
-    [v[0] as f32, -v[1] as f32, -v[2] as f32]
+    frames::flu_to_frd(v).map(|x| x as f32)
 }
 
 fn common(sensor_time_ns: u64) -> Common {
@@ -43,7 +43,7 @@ pub fn imu_packet(m: &ImuSample) -> Vec<u8> {
 
 /// BO2: the INS solution (yaw back to NED degrees).
 pub fn ins_packet(m: &InsSolution) -> Vec<u8> {
-    let yaw_ned = trolley_fusion::ekf::wrap(FRAC_PI_2 - m.ypr[0]).to_degrees();
+    let yaw_ned = frames::yaw_enu_to_ned(m.ypr[0]).to_degrees();
     let ypr = [
         yaw_ned as f32,
         (-m.ypr[1]).to_degrees() as f32,

@@ -113,7 +113,7 @@ impl World {
         let th_mid = t.yaw + 0.5 * t.yaw_rate * dt;
         t.east += v * th_mid.cos() * dt;
         t.north += v * th_mid.sin() * dt;
-        t.yaw = trolley_fusion::ekf::wrap(t.yaw + t.yaw_rate * dt);
+        t.yaw = trolley_geo::wrap(t.yaw + t.yaw_rate * dt);
         t.t += dt;
         t.gnss_outage = seg.gnss_outage;
     }

@@ -18,11 +18,8 @@
 
 use super::{InsRow, Series, plot, refuse};
 use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
-
-/// Earth's rotation rate, rad/s (WGS-84).
-const EARTH_RATE: f64 = 7.292_115e-5;
-/// Standard gravity, m/s² (a local value differs by < 0.03 m/s²; the z bias absorbs it).
-const GRAVITY: f64 = 9.80665;
+// Standard gravity: a local value differs by < 0.03 m/s²; the z bias absorbs it.
+use trolley_geo::{EARTH_RATE, GRAVITY};
 
 /// Arguments of `trolley calibrate imu`.
 #[derive(clap::Args, Debug, Clone)]

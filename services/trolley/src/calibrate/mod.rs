@@ -125,7 +125,7 @@ impl Series {
         }
         let f = (t - a.t) / (b.t - a.t);
         let lerp = |x: f64, y: f64| x + f * (y - x);
-        let alerp = |x: f64, y: f64| x + f * trolley_fusion::ekf::wrap(y - x);
+        let alerp = |x: f64, y: f64| x + f * trolley_geo::wrap(y - x);
         Some(InsRow {
             t,
             v: std::array::from_fn(|k| lerp(a.v[k], b.v[k])),

@@ -312,7 +312,7 @@ fn final_heading_error(
     for w in s.ins.windows(2) {
         heading += model_rate(vehicle, 0.5 * (w[0].t + w[1].t), wheelbase, m) * (w[1].t - w[0].t);
     }
-    trolley_fusion::ekf::wrap(heading - last.ypr[0])
+    trolley_geo::wrap(heading - last.ypr[0])
 }
 
 /// The vehicle series the fit uses: the INS's forward speed at each report when the capture
@@ -364,7 +364,7 @@ fn heading_rms(s: &Series, vehicle: &VehicleSeries, wheelbase: f64, m: (f64, f64
             let dt: f64 = r.t - t0;
             heading += model_rate(vehicle, 0.5 * (t0 + r.t), wheelbase, m) * dt;
             anchor = Some((start, heading));
-            let e = trolley_fusion::ekf::wrap(heading - r.ypr[0]);
+            let e = trolley_geo::wrap(heading - r.ypr[0]);
             sum += e * e;
             n += 1;
         }

@@ -30,7 +30,7 @@ impl Estimator {
             (Some((accel, gyro)), _) => Control { accel, gyro, still },
             (None, Some(kf)) => Control::hold(&kf.x),
             (None, None) => Control {
-                accel: [0.0, 0.0, sd::GRAVITY],
+                accel: [0.0, 0.0, trolley_geo::GRAVITY],
                 gyro: [0.0; 3],
                 still,
             },
@@ -250,7 +250,7 @@ impl Estimator {
         }
         x[ATT] = roll;
         x[ATT + 1] = pitch;
-        x[YAW] = crate::ekf::wrap(heading);
+        x[YAW] = trolley_geo::wrap(heading);
         var[ATT] = tilt_sigma * tilt_sigma;
         var[ATT + 1] = tilt_sigma * tilt_sigma;
         var[YAW] = heading_sigma * heading_sigma;

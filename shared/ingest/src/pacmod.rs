@@ -1,12 +1,24 @@
-//! Frames in, `VehicleState` updates and counters out: protocol detection (frames are held
-//! until the generation is known), decoding, folding into the vehicle view, one publication
-//! per CAN burst, staleness. No I/O and no clock: times come with the frames.
+//! The PacMOD driver core: CAN frames with their receive times in, `VehicleState` updates and
+//! counters out — protocol detection (frames are held until the generation is known), decoding,
+//! folding into the vehicle view, one publication per CAN burst, staleness. No I/O and no
+//! clock: times come with the frames.
 
-use crate::source::Received;
 use std::collections::BTreeMap;
+use trolley_capture::candump::CanFrame;
 use trolley_msgs::{Header, VehicleState, vehicle_flags};
 use trolley_pacmod_proto::vehicle::{BurstCoalescer, Gear, Vehicle, VehicleConfig};
 use trolley_pacmod_proto::{DecodeError, Detection, Detector, Profile, decode};
+
+/// A received frame with its receive times.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Received {
+    /// Receive time, µs since the epoch (kernel timestamp for SocketCAN, log time for replays).
+    pub t_us: i64,
+    /// Host CLOCK_MONOTONIC at the read, ns (0 when replaying offline).
+    pub mono_ns: u64,
+    /// The frame.
+    pub frame: CanFrame,
+}
 
 /// Frames held while the protocol is undecided; beyond that, the oldest are dropped.
 const MAX_PENDING: usize = 4096;
@@ -138,7 +150,6 @@ impl Core {
         self.pending.push(rx);
         match decision {
             Detection::Decided(p) => {
-                tracing::info!(protocol = ?p.protocol(), dbc = p.dbc(), "PacMOD protocol detected");
                 self.profile = Some(p);
                 for rx in std::mem::take(&mut self.pending) {
                     self.process(rx, out);

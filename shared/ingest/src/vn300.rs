@@ -1,52 +1,19 @@
-//! NED/FRD/degrees (VN-300) → ENU/FLU/radians (trolley), written once (estimator.md §9.2).
-//!
-//! * vectors in the world frame: (N, E, D) → (E, N, −D);
-//! * vectors in the body frame: (x_fwd, y_right, z_down) → (x, −y, −z);
-//! * attitude: R_ENU←FLU = T · R_NED←FRD · B with T = [[0,1,0],[1,0,0],[0,0,−1]],
-//!   B = diag(1, −1, −1); yaw_ENU = π/2 − ψ, pitch = −θ, roll = φ;
-//! * covariances follow the same maps (diagonal σ: swap N and E).
+//! Decoded VN-300 packets (NED/FRD, degrees, wire units) → trolley messages (ENU/FLU, radians,
+//! SI): [`ImuSample`], [`InsSolution`], [`GnssFix`]. The frame maps themselves are
+//! [`trolley_geo::frames`]; this module picks the fields, units and validity bits.
 
-use nalgebra::{Matrix3, Rotation3, UnitQuaternion, Vector3};
-use std::f64::consts::PI;
+use nalgebra::UnitQuaternion;
+use trolley_geo::frames::{
+    attitude_enu as attitude_of, frd_to_flu, ned_to_enu, r_ned_frd_from_ypr,
+};
 use trolley_msgs::{
     GnssFix, GnssFixType, Header, ImuSample, InsMode, InsSolution, gnss_valid, imu_valid,
     ins_flags, ins_valid,
 };
 use trolley_vn300_proto::{Gnss, Packet};
 
-/// World vector NED → ENU.
-pub fn ned_to_enu(v: [f64; 3]) -> [f64; 3] {
-    [v[1], v[0], -v[2]]
-}
-
-/// Body vector FRD → FLU.
-pub fn frd_to_flu(v: [f64; 3]) -> [f64; 3] {
-    [v[0], -v[1], -v[2]]
-}
-
 fn widen<const N: usize>(v: [f32; N]) -> [f64; N] {
     v.map(|x| x as f64)
-}
-
-/// Wraps an angle to (−π, π].
-pub fn wrap_pi(a: f64) -> f64 {
-    let mut x = (a + PI).rem_euclid(2.0 * PI) - PI;
-    if x <= -PI {
-        x += 2.0 * PI;
-    }
-    x
-}
-
-/// R_NED←FRD from 3-2-1 Euler angles (yaw ψ, pitch θ, roll φ; rad).
-pub fn r_ned_frd_from_ypr(yaw: f64, pitch: f64, roll: f64) -> Matrix3<f64> {
-    *Rotation3::from_euler_angles(roll, pitch, yaw).matrix()
-}
-
-/// R_ENU←FLU from R_NED←FRD.
-pub fn r_enu_flu(r_ned_frd: &Matrix3<f64>) -> Matrix3<f64> {
-    let t = Matrix3::new(0.0, 1.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, -1.0);
-    let b = Matrix3::from_diagonal(&Vector3::new(1.0, -1.0, -1.0));
-    t * r_ned_frd * b
 }
 
 /// The VN-300 attitude as yaw/pitch/roll (rad, ENU/FLU) and quaternion `[x, y, z, w]`
@@ -73,11 +40,7 @@ pub fn attitude_enu(
         ),
         _ => return None,
     };
-    let r = r_enu_flu(&r_ned);
-    let rot = Rotation3::from_matrix_unchecked(r);
-    let (roll, pitch, yaw) = rot.euler_angles();
-    let q = UnitQuaternion::from_rotation_matrix(&rot);
-    Some(([wrap_pi(yaw), pitch, wrap_pi(roll)], [q.i, q.j, q.k, q.w]))
+    Some(attitude_of(&r_ned))
 }
 
 /// Host receive times of the bytes that completed a packet.
@@ -350,11 +313,12 @@ fn convert_gnss(g: &Gnss, mut h: Header, source: u32) -> Option<GnssFix> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use nalgebra::Vector3;
     use proptest::prelude::*;
     use std::f64::consts::FRAC_PI_2;
 
     fn close(a: f64, b: f64) -> bool {
-        (wrap_pi(a - b)).abs() < 1e-9
+        trolley_geo::wrap(a - b).abs() < 1e-9
     }
 
     #[test]

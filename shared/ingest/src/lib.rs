@@ -1,0 +1,16 @@
+//! Sensor values → trolley messages, I/O-free and clock-free: the layer between the protocol
+//! crates (bytes ↔ typed wire values) and everything that consumes messages.
+//!
+//! * [`vn300`]: decoded VN-300 packets (NED/FRD, degrees) → [`trolley_msgs::ImuSample`],
+//!   [`trolley_msgs::InsSolution`], [`trolley_msgs::GnssFix`] (ENU/FLU, SI);
+//! * [`pacmod`]: the PacMOD driver core — CAN frames with their receive times →
+//!   [`trolley_msgs::VehicleState`] (protocol detection, burst coalescing, staleness);
+//! * [`captures`]: a recorded drive (serial capture, raw binary, `candump -L`) → time-ordered
+//!   [`trolley_msgs::Input`]s.
+//!
+//! The live drivers, `trolley replay`, `trolley calibrate`, the simulator's checks and the tests
+//! all call this code, so a capture replays exactly as the live drive ran.
+
+pub mod captures;
+pub mod pacmod;
+pub mod vn300;
