@@ -49,7 +49,7 @@ fn gem_e6_serves_every_process() {
     let est: trolley_estimator::EstimatorConfig = trolley_bus::process::parse_toml(&text).unwrap();
     est.validate().unwrap();
     assert_eq!(est.estimator, trolley_fusion::FusionConfig::default());
-    let cli: trolley::cli_config::CliConfig = trolley_bus::process::parse_toml(&text).unwrap();
+    let cli: trolley::config::CliConfig = trolley_bus::process::parse_toml(&text).unwrap();
     cli.vehicle_config().unwrap();
     // Every key of the per-process defaults appears in the vehicle file.
     let keys = |t: &str| -> Vec<String> {

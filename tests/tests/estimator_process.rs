@@ -16,7 +16,7 @@ use trolley_tests::{PATIENCE, Proc, workspace_bin};
 
 fn config(dir: &std::path::Path) -> std::path::PathBuf {
     let p = dir.join("estimator.toml");
-    std::fs::write(&p, trolley::demo::estimator_toml_for_sim("auto")).unwrap();
+    std::fs::write(&p, trolley::cmd::demo::estimator_toml_for_sim("auto")).unwrap();
     p
 }
 

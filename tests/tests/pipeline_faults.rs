@@ -86,7 +86,7 @@ fn drivers_killed_hung_and_restarted_the_pose_keeps_flowing() {
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
     let cfg = dir.join("estimator.toml");
-    let toml = trolley::demo::estimator_toml_for_sim("auto") + "input_timeout_s = 0.2\n";
+    let toml = trolley::cmd::demo::estimator_toml_for_sim("auto") + "input_timeout_s = 0.2\n";
     std::fs::write(&cfg, toml).unwrap();
     let p = Pipeline {
         domain: BusConfig::isolated(),

@@ -28,7 +28,7 @@ fn realtime_replay_drives_a_live_estimator() {
         .unwrap();
     assert!(st.success());
     let cfg = dir.join("estimator.toml");
-    std::fs::write(&cfg, trolley::demo::estimator_toml_for_sim("auto")).unwrap();
+    std::fs::write(&cfg, trolley::cmd::demo::estimator_toml_for_sim("auto")).unwrap();
 
     let domain = BusConfig::isolated();
     let bus = Bus::open("rt_consumer", &domain).unwrap();

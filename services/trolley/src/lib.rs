@@ -1,12 +1,8 @@
-//! The `trolley` CLI's library half: the simulator runtime, the demo supervisor, replay, and
-//! the pseudo-terminal helper (shared with the multi-process tests).
+//! The `trolley` CLI: the user's front door. [`cmd`] holds one module per command; [`config`]
+//! the configuration file of the `trolley` binary; [`report`] the demo's summary against the
+//! truth; [`pty`] the pseudo-terminal the simulator's VN-300 talks through.
 
-pub mod bench;
-pub mod calibrate;
-pub mod cli_config;
-pub mod demo;
-pub mod demo_report;
+pub mod cmd;
+pub mod config;
 pub mod pty;
-pub mod record;
-pub mod replay;
-pub mod sim_run;
+pub mod report;

@@ -1,11 +1,10 @@
 //! `trolley`: the user's front door to the pipeline.
 
-use trolley::cli_config;
-mod echo;
-mod hz;
-mod pacmod_decode;
-mod topics;
-mod vn300_decode;
+use trolley::cmd::{
+    bench, calibrate, demo, echo, hz, pacmod_decode, plot, record, replay, sim, topics,
+    vn300_decode,
+};
+use trolley::config;
 
 use clap::{Parser, Subcommand};
 use std::path::PathBuf;
@@ -37,14 +36,14 @@ enum Command {
     #[command(subcommand)]
     Pacmod(PacmodCommand),
     /// Run the whole pipeline against the simulated golf cart and compare with the truth.
-    Demo(trolley::demo::DemoArgs),
+    Demo(demo::DemoArgs),
     /// The simulated golf cart on the real wire formats (pty + unix CAN socket).
-    Sim(trolley::sim_run::SimArgs),
+    Sim(sim::SimArgs),
     /// Calibrate the vehicle model from recorded captures.
     #[command(subcommand)]
     Calibrate(CalibrateCommand),
     /// Run the estimator over recorded captures (offline, deterministic).
-    Replay(trolley::replay::ReplayArgs),
+    Replay(replay::ReplayArgs),
     /// Run a trolley service (trolley-vn300, trolley-pacmod, trolley-estimator) in this process.
     #[command(hide = true, trailing_var_arg = true)]
     Exec {
@@ -56,31 +55,31 @@ enum Command {
     },
     /// The demo's pose consumer.
     #[command(hide = true, name = "demo-consumer")]
-    DemoConsumer(trolley::demo::ConsumerArgs),
+    DemoConsumer(demo::ConsumerArgs),
     /// Record the live bus (inputs and pose instants) for `trolley replay --record`.
-    Record(trolley::record::RecordArgs),
+    Record(record::RecordArgs),
     /// Plot a poses.csv (with the truth and the sensors when given) as a PNG map.
-    Plot(trolley::demo_report::PlotArgs),
+    Plot(plot::PlotArgs),
     /// Benchmarks across the real processes.
     #[command(subcommand)]
     Bench(BenchCommand),
     /// The single-hop publisher of `trolley bench pipeline`.
     #[command(hide = true, name = "bench-hop")]
-    BenchHop(trolley::bench::HopArgs),
+    BenchHop(bench::HopArgs),
 }
 
 #[derive(Subcommand, Debug)]
 enum BenchCommand {
     /// End-to-end latency driver → estimator → consumer, the iceoryx2 single hop, CPU and RSS.
-    Pipeline(trolley::bench::PipelineArgs),
+    Pipeline(bench::PipelineArgs),
 }
 
 #[derive(Subcommand, Debug)]
 enum CalibrateCommand {
     /// Steering ratio, steering-wheel offset and report latency (exit 3 when the data cannot tell).
-    Steering(trolley::calibrate::SteeringArgs),
+    Steering(calibrate::SteeringArgs),
     /// Gyro bias, accelerometer bias and scale/misalignment (exit 3 when the data cannot tell).
-    Imu(trolley::calibrate::ImuArgs),
+    Imu(calibrate::ImuArgs),
 }
 
 #[derive(Subcommand, Debug)]
@@ -122,7 +121,7 @@ fn main() {
     }
     let cli = Cli::parse();
     process::init_logging();
-    let config = match cli_config::CliConfig::load(cli.config.as_deref()) {
+    let config = match config::CliConfig::load(cli.config.as_deref()) {
         Ok(c) => c,
         Err(e) => process::exit_usage("trolley", e),
     };
@@ -132,32 +131,30 @@ fn main() {
         Command::Topics(a) => topics::run(&config, a),
         Command::Vn300(Vn300Command::Decode(a)) => vn300_decode::run(a),
         Command::Pacmod(PacmodCommand::Decode(a)) => pacmod_decode::run(a),
-        Command::Demo(a) => trolley::demo::run(&a),
+        Command::Demo(a) => demo::run(&a),
         Command::Sim(a) => Shutdown::install()
             .map_err(|e| e.to_string())
-            .and_then(|s| trolley::sim_run::run(&a, &config.bus(), &s)),
+            .and_then(|s| sim::run(&a, &config.bus(), &s)),
         Command::Replay(a) => replay(&config, &a),
-        Command::Calibrate(CalibrateCommand::Steering(a)) => {
-            match trolley::calibrate::run_steering(&a) {
-                Ok(code) => std::process::exit(code),
-                Err(e) => Err(e),
-            }
-        }
-        Command::Calibrate(CalibrateCommand::Imu(a)) => match trolley::calibrate::run_imu(&a) {
+        Command::Calibrate(CalibrateCommand::Steering(a)) => match calibrate::run_steering(&a) {
             Ok(code) => std::process::exit(code),
             Err(e) => Err(e),
         },
-        Command::Bench(BenchCommand::Pipeline(a)) => trolley::bench::run_pipeline(&a).map(|r| {
+        Command::Calibrate(CalibrateCommand::Imu(a)) => match calibrate::run_imu(&a) {
+            Ok(code) => std::process::exit(code),
+            Err(e) => Err(e),
+        },
+        Command::Bench(BenchCommand::Pipeline(a)) => bench::run_pipeline(&a).map(|r| {
             if a.json {
                 println!("{}", serde_json::to_string(&r).unwrap());
             } else {
-                trolley::bench::print(&r);
+                bench::print(&r);
             }
         }),
-        Command::Record(a) => trolley::record::run(&a, &config.bus()),
-        Command::Plot(a) => trolley::demo_report::plot_files(&a),
-        Command::BenchHop(a) => trolley::bench::hop_publisher(&a, &config.bus()),
-        Command::DemoConsumer(a) => trolley::demo::consume(&a, &config.bus()),
+        Command::Record(a) => record::run(&a, &config.bus()),
+        Command::Plot(a) => plot::run(&a),
+        Command::BenchHop(a) => bench::hop_publisher(&a, &config.bus()),
+        Command::DemoConsumer(a) => demo::consume(&a, &config.bus()),
         Command::Exec { .. } => unreachable!("handled before parsing"),
     };
     if let Err(e) = result {
@@ -166,7 +163,7 @@ fn main() {
     }
 }
 
-fn replay(config: &cli_config::CliConfig, a: &trolley::replay::ReplayArgs) -> Result<(), String> {
+fn replay(config: &config::CliConfig, a: &replay::ReplayArgs) -> Result<(), String> {
     let mut fusion = config.estimator.clone();
     if let Err(e) = fusion.apply_flags(a.mode.as_deref(), a.dimensions) {
         process::exit_usage("trolley", e);
@@ -174,5 +171,5 @@ fn replay(config: &cli_config::CliConfig, a: &trolley::replay::ReplayArgs) -> Re
     let vehicle = config
         .vehicle_config()
         .unwrap_or_else(|e| process::exit_usage("trolley", e));
-    trolley::replay::run(a, fusion, vehicle, &config.bus())
+    replay::run(a, fusion, vehicle, &config.bus())
 }

@@ -4,8 +4,9 @@
 //! error on the same run.
 
 use std::path::{Path, PathBuf};
-use trolley::calibrate::{self, Series, imu};
-use trolley::sim_run::write_offline;
+use trolley::cmd::calibrate::load_series;
+use trolley::cmd::sim::write_offline;
+use trolley_calib::{Series, imu, steering};
 use trolley_fusion::{FusionConfig, ModeSetting};
 use trolley_pacmod_proto::vehicle::{SteeringMap, VehicleConfig};
 use trolley_sim::{Scenario, SensorConfig, Sensors, World, WorldConfig};
@@ -25,7 +26,7 @@ fn simulate(name: &str, seconds: f64, sensors: SensorConfig, seed: u64) -> PathB
 }
 
 fn load(dir: &Path) -> Series {
-    Series::load(&dir.join("vn300.cap"), Some(&dir.join("pacmod.log"))).unwrap()
+    load_series(&dir.join("vn300.cap"), Some(&dir.join("pacmod.log"))).unwrap()
 }
 
 #[test]
@@ -94,28 +95,28 @@ fn imu_calibration_refuses_a_capture_without_standstill_or_ins() {
         ..moving_only
     };
     let e = imu::fit(&no_still, 1.0).unwrap_err();
-    assert!(e.contains("standstill"), "{e}");
+    assert!(e.0.contains("standstill"), "{e}");
     let no_ins = Series {
         ins: Vec::new(),
         ..s.clone()
     };
-    assert!(imu::fit(&no_ins, 1.0).unwrap_err().contains("INS"));
+    assert!(imu::fit(&no_ins, 1.0).unwrap_err().0.contains("INS"));
     let short = Series {
         imu: s.imu.iter().filter(|r| r.t < 20.0).copied().collect(),
         ..s
     };
-    assert!(imu::fit(&short, 1.0).unwrap_err().contains("too short"));
+    assert!(imu::fit(&short, 1.0).unwrap_err().0.contains("too short"));
 }
 
 /// Steering fit on a series: gyro z and PacMOD reports with the INS forward speed.
-fn steering_fit(s: &Series) -> calibrate::SteeringFit {
-    let gyro: Vec<(f64, f64)> = s.imu.iter().map(|r| (r.t, r.gyro[2])).collect();
-    let (vehicle, scale) = calibrate::with_reference_speed(s);
+fn steering_fit(s: &Series) -> trolley_calib::SteeringFit {
+    let gyro = steering::gyro_z(s);
+    let (vehicle, scale) = steering::with_reference_speed(s);
     assert!(
         (scale.unwrap() - 1.02).abs() < 0.002,
         "wheel-speed scale {scale:?}"
     );
-    calibrate::fit(&gyro, &vehicle, 3.404).unwrap()
+    steering::fit(&gyro, &vehicle, 3.404).unwrap()
 }
 
 #[test]
@@ -128,9 +129,9 @@ fn steering_calibration_recovers_ratio_offset_and_lag_and_improves_the_estimator
     assert!((f.steering_offset_rad - 0.01).abs() < 0.01, "{f:?}");
     assert!((f.latency_s - 0.06).abs() <= 0.02, "{f:?}");
     // The quadratic map of a constant-ratio cart: a1 = the ratio, a2 ≈ 0.
-    let gyro: Vec<(f64, f64)> = s.imu.iter().map(|r| (r.t, r.gyro[2])).collect();
-    let (vehicle, _) = calibrate::with_reference_speed(&s);
-    let m = calibrate::fit_map(&gyro, &vehicle, 3.404, &f).expect("turns beyond 5°");
+    let gyro = steering::gyro_z(&s);
+    let (vehicle, _) = steering::with_reference_speed(&s);
+    let m = steering::fit_map(&gyro, &vehicle, 3.404, &f).expect("turns beyond 5°");
     eprintln!("{m:?}");
     assert!((m.a1 - 21.2).abs() < 0.3 && m.a2.abs() < 0.02, "{m:?}");
     let g = imu::fit(&s, 1.0).unwrap();
@@ -154,7 +155,7 @@ fn steering_calibration_recovers_ratio_offset_and_lag_and_improves_the_estimator
         ..VehicleConfig::default()
     };
     let error = |cfg: &FusionConfig, v: VehicleConfig, mode: ModeSetting| {
-        let inputs = trolley::replay::load_inputs(
+        let inputs = trolley::cmd::replay::load_inputs(
             Some(&dir.join("vn300.cap")),
             Some(&dir.join("pacmod.log")),
             v,
@@ -165,8 +166,8 @@ fn steering_calibration_recovers_ratio_offset_and_lag_and_improves_the_estimator
             mode,
             ..cfg.clone()
         };
-        std::fs::write(&poses, trolley::replay::replay(&inputs, cfg)).unwrap();
-        trolley::demo_report::horizontal_error(&poses, &dir.join("truth.csv"))
+        std::fs::write(&poses, trolley::cmd::replay::replay(&inputs, cfg)).unwrap();
+        trolley::report::horizontal_error(&poses, &dir.join("truth.csv"))
             .unwrap()
             .0
     };

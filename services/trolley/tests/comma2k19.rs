@@ -71,7 +71,9 @@ fn steering_calibration_refuses_the_highway_minute() {
     let vehicle: Vec<(f64, f64, f64)> = (0..st.len())
         .map(|i| (st[i], sv[i], sa[i].to_radians()))
         .collect();
-    let refused = trolley::calibrate::fit(&gyro, &vehicle, 2.65).unwrap_err();
+    let refused = trolley_calib::steering::fit(&gyro, &vehicle, 2.65)
+        .unwrap_err()
+        .0;
     eprintln!("refused: {refused}");
     assert!(refused.contains("few degrees"), "{refused}");
 }

@@ -1,7 +1,7 @@
 //! `trolley sim --fast` as a library: a PacMOD 2 cart decodes through the PacMOD driver's core
 //! as PacMOD 2 with the simulated speed and steering; scenarios load from TOML files.
 
-use trolley::sim_run::{load_scenario, write_offline_with};
+use trolley::cmd::sim::{load_scenario, write_offline_with};
 use trolley_fusion::Input;
 use trolley_pacmod_proto::Profile;
 use trolley_pacmod_proto::vehicle::VehicleConfig;
@@ -26,9 +26,12 @@ fn a_pacmod2_cart_decodes_as_pacmod2() {
         Profile::Pacmod2V2_0_1,
     )
     .unwrap();
-    let inputs =
-        trolley::replay::load_inputs(None, Some(&d.join("pacmod.log")), VehicleConfig::default())
-            .unwrap();
+    let inputs = trolley::cmd::replay::load_inputs(
+        None,
+        Some(&d.join("pacmod.log")),
+        VehicleConfig::default(),
+    )
+    .unwrap();
     let states: Vec<_> = inputs
         .iter()
         .filter_map(|i| match i {

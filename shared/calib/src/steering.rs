@@ -1,5 +1,5 @@
-//! `trolley calibrate steering --vn300 CAPTURE --can CANDUMP`: the steering ratio, the
-//! steering-wheel offset and the steering-report latency from recorded drives, by least
+//! The steering ratio, the steering-wheel offset and the steering-report latency from recorded
+//! drives (`trolley calibrate steering`), by least
 //! squares of the bicycle-model yaw rate against the gyro (estimator.md §2.2):
 //! ω·L/v = (δ_sw − δ₀)/SR, the report shifted by the latency; the gyro bias is taken from the
 //! standstill segments first. The speed is the INS's forward speed when the capture has it
@@ -7,36 +7,13 @@
 //! beside. The bicycle model's heading, integrated over 10 s windows from the INS heading, is
 //! reported before and after as a check. Refuses when the data cannot support the estimate.
 
-use super::{Series, plot, refuse};
+use crate::{Curve, Refusal, Series};
 use trolley_pacmod_proto::vehicle::SteeringMap;
 
 /// Gyro z samples: (time s, rad/s, body FLU).
 pub type GyroSeries = [(f64, f64)];
 /// Vehicle reports: (time s, speed m/s, steering-wheel angle rad).
 pub type VehicleSeries = [(f64, f64, f64)];
-
-/// Arguments of `trolley calibrate steering`.
-#[derive(clap::Args, Debug, Clone)]
-pub struct SteeringArgs {
-    /// VN-300 capture (IMU).
-    #[arg(long, value_name = "CAPTURE")]
-    pub vn300: std::path::PathBuf,
-    /// PacMOD candump log (speed, steering-wheel angle).
-    #[arg(long, value_name = "CANDUMP")]
-    pub can: std::path::PathBuf,
-    /// Wheelbase, m.
-    #[arg(long, default_value_t = 3.404)]
-    pub wheelbase: f64,
-    /// One JSON object on stdout instead of the table.
-    #[arg(long)]
-    pub json: bool,
-    /// Draw the yaw rate and the integrated heading, model vs reference, before and after.
-    #[arg(long, value_name = "FILE.png")]
-    pub plot: Option<std::path::PathBuf>,
-    /// The ratio assumed before calibration (for the plot and the heading check).
-    #[arg(long, default_value_t = 21.5)]
-    pub prior_ratio: f64,
-}
 
 /// The result of a steering calibration.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
@@ -65,15 +42,13 @@ pub fn fit(
     gyro: &[(f64, f64)],
     vehicle: &[(f64, f64, f64)],
     wheelbase: f64,
-) -> Result<SteeringFit, String> {
+) -> Result<SteeringFit, Refusal> {
     if gyro.len() < 100 || vehicle.len() < 100 {
         return Err("too little data (need IMU and PacMOD reports)".into());
     }
     let span = vehicle.last().unwrap().0 - vehicle[0].0;
     if span < 20.0 {
-        return Err(format!(
-            "too short: {span:.0} s of data, need ≥ 20 s of driving"
-        ));
+        return Err(format!("too short: {span:.0} s of data, need ≥ 20 s of driving").into());
     }
     // Gyro bias from standstill: speed ≈ 0 for ±0.3 s around the sample (the speed report lags).
     let still_at = |t: f64| {
@@ -107,7 +82,8 @@ pub fn fit(
         return Err(format!(
             "steering never beyond a few degrees (95 % of |steering wheel| < {:.1}°): the ratio is not observable on straight driving",
             p95.to_degrees()
-        ));
+        )
+        .into());
     }
     let mut best: Option<(f64, SteeringFit)> = None;
     for k in 0..=40 {
@@ -373,117 +349,67 @@ fn heading_rms(s: &Series, vehicle: &VehicleSeries, wheelbase: f64, m: (f64, f64
     (sum / n.max(1) as f64).sqrt()
 }
 
-/// Runs the command; exit code 3 when the data cannot support the estimate.
-pub fn run_steering(args: &SteeringArgs) -> Result<i32, String> {
-    let s = Series::load(&args.vn300, Some(&args.can))?;
-    let gyro: Vec<(f64, f64)> = s.imu.iter().map(|r| (r.t, r.gyro[2])).collect();
-    let (vehicle, scale) = with_reference_speed(&s);
-    let f = match fit(&gyro, &vehicle, args.wheelbase) {
-        Ok(f) => f,
-        Err(reason) => return Ok(refuse("steering", &reason, args.json)),
-    };
-    let prior = (args.prior_ratio, 0.0, 0.0);
+/// The whole steering calibration of a drive: the fit (the INS forward speed as the reference
+/// speed when the capture has the INS), the wheel-speed scale, the heading checks with
+/// `prior_ratio` (no offset, no latency) and with the fit, and the quadratic map.
+pub fn calibrate(s: &Series, wheelbase: f64, prior_ratio: f64) -> Result<SteeringReport, Refusal> {
+    let gyro = gyro_z(s);
+    let (vehicle, scale) = with_reference_speed(s);
+    let f = fit(&gyro, &vehicle, wheelbase)?;
+    let prior = (prior_ratio, 0.0, 0.0);
     let fitted = (f.steering_ratio, f.steering_offset_rad, f.latency_s);
     let has_ins = s.ins.len() >= 100;
-    let report = SteeringReport {
+    Ok(SteeringReport {
         heading_rms_rad: has_ins.then(|| {
             [
-                heading_rms(&s, &vehicle, args.wheelbase, prior),
-                heading_rms(&s, &vehicle, args.wheelbase, fitted),
+                heading_rms(s, &vehicle, wheelbase, prior),
+                heading_rms(s, &vehicle, wheelbase, fitted),
             ]
         }),
-        steering_ratio_heading: has_ins
-            .then(|| heading_ratio(&s, &vehicle, args.wheelbase, fitted)),
+        steering_ratio_heading: has_ins.then(|| heading_ratio(s, &vehicle, wheelbase, fitted)),
         final_heading_error_rad: has_ins.then(|| {
             [
-                final_heading_error(&s, &vehicle, args.wheelbase, prior),
-                final_heading_error(&s, &vehicle, args.wheelbase, fitted),
+                final_heading_error(s, &vehicle, wheelbase, prior),
+                final_heading_error(s, &vehicle, wheelbase, fitted),
             ]
         }),
         wheel_speed_scale: scale,
-        steering_map_quadratic: fit_map(&gyro, &vehicle, args.wheelbase, &f),
-        fit: f.clone(),
-    };
-    if args.json {
-        println!("{}", serde_json::to_string(&report).unwrap());
-    } else {
-        println!(
-            " steering ratio      {:.3} ± {:.3}",
-            f.steering_ratio, f.steering_ratio_std
-        );
-        println!(
-            " steering offset     {:.4} ± {:.4} rad ({:.2}°)",
-            f.steering_offset_rad,
-            f.steering_offset_std_rad,
-            f.steering_offset_rad.to_degrees()
-        );
-        println!(" report latency      {:.3} s", f.latency_s);
-        println!(
-            " yaw-rate residual   {:.4} rad/s over {} samples (gyro bias {:.5} rad/s removed)",
-            f.residual_rad_s, f.samples, f.gyro_bias_rad_s
-        );
-        match scale {
-            Some(k) => println!(" wheel-speed scale   {k:.4} (PacMOD / INS forward speed)"),
-            None => println!(" wheel-speed scale   – (no INS in the capture: PacMOD speed used)"),
-        }
-        if let (Some(r), Some([b, a])) = (
-            report.steering_ratio_heading,
-            report.final_heading_error_rad,
-        ) {
-            println!(
-                " heading criterion   ratio {r:.3} (running heading error minimised); heading error at the end of the drive {:.1}° with ratio {:.2} → {:.1}° fitted",
-                b.to_degrees(),
-                args.prior_ratio,
-                a.to_degrees()
-            );
-        }
-        if let Some([before, after]) = report.heading_rms_rad {
-            println!(
-                " heading, 10 s model runs vs INS: RMS {:.2}° with ratio {:.2} → {:.2}° fitted",
-                before.to_degrees(),
-                args.prior_ratio,
-                after.to_degrees()
-            );
-        }
-        println!("\n# for deploy/config/trolley-pacmod.toml and trolley-estimator.toml");
-        println!(
-            "[vehicle]\nsteering_map = \"ratio\"\nsteering_ratio = {:.3}\nsteering_offset_rad = {:.4}\n",
-            f.steering_ratio, f.steering_offset_rad
-        );
-        println!("[estimator]\nsteering_latency_s = {:.3}", f.latency_s);
-        if let Some(m) = report.steering_map_quadratic {
-            println!(
-                "\n# or the steering map (hand-wheel° = a2·δ°·|δ°| + a1·δ°; a1 {:.3} ± {:.3}, a2 {:.5} ± {:.5} /°, δ up to {:.1}°)",
-                m.a1, m.a1_std, m.a2, m.a2_std, m.max_road_deg
-            );
-            println!(
-                "[vehicle]\nsteering_map = \"quadratic\"\nsteering_a1 = {:.3}\nsteering_a2 = {:.5}\nsteering_offset_rad = {:.4}",
-                m.a1, m.a2, f.steering_offset_rad
-            );
-        }
-    }
-    if let Some(path) = &args.plot {
-        let rate = |m: (f64, f64, f64)| -> Vec<(f64, f64)> {
-            gyro.iter()
-                .step_by(5)
-                .map(|&(t, _)| (t, model_rate(&vehicle, t, args.wheelbase, m)))
-                .collect()
-        };
-        let reference: Vec<(f64, f64)> = gyro
-            .iter()
+        steering_map_quadratic: fit_map(&gyro, &vehicle, wheelbase, &f),
+        fit: f,
+    })
+}
+
+/// The gyro z series of a drive: (time s, rad/s).
+pub fn gyro_z(s: &Series) -> Vec<(f64, f64)> {
+    s.imu.iter().map(|r| (r.t, r.gyro[2])).collect()
+}
+
+/// The plot of a steering calibration: the gyro yaw rate (bias removed) and the bicycle model's
+/// with `prior_ratio` and with the fit, every fifth IMU sample: [reference, before, after].
+pub fn yaw_rate_curves(
+    s: &Series,
+    wheelbase: f64,
+    prior_ratio: f64,
+    f: &SteeringFit,
+) -> [Curve; 3] {
+    let gyro = gyro_z(s);
+    let (vehicle, _) = with_reference_speed(s);
+    let rate = |m: (f64, f64, f64)| -> Curve {
+        gyro.iter()
             .step_by(5)
-            .map(|&(t, w)| (t, w - f.gyro_bias_rad_s))
-            .collect();
-        plot::panels(
-            path,
-            &[&[
-                (reference, plot::REFERENCE),
-                (rate(prior), plot::BEFORE),
-                (rate(fitted), plot::AFTER),
-            ]],
-        )?;
-    }
-    Ok(0)
+            .map(|&(t, _)| (t, model_rate(&vehicle, t, wheelbase, m)))
+            .collect()
+    };
+    let reference = gyro
+        .iter()
+        .step_by(5)
+        .map(|&(t, w)| (t, w - f.gyro_bias_rad_s))
+        .collect();
+    [
+        reference,
+        rate((prior_ratio, 0.0, 0.0)),
+        rate((f.steering_ratio, f.steering_offset_rad, f.latency_s)),
+    ]
 }
 
 /// The steering map of a fit, for the PacMOD vehicle view.
@@ -532,11 +458,11 @@ mod tests {
     #[test]
     fn refuses_straight_driving_and_short_or_still_data() {
         let (g, v) = drive(21.2, 0.01, 0.06, 0.05, 120.0);
-        assert!(fit(&g, &v, 3.404).unwrap_err().contains("few degrees"));
+        assert!(fit(&g, &v, 3.404).unwrap_err().0.contains("few degrees"));
         let (g, v) = drive(21.2, 0.01, 0.06, 4.0, 10.0);
-        assert!(fit(&g, &v, 3.404).unwrap_err().contains("too short"));
+        assert!(fit(&g, &v, 3.404).unwrap_err().0.contains("too short"));
         let (g, mut v) = drive(21.2, 0.01, 0.06, 4.0, 60.0);
         v.iter_mut().for_each(|x| x.1 = 0.0);
-        assert!(fit(&g, &v, 3.404).unwrap_err().contains("standing still"));
+        assert!(fit(&g, &v, 3.404).unwrap_err().0.contains("standing still"));
     }
 }

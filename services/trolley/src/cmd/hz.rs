@@ -1,6 +1,6 @@
 //! `trolley hz <topic>`: rate, period statistics and sample age, refreshed once a second.
 
-use crate::cli_config::CliConfig;
+use crate::config::CliConfig;
 use std::collections::VecDeque;
 use std::time::{Duration, Instant};
 use trolley_bus::process::Shutdown;

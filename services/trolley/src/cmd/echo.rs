@@ -1,6 +1,6 @@
 //! `trolley echo <topic>`: each sample as one JSON line on stdout.
 
-use crate::cli_config::CliConfig;
+use crate::config::CliConfig;
 use std::io::Write;
 use std::time::{Duration, Instant};
 use trolley_bus::process::Shutdown;

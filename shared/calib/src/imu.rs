@@ -1,4 +1,4 @@
-//! `trolley calibrate imu --vn300 CAPTURE [--can CANDUMP]`: gyro bias from the standstill
+//! The IMU's errors from a recorded drive (`trolley calibrate imu`): gyro bias from the standstill
 //! segments, and the accelerometer's scale/misalignment matrix and bias by linear least
 //! squares on the velocity error (`estimator.md` §2.1).
 //!
@@ -16,30 +16,10 @@
 //! standstill minus the Earth's rotation (Ω = 7.29e-5 rad/s, rotated into the body with the INS
 //! attitude and latitude); its σ is the standard error of that mean.
 
-use super::{InsRow, Series, plot, refuse};
+use crate::{Curve, InsRow, Refusal, Series};
 use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
 // Standard gravity: a local value differs by < 0.03 m/s²; the z bias absorbs it.
 use trolley_geo::{EARTH_RATE, GRAVITY};
-
-/// Arguments of `trolley calibrate imu`.
-#[derive(clap::Args, Debug, Clone)]
-pub struct ImuArgs {
-    /// VN-300 capture with IMU and INS (attitude, velocity) packets.
-    #[arg(long, value_name = "CAPTURE")]
-    pub vn300: std::path::PathBuf,
-    /// PacMOD candump log: wheel speed confirms the standstill segments.
-    #[arg(long, value_name = "CANDUMP")]
-    pub can: Option<std::path::PathBuf>,
-    /// Length of one velocity-error window, s.
-    #[arg(long, default_value_t = 1.0)]
-    pub window: f64,
-    /// One JSON object on stdout instead of the table.
-    #[arg(long)]
-    pub json: bool,
-    /// Draw the velocity error per window and the forward speed, before and after.
-    #[arg(long, value_name = "FILE.png")]
-    pub plot: Option<std::path::PathBuf>,
-}
 
 /// The result of an IMU calibration: f_true = A·(f_meas − accel_bias),
 /// ω_true = ω_meas − gyro_bias (body FLU).
@@ -212,7 +192,7 @@ fn imu_period(s: &Series) -> f64 {
 }
 
 /// Gyro bias (Earth's rotation removed) and its σ from the standstill samples; seconds used.
-fn gyro_bias(s: &Series, period: f64) -> Result<([f64; 3], [f64; 3], f64), String> {
+fn gyro_bias(s: &Series, period: f64) -> Result<([f64; 3], [f64; 3], f64), Refusal> {
     let still: Vec<Vector3<f64>> = s
         .imu
         .iter()
@@ -237,7 +217,7 @@ fn gyro_bias(s: &Series, period: f64) -> Result<([f64; 3], [f64; 3], f64), Strin
 }
 
 /// Fits the IMU errors; `Err(reason)` when the data cannot support it.
-pub fn fit(s: &Series, window_s: f64) -> Result<ImuFit, String> {
+pub fn fit(s: &Series, window_s: f64) -> Result<ImuFit, Refusal> {
     if s.ins.len() < 100 {
         return Err("needs the INS solution (attitude and velocity) in the capture".into());
     }
@@ -246,7 +226,7 @@ pub fn fit(s: &Series, window_s: f64) -> Result<ImuFit, String> {
     }
     let span = s.imu.last().unwrap().t - s.imu[0].t;
     if span < 30.0 {
-        return Err(format!("too short: {span:.0} s of data, need ≥ 30 s"));
+        return Err(format!("too short: {span:.0} s of data, need ≥ 30 s").into());
     }
     let period = imu_period(s);
     let (gb, gb_std, stationary_s) = gyro_bias(s, period)?;
@@ -266,7 +246,8 @@ pub fn fit(s: &Series, window_s: f64) -> Result<ImuFit, String> {
     if sx < 0.2 || sy < 0.2 {
         return Err(format!(
             "not enough acceleration and turning (σ of forward / lateral specific force {sx:.2} / {sy:.2} m/s², need ≥ 0.2): the misalignment is not observable"
-        ));
+        )
+        .into());
     }
     let before = windows(s, period, window_s, 0.0);
     let mut best: Option<Solution> = None;
@@ -385,91 +366,32 @@ fn integrated_speed(s: &Series, period: f64, f: &ImuFit) -> Vec<(f64, f64)> {
     out
 }
 
-fn print_table(f: &ImuFit, window_s: f64) {
-    let v3 = |x: &[f64; 3], scale: f64| {
-        format!(
-            "{:>9.4} {:>9.4} {:>9.4}",
-            x[0] * scale,
-            x[1] * scale,
-            x[2] * scale
-        )
+/// The plots of an IMU calibration: the velocity-change error per window before and after
+/// ([before, after]), and the forward speed integrated from the IMU over 10 s runs against the
+/// INS ([reference, before, after]).
+pub fn plot_curves(s: &Series, f: &ImuFit, window_s: f64) -> ([Curve; 2], [Curve; 3]) {
+    let period = imu_period(s);
+    let identity = ImuFit {
+        accel_bias: [0.0; 3],
+        misalignment: [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]],
+        time_offset_s: 0.0,
+        ..f.clone()
     };
-    println!(
-        " gyro bias           {} °/s",
-        v3(&f.gyro_bias, 57.29577951308232)
-    );
-    println!(
-        " ± (1σ)              {} °/s",
-        v3(&f.gyro_bias_std, 57.29577951308232)
-    );
-    println!(" accel bias          {} m/s²", v3(&f.accel_bias, 1.0));
-    println!(" ± (1σ)              {} m/s²", v3(&f.accel_bias_std, 1.0));
-    for (r, (row, sd)) in f.misalignment.iter().zip(&f.misalignment_std).enumerate() {
-        println!(
-            " A row {r}             {}   ± {}",
-            v3(row, 1.0),
-            v3(sd, 1.0)
-        );
-    }
-    println!(" (third column fixed: not separable from the bias on the ground)");
-    println!(" IMU → INS offset    {:.3} s", f.time_offset_s);
-    println!(
-        " Δv error per {window_s} s window and axis: {:.4} m/s → {:.4} m/s after ({} windows, {:.1} s standstill)",
-        f.residual_before_mps, f.residual_mps, f.windows, f.stationary_s
-    );
-}
-
-/// Runs the command; exit code 3 when the data cannot support the estimate.
-pub fn run_imu(args: &ImuArgs) -> Result<i32, String> {
-    if !(args.window.is_finite() && (0.1..=30.0).contains(&args.window)) {
-        return Err(format!(
-            "--window {}: must be within 0.1 … 30 s",
-            args.window
-        ));
-    }
-    let s = Series::load(&args.vn300, args.can.as_deref())?;
-    let f = match fit(&s, args.window) {
-        Ok(f) => f,
-        Err(reason) => return Ok(refuse("imu", &reason, args.json)),
+    let err = |ws: &[Window], th: &SVector<f64, 9>| -> Curve {
+        ws.iter().map(|w| (w.t, (w.y - w.h * th).norm())).collect()
     };
-    if args.json {
-        println!("{}", serde_json::to_string(&f).unwrap());
-    } else {
-        print_table(&f, args.window);
-        println!("\n# for deploy/config/trolley-estimator.toml\n{}", f.toml());
-    }
-    if let Some(path) = &args.plot {
-        let period = imu_period(&s);
-        let identity = ImuFit {
-            accel_bias: [0.0; 3],
-            misalignment: [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]],
-            time_offset_s: 0.0,
-            ..f.clone()
-        };
-        let err = |ws: &[Window], th: &SVector<f64, 9>| -> Vec<(f64, f64)> {
-            ws.iter().map(|w| (w.t, (w.y - w.h * th).norm())).collect()
-        };
-        let after_ws = windows(&s, period, args.window, f.time_offset_s);
-        let a = Matrix3::from_fn(|r, k| f.misalignment[r][k]);
-        let th = pack(&a, &-(a * Vector3::from(f.accel_bias)));
-        let reference: Vec<(f64, f64)> = s.ins.iter().map(|r| (r.t, r.forward_speed())).collect();
-        plot::panels(
-            path,
-            &[
-                &[
-                    (
-                        err(&windows(&s, period, args.window, 0.0), &theta_identity()),
-                        plot::BEFORE,
-                    ),
-                    (err(&after_ws, &th), plot::AFTER),
-                ],
-                &[
-                    (reference, plot::REFERENCE),
-                    (integrated_speed(&s, period, &identity), plot::BEFORE),
-                    (integrated_speed(&s, period, &f), plot::AFTER),
-                ],
-            ],
-        )?;
-    }
-    Ok(0)
+    let a = Matrix3::from_fn(|r, k| f.misalignment[r][k]);
+    let th = pack(&a, &-(a * Vector3::from(f.accel_bias)));
+    let reference = s.ins.iter().map(|r| (r.t, r.forward_speed())).collect();
+    (
+        [
+            err(&windows(s, period, window_s, 0.0), &theta_identity()),
+            err(&windows(s, period, window_s, f.time_offset_s), &th),
+        ],
+        [
+            reference,
+            integrated_speed(s, period, &identity),
+            integrated_speed(s, period, f),
+        ],
+    )
 }

@@ -1,22 +1,7 @@
-//! `trolley calibrate steering|imu`: the parameters the vehicle model and the estimator need,
-//! from recorded captures (`estimator.md` §2). Each tool prints a table and a TOML snippet for
-//! the vehicle config, or one JSON object with `--json`; it refuses (exit 3,
-//! `{"refused": …}`) when the data cannot support the estimate; `--plot FILE.png` draws the
-//! fit before and after calibration.
+//! The drive as the calibration fits see it: IMU samples, INS solutions and PacMOD reports on
+//! one time base (seconds from the first input).
 
-pub mod imu;
-mod plot;
-pub mod steering;
-
-pub use imu::{ImuArgs, ImuFit, run_imu};
-pub use steering::{
-    SteeringArgs, SteeringFit, SteeringMapFit, fit, fit_map, run_steering, with_reference_speed,
-};
-
-use crate::replay::load_inputs;
-use std::path::Path;
-use trolley_fusion::Input;
-use trolley_pacmod_proto::vehicle::VehicleConfig;
+use trolley_msgs::Input;
 
 /// One IMU sample: time s (from the first input), specific force m/s² and rate rad/s (FLU).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -63,12 +48,6 @@ pub struct Series {
 }
 
 impl Series {
-    /// Reads a VN-300 capture and (optionally) a candump log.
-    pub fn load(vn300: &Path, can: Option<&Path>) -> Result<Self, String> {
-        let inputs = load_inputs(Some(vn300), can, VehicleConfig::default())?;
-        Ok(Self::from_inputs(&inputs))
-    }
-
     /// From time-ordered estimator inputs.
     pub fn from_inputs(inputs: &[Input]) -> Self {
         use trolley_msgs::{imu_valid, ins_valid};
@@ -140,18 +119,8 @@ impl Series {
         [t - 0.3, t, t + 0.3].iter().all(|&s| {
             let ins_still = self.ins_at(s).is_some_and(|r| r.v[0].hypot(r.v[1]) < 0.05);
             let wheels_still = self.vehicle.is_empty()
-                || steering::interp(&self.vehicle, s).is_some_and(|(v, _)| v.abs() < 0.01);
+                || crate::steering::interp(&self.vehicle, s).is_some_and(|(v, _)| v.abs() < 0.01);
             ins_still && wheels_still
         })
     }
-}
-
-/// Prints a refusal (stderr, or `{"refused": …}` with `--json`); the exit code is 3.
-fn refuse(tool: &str, reason: &str, json: bool) -> i32 {
-    if json {
-        println!("{}", serde_json::json!({ "refused": reason }));
-    } else {
-        eprintln!("trolley calibrate {tool}: refused: {reason}");
-    }
-    3
 }

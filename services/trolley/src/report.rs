@@ -358,36 +358,24 @@ fn plot(
     Ok(())
 }
 
-/// Arguments of `trolley plot`.
-#[derive(clap::Args, Debug, Clone)]
-pub struct PlotArgs {
-    /// Fused poses (`poses.csv` of `trolley replay` or `trolley demo`).
-    #[arg(long, value_name = "CSV")]
-    pub poses: std::path::PathBuf,
-    /// The truth (`truth.csv` of the simulator): drawn black, and the error beneath.
-    #[arg(long, value_name = "CSV")]
-    pub truth: Option<std::path::PathBuf>,
-    /// What GNSS and the INS said (`sensors.csv` of the simulator): red dots, blue line.
-    #[arg(long, value_name = "CSV")]
-    pub sensors: Option<std::path::PathBuf>,
-    /// The PNG to write.
-    #[arg(long, value_name = "FILE.png")]
-    pub out: std::path::PathBuf,
-}
-
 /// `trolley plot`: the map-like plot of the demo for any `poses.csv` (fused green), with the
 /// truth and the sensors when given, and the fused error over time beneath.
-pub fn plot_files(a: &PlotArgs) -> Result<(), String> {
-    let fused = poses(&a.poses)?;
+pub fn plot_files(
+    poses_csv: &Path,
+    truth_csv: Option<&Path>,
+    sensors_csv: Option<&Path>,
+    out: &Path,
+) -> Result<(), String> {
+    let fused = poses(poses_csv)?;
     if fused.is_empty() {
-        return Err(format!("--poses {}: no poses", a.poses.display()));
+        return Err(format!("--poses {}: no poses", poses_csv.display()));
     }
-    let truth = match &a.truth {
+    let truth = match truth_csv {
         Some(p) => load_truth(p)?,
         None => Vec::new(),
     };
     let (mut gnss, mut ins) = (Track::new(), Track::new());
-    if let Some(p) = &a.sensors {
+    if let Some(p) = sensors_csv {
         let (h, rows) = read_csv(p)?;
         let (t, src, e, n) = (
             col(&h, "t"),
@@ -408,6 +396,6 @@ pub fn plot_files(a: &PlotArgs) -> Result<(), String> {
         .iter()
         .filter_map(|p| truth_at(&truth, p.0).map(|(e, n)| (p.1 - e).hypot(p.2 - n)))
         .collect();
-    plot(&a.out, &truth, &gnss, &ins, &fused, &err)
-        .map_err(|e| format!("--out {}: {e}", a.out.display()))
+    plot(out, &truth, &gnss, &ins, &fused, &err)
+        .map_err(|e| format!("--out {}: {e}", out.display()))
 }

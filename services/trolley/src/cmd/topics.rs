@@ -1,6 +1,6 @@
 //! `trolley topics`: the services that exist, with publisher and subscriber counts.
 
-use crate::cli_config::CliConfig;
+use crate::config::CliConfig;
 use trolley_bus::{Bus, Topic};
 
 /// Arguments of `trolley topics`.

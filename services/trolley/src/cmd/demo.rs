@@ -2,7 +2,7 @@
 //! simulator, `trolley-vn300`, `trolley-pacmod`, `trolley-estimator` and a pose consumer — with a
 //! live status line, then a summary against the truth.
 
-use crate::replay::{POSES_HEADER, load_inputs, pose_row, replay};
+use crate::cmd::replay::{POSES_HEADER, load_inputs, pose_row, replay};
 use std::collections::VecDeque;
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -372,5 +372,5 @@ pub fn run(args: &DemoArgs) -> Result<(), String> {
         );
         std::fs::write(out.join(file), &raw).map_err(|e| e.to_string())?;
     }
-    crate::demo_report::report(out, args.seconds, est_health.as_ref())
+    crate::report::report(out, args.seconds, est_health.as_ref())
 }

@@ -8,7 +8,7 @@
 //! domain: the single-hop iceoryx2 event latency, the floor (the pipeline has two hops: driver →
 //! estimator → consumer). CPU time and peak RSS per process come from `/proc`.
 
-use crate::demo::{Proc, estimator_toml_for_sim, spawn, spawn_pacmod, stop};
+use crate::cmd::demo::{Proc, estimator_toml_for_sim, spawn, spawn_pacmod, stop};
 use crate::pty::Pty;
 use std::io::Write;
 use std::os::unix::net::UnixDatagram;
@@ -89,7 +89,7 @@ impl Percentiles {
     /// From samples in µs.
     pub fn of(mut v: Vec<f64>) -> Self {
         v.sort_by(f64::total_cmp);
-        let q = |q: f64| crate::demo_report::percentile(&v, q);
+        let q = |q: f64| crate::report::percentile(&v, q);
         Percentiles {
             n: v.len(),
             p50: q(0.5),

@@ -1,0 +1,33 @@
+//! `trolley calibrate steering|imu`: the parameters the vehicle model and the estimator need,
+//! from recorded captures (the fits are `trolley-calib`'s). Each tool prints a table and a TOML
+//! snippet for the vehicle config, or one JSON object with `--json`; it refuses (exit 3,
+//! `{"refused": …}`) when the data cannot support the estimate; `--plot FILE.png` draws the
+//! fit before and after calibration.
+
+mod imu;
+mod plot;
+mod steering;
+
+pub use imu::{ImuArgs, run_imu};
+pub use steering::{SteeringArgs, run_steering};
+
+use crate::cmd::replay::load_inputs;
+use std::path::Path;
+use trolley_calib::Series;
+use trolley_pacmod_proto::vehicle::VehicleConfig;
+
+/// Reads a VN-300 capture and (optionally) a candump log into the fits' series.
+pub fn load_series(vn300: &Path, can: Option<&Path>) -> Result<Series, String> {
+    let inputs = load_inputs(Some(vn300), can, VehicleConfig::default())?;
+    Ok(Series::from_inputs(&inputs))
+}
+
+/// Prints a refusal (stderr, or `{"refused": …}` with `--json`); the exit code is 3.
+fn refuse(tool: &str, reason: &str, json: bool) -> i32 {
+    if json {
+        println!("{}", serde_json::json!({ "refused": reason }));
+    } else {
+        eprintln!("trolley calibrate {tool}: refused: {reason}");
+    }
+    3
+}
