@@ -12,6 +12,7 @@
 pub mod config;
 pub mod ekf;
 mod estimator;
+pub mod planar;
 pub mod stationary;
 pub mod strapdown;
 

@@ -1,0 +1,60 @@
+//! The pose the estimator publishes: the filter's state predicted to the requested time at the
+//! output point, the mode, the flags and the times and sequence numbers of the inputs it rests
+//! on.
+
+use super::Engine;
+use trolley_msgs::{Pose, pose_flags, pose_inputs};
+
+impl Engine {
+    /// The pose predicted to `t` ns (the newest input's time when `t` is older). `None` before
+    /// initialisation.
+    pub(super) fn pose_at(&self, t: u64) -> Option<Pose> {
+        let filter = self.core.filter.as_ref()?;
+        let datum = self.core.datum?;
+        let dt = (t.saturating_sub(self.core.t) as f64 * 1e-9).min(self.cfg.max_dt_s);
+        let now = t.max(self.core.t);
+        let mut pose = filter.pose(&self.ctx(now), dt, &datum);
+        pose.mode = self.core.mode as u8;
+        pose.header.sensor_time_ns = now;
+        self.mark(&mut pose, t);
+        pose.flags |= filter.pose_flags();
+        Some(pose)
+    }
+
+    /// Flags, input times and sequence numbers of a pose at `t` ns.
+    fn mark(&self, pose: &mut Pose, t: u64) {
+        let mut flags = 0;
+        if self.core.stationary.is_stationary() {
+            flags |= pose_flags::STATIONARY;
+        }
+        if self.core.last_gnss_rejected {
+            flags |= pose_flags::GNSS_REJECTED;
+        }
+        if self.core.last_ins_rejected {
+            flags |= pose_flags::INS_REJECTED;
+        }
+        let tt = t.max(self.core.t);
+        for (src, bit) in [
+            (pose_inputs::IMU, pose_flags::IMU_TIMEOUT),
+            (pose_inputs::GNSS, pose_flags::GNSS_TIMEOUT),
+            (pose_inputs::INS, pose_flags::INS_TIMEOUT),
+            (pose_inputs::VEHICLE, pose_flags::VEHICLE_TIMEOUT),
+        ] {
+            if !self.fresh(src, tt) {
+                flags |= bit;
+            }
+        }
+        if self
+            .core
+            .last_reanchor
+            .is_some_and(|r| tt.saturating_sub(r) < 1_000_000_000)
+        {
+            flags |= pose_flags::REANCHORED;
+        }
+        pose.flags = flags;
+        for i in 0..4 {
+            pose.input_host_mono_ns[i] = self.core.last_host[i];
+            pose.input_seq[i] = self.core.last_seq[i];
+        }
+    }
+}

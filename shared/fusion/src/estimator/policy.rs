@@ -1,0 +1,132 @@
+//! The estimator's rules, the same for both filters: which mode the pose is in, when the cart
+//! counts as standing, when GNSS is used, when a run of rejected fixes re-anchors the filter,
+//! and where a heading comes from when no sensor gives one.
+
+use super::Engine;
+use crate::config::ModeSetting;
+use crate::ekf::UpdateOutcome;
+use trolley_geo::wrap;
+use trolley_msgs::PoseMode;
+
+impl Engine {
+    /// The newest wheel speed is below the stationary threshold (the detector's hysteresis
+    /// keeps it stationary up to `moving_speed` while the cart starts to roll).
+    pub(super) fn wheels_stand(&self) -> bool {
+        self.core
+            .last_speed
+            .is_none_or(|(_, v)| v.abs() < self.cfg.stationary_speed)
+    }
+
+    /// Input `src` arrived within `input_timeout_s` before `t`.
+    pub(super) fn fresh(&self, src: usize, t: u64) -> bool {
+        self.core.last_input[src]
+            .is_some_and(|l| t.saturating_sub(l) as f64 * 1e-9 <= self.cfg.input_timeout_s)
+    }
+
+    /// A usable INS solution arrived within `input_timeout_s` before `t`.
+    pub(super) fn fresh_ins(&self, t: u64) -> bool {
+        self.core
+            .ins_usable_at
+            .is_some_and(|u| t.saturating_sub(u) as f64 * 1e-9 <= self.cfg.input_timeout_s)
+    }
+
+    /// GNSS fixes are fused: in mode `raw`, and in `auto` while the INS is not fresh.
+    pub(super) fn gnss_in_use(&self, t: u64) -> bool {
+        matches!(self.core.mode, PoseMode::Raw)
+            || self.cfg.mode == ModeSetting::Raw
+            || (self.cfg.mode == ModeSetting::Auto && !self.fresh_ins(t))
+    }
+
+    /// The mode at `t`: the configured one while its source is usable, else dead reckoning
+    /// (`auto`: the INS, else GNSS).
+    pub(super) fn select_mode(&mut self, t: u64) {
+        let timeout = (self.cfg.input_timeout_s * 1e9) as u64;
+        let ins_ok = self
+            .core
+            .ins_usable_at
+            .is_some_and(|u| t.saturating_sub(u) <= timeout);
+        let gnss_ok = self
+            .core
+            .gnss_usable_at
+            .is_some_and(|u| t.saturating_sub(u) <= 2 * timeout);
+        self.core.mode = if !self.initialized() {
+            PoseMode::Initializing
+        } else {
+            match self.cfg.mode {
+                ModeSetting::Ins if ins_ok => PoseMode::Ins,
+                ModeSetting::Raw if gnss_ok => PoseMode::Raw,
+                ModeSetting::Auto if ins_ok => PoseMode::Ins,
+                ModeSetting::Auto if gnss_ok => PoseMode::Raw,
+                _ => PoseMode::DeadReckoning,
+            }
+        };
+    }
+
+    /// Re-anchoring: after rejecting the absolute source for `reanchor_after_s` while moving,
+    /// the position is put on the fix `z` (of the point at `arm`, σ `sigma`).
+    pub(super) fn after_absolute(
+        &mut self,
+        out: UpdateOutcome,
+        z: [f64; 3],
+        sigma: [f64; 3],
+        arm: [f64; 3],
+        is_ins: bool,
+        t: u64,
+    ) {
+        match out {
+            UpdateOutcome::Rejected(_) => {
+                if is_ins {
+                    self.core.last_ins_rejected = true;
+                } else {
+                    self.core.last_gnss_rejected = true;
+                }
+                let since = *self.core.reject_run_since.get_or_insert(t);
+                if (t - since) as f64 * 1e-9 >= self.cfg.reanchor_after_s {
+                    if let Some(f) = self.core.filter.as_mut() {
+                        f.reanchor(z, sigma, arm);
+                    }
+                    self.core.stats.reanchors += 1;
+                    self.core.last_reanchor = Some(t);
+                    self.core.reject_run_since = None;
+                }
+            }
+            UpdateOutcome::Applied(_) => {
+                self.core.reject_run_since = None;
+                if is_ins {
+                    self.core.last_ins_rejected = false;
+                } else {
+                    self.core.last_gnss_rejected = false;
+                }
+            }
+            UpdateOutcome::Singular => {}
+        }
+    }
+
+    /// A heading from the GNSS track for a slow vehicle with no compass and no GNSS course:
+    /// once the fixes have moved `track_heading_m` from where the track started while the gyro
+    /// turned less than 0.1 rad, the bearing of that displacement (reversed when reversing),
+    /// with σ = atan(2·σ_fix / distance). A turn or a stop restarts the track.
+    pub(super) fn track_heading(&mut self, enu: [f64; 2], t: u64) -> Option<(f64, f64)> {
+        let moving = self.core.last_speed.is_none_or(|(_, v)| v.abs() > 0.2);
+        let Some((_, start, yaw)) = self.core.track.filter(|_| moving) else {
+            self.core.track = Some((t, enu, 0.0));
+            return None;
+        };
+        if yaw.abs() > 0.1 {
+            self.core.track = Some((t, enu, 0.0));
+            return None;
+        }
+        let (de, dn) = (enu[0] - start[0], enu[1] - start[1]);
+        let dist = de.hypot(dn);
+        if dist < self.cfg.track_heading_m {
+            return None;
+        }
+        self.core.track = None;
+        let reversing = self.core.last_speed.is_some_and(|(_, v)| v < 0.0);
+        let bearing = dn.atan2(de) + if reversing { std::f64::consts::PI } else { 0.0 };
+        let sigma = (2.0 * self.cfg.gnss_pos_sigma_floor / dist)
+            .atan()
+            .max(0.05);
+        Some((wrap(bearing), sigma))
+    }
+}
