@@ -6,7 +6,7 @@
 use std::process::Command;
 use std::time::{Duration, Instant};
 use trolley_bus::{Bus, BusConfig, Topic};
-use trolley_estimator::record::Event;
+use trolley_ingest::record::Event;
 use trolley_msgs::{ImuSample, Pose};
 use trolley_tests::{PATIENCE, Proc, workspace_bin};
 

@@ -2,6 +2,7 @@
 //! (`interfaces.md`: every key optional, defaults that match the shipped files).
 
 use std::path::PathBuf;
+use trolley_config::{TrolleyConfig, parse};
 
 fn file(name: &str) -> String {
     let p = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
@@ -10,47 +11,57 @@ fn file(name: &str) -> String {
     std::fs::read_to_string(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
 }
 
-#[test]
-fn vn300_defaults() {
-    let c: trolley_vn300::config::Vn300Config =
-        trolley_bus::process::parse_toml(&file("trolley-vn300.toml")).unwrap();
-    assert_eq!(c, Default::default());
+/// The sections a per-process file lists, as TOML keys.
+fn sections(text: &str) -> Vec<String> {
+    let v: toml::Value = toml::from_str(text).unwrap();
+    v.as_table().unwrap().keys().cloned().collect()
 }
 
 #[test]
-fn pacmod_defaults() {
-    let c: trolley_pacmod::config::PacmodConfig =
-        trolley_bus::process::parse_toml(&file("trolley-pacmod.toml")).unwrap();
-    assert_eq!(c, Default::default());
+fn per_process_files_are_exactly_the_defaults_of_their_sections() {
+    for (name, want) in [
+        (
+            "trolley-vn300.toml",
+            &["bus", "health", "sensor", "serial"][..],
+        ),
+        (
+            "trolley-pacmod.toml",
+            &["bus", "can", "pacmod", "vehicle"][..],
+        ),
+        (
+            "trolley-estimator.toml",
+            &["bus", "estimator", "output"][..],
+        ),
+    ] {
+        let text = file(name);
+        let c: TrolleyConfig = parse(&text).unwrap_or_else(|e| panic!("{name}: {e}"));
+        assert_eq!(
+            c,
+            TrolleyConfig::default(),
+            "{name} differs from the defaults"
+        );
+        let mut got = sections(&text);
+        got.sort();
+        assert_eq!(got, want, "{name}: the sections of its process");
+    }
 }
 
-#[test]
-fn estimator_defaults() {
-    let c: trolley_estimator::EstimatorConfig =
-        trolley_bus::process::parse_toml(&file("trolley-estimator.toml")).unwrap();
-    assert_eq!(c, Default::default());
-}
-
-/// `gem-e6.toml` is one file for every process: each parses it, validates its own sections and
-/// takes the GEM's values; the file has every key of the three defaults files.
+/// `gem-e6.toml` is one file for every process: each validates its own sections and takes the
+/// GEM's values; the file has every key of the three per-process files.
 #[test]
 fn gem_e6_serves_every_process() {
     let text = file("gem-e6.toml");
-    let vn: trolley_vn300::config::Vn300Config = trolley_bus::process::parse_toml(&text).unwrap();
-    vn.validate().unwrap();
-    assert!(vn.sensor.configure);
-    assert_eq!(vn.serial.port, "/dev/vectornav");
-    let pm: trolley_pacmod::config::PacmodConfig = trolley_bus::process::parse_toml(&text).unwrap();
-    pm.validate().unwrap();
+    let c: TrolleyConfig = parse(&text).unwrap();
+    c.validate_vn300().unwrap();
+    c.validate_pacmod().unwrap();
+    c.validate_estimator().unwrap();
+    assert!(c.sensor.configure);
+    assert_eq!(c.serial.port, "/dev/vectornav");
     assert!(matches!(
-        pm.vehicle_config().steering,
+        c.vehicle_config().steering,
         trolley_pacmod_proto::vehicle::SteeringMap::Quadratic { .. }
     ));
-    let est: trolley_estimator::EstimatorConfig = trolley_bus::process::parse_toml(&text).unwrap();
-    est.validate().unwrap();
-    assert_eq!(est.estimator, trolley_fusion::FusionConfig::default());
-    let cli: trolley::config::CliConfig = trolley_bus::process::parse_toml(&text).unwrap();
-    cli.vehicle_config().unwrap();
+    assert_eq!(c.estimator, trolley_fusion::FusionConfig::default());
     // Every key of the per-process defaults appears in the vehicle file.
     let keys = |t: &str| -> Vec<String> {
         let v: toml::Value = toml::from_str(t).unwrap();
@@ -72,9 +83,8 @@ fn gem_e6_serves_every_process() {
             assert!(all.contains(&k), "gem-e6.toml lacks {k} (of {f})");
         }
     }
-    // A typo in any section is still refused by the process that owns it.
+    // A typo in any section is refused, naming it.
     let bad = text.replace("steering_ratio =", "steering_rate =");
-    assert!(
-        trolley_bus::process::parse_toml::<trolley_pacmod::config::PacmodConfig>(&bad).is_err()
-    );
+    let e = parse::<TrolleyConfig>(&bad).unwrap_err();
+    assert!(e.to_string().contains("steering_rate"), "{e}");
 }

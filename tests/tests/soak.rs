@@ -7,6 +7,7 @@
 //! tracks the truth at the end.
 
 use trolley_capture::candump::{CanFrame, ERR_FLAG};
+use trolley_fusion::Dimensions;
 use trolley_fusion::{Estimator, FusionConfig, Input};
 use trolley_ingest::pacmod::Core;
 use trolley_ingest::pacmod::Received;
@@ -48,7 +49,7 @@ fn soak(dimensions: u8) {
     let mut world = World::new(w, Scenario::campus_loop());
     let mut sensors = Sensors::new(SensorConfig::default(), w, 77);
     let mut est = Estimator::new(FusionConfig {
-        dimensions,
+        dimensions: Dimensions::from_number(dimensions).unwrap(),
         datum_lat_deg: Some(w.datum[0]),
         datum_lon_deg: Some(w.datum[1]),
         datum_alt_m: Some(w.datum[2]),

@@ -2,18 +2,19 @@
 //! busy polling), runs the fusion library, publishes the pose at a fixed rate (predicted to
 //! the publish time) and after each batch of fused inputs, and health once a second.
 
-use crate::EstimatorConfig;
 use crate::janitor::Janitor;
-use crate::record::{Event, RECORD_MAGIC};
+use anyhow::Context;
 use clap::Parser;
 use std::io::Write;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 use trolley_bus::health::{HealthReporter, RateMeter};
-use trolley_bus::process::{self, EXIT_RUNTIME, Shutdown, SystemdNotify};
+use trolley_bus::process::{self, Shutdown, SystemdNotify, usage};
 use trolley_bus::wait::{self, Input as WaitInput};
 use trolley_bus::{Bus, Flow, ProcessName, Publisher, Subscriber, Topic, Wake};
+use trolley_config::TrolleyConfig;
 use trolley_fusion::{Estimator, Input};
+use trolley_ingest::record::{Event, RECORD_MAGIC};
 use trolley_msgs::{
     GnssFix, HealthState, ImuSample, InsSolution, Pose, PoseMode, VehicleState, now_monotonic_ns,
     now_realtime_ns,
@@ -42,14 +43,9 @@ struct Args {
 struct Recorder(Option<std::io::BufWriter<std::fs::File>>);
 
 impl Recorder {
-    fn create(path: Option<&std::path::Path>) -> Result<Self, String> {
-        let Some(path) = path else {
-            return Ok(Recorder(None));
-        };
-        let f =
-            std::fs::File::create(path).map_err(|e| format!("--record {}: {e}", path.display()))?;
-        let mut w = std::io::BufWriter::new(f);
-        writeln!(w, "{RECORD_MAGIC}").map_err(|e| format!("--record {}: {e}", path.display()))?;
+    fn create(path: &std::path::Path) -> std::io::Result<Self> {
+        let mut w = std::io::BufWriter::new(std::fs::File::create(path)?);
+        writeln!(w, "{RECORD_MAGIC}")?;
         Ok(Recorder(Some(w)))
     }
 
@@ -66,11 +62,15 @@ impl Recorder {
     }
 }
 
-fn load(args: &Args) -> Result<EstimatorConfig, String> {
-    let mut cfg: EstimatorConfig = process::load_toml(args.config.as_deref())?;
+/// The configuration file with the flags applied; errors (bad usage) name the flag or key.
+fn load(args: &Args) -> anyhow::Result<TrolleyConfig> {
+    let mut cfg = TrolleyConfig::load(args.config.as_deref())
+        .context("--config")
+        .map_err(usage)?;
     cfg.estimator
-        .apply_flags(args.mode.as_deref(), args.dimensions)?;
-    cfg.validate()?;
+        .apply_flags(args.mode.as_deref(), args.dimensions)
+        .map_err(usage)?;
+    cfg.validate_estimator().map_err(usage)?;
     Ok(cfg)
 }
 
@@ -78,15 +78,21 @@ fn load(args: &Args) -> Result<EstimatorConfig, String> {
 pub fn main(args: impl IntoIterator<Item = String>) -> i32 {
     let args = Args::parse_from(args);
     process::init_logging();
-    let cfg = load(&args).unwrap_or_else(|e| process::exit_usage("trolley-estimator", e));
-    let recorder = Recorder::create(args.record.as_deref())
-        .unwrap_or_else(|e| process::exit_usage("trolley-estimator", e));
-    if let Err(e) = run(&cfg, recorder) {
-        tracing::error!("{e}");
-        eprintln!("trolley-estimator: {e}");
-        return EXIT_RUNTIME;
+    match start(&args) {
+        Ok(()) => 0,
+        Err(e) => process::report_failure("trolley-estimator", &e),
     }
-    0
+}
+
+fn start(args: &Args) -> anyhow::Result<()> {
+    let cfg = load(args)?;
+    let recorder = match &args.record {
+        Some(path) => Recorder::create(path)
+            .with_context(|| format!("--record {}", path.display()))
+            .map_err(usage)?,
+        None => Recorder(None),
+    };
+    run(&cfg, recorder)
 }
 
 struct Inputs {
@@ -128,7 +134,7 @@ fn publish(
     rec: &mut Recorder,
 ) -> bool {
     let (mono_ns, real_ns) = (now_monotonic_ns(), now_realtime_ns());
-    let Some(pose) = crate::record::pose_at(est, mono_ns, real_ns) else {
+    let Some(pose) = est.publication(mono_ns, real_ns) else {
         return false;
     };
     rec.event(|| Event::Publish { mono_ns, real_ns });
@@ -140,18 +146,17 @@ fn publish(
     }
 }
 
-fn run(cfg: &EstimatorConfig, mut rec: Recorder) -> Result<(), String> {
-    let shutdown = Shutdown::install().map_err(|e| format!("signal handlers: {e}"))?;
-    let bus = Bus::open("estimator", &cfg.bus.domain()).map_err(|e| e.to_string())?;
-    let e = |e: trolley_bus::BusError| e.to_string();
+fn run(cfg: &TrolleyConfig, mut rec: Recorder) -> anyhow::Result<()> {
+    let shutdown = Shutdown::install().context("signal handlers")?;
+    let bus = Bus::open("estimator", &cfg.bus.domain())?;
     let inputs = Inputs {
-        imu: bus.subscriber(Topic::Imu).map_err(e)?,
-        gnss: bus.subscriber(Topic::Gnss).map_err(e)?,
-        ins: bus.subscriber(Topic::Ins).map_err(e)?,
-        vehicle: bus.subscriber(Topic::Vehicle).map_err(e)?,
+        imu: bus.subscriber(Topic::Imu)?,
+        gnss: bus.subscriber(Topic::Gnss)?,
+        ins: bus.subscriber(Topic::Ins)?,
+        vehicle: bus.subscriber(Topic::Vehicle)?,
     };
-    let mut publisher = bus.publisher::<Pose>(Topic::Pose).map_err(e)?;
-    let mut health = HealthReporter::new(&bus, ProcessName::Estimator).map_err(e)?;
+    let mut publisher = bus.publisher::<Pose>(Topic::Pose)?;
+    let mut health = HealthReporter::new(&bus, ProcessName::Estimator)?;
     // Dead drivers' nodes are removed on another thread, off the publish path.
     let janitor = Janitor::spawn(&cfg.bus.domain(), Duration::from_secs(1))?;
     let mut est = Estimator::new(cfg.estimator.clone());
@@ -230,8 +235,7 @@ fn run(cfg: &EstimatorConfig, mut rec: Recorder) -> Result<(), String> {
             );
         }
         Flow::Continue
-    })
-    .map_err(|e| e.to_string())?;
+    })?;
     rec.flush();
     sd.stopping();
     tracing::info!(stats = ?est.stats(), "stopped");
@@ -260,7 +264,7 @@ fn publish_health(
     let _ = health.publish(|h| {
         h.state = state as u32;
         h.set("mode", mode as u8 as f64);
-        h.set("dimensions", est.config().dimensions as f64);
+        h.set("dimensions", est.config().dimensions.number() as f64);
         h.set("pose_hz", pose_rate.rate_hz(now));
         for (k, n) in names.iter().enumerate() {
             h.set(&format!("{n}_hz"), rates[k].rate_hz(now));

@@ -3,6 +3,7 @@
 //! cleanup takes up to ≈ 20 ms when there is something to remove; on the estimator's own loop
 //! that delayed the next pose by as much.
 
+use anyhow::Context;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::mpsc::{self, RecvTimeoutError, Sender};
@@ -22,7 +23,7 @@ pub struct Janitor {
 impl Janitor {
     /// Starts the thread on `domain`, cleaning every `period`; fails when its node cannot be
     /// created.
-    pub fn spawn(domain: &BusConfig, period: Duration) -> Result<Janitor, String> {
+    pub fn spawn(domain: &BusConfig, period: Duration) -> anyhow::Result<Janitor> {
         let (dead, slowest_us) = (Arc::new(AtomicUsize::new(0)), Arc::new(AtomicUsize::new(0)));
         let (stop, stopped) = mpsc::channel::<()>();
         let (ready_tx, ready_rx) = mpsc::channel();
@@ -39,7 +40,7 @@ impl Janitor {
                             b
                         }
                         Err(e) => {
-                            let _ = ready_tx.send(Err(e.to_string()));
+                            let _ = ready_tx.send(Err(e));
                             return;
                         }
                     };
@@ -58,11 +59,12 @@ impl Janitor {
                         }
                     }
                 })
-                .map_err(|e| format!("janitor thread: {e}"))?
+                .context("janitor thread")?
         };
         ready_rx
             .recv()
-            .map_err(|_| "janitor thread ended before its node was created".to_string())??;
+            .context("janitor thread ended before its node was created")?
+            .context("janitor node")?;
         Ok(Janitor {
             dead,
             slowest_us,

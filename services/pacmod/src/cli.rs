@@ -2,17 +2,17 @@
 //! socket), detects the generation, folds the reports into the vehicle view and publishes
 //! `VehicleState` once per CAN burst, with health once a second.
 
-use crate::config::PacmodConfig;
 use crate::source::{CandumpSource, Event, FrameSource, SocketCanSource, SourceSpec, UnixSource};
+use anyhow::Context;
 use clap::Parser;
 use std::path::PathBuf;
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 use trolley_bus::health::{HealthReporter, RateMeter};
-use trolley_bus::process::{self, EXIT_RUNTIME, Shutdown, SystemdNotify};
+use trolley_bus::process::{self, Shutdown, SystemdNotify, usage};
 use trolley_bus::{Bus, ProcessName, Topic};
+use trolley_config::{ProtocolSetting, TrolleyConfig};
 use trolley_ingest::pacmod::Core;
 use trolley_msgs::{HealthState, VehicleState, now_monotonic_ns};
-use trolley_pacmod_proto::Profile;
 
 /// PacMOD CAN driver: publishes trolley/pacmod/vehicle and trolley/pacmod/health.
 #[derive(Parser, Debug)]
@@ -32,40 +32,32 @@ struct Args {
     protocol: Option<String>,
 }
 
-fn load(args: &Args) -> Result<(PacmodConfig, SourceSpec), String> {
-    let mut cfg: PacmodConfig = process::load_toml(args.config.as_deref())?;
+/// The configuration file with the flags applied, and the frame source; errors (bad usage)
+/// name the flag or key.
+fn load(args: &Args) -> anyhow::Result<(TrolleyConfig, SourceSpec)> {
+    let mut cfg = TrolleyConfig::load(args.config.as_deref())
+        .context("--config")
+        .map_err(usage)?;
     if let Some(c) = &args.can {
         cfg.can.source = c.clone();
     }
     cfg.can.realtime |= args.realtime;
     if let Some(p) = &args.protocol {
-        cfg.pacmod.protocol = p.clone();
+        cfg.pacmod.protocol =
+            ProtocolSetting::parse(p).map_err(|e| usage(anyhow::anyhow!("--protocol {e}")))?;
     }
-    cfg.validate().map_err(
-        |e| match (&args.protocol, e.starts_with("pacmod.protocol")) {
-            (Some(_), true) => e.replacen("pacmod.protocol", "--protocol", 1),
-            _ => e,
-        },
-    )?;
+    cfg.validate_pacmod().map_err(usage)?;
     let spec = SourceSpec::parse(&cfg.can.source).map_err(|e| {
-        if args.can.is_some() {
-            format!("--can {e}")
+        usage(if args.can.is_some() {
+            anyhow::anyhow!("--can {e}")
         } else {
-            format!("can.source {e}")
-        }
+            anyhow::anyhow!("can.source {e}")
+        })
     })?;
     Ok((cfg, spec))
 }
 
-fn fixed_profile(cfg: &PacmodConfig) -> Option<Profile> {
-    match (cfg.pacmod.protocol.as_str(), cfg.pacmod.dbc.as_str()) {
-        ("pacmod2", _) => Some(Profile::Pacmod2V2_0_1),
-        (_, dbc) if !dbc.is_empty() => Profile::from_dbc(dbc),
-        _ => None,
-    }
-}
-
-fn open(spec: &SourceSpec, cfg: &PacmodConfig) -> std::io::Result<Box<dyn FrameSource>> {
+fn open(spec: &SourceSpec, cfg: &TrolleyConfig) -> std::io::Result<Box<dyn FrameSource>> {
     let timeout = Duration::from_secs_f64(cfg.can.read_timeout_s);
     Ok(match spec {
         SourceSpec::Interface(i) => Box::new(SocketCanSource::open(
@@ -91,33 +83,33 @@ fn now_us() -> i64 {
 pub fn main(args: impl IntoIterator<Item = String>) -> i32 {
     let args = Args::parse_from(args);
     process::init_logging();
-    let (cfg, spec) = load(&args).unwrap_or_else(|e| process::exit_usage("trolley-pacmod", e));
+    match start(&args) {
+        Ok(()) => 0,
+        Err(e) => process::report_failure("trolley-pacmod", &e),
+    }
+}
+
+fn start(args: &Args) -> anyhow::Result<()> {
+    let (cfg, spec) = load(args)?;
     if let SourceSpec::Candump(p) = &spec
         && !p.exists()
     {
-        process::exit_usage(
-            "trolley-pacmod",
-            format!("--can candump:{}: no such file", p.display()),
-        );
+        return Err(usage(anyhow::anyhow!(
+            "--can candump:{}: no such file",
+            p.display()
+        )));
     }
-    if let Err(e) = run(&cfg, &spec) {
-        tracing::error!("{e}");
-        eprintln!("trolley-pacmod: {e}");
-        return EXIT_RUNTIME;
-    }
-    0
+    run(&cfg, &spec)
 }
 
-fn run(cfg: &PacmodConfig, spec: &SourceSpec) -> Result<(), String> {
-    let shutdown = Shutdown::install().map_err(|e| format!("signal handlers: {e}"))?;
-    let bus = Bus::open("pacmod", &cfg.bus.domain()).map_err(|e| e.to_string())?;
-    let mut publisher = bus
-        .publisher::<VehicleState>(Topic::Vehicle)
-        .map_err(|e| e.to_string())?;
-    let mut health = HealthReporter::new(&bus, ProcessName::Pacmod).map_err(|e| e.to_string())?;
+fn run(cfg: &TrolleyConfig, spec: &SourceSpec) -> anyhow::Result<()> {
+    let shutdown = Shutdown::install().context("signal handlers")?;
+    let bus = Bus::open("pacmod", &cfg.bus.domain())?;
+    let mut publisher = bus.publisher::<VehicleState>(Topic::Vehicle)?;
+    let mut health = HealthReporter::new(&bus, ProcessName::Pacmod)?;
     let replay = matches!(spec, SourceSpec::Candump(_));
     let mut core = Core::new(
-        fixed_profile(cfg),
+        cfg.fixed_profile(),
         cfg.vehicle_config(),
         (cfg.can.burst_gap_s * 1e6) as i64,
     );
@@ -130,7 +122,7 @@ fn run(cfg: &PacmodConfig, spec: &SourceSpec) -> Result<(), String> {
         ..Meters::default()
     };
 
-    tracing::info!(source = ?spec, protocol = %cfg.pacmod.protocol, "starting");
+    tracing::info!(source = ?spec, protocol = cfg.pacmod.protocol.name(), "starting");
 
     let mut sd = SystemdNotify::from_env();
     while !shutdown.requested() {
@@ -248,7 +240,7 @@ fn run(cfg: &PacmodConfig, spec: &SourceSpec) -> Result<(), String> {
     Ok(())
 }
 
-fn narrow(source: &mut dyn FrameSource, p: Profile) {
+fn narrow(source: &mut dyn FrameSource, p: trolley_pacmod_proto::Profile) {
     let ids: Vec<u16> = p.report_ids().collect();
     if let Err(e) = source.narrow_to(&ids) {
         tracing::warn!(error = %e, "cannot set the report filters; reading all frames");

@@ -1,8 +1,7 @@
-//! The `trolley-pacmod` process: configuration ([`config`]), frame sources ([`source`]:
-//! SocketCAN, `candump -L` replay, Unix datagrams) and the main loop ([`cli`]). The core that
-//! turns frames into `VehicleState` updates is `trolley_ingest::pacmod`, shared with
-//! `trolley replay`.
+//! The `trolley-pacmod` process: frame sources ([`source`]: SocketCAN, `candump -L` replay,
+//! Unix datagrams) and the main loop ([`cli`]). Its settings are the `[can]`, `[pacmod]` and
+//! `[vehicle]` sections of `trolley-config`; the core that turns frames into `VehicleState`
+//! updates is `trolley_ingest::pacmod`, shared with `trolley replay`.
 
 pub mod cli;
-pub mod config;
 pub mod source;

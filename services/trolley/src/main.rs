@@ -4,11 +4,11 @@ use trolley::cmd::{
     bench, calibrate, demo, echo, hz, pacmod_decode, plot, record, replay, sim, topics,
     vn300_decode,
 };
-use trolley::config;
+use trolley_config::TrolleyConfig;
 
 use clap::{Parser, Subcommand};
 use std::path::PathBuf;
-use trolley_bus::process::{self, EXIT_RUNTIME, Shutdown};
+use trolley_bus::process::{self, Shutdown};
 
 /// trolley — localization for a drive-by-wire golf cart (VN-300 + PacMOD over iceoryx2).
 #[derive(Parser, Debug)]
@@ -121,9 +121,9 @@ fn main() {
     }
     let cli = Cli::parse();
     process::init_logging();
-    let config = match config::CliConfig::load(cli.config.as_deref()) {
+    let config = match TrolleyConfig::load(cli.config.as_deref()) {
         Ok(c) => c,
-        Err(e) => process::exit_usage("trolley", e),
+        Err(e) => process::exit_usage("trolley", format_args!("--config {e}")),
     };
     let result = match cli.command {
         Command::Echo(a) => echo::run(&config, a),
@@ -133,8 +133,8 @@ fn main() {
         Command::Pacmod(PacmodCommand::Decode(a)) => pacmod_decode::run(a),
         Command::Demo(a) => demo::run(&a),
         Command::Sim(a) => Shutdown::install()
-            .map_err(|e| e.to_string())
-            .and_then(|s| sim::run(&a, &config.bus(), &s)),
+            .map_err(anyhow::Error::from)
+            .and_then(|s| sim::run(&a, &config.bus.domain(), &s)),
         Command::Replay(a) => replay(&config, &a),
         Command::Calibrate(CalibrateCommand::Steering(a)) => match calibrate::run_steering(&a) {
             Ok(code) => std::process::exit(code),
@@ -151,25 +151,22 @@ fn main() {
                 bench::print(&r);
             }
         }),
-        Command::Record(a) => record::run(&a, &config.bus()),
+        Command::Record(a) => record::run(&a, &config.bus.domain()),
         Command::Plot(a) => plot::run(&a),
-        Command::BenchHop(a) => bench::hop_publisher(&a, &config.bus()),
-        Command::DemoConsumer(a) => demo::consume(&a, &config.bus()),
+        Command::BenchHop(a) => bench::hop_publisher(&a, &config.bus.domain()),
+        Command::DemoConsumer(a) => demo::consume(&a, &config.bus.domain()),
         Command::Exec { .. } => unreachable!("handled before parsing"),
     };
     if let Err(e) = result {
-        eprintln!("trolley: {e}");
-        std::process::exit(EXIT_RUNTIME);
+        std::process::exit(process::report_failure("trolley", &e));
     }
 }
 
-fn replay(config: &config::CliConfig, a: &replay::ReplayArgs) -> Result<(), String> {
+fn replay(config: &TrolleyConfig, a: &replay::ReplayArgs) -> anyhow::Result<()> {
     let mut fusion = config.estimator.clone();
-    if let Err(e) = fusion.apply_flags(a.mode.as_deref(), a.dimensions) {
-        process::exit_usage("trolley", e);
-    }
-    let vehicle = config
-        .vehicle_config()
-        .unwrap_or_else(|e| process::exit_usage("trolley", e));
-    replay::run(a, fusion, vehicle, &config.bus())
+    fusion
+        .apply_flags(a.mode.as_deref(), a.dimensions)
+        .map_err(process::usage)?;
+    config.vehicle.validate().map_err(process::usage)?;
+    replay::run(a, fusion, config.vehicle_config(), &config.bus.domain())
 }

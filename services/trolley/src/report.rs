@@ -1,18 +1,19 @@
 //! The demo's summary: errors against the truth for raw GNSS, the INS and each fused mode,
 //! motion at rest, end-to-end latency; `summary.json`, a table, and `trajectory.png`.
 
+use anyhow::Context;
 use std::path::Path;
 use trolley_msgs::Health;
 
 /// A (t, east, north) track.
 type Track = Vec<(f64, f64, f64)>;
 
-fn read_csv(path: &Path) -> Result<(Vec<String>, Vec<Vec<String>>), String> {
-    let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
+fn read_csv(path: &Path) -> anyhow::Result<(Vec<String>, Vec<Vec<String>>)> {
+    let text = std::fs::read_to_string(path).with_context(|| format!("{}", path.display()))?;
     let mut lines = text.lines();
     let head = lines
         .next()
-        .ok_or_else(|| format!("{}: empty", path.display()))?
+        .ok_or_else(|| anyhow::anyhow!("{}: empty", path.display()))?
         .split(',')
         .map(str::to_string)
         .collect();
@@ -49,7 +50,7 @@ fn truth_at(truth: &[TruthRow], t: f64) -> Option<(f64, f64)> {
     Some((a.e + f * (b.e - a.e), a.n + f * (b.n - a.n)))
 }
 
-fn load_truth(path: &Path) -> Result<Vec<TruthRow>, String> {
+fn load_truth(path: &Path) -> anyhow::Result<Vec<TruthRow>> {
     let (h, rows) = read_csv(path)?;
     let (t, e, n, sp) = (
         col(&h, "t"),
@@ -70,7 +71,7 @@ fn load_truth(path: &Path) -> Result<Vec<TruthRow>, String> {
 
 /// Horizontal error (RMS, max; m) of a `poses.csv` against a `truth.csv` (same time base and
 /// ENU origin), from 3 s after the truth starts; rows still initialising are left out.
-pub fn horizontal_error(poses_csv: &Path, truth_csv: &Path) -> Result<(f64, f64), String> {
+pub fn horizontal_error(poses_csv: &Path, truth_csv: &Path) -> anyhow::Result<(f64, f64)> {
     let truth = load_truth(truth_csv)?;
     let t_start = truth.first().map_or(0.0, |r| r.t) + 3.0;
     let errors: Vec<f64> = poses(poses_csv)?
@@ -81,7 +82,7 @@ pub fn horizontal_error(poses_csv: &Path, truth_csv: &Path) -> Result<(f64, f64)
     Ok(stats(&errors))
 }
 
-fn poses(path: &Path) -> Result<Track, String> {
+fn poses(path: &Path) -> anyhow::Result<Track> {
     let (h, rows) = read_csv(path)?;
     let (t, e, n, m) = (
         col(&h, "t"),
@@ -166,7 +167,7 @@ fn j(x: f64) -> serde_json::Value {
 }
 
 /// Writes `summary.json` and `trajectory.png` in `out`, prints the table.
-pub fn report(out: &Path, seconds: f64, est_health: Option<&Health>) -> Result<(), String> {
+pub fn report(out: &Path, seconds: f64, est_health: Option<&Health>) -> anyhow::Result<()> {
     let truth = load_truth(&out.join("truth.csv"))?;
     let t_start = truth.first().map_or(0.0, |r| r.t) + 3.0;
     let rests = rests(&truth, t_start);
@@ -253,8 +254,7 @@ pub fn report(out: &Path, seconds: f64, est_health: Option<&Health>) -> Result<(
     std::fs::write(
         out.join("summary.json"),
         serde_json::to_string_pretty(&summary).unwrap(),
-    )
-    .map_err(|e| e.to_string())?;
+    )?;
     println!("\n trolley demo — {seconds:.0} s of the simulated campus loop (from t = 3 s)\n");
     println!(
         " {:<22} {:>10} {:>10} {:>16}",
@@ -300,7 +300,7 @@ pub fn report(out: &Path, seconds: f64, est_health: Option<&Health>) -> Result<(
         &fused,
         &fe,
     )
-    .map_err(|e| format!("trajectory.png: {e}"))?;
+    .map_err(|e| anyhow::anyhow!("trajectory.png: {e}"))?;
     Ok(())
 }
 
@@ -365,10 +365,10 @@ pub fn plot_files(
     truth_csv: Option<&Path>,
     sensors_csv: Option<&Path>,
     out: &Path,
-) -> Result<(), String> {
+) -> anyhow::Result<()> {
     let fused = poses(poses_csv)?;
     if fused.is_empty() {
-        return Err(format!("--poses {}: no poses", poses_csv.display()));
+        anyhow::bail!("--poses {}: no poses", poses_csv.display());
     }
     let truth = match truth_csv {
         Some(p) => load_truth(p)?,
@@ -397,5 +397,5 @@ pub fn plot_files(
         .filter_map(|p| truth_at(&truth, p.0).map(|(e, n)| (p.1 - e).hypot(p.2 - n)))
         .collect();
     plot(out, &truth, &gnss, &ins, &fused, &err)
-        .map_err(|e| format!("--out {}: {e}", out.display()))
+        .map_err(|e| anyhow::anyhow!("--out {}: {e}", out.display()))
 }

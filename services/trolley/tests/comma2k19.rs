@@ -14,6 +14,7 @@
 //!   pick the latency out: with PosU 1.5 m it is ≈ 0.02–0.09 at every latency.)
 
 use std::path::{Path, PathBuf};
+use trolley_fusion::Dimensions;
 use trolley_fusion::{Estimator, FusionConfig, Input, ModeSetting};
 use trolley_geo::{Datum, ecef_to_lla};
 use trolley_msgs::{
@@ -199,7 +200,7 @@ fn rms(v: &[f64]) -> f64 {
 fn fused(drive: &Drive, latency: f64, dimensions: u8) -> (f64, usize, f64) {
     let cfg = FusionConfig {
         mode: ModeSetting::Raw,
-        dimensions,
+        dimensions: Dimensions::from_number(dimensions).unwrap(),
         datum_lat_deg: Some(drive.datum.0),
         datum_lon_deg: Some(drive.datum.1),
         datum_alt_m: Some(drive.datum.2),

@@ -75,9 +75,9 @@ fn scenarios_load_from_toml_and_bad_ones_are_named() {
     assert!(world.truth().speed > 2.9 && world.truth().yaw_rate > 0.1);
     let bad = d.join("bad.toml");
     std::fs::write(&bad, "name = \"x\"\nsegments = []\n").unwrap();
-    let e = load_scenario(&bad).unwrap_err();
+    let e = format!("{:#}", load_scenario(&bad).unwrap_err());
     assert!(e.contains("bad.toml") && e.contains("segments"), "{e}");
     std::fs::write(&bad, "name = \"x\"\n[[segments]]\nseconds = 1.0\n").unwrap();
-    assert!(load_scenario(&bad).unwrap_err().contains("bad.toml"));
+    assert!(format!("{:#}", load_scenario(&bad).unwrap_err()).contains("bad.toml"));
     let _ = std::fs::remove_dir_all(&d);
 }

@@ -1,18 +1,19 @@
 //! The `trolley-vn300`: reads the VN-300 over serial, optionally configures it, frames and decodes
 //! the binary output, converts to ENU/FLU once, and publishes IMU, GNSS and INS samples.
 
-use crate::config::Vn300Config;
 use crate::configure::{Dialogue, configure_sensor};
 use crate::link::{Link, SerialLink};
+use anyhow::Context;
 use clap::Parser;
 use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 use trolley_bus::health::{HealthReporter, RateMeter};
-use trolley_bus::process::{self, EXIT_RUNTIME, Shutdown, SystemdNotify};
+use trolley_bus::process::{self, Shutdown, SystemdNotify, usage};
 use trolley_bus::{Bus, ProcessName, Publisher, Topic};
 use trolley_capture::{Micros, serial};
+use trolley_config::TrolleyConfig;
 use trolley_ingest::vn300::{HostTime, convert};
 use trolley_msgs::{
     GnssFix, HealthState, ImuSample, InsSolution, now_monotonic_ns, now_realtime_ns,
@@ -40,8 +41,11 @@ struct Args {
     capture: Option<PathBuf>,
 }
 
-fn load(args: &Args) -> Result<Vn300Config, String> {
-    let mut cfg: Vn300Config = process::load_toml(args.config.as_deref())?;
+/// The configuration file with the flags applied; errors (bad usage) name the flag or key.
+fn load(args: &Args) -> anyhow::Result<TrolleyConfig> {
+    let mut cfg = TrolleyConfig::load(args.config.as_deref())
+        .context("--config")
+        .map_err(usage)?;
     if let Some(p) = &args.port {
         cfg.serial.port = p.clone();
     }
@@ -49,11 +53,12 @@ fn load(args: &Args) -> Result<Vn300Config, String> {
         cfg.serial.baud = b;
     }
     cfg.sensor.configure |= args.configure;
-    cfg.validate()
-        .map_err(|e| match (&args.baud, e.starts_with("serial.baud")) {
-            (Some(_), true) => e.replacen("serial.baud", "--baud", 1),
-            _ => e,
-        })?;
+    match cfg.validate_vn300() {
+        Err(e) if args.baud.is_some() && e.key() == Some("serial.baud") => Err(usage(
+            anyhow::anyhow!("{}", e.to_string().replacen("serial.baud", "--baud", 1)),
+        )),
+        other => other.map_err(usage),
+    }?;
     Ok(cfg)
 }
 
@@ -141,38 +146,38 @@ impl<L: Link> Link for Capturing<L> {
 pub fn main(args: impl IntoIterator<Item = String>) -> i32 {
     let args = Args::parse_from(args);
     process::init_logging();
-    let cfg = load(&args).unwrap_or_else(|e| process::exit_usage("trolley-vn300", e));
-    let capture = match &args.capture {
-        Some(path) => match File::create(path) {
-            Ok(f) => Some(BufWriter::new(f)),
-            Err(e) => process::exit_usage(
-                "trolley-vn300",
-                format!("--capture {}: {e}", path.display()),
-            ),
-        },
-        None => None,
-    };
-    if let Err(e) = run(&cfg, capture) {
-        tracing::error!("{e}");
-        eprintln!("trolley-vn300: {e}");
-        return EXIT_RUNTIME;
+    match start(&args) {
+        Ok(()) => 0,
+        Err(e) => process::report_failure("trolley-vn300", &e),
     }
-    0
 }
 
-fn run(cfg: &Vn300Config, mut capture: Option<BufWriter<File>>) -> Result<(), String> {
-    let shutdown = Shutdown::install().map_err(|e| format!("signal handlers: {e}"))?;
-    let bus = Bus::open("vn300", &cfg.bus.domain()).map_err(|e| e.to_string())?;
+fn start(args: &Args) -> anyhow::Result<()> {
+    let cfg = load(args)?;
+    let capture = match &args.capture {
+        Some(path) => Some(BufWriter::new(
+            File::create(path)
+                .with_context(|| format!("--capture {}", path.display()))
+                .map_err(usage)?,
+        )),
+        None => None,
+    };
+    run(&cfg, capture)
+}
+
+fn run(cfg: &TrolleyConfig, mut capture: Option<BufWriter<File>>) -> anyhow::Result<()> {
+    let shutdown = Shutdown::install().context("signal handlers")?;
+    let bus = Bus::open("vn300", &cfg.bus.domain())?;
     let mut out = Outputs {
-        imu: bus.publisher(Topic::Imu).map_err(|e| e.to_string())?,
-        gnss: bus.publisher(Topic::Gnss).map_err(|e| e.to_string())?,
-        ins: bus.publisher(Topic::Ins).map_err(|e| e.to_string())?,
+        imu: bus.publisher(Topic::Imu)?,
+        gnss: bus.publisher(Topic::Gnss)?,
+        ins: bus.publisher(Topic::Ins)?,
         rates: Rates::default(),
         undecodable: 0,
         publish_errors: 0,
         vn_errors: 0,
     };
-    let mut health = HealthReporter::new(&bus, ProcessName::Vn300).map_err(|e| e.to_string())?;
+    let mut health = HealthReporter::new(&bus, ProcessName::Vn300)?;
     let mut framer = Framer::new();
     let timeout = Duration::from_secs_f64(cfg.serial.read_timeout_s);
     let (backoff_min, backoff_max) = (
@@ -305,7 +310,7 @@ fn run(cfg: &Vn300Config, mut capture: Option<BufWriter<File>>) -> Result<(), St
         .and_then(|l| l.capture.as_mut())
         .or(capture.as_mut())
     {
-        c.flush().map_err(|e| format!("capture: {e}"))?;
+        c.flush().context("--capture")?;
     }
     sd.stopping();
     tracing::info!("stopped");

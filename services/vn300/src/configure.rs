@@ -2,10 +2,10 @@
 //! the ASCII outputs off on both ports, write the three binary outputs, check every reply,
 //! retry, report `$VNERR` with its meaning, resume.
 
-use crate::config::SensorSection;
 use crate::link::Link;
 use std::io;
 use std::time::{Duration, Instant};
+use trolley_config::SensorSection;
 use trolley_vn300_proto::ascii::{
     BinaryOutput, Checksum, Command, Reply, VnError, golf_cart_outputs, parse_reply,
 };

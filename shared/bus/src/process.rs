@@ -64,64 +64,43 @@ pub fn exit_usage(program: &str, message: impl std::fmt::Display) -> ! {
     std::process::exit(EXIT_USAGE)
 }
 
-/// Reads a TOML configuration. Every key is optional (the type's `Default` fills it); unknown
-/// keys and wrong values are errors whose one-line message names the file and the key.
-pub fn load_toml<T: serde::de::DeserializeOwned + Default>(
-    path: Option<&std::path::Path>,
-) -> Result<T, String> {
-    let Some(path) = path else {
-        return Ok(T::default());
-    };
-    let text =
-        std::fs::read_to_string(path).map_err(|e| format!("--config {}: {e}", path.display()))?;
-    parse_toml(&text).map_err(|e| format!("--config {}: {e}", path.display()))
+/// Marks an error as bad usage or bad configuration (the flag, key or file at fault): the
+/// process exits with [`EXIT_USAGE`] instead of [`EXIT_RUNTIME`]. Its causes are kept.
+#[derive(Debug)]
+pub struct Usage(pub anyhow::Error);
+
+impl std::fmt::Display for Usage {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{:#}", self.0)
+    }
 }
 
-/// Parses TOML text into `T`, with a one-line error naming the offending key
-/// (`line 2: serial.baud: invalid type: …`).
-pub fn parse_toml<T: serde::de::DeserializeOwned>(text: &str) -> Result<T, String> {
-    toml::from_str(text).map_err(|e| {
-        // toml's messages span several lines with a source excerpt; keep the essence on one.
-        let msg = e.message().trim().replace('\n', " ");
-        match e.span() {
-            Some(span) => {
-                let line = text[..span.start].matches('\n').count() + 1;
-                match key_at(text, span.start) {
-                    Some(key) => format!("line {line}: {key}: {msg}"),
-                    None => format!("line {line}: {msg}"),
-                }
-            }
-            None => msg,
-        }
-    })
+impl std::error::Error for Usage {}
+
+/// `e` as a bad-usage error (exit code 2).
+pub fn usage(e: impl Into<anyhow::Error>) -> anyhow::Error {
+    anyhow::Error::new(Usage(e.into()))
 }
 
-/// The dotted key (`section.key`) of the line holding byte `offset`, or the section header.
-fn key_at(text: &str, offset: usize) -> Option<String> {
-    let start = text[..offset].rfind('\n').map_or(0, |i| i + 1);
-    let end = text[offset..].find('\n').map_or(text.len(), |i| offset + i);
-    let line = text[start..end].trim();
-    if line.starts_with('[') {
-        return Some(
-            line.trim_matches(|c| c == '[' || c == ']')
-                .trim()
-                .to_string(),
-        );
+/// The exit code of a failed command: [`EXIT_USAGE`] when bad usage caused it, else
+/// [`EXIT_RUNTIME`].
+pub fn exit_code(e: &anyhow::Error) -> i32 {
+    if e.chain().any(|c| c.is::<Usage>()) {
+        EXIT_USAGE
+    } else {
+        EXIT_RUNTIME
     }
-    let key = line.split('=').next()?.trim().trim_matches('"');
-    if key.is_empty() {
-        return None;
+}
+
+/// The one error path of every binary: logs `e`, prints `<program>: <error>: <cause>: …` on
+/// one line to stderr and returns the exit code ([`exit_code`]).
+pub fn report_failure(program: &str, e: &anyhow::Error) -> i32 {
+    let code = exit_code(e);
+    if code == EXIT_RUNTIME {
+        tracing::error!("{e:#}");
     }
-    let section = text[..start]
-        .lines()
-        .rev()
-        .map(str::trim)
-        .find(|l| l.starts_with('['))
-        .map(|l| l.trim_matches(|c| c == '[' || c == ']').trim().to_string());
-    Some(match section {
-        Some(s) => format!("{s}.{key}"),
-        None => key.to_string(),
-    })
+    eprintln!("{program}: {}", format!("{e:#}").replace('\n', " "));
+    code
 }
 
 /// systemd notifications (`sd_notify(3)` protocol, without libsystemd): `READY=1` once the
@@ -242,41 +221,23 @@ mod notify_tests {
 }
 
 #[cfg(test)]
-mod config_tests {
+mod error_path_tests {
     use super::*;
-
-    #[derive(serde::Deserialize, Default, Debug)]
-    #[serde(deny_unknown_fields, default)]
-    struct Demo {
-        baud: u32,
-    }
+    use anyhow::Context;
 
     #[test]
-    fn unknown_key_is_named_on_one_line() {
-        let e = parse_toml::<Demo>("baud = 5\nbuad = 7\n").unwrap_err();
-        assert!(e.contains("buad"), "{e}");
-        assert!(e.contains("line 2"), "{e}");
-        assert!(!e.contains('\n'));
-    }
-
-    #[test]
-    fn wrong_type_is_named() {
-        let e = parse_toml::<Demo>("baud = \"fast\"\n").unwrap_err();
-        assert!(e.contains("baud:"), "{e}");
-    }
-
-    #[test]
-    fn keys_carry_their_section() {
+    fn usage_anywhere_in_the_chain_exits_2_and_the_causes_are_kept() {
+        let io = std::io::Error::new(std::io::ErrorKind::NotFound, "no such file");
+        let e = usage(anyhow::Error::from(io).context("--config /x.toml"));
+        assert_eq!(exit_code(&e), EXIT_USAGE);
+        let wrapped = Err::<(), _>(e).context("starting").unwrap_err();
+        assert_eq!(exit_code(&wrapped), EXIT_USAGE);
         assert_eq!(
-            key_at("[a]\nx = 1\n[serial]\nbaud = \"fast\"\n", 23).as_deref(),
-            Some("serial.baud")
+            format!("{wrapped:#}"),
+            "starting: --config /x.toml: no such file"
         );
-        assert_eq!(key_at("[nope]\n", 1).as_deref(), Some("nope"));
-    }
-
-    #[test]
-    fn empty_file_gives_defaults() {
-        assert_eq!(parse_toml::<Demo>("").unwrap().baud, 0);
+        let runtime = anyhow::anyhow!("bus gone").context("publish");
+        assert_eq!(exit_code(&runtime), EXIT_RUNTIME);
     }
 }
 

@@ -4,6 +4,7 @@
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use std::hint::black_box;
+use trolley_fusion::Dimensions;
 use trolley_fusion::{Estimator, FusionConfig, Input, ModeSetting};
 use trolley_sim::sensors::{Event, SensorConfig, Sensors, TICK_S};
 use trolley_sim::{Scenario, World, WorldConfig};
@@ -46,7 +47,7 @@ fn cfg(mode: ModeSetting, dimensions: u8) -> FusionConfig {
     let w = WorldConfig::default();
     FusionConfig {
         mode,
-        dimensions,
+        dimensions: Dimensions::from_number(dimensions).unwrap(),
         datum_lat_deg: Some(w.datum[0]),
         datum_lon_deg: Some(w.datum[1]),
         datum_alt_m: Some(w.datum[2]),

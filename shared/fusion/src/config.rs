@@ -27,6 +27,82 @@ impl ModeSetting {
     }
 }
 
+/// `dimensions`: which filter runs (written `2` or `3` in the configuration file).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Dimensions {
+    /// 2: the planar filter (position, heading, speed, yaw rate).
+    Planar,
+    /// 3: the strapdown filter (position, velocity, attitude, IMU biases; the IMU as control
+    /// input).
+    Spatial,
+}
+
+impl Dimensions {
+    /// The setting of its number (2 or 3).
+    pub fn from_number(n: u8) -> Option<Self> {
+        match n {
+            2 => Some(Dimensions::Planar),
+            3 => Some(Dimensions::Spatial),
+            _ => None,
+        }
+    }
+
+    /// 2 or 3.
+    pub fn number(self) -> u8 {
+        match self {
+            Dimensions::Planar => 2,
+            Dimensions::Spatial => 3,
+        }
+    }
+}
+
+impl std::fmt::Display for Dimensions {
+    /// `2` or `3`, as in the configuration file.
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}", self.number())
+    }
+}
+
+impl<'de> Deserialize<'de> for Dimensions {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        let n = i64::deserialize(d)?;
+        u8::try_from(n)
+            .ok()
+            .and_then(Dimensions::from_number)
+            .ok_or_else(|| {
+                serde::de::Error::custom(format!("{n}: must be 2 (planar) or 3 (strapdown)"))
+            })
+    }
+}
+
+/// A configuration value that is out of range or inconsistent with another: the key
+/// (`estimator.…`, or the flag that set it) and a one-line message naming it.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct InvalidSetting {
+    /// The dotted key (or flag).
+    pub key: String,
+    /// What is wrong, naming the key.
+    pub message: String,
+}
+
+impl InvalidSetting {
+    /// `key` is wrong: `message` says how (and names it).
+    pub fn new(key: impl Into<String>, message: impl Into<String>) -> Self {
+        InvalidSetting {
+            key: key.into(),
+            message: message.into(),
+        }
+    }
+}
+
+impl std::fmt::Display for InvalidSetting {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.message)
+    }
+}
+
+impl std::error::Error for InvalidSetting {}
+
 /// The whole configuration (`[estimator]` section of the process config).
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -35,7 +111,7 @@ pub struct FusionConfig {
     pub mode: ModeSetting,
     /// 2: the planar filter (position, heading, speed, yaw rate); 3: the strapdown filter
     /// (position, velocity, attitude, IMU biases; the IMU as control input).
-    pub dimensions: u8,
+    pub dimensions: Dimensions,
     /// Datum latitude, °; `None` = the first accepted fix.
     pub datum_lat_deg: Option<f64>,
     /// Datum longitude, °.
@@ -156,7 +232,7 @@ impl Default for FusionConfig {
     fn default() -> Self {
         FusionConfig {
             mode: ModeSetting::Auto,
-            dimensions: 2,
+            dimensions: Dimensions::Planar,
             datum_lat_deg: None,
             datum_lon_deg: None,
             datum_alt_m: None,
@@ -217,7 +293,7 @@ impl Default for FusionConfig {
 
 impl FusionConfig {
     /// Checks values; the error names the key (prefixed with `estimator.`).
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), InvalidSetting> {
         let pos = [
             ("wheelbase_m", self.wheelbase_m),
             ("q_accel", self.q_accel),
@@ -256,7 +332,10 @@ impl FusionConfig {
         ];
         for (k, v) in pos {
             if !(v.is_finite() && v > 0.0) {
-                return Err(format!("estimator.{k} = {v}: must be a positive number"));
+                return Err(InvalidSetting::new(
+                    format!("estimator.{k}"),
+                    format!("estimator.{k} = {v}: must be a positive number"),
+                ));
             }
         }
         for (k, v) in [
@@ -267,20 +346,27 @@ impl FusionConfig {
             ("stationary_dwell_s", self.stationary_dwell_s),
         ] {
             if !(v.is_finite() && (0.0..=10.0).contains(&v)) {
-                return Err(format!("estimator.{k} = {v}: must be within 0 … 10"));
+                return Err(InvalidSetting::new(
+                    format!("estimator.{k}"),
+                    format!("estimator.{k} = {v}: must be within 0 … 10"),
+                ));
             }
         }
         for (k, v) in self.imu_gyro_bias_rad_s.iter().enumerate() {
             if !(v.is_finite() && v.abs() <= 0.1) {
-                return Err(format!(
-                    "estimator.imu_gyro_bias_rad_s[{k}] = {v}: must be within −0.1 … 0.1 rad/s"
+                return Err(InvalidSetting::new(
+                    "estimator.imu_gyro_bias_rad_s",
+                    format!(
+                        "estimator.imu_gyro_bias_rad_s[{k}] = {v}: must be within −0.1 … 0.1 rad/s"
+                    ),
                 ));
             }
         }
         for (k, v) in self.imu_accel_bias_mps2.iter().enumerate() {
             if !(v.is_finite() && v.abs() <= 2.0) {
-                return Err(format!(
-                    "estimator.imu_accel_bias_mps2[{k}] = {v}: must be within −2 … 2 m/s²"
+                return Err(InvalidSetting::new(
+                    "estimator.imu_accel_bias_mps2",
+                    format!("estimator.imu_accel_bias_mps2[{k}] = {v}: must be within −2 … 2 m/s²"),
                 ));
             }
         }
@@ -292,22 +378,19 @@ impl FusionConfig {
                     v.abs() <= 0.5
                 };
                 if !(v.is_finite() && ok) {
-                    return Err(format!(
-                        "estimator.imu_accel_matrix[{r}][{c}] = {v}: must be within {}",
-                        if r == c {
-                            "0.5 … 1.5"
-                        } else {
-                            "−0.5 … 0.5"
-                        }
+                    let range = if r == c {
+                        "0.5 … 1.5"
+                    } else {
+                        "−0.5 … 0.5"
+                    };
+                    return Err(InvalidSetting::new(
+                        "estimator.imu_accel_matrix",
+                        format!(
+                            "estimator.imu_accel_matrix[{r}][{c}] = {v}: must be within {range}"
+                        ),
                     ));
                 }
             }
-        }
-        if !matches!(self.dimensions, 2 | 3) {
-            return Err(format!(
-                "estimator.dimensions = {}: must be 2 (planar) or 3 (strapdown)",
-                self.dimensions
-            ));
         }
         for (k, v) in [
             ("gnss_lever_arm_up_m", self.gnss_lever_arm_up_m),
@@ -317,27 +400,38 @@ impl FusionConfig {
             ("imu_lever_arm_m[2]", self.imu_lever_arm_m[2]),
         ] {
             if !(v.is_finite() && v.abs() <= 10.0) {
-                return Err(format!("estimator.{k} = {v}: must be within −10 … 10 m"));
+                return Err(InvalidSetting::new(
+                    format!("estimator.{k}"),
+                    format!("estimator.{k} = {v}: must be within −10 … 10 m"),
+                ));
             }
         }
         if !(self.gate_p > 0.0 && self.gate_p < 0.5) {
-            return Err(format!(
-                "estimator.gate_p = {}: must be within (0, 0.5)",
-                self.gate_p
+            return Err(InvalidSetting::new(
+                "estimator.gate_p",
+                format!(
+                    "estimator.gate_p = {}: must be within (0, 0.5)",
+                    self.gate_p
+                ),
             ));
         }
         if self.moving_speed < self.stationary_speed {
-            return Err(
-                "estimator.moving_speed must be ≥ estimator.stationary_speed (hysteresis)".into(),
-            );
+            return Err(InvalidSetting::new(
+                "estimator.moving_speed",
+                "estimator.moving_speed must be ≥ estimator.stationary_speed (hysteresis)",
+            ));
         }
         match (self.datum_lat_deg, self.datum_lon_deg) {
-            (Some(la), Some(lo)) if !(la.abs() <= 90.0 && lo.abs() <= 180.0) => Err(format!(
-                "estimator.datum_lat_deg/datum_lon_deg = {la}, {lo}: out of range"
-            )),
-            (Some(_), None) | (None, Some(_)) => {
-                Err("estimator.datum_lat_deg and estimator.datum_lon_deg go together".into())
+            (Some(la), Some(lo)) if !(la.abs() <= 90.0 && lo.abs() <= 180.0) => {
+                Err(InvalidSetting::new(
+                    "estimator.datum_lat_deg",
+                    format!("estimator.datum_lat_deg/datum_lon_deg = {la}, {lo}: out of range"),
+                ))
             }
+            (Some(_), None) | (None, Some(_)) => Err(InvalidSetting::new(
+                "estimator.datum_lat_deg",
+                "estimator.datum_lat_deg and estimator.datum_lon_deg go together",
+            )),
             _ => Ok(()),
         }
     }
@@ -350,19 +444,20 @@ impl FusionConfig {
         &mut self,
         mode: Option<&str>,
         dimensions: Option<u8>,
-    ) -> Result<(), String> {
+    ) -> Result<(), InvalidSetting> {
         if let Some(m) = mode {
-            self.mode = ModeSetting::parse(m).map_err(|e| format!("--mode {e}"))?;
+            self.mode = ModeSetting::parse(m)
+                .map_err(|e| InvalidSetting::new("--mode", format!("--mode {e}")))?;
         }
         if let Some(d) = dimensions {
-            self.dimensions = d;
+            self.dimensions = Dimensions::from_number(d).ok_or_else(|| {
+                InvalidSetting::new(
+                    "--dimensions",
+                    format!("--dimensions = {d}: must be 2 (planar) or 3 (strapdown)"),
+                )
+            })?;
         }
-        self.validate().map_err(|e| match dimensions {
-            Some(_) if e.starts_with("estimator.dimensions") => {
-                e.replacen("estimator.dimensions", "--dimensions", 1)
-            }
-            _ => e,
-        })
+        self.validate()
     }
 
     /// An IMU sample corrected with the configured calibration: (A·(f − b), ω − b_g), body FLU.
@@ -471,7 +566,12 @@ mod tests {
             wheelbase_m: -1.0,
             ..Default::default()
         };
-        assert!(c.validate().unwrap_err().contains("estimator.wheelbase_m"));
+        assert!(
+            c.validate()
+                .unwrap_err()
+                .message
+                .contains("estimator.wheelbase_m")
+        );
         let c = FusionConfig {
             datum_lat_deg: Some(40.0),
             ..Default::default()
@@ -479,11 +579,12 @@ mod tests {
         assert!(c.validate().is_err());
         let mut c = FusionConfig::default();
         c.imu_accel_matrix[1][1] = f64::NAN;
+        let e = c.validate().unwrap_err();
         assert!(
-            c.validate()
-                .unwrap_err()
-                .contains("estimator.imu_accel_matrix[1][1]")
+            e.message.contains("estimator.imu_accel_matrix[1][1]"),
+            "{e}"
         );
+        assert_eq!(e.key, "estimator.imu_accel_matrix");
     }
 
     #[test]

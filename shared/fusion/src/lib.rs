@@ -16,6 +16,6 @@ pub mod planar;
 pub mod stationary;
 pub mod strapdown;
 
-pub use config::{FusionConfig, ModeSetting};
+pub use config::{Dimensions, FusionConfig, InvalidSetting, ModeSetting};
 pub use estimator::{Estimator, Stats, UpdateStats};
 pub use trolley_msgs::Input;

@@ -5,6 +5,7 @@
 //! them; the planar filter runs the same drive for comparison.
 
 use nalgebra::{Matrix3, Vector3};
+use trolley_fusion::Dimensions;
 use trolley_fusion::strapdown::rotation_of;
 use trolley_fusion::{Estimator, FusionConfig, Input, ModeSetting};
 use trolley_geo::{Datum, GRAVITY};
@@ -158,7 +159,7 @@ fn run(dimensions: u8) -> Errors {
     let (truth, inputs) = drive(180.0, datum);
     let mut est = Estimator::new(FusionConfig {
         mode: ModeSetting::Raw,
-        dimensions,
+        dimensions: Dimensions::from_number(dimensions).unwrap(),
         datum_lat_deg: Some(datum.lat_deg),
         datum_lon_deg: Some(datum.lon_deg),
         datum_alt_m: Some(datum.alt_m),

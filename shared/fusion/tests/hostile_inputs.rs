@@ -3,6 +3,7 @@
 //! its state and every pose stay finite.
 
 use proptest::prelude::*;
+use trolley_fusion::Dimensions;
 use trolley_fusion::{Estimator, FusionConfig, Input};
 use trolley_msgs::{
     GnssFix, Header, ImuSample, InsSolution, VehicleState, gnss_valid, imu_valid, ins_flags,
@@ -114,7 +115,7 @@ proptest! {
         seq in proptest::collection::vec(input(), 1..400),
         dimensions in 2u8..=3,
     ) {
-        let mut est = Estimator::new(FusionConfig { dimensions, ..FusionConfig::default() });
+        let mut est = Estimator::new(FusionConfig { dimensions: Dimensions::from_number(dimensions).unwrap(), ..FusionConfig::default() });
         let mut t: i64 = 10_000_000_000;
         for (kind, v, dt) in seq {
             t = (t + dt).max(1);

@@ -8,6 +8,7 @@
 
 use nalgebra::{Rotation3, Vector3};
 use std::path::PathBuf;
+use trolley_fusion::Dimensions;
 use trolley_fusion::{Estimator, FusionConfig, Input, ModeSetting};
 use trolley_msgs::{
     GnssFix, Header, ImuSample, VehicleState, gnss_valid, imu_valid, vehicle_flags, vehicle_signal,
@@ -192,7 +193,7 @@ fn husky_bag_stands_still_during_its_stop() {
     for dims in [2u8, 3] {
         let mut est = Estimator::new(FusionConfig {
             mode: ModeSetting::Raw,
-            dimensions: dims,
+            dimensions: Dimensions::from_number(dims).unwrap(),
             gnss_lever_arm_m: [0.0, 0.0],
             ins_lever_arm_m: [0.0, 0.0],
             ..FusionConfig::default()

@@ -2,6 +2,7 @@
 //! the wire): accuracy against the INS and GNSS alone, standstill, outliers, outages, NaNs,
 //! late measurements, NIS consistency.
 
+use trolley_fusion::Dimensions;
 use trolley_fusion::{Estimator, FusionConfig, Input, ModeSetting};
 use trolley_msgs::{GnssFix, Header, InsSolution};
 use trolley_sim::sensors::{Event, SensorConfig, Sensors, TICK_S};
@@ -127,7 +128,7 @@ fn run(
 /// Mode `raw` with the filter of `dims` dimensions.
 fn raw(dims: u8) -> FusionConfig {
     FusionConfig {
-        dimensions: dims,
+        dimensions: Dimensions::from_number(dims).unwrap(),
         mode: ModeSetting::Raw,
         ..Default::default()
     }
@@ -160,7 +161,7 @@ fn ins_mode_beats_the_ins_on_the_campus_loop() {
             Scenario::campus_loop(),
             120.0,
             FusionConfig {
-                dimensions: dims,
+                dimensions: Dimensions::from_number(dims).unwrap(),
                 mode: ModeSetting::Ins,
                 ..Default::default()
             },
@@ -234,7 +235,7 @@ fn parked_ten_minutes_with_a_wandering_ins_the_pose_moves_less_than_a_centimetre
             scenario,
             625.0,
             FusionConfig {
-                dimensions: dims,
+                dimensions: Dimensions::from_number(dims).unwrap(),
                 ..Default::default()
             },
             sensors,
@@ -366,7 +367,7 @@ fn non_finite_inputs_are_refused_and_the_state_stays_finite() {
             Scenario::campus_loop(),
             30.0,
             FusionConfig {
-                dimensions: dims,
+                dimensions: Dimensions::from_number(dims).unwrap(),
                 ..Default::default()
             },
             SensorConfig::default(),

@@ -6,11 +6,14 @@
 //! * [`pacmod`]: the PacMOD driver core — CAN frames with their receive times →
 //!   [`trolley_msgs::VehicleState`] (protocol detection, burst coalescing, staleness);
 //! * [`captures`]: a recorded drive (serial capture, raw binary, `candump -L`) → time-ordered
-//!   [`trolley_msgs::Input`]s.
+//!   [`trolley_msgs::Input`]s;
+//! * [`record`]: the estimator's record format (inputs in the filter's order, publication
+//!   instants).
 //!
 //! The live drivers, `trolley replay`, `trolley calibrate`, the simulator's checks and the tests
 //! all call this code, so a capture replays exactly as the live drive ran.
 
 pub mod captures;
 pub mod pacmod;
+pub mod record;
 pub mod vn300;

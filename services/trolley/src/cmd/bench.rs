@@ -51,12 +51,10 @@ pub struct HopArgs {
 
 /// The child of the floor measurement: publishes `ImuSample`s stamped with CLOCK_MONOTONIC at
 /// the publish call, at `rate`, until SIGTERM.
-pub fn hop_publisher(args: &HopArgs, bus_cfg: &BusConfig) -> Result<(), String> {
-    let shutdown = Shutdown::install().map_err(|e| e.to_string())?;
-    let bus = Bus::open("bench_hop", bus_cfg).map_err(|e| e.to_string())?;
-    let mut publisher = bus
-        .publisher::<ImuSample>(Topic::Imu)
-        .map_err(|e| e.to_string())?;
+pub fn hop_publisher(args: &HopArgs, bus_cfg: &BusConfig) -> anyhow::Result<()> {
+    let shutdown = Shutdown::install()?;
+    let bus = Bus::open("bench_hop", bus_cfg)?;
+    let mut publisher = bus.publisher::<ImuSample>(Topic::Imu)?;
     let period = Duration::from_secs_f64(1.0 / args.rate);
     let start = Instant::now();
     let mut k = 0u32;
@@ -201,16 +199,16 @@ fn feed_sensors(mut pty: Pty, can: PathBuf, rate: f64, stop: Arc<AtomicBool>) {
 }
 
 /// Runs the benchmark.
-pub fn run_pipeline(args: &PipelineArgs) -> Result<PipelineReport, String> {
+pub fn run_pipeline(args: &PipelineArgs) -> anyhow::Result<PipelineReport> {
     if !(args.rate.is_finite() && (10.0..=5000.0).contains(&args.rate)) {
-        return Err(format!("--rate {}: must be within 10 … 5000 Hz", args.rate));
+        anyhow::bail!("--rate {}: must be within 10 … 5000 Hz", args.rate);
     }
-    let shutdown = Shutdown::install().map_err(|e| e.to_string())?;
+    let shutdown = Shutdown::install()?;
     let pid = std::process::id();
     let run_dir = PathBuf::from(format!("/tmp/tbench{pid}"));
-    std::fs::create_dir_all(&run_dir).map_err(|e| e.to_string())?;
+    std::fs::create_dir_all(&run_dir)?;
     let logs = run_dir.join("logs");
-    std::fs::create_dir_all(&logs).map_err(|e| e.to_string())?;
+    std::fs::create_dir_all(&logs)?;
     let domain = BusConfig {
         prefix: format!("bench{pid}_"),
         root: Some(format!("{}/", run_dir.display())),
@@ -221,14 +219,12 @@ pub fn run_pipeline(args: &PipelineArgs) -> Result<PipelineReport, String> {
     };
     let (link, sock) = (run_dir.join("vectornav"), run_dir.join("can.sock"));
     let est_cfg = run_dir.join("estimator.toml");
-    std::fs::write(&est_cfg, estimator_toml_for_sim("auto")).map_err(|e| e.to_string())?;
+    std::fs::write(&est_cfg, estimator_toml_for_sim("auto"))?;
     let p = |x: &Path| x.display().to_string();
     let s = |x: &str| x.to_string();
 
-    let bus = Bus::open("bench_consumer", &domain).map_err(|e| e.to_string())?;
-    let poses = bus
-        .subscriber::<Pose>(Topic::Pose)
-        .map_err(|e| e.to_string())?;
+    let bus = Bus::open("bench_consumer", &domain)?;
+    let poses = bus.subscriber::<Pose>(Topic::Pose)?;
     let pty = Pty::open(&link);
     let estimator = spawn(
         "estimator",
@@ -265,11 +261,9 @@ pub fn run_pipeline(args: &PipelineArgs) -> Result<PipelineReport, String> {
     let stop_hop = Arc::new(AtomicBool::new(false));
     let hop_thread = {
         let (hops, stop, domain) = (hops.clone(), stop_hop.clone(), hop_domain.clone());
-        std::thread::spawn(move || -> Result<(), String> {
-            let bus = Bus::open("bench_hop_rx", &domain).map_err(|e| e.to_string())?;
-            let sub = bus
-                .subscriber::<ImuSample>(Topic::Imu)
-                .map_err(|e| e.to_string())?;
+        std::thread::spawn(move || -> anyhow::Result<()> {
+            let bus = Bus::open("bench_hop_rx", &domain)?;
+            let sub = bus.subscriber::<ImuSample>(Topic::Imu)?;
             let inputs = [WaitInput {
                 listener: sub.listener(),
                 deadline: None,
@@ -287,8 +281,8 @@ pub fn run_pipeline(args: &PipelineArgs) -> Result<PipelineReport, String> {
                 } else {
                     Flow::Continue
                 }
-            })
-            .map_err(|e| e.to_string())
+            })?;
+            Ok(())
         })
     };
 
@@ -332,8 +326,7 @@ pub fn run_pipeline(args: &PipelineArgs) -> Result<PipelineReport, String> {
                 Flow::Continue
             }
         },
-    )
-    .map_err(|e| e.to_string())?;
+    )?;
     let seconds = started.elapsed().as_secs_f64();
     let processes: Vec<ProcessCost> = procs
         .iter()

@@ -3,6 +3,7 @@
 //! live status line, then a summary against the truth.
 
 use crate::cmd::replay::{POSES_HEADER, load_inputs, pose_row, replay};
+use anyhow::Context;
 use std::collections::VecDeque;
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -11,7 +12,7 @@ use std::time::{Duration, Instant};
 use trolley_bus::process::Shutdown;
 use trolley_bus::wait::{self, Input as WaitInput};
 use trolley_bus::{Bus, BusConfig, Flow, ProcessName, Topic, Wake};
-use trolley_fusion::{FusionConfig, ModeSetting};
+use trolley_fusion::{Dimensions, FusionConfig, ModeSetting};
 use trolley_msgs::{Health, Pose, now_monotonic_ns, pose_inputs};
 use trolley_pacmod_proto::vehicle::VehicleConfig;
 use trolley_sim::sensors::SensorConfig;
@@ -50,17 +51,13 @@ pub struct ConsumerArgs {
 
 /// The pose consumer: writes every pose and the end-to-end latency of each newly included input
 /// (driver receipt of the packet → this process holding the pose).
-pub fn consume(args: &ConsumerArgs, bus_cfg: &BusConfig) -> Result<(), String> {
-    let shutdown = Shutdown::install().map_err(|e| e.to_string())?;
-    let bus = Bus::open("pose_consumer", bus_cfg).map_err(|e| e.to_string())?;
-    let sub = bus
-        .subscriber::<Pose>(Topic::Pose)
-        .map_err(|e| e.to_string())?;
-    let mut csv =
-        std::io::BufWriter::new(std::fs::File::create(&args.out).map_err(|e| e.to_string())?);
-    let mut lat =
-        std::io::BufWriter::new(std::fs::File::create(&args.latency).map_err(|e| e.to_string())?);
-    writeln!(csv, "{POSES_HEADER}").map_err(|e| e.to_string())?;
+pub fn consume(args: &ConsumerArgs, bus_cfg: &BusConfig) -> anyhow::Result<()> {
+    let shutdown = Shutdown::install()?;
+    let bus = Bus::open("pose_consumer", bus_cfg)?;
+    let sub = bus.subscriber::<Pose>(Topic::Pose)?;
+    let mut csv = std::io::BufWriter::new(std::fs::File::create(&args.out)?);
+    let mut lat = std::io::BufWriter::new(std::fs::File::create(&args.latency)?);
+    writeln!(csv, "{POSES_HEADER}")?;
     let mut seen = [u64::MAX; 4];
     let inputs = [WaitInput {
         listener: sub.listener(),
@@ -91,10 +88,9 @@ pub fn consume(args: &ConsumerArgs, bus_cfg: &BusConfig) -> Result<(), String> {
             });
         }
         Flow::Continue
-    })
-    .map_err(|e| e.to_string())?;
-    csv.flush().map_err(|e| e.to_string())?;
-    lat.flush().map_err(|e| e.to_string())?;
+    })?;
+    csv.flush()?;
+    lat.flush()?;
     Ok(())
 }
 
@@ -110,21 +106,21 @@ pub(crate) fn spawn(
     args: &[String],
     domain: &BusConfig,
     logs: &Path,
-) -> Result<Proc, String> {
-    let exe = std::env::current_exe().map_err(|e| e.to_string())?;
-    let log = std::fs::File::create(logs.join(format!("{name}.log"))).map_err(|e| e.to_string())?;
+) -> anyhow::Result<Proc> {
+    let exe = std::env::current_exe()?;
+    let log = std::fs::File::create(logs.join(format!("{name}.log")))?;
     let mut cmd = Command::new(exe);
     cmd.args(args)
         .stdin(Stdio::null())
         .stdout(Stdio::null())
         .stderr(log);
     domain.apply_to(&mut cmd);
-    let child = cmd.spawn().map_err(|e| format!("spawn {name}: {e}"))?;
+    let child = cmd.spawn().with_context(|| format!("spawn {name}"))?;
     Ok(Proc { name, child })
 }
 
 /// `trolley-pacmod` on the unix CAN socket `sock`, once the socket exists (at most 10 s).
-pub(crate) fn spawn_pacmod(sock: &Path, domain: &BusConfig, logs: &Path) -> Result<Proc, String> {
+pub(crate) fn spawn_pacmod(sock: &Path, domain: &BusConfig, logs: &Path) -> anyhow::Result<Proc> {
     let p = spawn(
         "pacmod",
         &[
@@ -181,14 +177,14 @@ fn s(v: impl ToString) -> String {
 }
 
 /// Runs the demo.
-pub fn run(args: &DemoArgs) -> Result<(), String> {
-    let shutdown = Shutdown::install().map_err(|e| e.to_string())?;
+pub fn run(args: &DemoArgs) -> anyhow::Result<()> {
+    let shutdown = Shutdown::install()?;
     let out = &args.out;
     let logs = out.join("logs");
-    std::fs::create_dir_all(&logs).map_err(|e| format!("--out {}: {e}", out.display()))?;
+    std::fs::create_dir_all(&logs).with_context(|| format!("--out {}", out.display()))?;
     let pid = std::process::id();
     let run_dir = PathBuf::from(format!("/tmp/tdemo{pid}"));
-    std::fs::create_dir_all(&run_dir).map_err(|e| e.to_string())?;
+    std::fs::create_dir_all(&run_dir)?;
     let domain = BusConfig {
         prefix: format!("demo{pid}_"),
         root: Some(format!("{}/", run_dir.display())),
@@ -197,17 +193,15 @@ pub fn run(args: &DemoArgs) -> Result<(), String> {
 
     let est_cfg = estimator_toml_for_sim(&args.mode);
     let est_path = out.join("estimator.toml");
-    std::fs::write(&est_path, &est_cfg).map_err(|e| e.to_string())?;
-    let fusion: FusionConfig =
-        trolley_bus::process::parse_toml::<trolley_estimator::EstimatorConfig>(&est_cfg)
-            .map_err(|e| format!("--mode: {e}"))?
-            .estimator;
-    fusion.validate()?;
+    std::fs::write(&est_path, &est_cfg)?;
+    let fusion: FusionConfig = trolley_config::parse::<trolley_config::TrolleyConfig>(&est_cfg)
+        .context("--mode")
+        .map_err(trolley_bus::process::usage)?
+        .estimator;
+    fusion.validate().map_err(trolley_bus::process::usage)?;
 
-    let bus = Bus::open("demo", &domain).map_err(|e| e.to_string())?;
-    let poses = bus
-        .subscriber::<Pose>(Topic::Pose)
-        .map_err(|e| e.to_string())?;
+    let bus = Bus::open("demo", &domain)?;
+    let poses = bus.subscriber::<Pose>(Topic::Pose)?;
     let health = [
         ProcessName::Vn300,
         ProcessName::Pacmod,
@@ -216,12 +210,7 @@ pub fn run(args: &DemoArgs) -> Result<(), String> {
     ]
     .map(|p| bus.subscriber::<Health>(Topic::Health(p)));
     let [h_vn, h_pm, h_est, h_sim] = health;
-    let (h_vn, h_pm, h_est, h_sim) = (
-        h_vn.map_err(|e| e.to_string())?,
-        h_pm.map_err(|e| e.to_string())?,
-        h_est.map_err(|e| e.to_string())?,
-        h_sim.map_err(|e| e.to_string())?,
-    );
+    let (h_vn, h_pm, h_est, h_sim) = (h_vn?, h_pm?, h_est?, h_sim?);
 
     let p = |x: &Path| x.display().to_string();
     let mut consumer = spawn(
@@ -361,7 +350,10 @@ pub fn run(args: &DemoArgs) -> Result<(), String> {
         VehicleConfig::default(),
     )?;
     // The raw mode, offline, with the planar and with the 3D filter.
-    for (file, dimensions) in [("poses_raw.csv", 2), ("poses_raw_3d.csv", 3)] {
+    for (file, dimensions) in [
+        ("poses_raw.csv", Dimensions::Planar),
+        ("poses_raw_3d.csv", Dimensions::Spatial),
+    ] {
         let raw = replay(
             &inputs,
             FusionConfig {
@@ -370,7 +362,7 @@ pub fn run(args: &DemoArgs) -> Result<(), String> {
                 ..fusion.clone()
             },
         );
-        std::fs::write(out.join(file), &raw).map_err(|e| e.to_string())?;
+        std::fs::write(out.join(file), &raw)?;
     }
     crate::report::report(out, args.seconds, est_health.as_ref())
 }

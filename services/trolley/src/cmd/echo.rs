@@ -1,11 +1,11 @@
 //! `trolley echo <topic>`: each sample as one JSON line on stdout.
 
-use crate::config::CliConfig;
 use std::io::Write;
 use std::time::{Duration, Instant};
 use trolley_bus::process::Shutdown;
 use trolley_bus::wait::{self, Input};
 use trolley_bus::{Bus, Flow, Topic, TopicVisitor, Wake};
+use trolley_config::TrolleyConfig;
 use trolley_msgs::Message;
 
 /// Arguments of `trolley echo`.
@@ -22,9 +22,9 @@ pub struct Args {
 }
 
 /// Runs the command.
-pub fn run(config: &CliConfig, args: Args) -> Result<(), String> {
-    let bus = Bus::open("trolley_echo", &config.bus()).map_err(|e| e.to_string())?;
-    let shutdown = Shutdown::install().map_err(|e| e.to_string())?;
+pub fn run(config: &TrolleyConfig, args: Args) -> anyhow::Result<()> {
+    let bus = Bus::open("trolley_echo", &config.bus.domain())?;
+    let shutdown = Shutdown::install()?;
     args.topic.visit(Echo {
         bus: &bus,
         args: &args,
@@ -39,10 +39,10 @@ struct Echo<'a> {
 }
 
 impl TopicVisitor for Echo<'_> {
-    type Output = Result<(), String>;
+    type Output = anyhow::Result<()>;
 
     fn visit<T: Message>(self, topic: Topic) -> Self::Output {
-        let sub = self.bus.subscriber::<T>(topic).map_err(|e| e.to_string())?;
+        let sub = self.bus.subscriber::<T>(topic)?;
         let stdout = std::io::stdout();
         let mut out = std::io::BufWriter::new(stdout.lock());
         let limit = self.args.count.unwrap_or(u64::MAX);
@@ -64,7 +64,7 @@ impl TopicVisitor for Echo<'_> {
                 }
             });
             if let Err(e) = r {
-                failure = Some(e.to_string());
+                failure = Some(anyhow::Error::from(e));
                 return Flow::Stop;
             }
             let _ = out.flush();
@@ -86,8 +86,7 @@ impl TopicVisitor for Echo<'_> {
             Wake::Data(_) => print_all(&mut out),
             _ if end.is_some_and(|e| Instant::now() >= e) => Flow::Stop,
             _ => print_all(&mut out),
-        })
-        .map_err(|e| e.to_string())?;
+        })?;
         failure.map_or(Ok(()), Err)
     }
 }

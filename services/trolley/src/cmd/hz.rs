@@ -1,11 +1,11 @@
 //! `trolley hz <topic>`: rate, period statistics and sample age, refreshed once a second.
 
-use crate::config::CliConfig;
 use std::collections::VecDeque;
 use std::time::{Duration, Instant};
 use trolley_bus::process::Shutdown;
 use trolley_bus::wait::{self, Input};
 use trolley_bus::{Bus, Flow, Topic, TopicVisitor, Wake};
+use trolley_config::TrolleyConfig;
 use trolley_msgs::{Message, now_monotonic_ns};
 
 /// Arguments of `trolley hz`.
@@ -95,9 +95,9 @@ impl RateWindow {
 }
 
 /// Runs the command.
-pub fn run(config: &CliConfig, args: Args) -> Result<(), String> {
-    let bus = Bus::open("trolley_hz", &config.bus()).map_err(|e| e.to_string())?;
-    let shutdown = Shutdown::install().map_err(|e| e.to_string())?;
+pub fn run(config: &TrolleyConfig, args: Args) -> anyhow::Result<()> {
+    let bus = Bus::open("trolley_hz", &config.bus.domain())?;
+    let shutdown = Shutdown::install()?;
     args.topic.visit(Hz {
         bus: &bus,
         args: &args,
@@ -112,10 +112,10 @@ struct Hz<'a> {
 }
 
 impl TopicVisitor for Hz<'_> {
-    type Output = Result<(), String>;
+    type Output = anyhow::Result<()>;
 
     fn visit<T: Message>(self, topic: Topic) -> Self::Output {
-        let sub = self.bus.subscriber::<T>(topic).map_err(|e| e.to_string())?;
+        let sub = self.bus.subscriber::<T>(topic)?;
         let mut window = RateWindow::new(self.args.window);
         let mut last_stamp_ns: Option<u64> = None;
         let mut reports = 0u64;
@@ -143,7 +143,7 @@ impl TopicVisitor for Hz<'_> {
                 });
                 started = true;
                 if let Err(e) = r {
-                    failure = Some(e.to_string());
+                    failure = Some(anyhow::Error::from(e));
                     return Flow::Stop;
                 }
             }
@@ -160,8 +160,7 @@ impl TopicVisitor for Hz<'_> {
             } else {
                 Flow::Continue
             }
-        })
-        .map_err(|e| e.to_string())?;
+        })?;
         failure.map_or(Ok(()), Err)
     }
 }

@@ -2,9 +2,11 @@
 //! (contract: `t`, `id`, `msg`, then the DBC signal names in snake_case with physical values,
 //! flags as booleans); malformed frames reported on stderr; a summary line at the end.
 
+use anyhow::Context;
 use serde_json::{Map, Value};
 use std::io::Write;
 use std::path::PathBuf;
+use trolley_bus::process::usage;
 use trolley_capture::candump;
 use trolley_pacmod_proto::{DecodeError, Detection, Detector, Profile, Protocol, decode};
 
@@ -37,14 +39,14 @@ pub fn choose_profile(
     records: &[candump::Record],
     protocol: ProtocolArg,
     dbc: Option<&str>,
-) -> Result<Profile, String> {
+) -> anyhow::Result<Profile> {
     if let Some(v) = dbc {
         let p = Profile::from_dbc(v)
-            .ok_or_else(|| format!("--dbc {v}: not a known PacMOD DBC version"))?;
+            .ok_or_else(|| usage(anyhow::anyhow!("--dbc {v}: not a known PacMOD DBC version")))?;
         if protocol == ProtocolArg::Pacmod2 && p.protocol() != Protocol::Pacmod2 {
-            return Err(format!(
+            return Err(usage(anyhow::anyhow!(
                 "--dbc {v} is a PacMOD 3 version, but --protocol pacmod2"
-            ));
+            )));
         }
         return Ok(p);
     }
@@ -67,15 +69,17 @@ pub fn choose_profile(
         (ProtocolArg::Pacmod3, Some(p)) if p.protocol() == Protocol::Pacmod3 => Ok(p),
         (ProtocolArg::Pacmod3, _) => Ok(Profile::Pacmod3V12_3_0),
         (_, Some(p)) => Ok(p),
-        (_, None) => Err("no PacMOD reports found to detect the protocol (use --protocol)".into()),
+        (_, None) => Err(anyhow::anyhow!(
+            "no PacMOD reports found to detect the protocol (use --protocol)"
+        )),
     }
 }
 
 /// Runs the command.
-pub fn run(args: Args) -> Result<(), String> {
+pub fn run(args: Args) -> anyhow::Result<()> {
     let text =
-        std::fs::read_to_string(&args.file).map_err(|e| format!("{}: {e}", args.file.display()))?;
-    let records = candump::read_all(&text).map_err(|e| format!("{}: {e}", args.file.display()))?;
+        std::fs::read_to_string(&args.file).with_context(|| format!("{}", args.file.display()))?;
+    let records = candump::read_all(&text).with_context(|| format!("{}", args.file.display()))?;
     let profile = choose_profile(&records, args.protocol, args.dbc.as_deref())?;
     eprintln!("protocol {:?} (DBC {})", profile.protocol(), profile.dbc());
     let stdout = std::io::stdout();

@@ -19,6 +19,6 @@ pub struct PlotArgs {
 }
 
 /// Runs the command.
-pub fn run(a: &PlotArgs) -> Result<(), String> {
+pub fn run(a: &PlotArgs) -> anyhow::Result<()> {
     crate::report::plot_files(&a.poses, a.truth.as_deref(), a.sensors.as_deref(), &a.out)
 }

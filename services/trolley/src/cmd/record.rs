@@ -1,18 +1,19 @@
 //! `trolley record --out FILE [--seconds S]`: a recording of the live bus — every IMU sample,
 //! GNSS fix, INS solution and vehicle state in the order this process received them, and the
 //! publication instant of every pose the live estimator published — in the estimator's record
-//! format (`trolley_estimator::record`). `trolley replay --record FILE` runs the estimator over
+//! format (`trolley_ingest::record`). `trolley replay --record FILE` runs the estimator over
 //! it; its poses match the live ones closely but not bit for bit, because this process and
 //! the estimator see the inputs interleave differently (the estimator's own `--record` is the
 //! exact one).
 
+use anyhow::Context;
 use std::io::Write;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 use trolley_bus::process::Shutdown;
 use trolley_bus::wait::{self, Input as WaitInput};
 use trolley_bus::{Bus, BusConfig, Flow, Topic};
-use trolley_estimator::record::{Event, RECORD_MAGIC};
+use trolley_ingest::record::{Event, RECORD_MAGIC};
 use trolley_msgs::{GnssFix, ImuSample, InsSolution, Pose, VehicleState};
 
 /// Arguments of `trolley record`.
@@ -39,19 +40,18 @@ fn publish_event(p: &Pose) -> Event {
 }
 
 /// Records until `--seconds` or SIGINT/SIGTERM; prints what it wrote.
-pub fn run(args: &RecordArgs, bus_cfg: &BusConfig) -> Result<(), String> {
-    let shutdown = Shutdown::install().map_err(|e| e.to_string())?;
-    let bus = Bus::open("recorder", bus_cfg).map_err(|e| e.to_string())?;
-    let e = |e: trolley_bus::BusError| e.to_string();
-    let imu = bus.subscriber::<ImuSample>(Topic::Imu).map_err(e)?;
-    let gnss = bus.subscriber::<GnssFix>(Topic::Gnss).map_err(e)?;
-    let ins = bus.subscriber::<InsSolution>(Topic::Ins).map_err(e)?;
-    let vehicle = bus.subscriber::<VehicleState>(Topic::Vehicle).map_err(e)?;
-    let poses = bus.subscriber::<Pose>(Topic::Pose).map_err(e)?;
+pub fn run(args: &RecordArgs, bus_cfg: &BusConfig) -> anyhow::Result<()> {
+    let shutdown = Shutdown::install()?;
+    let bus = Bus::open("recorder", bus_cfg)?;
+    let imu = bus.subscriber::<ImuSample>(Topic::Imu)?;
+    let gnss = bus.subscriber::<GnssFix>(Topic::Gnss)?;
+    let ins = bus.subscriber::<InsSolution>(Topic::Ins)?;
+    let vehicle = bus.subscriber::<VehicleState>(Topic::Vehicle)?;
+    let poses = bus.subscriber::<Pose>(Topic::Pose)?;
     let file = std::fs::File::create(&args.out)
-        .map_err(|e| format!("--out {}: {e}", args.out.display()))?;
+        .with_context(|| format!("--out {}", args.out.display()))?;
     let mut w = std::io::BufWriter::new(file);
-    writeln!(w, "{RECORD_MAGIC}").map_err(|e| e.to_string())?;
+    writeln!(w, "{RECORD_MAGIC}")?;
     let inputs = [
         imu.listener(),
         gnss.listener(),
@@ -82,9 +82,8 @@ pub fn run(args: &RecordArgs, bus_cfg: &BusConfig) -> Result<(), String> {
         } else {
             Flow::Continue
         }
-    })
-    .map_err(|e| e.to_string())?;
-    w.flush().map_err(|e| e.to_string())?;
+    })?;
+    w.flush()?;
     eprintln!(
         "recorded {} IMU, {} GNSS, {} INS, {} vehicle, {} poses → {}",
         counts[0],

@@ -3,10 +3,12 @@
 //! inputs are ordered by (time, source priority, arrival); poses are written every 10 ms of
 //! data time; the same input gives byte-identical `poses.csv`.
 
+use anyhow::Context;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 use trolley_fusion::{Estimator, FusionConfig, Input};
 use trolley_ingest::captures;
+use trolley_ingest::record::Event;
 use trolley_msgs::{Pose, PoseMode, pose_flags};
 use trolley_pacmod_proto::vehicle::VehicleConfig;
 
@@ -77,14 +79,29 @@ pub struct ReplayArgs {
 
 /// Replays a record of a live run: the live `poses.csv`, row for row (the consumer's rows are
 /// stamped with each pose's real time).
-pub fn replay_record(text: &str, cfg: FusionConfig) -> Result<String, String> {
+pub fn replay_record(text: &str, cfg: FusionConfig) -> anyhow::Result<String> {
     let mut est = Estimator::new(cfg);
     let mut out = String::from(POSES_HEADER);
     out.push('\n');
-    trolley_estimator::record::replay(text, &mut est, |p| {
-        out.push_str(&pose_row(p.header.host_real_ns as f64 * 1e-9, p));
-        out.push('\n');
-    })?;
+    for (n, line) in text.lines().enumerate() {
+        let Some(ev) = Event::parse(line) else {
+            continue;
+        };
+        let ev = ev.with_context(|| format!("line {}", n + 1))?;
+        match ev {
+            Event::Publish { mono_ns, real_ns } => {
+                if let Some(p) = est.publication(mono_ns, real_ns) {
+                    out.push_str(&pose_row(p.header.host_real_ns as f64 * 1e-9, &p));
+                    out.push('\n');
+                }
+            }
+            input => {
+                if let Some(i) = input.as_input() {
+                    est.push(&i);
+                }
+            }
+        }
+    }
     Ok(out)
 }
 
@@ -94,19 +111,19 @@ pub fn load_inputs(
     vn300: Option<&Path>,
     can: Option<&Path>,
     vehicle: VehicleConfig,
-) -> Result<Vec<Input>, String> {
+) -> anyhow::Result<Vec<Input>> {
     let mut inputs: Vec<Input> = Vec::new();
     if let Some(path) = vn300 {
-        let data = std::fs::read(path).map_err(|e| format!("--vn300 {}: {e}", path.display()))?;
-        inputs = captures::vn300_inputs(&data)
-            .map_err(|e| format!("--vn300 {}: {e}", path.display()))?;
+        let data = std::fs::read(path).with_context(|| format!("--vn300 {}", path.display()))?;
+        inputs =
+            captures::vn300_inputs(&data).with_context(|| format!("--vn300 {}", path.display()))?;
     }
     if let Some(path) = can {
         let text =
-            std::fs::read_to_string(path).map_err(|e| format!("--can {}: {e}", path.display()))?;
+            std::fs::read_to_string(path).with_context(|| format!("--can {}", path.display()))?;
         inputs.extend(
             captures::can_inputs(&text, vehicle)
-                .map_err(|e| format!("--can {}: {e}", path.display()))?,
+                .with_context(|| format!("--can {}", path.display()))?,
         );
     }
     captures::order_by_time(&mut inputs);
@@ -148,24 +165,26 @@ pub fn run(
     cfg: FusionConfig,
     vehicle: VehicleConfig,
     bus: &trolley_bus::BusConfig,
-) -> Result<(), String> {
+) -> anyhow::Result<()> {
     if let Some(path) = &args.record {
         let text = std::fs::read_to_string(path)
-            .map_err(|e| format!("--record {}: {e}", path.display()))?;
+            .with_context(|| format!("--record {}", path.display()))?;
         let csv =
-            replay_record(&text, cfg).map_err(|e| format!("--record {}: {e}", path.display()))?;
-        std::fs::write(&args.out, csv).map_err(|e| format!("--out {}: {e}", args.out.display()))?;
+            replay_record(&text, cfg).with_context(|| format!("--record {}", path.display()))?;
+        std::fs::write(&args.out, csv).with_context(|| format!("--out {}", args.out.display()))?;
         return Ok(());
     }
     if args.vn300.is_none() && args.can.is_none() {
-        return Err("give --vn300 and/or --can, or --record".into());
+        return Err(trolley_bus::process::usage(anyhow::anyhow!(
+            "give --vn300 and/or --can, or --record"
+        )));
     }
     let inputs = load_inputs(args.vn300.as_deref(), args.can.as_deref(), vehicle)?;
     let csv = replay(&inputs, cfg);
-    std::fs::write(&args.out, csv).map_err(|e| format!("--out {}: {e}", args.out.display()))?;
+    std::fs::write(&args.out, csv).with_context(|| format!("--out {}", args.out.display()))?;
     eprintln!("replayed {} inputs", inputs.len());
     if args.realtime {
-        let shutdown = trolley_bus::process::Shutdown::install().map_err(|e| e.to_string())?;
+        let shutdown = trolley_bus::process::Shutdown::install()?;
         let sent = publish_realtime(&inputs, bus, &shutdown)?;
         eprintln!("published {sent} inputs in real time");
     }
@@ -179,14 +198,13 @@ pub fn publish_realtime(
     inputs: &[Input],
     domain: &trolley_bus::BusConfig,
     shutdown: &trolley_bus::process::Shutdown,
-) -> Result<usize, String> {
+) -> anyhow::Result<usize> {
     use trolley_bus::{Bus, Topic};
-    let e = |e: trolley_bus::BusError| e.to_string();
-    let bus = Bus::open("replay", domain).map_err(e)?;
-    let mut imu = bus.publisher(Topic::Imu).map_err(e)?;
-    let mut gnss = bus.publisher(Topic::Gnss).map_err(e)?;
-    let mut ins = bus.publisher(Topic::Ins).map_err(e)?;
-    let mut vehicle = bus.publisher(Topic::Vehicle).map_err(e)?;
+    let bus = Bus::open("replay", domain)?;
+    let mut imu = bus.publisher(Topic::Imu)?;
+    let mut gnss = bus.publisher(Topic::Gnss)?;
+    let mut ins = bus.publisher(Topic::Ins)?;
+    let mut vehicle = bus.publisher(Topic::Vehicle)?;
     let Some(first) = inputs.first().map(|i| i.header().host_mono_ns) else {
         return Ok(0);
     };
@@ -218,8 +236,7 @@ pub fn publish_realtime(
             Input::Gnss(m) => gnss.publish(m),
             Input::Ins(m) => ins.publish(m),
             Input::Vehicle(m) => vehicle.publish(m),
-        }
-        .map_err(e)?;
+        }?;
         sent += 1;
     }
     Ok(sent)

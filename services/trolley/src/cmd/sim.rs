@@ -4,6 +4,7 @@
 //! CSV, and the CAN capture (`candump -L`).
 
 use crate::pty::{Pty, readable};
+use anyhow::Context;
 use std::fs::File;
 use std::io::{BufWriter, Read, Write};
 use std::os::unix::net::UnixDatagram;
@@ -116,12 +117,12 @@ struct Logs {
 }
 
 impl Logs {
-    fn create(dir: &Path, with_vn300: bool) -> Result<Self, String> {
-        std::fs::create_dir_all(dir).map_err(|e| format!("--out {}: {e}", dir.display()))?;
+    fn create(dir: &Path, with_vn300: bool) -> anyhow::Result<Self> {
+        std::fs::create_dir_all(dir).with_context(|| format!("--out {}", dir.display()))?;
         let create = |name: &str| {
             File::create(dir.join(name))
                 .map(BufWriter::new)
-                .map_err(|e| format!("{name}: {e}"))
+                .with_context(|| name.to_string())
         };
         let mut logs = Logs {
             pacmod: Profile::Pacmod3V12_3_0,
@@ -137,8 +138,8 @@ impl Logs {
             last_gnss_err: 0.0,
             frames: 0,
         };
-        writeln!(logs.truth, "t,lat,lon,alt,east,north,up,yaw,speed").map_err(|e| e.to_string())?;
-        writeln!(logs.sensors, "t,source,east,north,error").map_err(|e| e.to_string())?;
+        writeln!(logs.truth, "t,lat,lon,alt,east,north,up,yaw,speed")?;
+        writeln!(logs.sensors, "t,source,east,north,error")?;
         Ok(logs)
     }
 
@@ -215,12 +216,12 @@ impl Logs {
         let _ = writeln!(self.can, "{}", candump::format_line(t, "can0", f));
     }
 
-    fn finish(mut self) -> Result<(), String> {
+    fn finish(mut self) -> anyhow::Result<()> {
         for f in [&mut self.truth, &mut self.sensors, &mut self.can]
             .into_iter()
             .chain(self.vn300.as_mut())
         {
-            f.flush().map_err(|e| e.to_string())?;
+            f.flush()?;
         }
         Ok(())
     }
@@ -240,11 +241,11 @@ fn world_with(scenario: Scenario, seed: u64) -> (World, Sensors) {
 }
 
 /// A scenario from a TOML file; the error names the file and the problem.
-pub fn load_scenario(path: &Path) -> Result<Scenario, String> {
+pub fn load_scenario(path: &Path) -> anyhow::Result<Scenario> {
     let text =
-        std::fs::read_to_string(path).map_err(|e| format!("--scenario {}: {e}", path.display()))?;
+        std::fs::read_to_string(path).with_context(|| format!("--scenario {}", path.display()))?;
     let s: Scenario =
-        toml::from_str(&text).map_err(|e| format!("--scenario {}: {e}", path.display()))?;
+        toml::from_str(&text).with_context(|| format!("--scenario {}", path.display()))?;
     if s.segments.is_empty()
         || s.segments.iter().any(|g| {
             !(g.seconds > 0.0
@@ -253,10 +254,10 @@ pub fn load_scenario(path: &Path) -> Result<Scenario, String> {
                 && g.steering.is_finite())
         })
     {
-        return Err(format!(
+        anyhow::bail!(
             "--scenario {}: needs segments with positive seconds and finite speed and steering",
             path.display()
-        ));
+        );
     }
     Ok(s)
 }
@@ -280,7 +281,7 @@ pub fn write_offline(
     seconds: f64,
     world: World,
     sensors: Sensors,
-) -> Result<(), String> {
+) -> anyhow::Result<()> {
     write_offline_with(dir, seconds, world, sensors, Profile::Pacmod3V12_3_0)
 }
 
@@ -291,7 +292,7 @@ pub fn write_offline_with(
     mut world: World,
     mut sensors: Sensors,
     pacmod: Profile,
-) -> Result<(), String> {
+) -> anyhow::Result<()> {
     let mut logs = Logs::create(dir, true)?;
     logs.pacmod = pacmod;
     let datum = sensors.datum();
@@ -312,14 +313,14 @@ pub fn write_offline_with(
         {
             line.clear();
             line.push_str(&serial::format_line(t, "vn300", &bytes));
-            writeln!(cap, "{line}").map_err(|e| e.to_string())?;
+            writeln!(cap, "{line}")?;
         }
     }
     logs.finish()
 }
 
 /// Runs the simulator until `seconds` have passed or shutdown (or, with `--fast`, offline).
-pub fn run(args: &SimArgs, bus_cfg: &BusConfig, shutdown: &Shutdown) -> Result<(), String> {
+pub fn run(args: &SimArgs, bus_cfg: &BusConfig, shutdown: &Shutdown) -> anyhow::Result<()> {
     let scenario = match &args.scenario {
         Some(p) => load_scenario(p)?,
         None => Scenario::campus_loop(),
@@ -345,19 +346,17 @@ fn run_live(
     shutdown: &Shutdown,
     mut world: World,
     mut sensors: Sensors,
-) -> Result<(), String> {
+) -> anyhow::Result<()> {
     let mut logs = Logs::create(&args.out, false)?;
     logs.pacmod = profile_of(args.pacmod);
     let pty = Pty::open(vn300);
-    let writer = Arc::new(Mutex::new(
-        pty.master.try_clone().map_err(|e| e.to_string())?,
-    ));
+    let writer = Arc::new(Mutex::new(pty.master.try_clone()?));
     let streaming = Arc::new(AtomicBool::new(true));
     let stop = Arc::new(AtomicBool::new(false));
     let responder = spawn_responder(pty.master, writer.clone(), streaming.clone(), stop.clone());
-    let can = UnixDatagram::unbound().map_err(|e| e.to_string())?;
-    let bus = Bus::open("sim", bus_cfg).map_err(|e| e.to_string())?;
-    let mut health = HealthReporter::new(&bus, ProcessName::Sim).map_err(|e| e.to_string())?;
+    let can = UnixDatagram::unbound()?;
+    let bus = Bus::open("sim", bus_cfg)?;
+    let mut health = HealthReporter::new(&bus, ProcessName::Sim)?;
     let datum = sensors.datum();
     let scfg = sensors.cfg;
     let start = Instant::now();

@@ -1,7 +1,7 @@
 //! `trolley topics`: the services that exist, with publisher and subscriber counts.
 
-use crate::config::CliConfig;
 use trolley_bus::{Bus, Topic};
+use trolley_config::TrolleyConfig;
 
 /// Arguments of `trolley topics`.
 #[derive(clap::Args, Debug)]
@@ -15,9 +15,9 @@ pub struct Args {
 }
 
 /// Runs the command.
-pub fn run(config: &CliConfig, args: Args) -> Result<(), String> {
-    let bus = Bus::open("trolley_topics", &config.bus()).map_err(|e| e.to_string())?;
-    let existing = bus.list_services().map_err(|e| e.to_string())?;
+pub fn run(config: &TrolleyConfig, args: Args) -> anyhow::Result<()> {
+    let bus = Bus::open("trolley_topics", &config.bus.domain())?;
+    let existing = bus.list_services()?;
     let exists = |name: &str| existing.iter().any(|(n, _)| n == name);
     if !args.json {
         println!(

@@ -1,6 +1,7 @@
 //! `trolley vn300 decode FILE`: one JSON object per valid binary packet (contract: JSON Lines,
 //! wire units, field names of the spec in snake_case), a summary line on stderr.
 
+use anyhow::Context;
 use serde::Serialize;
 use std::io::Write;
 use std::path::PathBuf;
@@ -24,9 +25,9 @@ struct Line<'a> {
 }
 
 /// Runs the command.
-pub fn run(args: Args) -> Result<(), String> {
-    let data = std::fs::read(&args.file).map_err(|e| format!("{}: {e}", args.file.display()))?;
-    let chunks = serial::read_all(&data).map_err(|e| format!("{}: {e}", args.file.display()))?;
+pub fn run(args: Args) -> anyhow::Result<()> {
+    let data = std::fs::read(&args.file).with_context(|| format!("{}", args.file.display()))?;
+    let chunks = serial::read_all(&data).with_context(|| format!("{}", args.file.display()))?;
     let stdout = std::io::stdout();
     let mut out = std::io::BufWriter::new(stdout.lock());
     let mut framer = Framer::new();
@@ -45,8 +46,8 @@ pub fn run(args: Args) -> Result<(), String> {
                     packet: &packet,
                 };
                 if let Err(e) = serde_json::to_writer(&mut out, &line)
-                    .map_err(|e| e.to_string())
-                    .and_then(|_| writeln!(out).map_err(|e| e.to_string()))
+                    .map_err(std::io::Error::from)
+                    .and_then(|_| writeln!(out))
                 {
                     write_error = Some(e);
                 }
@@ -61,9 +62,9 @@ pub fn run(args: Args) -> Result<(), String> {
     let last_t = chunks.last().and_then(|c| c.t).map(|m| m.as_secs_f64());
     framer.flush(|f| emit(last_t, f));
     if let Some(e) = write_error
-        && !e.contains("Broken pipe")
+        && e.kind() != std::io::ErrorKind::BrokenPipe
     {
-        return Err(format!("stdout: {e}"));
+        return Err(anyhow::Error::from(e).context("stdout"));
     }
     let _ = out.flush();
     let s = framer.stats();

@@ -25,7 +25,7 @@ mod timeline;
 
 pub use stats::{Stats, UpdateStats};
 
-use crate::config::{FusionConfig, ModeSetting, chi2_quantile};
+use crate::config::{Dimensions, FusionConfig, ModeSetting, chi2_quantile};
 use crate::ekf::{Cov, Ekf, Limits, ProcessNoise, UpdateOutcome};
 use crate::stationary::{Stationary, StationaryConfig};
 use crate::strapdown::{ImuNoise, Strapdown};
@@ -36,7 +36,7 @@ use timeline::{Replay, Timeline};
 use trolley_geo::Datum;
 use trolley_msgs::{
     GnssFix, GnssFixType, ImuSample, Input, InsMode, InsSolution, Pose, PoseMode, VehicleState,
-    gnss_valid, imu_valid, ins_flags, ins_valid, vehicle_flags, vehicle_signal,
+    gnss_valid, imu_valid, ins_flags, ins_valid, pose_flags, vehicle_flags, vehicle_signal,
 };
 
 /// Everything a measurement can change (snapshotted for roll-back).
@@ -221,6 +221,22 @@ impl Estimator {
         self.engine.pose_at(t)
     }
 
+    /// The pose as `trolley-estimator` publishes it at host CLOCK_MONOTONIC `mono_ns` /
+    /// CLOCK_REALTIME `real_ns` (the live service and the replay of its record use this one
+    /// function): predicted to `mono_ns`, stamped with both clocks, flagged while
+    /// initialising.
+    pub fn publication(&self, mono_ns: u64, real_ns: u64) -> Option<Pose> {
+        let mut pose = self.pose_at(mono_ns)?;
+        pose.header.host_mono_ns = mono_ns;
+        // The real time of the pose's instant (the filter runs on the monotonic clock).
+        pose.header.host_real_ns =
+            real_ns.saturating_sub(mono_ns.saturating_sub(pose.header.sensor_time_ns));
+        if !self.initialized() {
+            pose.flags |= pose_flags::INITIALIZING;
+        }
+        Some(pose)
+    }
+
     /// Applies one validated input at its time of validity (rolling back if it is late).
     fn push_valid(&mut self, input: &Input) -> bool {
         let src = input.source();
@@ -316,7 +332,7 @@ impl Engine {
             },
         };
         Engine {
-            kind: if cfg.dimensions == 3 {
+            kind: if cfg.dimensions == Dimensions::Spatial {
                 Kind::Spatial
             } else {
                 Kind::Planar

@@ -59,12 +59,9 @@ fn print_table(f: &ImuFit, window_s: f64) {
 }
 
 /// Runs the command; exit code 3 when the data cannot support the estimate.
-pub fn run_imu(args: &ImuArgs) -> Result<i32, String> {
+pub fn run_imu(args: &ImuArgs) -> anyhow::Result<i32> {
     if !(args.window.is_finite() && (0.1..=30.0).contains(&args.window)) {
-        return Err(format!(
-            "--window {}: must be within 0.1 … 30 s",
-            args.window
-        ));
+        anyhow::bail!("--window {}: must be within 0.1 … 30 s", args.window);
     }
     let s = load_series(&args.vn300, args.can.as_deref())?;
     let f = match imu::fit(&s, args.window) {

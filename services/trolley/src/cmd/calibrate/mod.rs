@@ -17,7 +17,7 @@ use trolley_calib::Series;
 use trolley_pacmod_proto::vehicle::VehicleConfig;
 
 /// Reads a VN-300 capture and (optionally) a candump log into the fits' series.
-pub fn load_series(vn300: &Path, can: Option<&Path>) -> Result<Series, String> {
+pub fn load_series(vn300: &Path, can: Option<&Path>) -> anyhow::Result<Series> {
     let inputs = load_inputs(Some(vn300), can, VehicleConfig::default())?;
     Ok(Series::from_inputs(&inputs))
 }

@@ -16,8 +16,8 @@ pub const AFTER: RGBColor = RGBColor(0, 160, 0);
 pub type Curve = (Vec<(f64, f64)>, RGBColor);
 
 /// Draws `panels` (each a set of curves) into a PNG at `path`.
-pub fn panels(path: &Path, panels: &[&[Curve]]) -> Result<(), String> {
-    draw(path, panels).map_err(|e| format!("{}: {e}", path.display()))
+pub fn panels(path: &Path, panels: &[&[Curve]]) -> anyhow::Result<()> {
+    draw(path, panels).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))
 }
 
 fn draw(path: &Path, panels: &[&[Curve]]) -> Result<(), Box<dyn std::error::Error>> {

@@ -28,7 +28,7 @@ pub struct SteeringArgs {
 }
 
 /// Runs the command; exit code 3 when the data cannot support the estimate.
-pub fn run_steering(args: &SteeringArgs) -> Result<i32, String> {
+pub fn run_steering(args: &SteeringArgs) -> anyhow::Result<i32> {
     let s = load_series(&args.vn300, Some(&args.can))?;
     let report = match steering::calibrate(&s, args.wheelbase, args.prior_ratio) {
         Ok(r) => r,

@@ -1,13 +1,12 @@
-//! The estimator's record (`trolley-estimator --record FILE`): every input in the order the
-//! filter took it and every pose publication instant, one JSON object per line
-//! (`{"imu": {…}}`, `{"vehicle": {…}}`, `{"publish": {"mono_ns": …, "real_ns": …}}`). Floats
-//! are written so that they read back bit for bit, so `trolley replay --record FILE` repeats
-//! the live run exactly: the same inputs in the same order through the same library, poses at
-//! the same instants — byte-identical `poses.csv`.
+//! The estimator's record format (`trolley-estimator --record FILE`, `trolley record`): every
+//! input in the order the filter took it and every pose publication instant, one JSON object
+//! per line (`{"imu": {…}}`, `{"vehicle": {…}}`, `{"publish": {"mono_ns": …, "real_ns": …}}`).
+//! Floats are written so that they read back bit for bit, so `trolley replay --record FILE`
+//! repeats the live run exactly: the same inputs in the same order through the same library,
+//! poses at the same instants — byte-identical `poses.csv`.
 
 use serde::{Deserialize, Serialize};
-use trolley_fusion::{Estimator, Input};
-use trolley_msgs::{GnssFix, ImuSample, InsSolution, Pose, VehicleState, pose_flags};
+use trolley_msgs::{GnssFix, ImuSample, Input, InsSolution, VehicleState};
 
 /// First line of a record file.
 pub const RECORD_MAGIC: &str = "# trolley estimator record v1";
@@ -49,52 +48,25 @@ impl Event {
         serde_json::to_string(self).expect("messages serialise")
     }
 
+    /// The input of an input event.
+    pub fn as_input(&self) -> Option<Input> {
+        match *self {
+            Event::Imu(m) => Some(Input::Imu(m)),
+            Event::Gnss(m) => Some(Input::Gnss(m)),
+            Event::Ins(m) => Some(Input::Ins(m)),
+            Event::Vehicle(m) => Some(Input::Vehicle(m)),
+            Event::Publish { .. } => None,
+        }
+    }
+
     /// Parses one line; `None` for blank and `#` lines.
-    pub fn parse(line: &str) -> Option<Result<Event, String>> {
+    pub fn parse(line: &str) -> Option<Result<Event, serde_json::Error>> {
         let l = line.trim();
         if l.is_empty() || l.starts_with('#') {
             return None;
         }
-        Some(serde_json::from_str(l).map_err(|e| e.to_string()))
+        Some(serde_json::from_str(l))
     }
-}
-
-/// The pose the service publishes at `mono_ns`/`real_ns` (the live code and the replay of a
-/// record use this one function): predicted to the publish time, stamped, flagged while
-/// initialising.
-pub fn pose_at(est: &Estimator, mono_ns: u64, real_ns: u64) -> Option<Pose> {
-    let mut pose = est.pose_at(mono_ns)?;
-    pose.header.host_mono_ns = mono_ns;
-    // The real time of the pose's instant (the filter runs on the monotonic clock).
-    pose.header.host_real_ns =
-        real_ns.saturating_sub(mono_ns.saturating_sub(pose.header.sensor_time_ns));
-    if !est.initialized() {
-        pose.flags |= pose_flags::INITIALIZING;
-    }
-    Some(pose)
-}
-
-/// Replays a record into `est`; calls `out` for each pose published live, in order. Errors
-/// name the line.
-pub fn replay(text: &str, est: &mut Estimator, mut out: impl FnMut(&Pose)) -> Result<(), String> {
-    for (n, line) in text.lines().enumerate() {
-        let Some(ev) = Event::parse(line) else {
-            continue;
-        };
-        let ev = ev.map_err(|e| format!("line {}: {e}", n + 1))?;
-        match ev {
-            Event::Imu(m) => drop(est.push(&Input::Imu(m))),
-            Event::Gnss(m) => drop(est.push(&Input::Gnss(m))),
-            Event::Ins(m) => drop(est.push(&Input::Ins(m))),
-            Event::Vehicle(m) => drop(est.push(&Input::Vehicle(m))),
-            Event::Publish { mono_ns, real_ns } => {
-                if let Some(p) = pose_at(est, mono_ns, real_ns) {
-                    out(&p);
-                }
-            }
-        }
-    }
-    Ok(())
 }
 
 #[cfg(test)]

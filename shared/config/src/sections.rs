@@ -1,0 +1,394 @@
+//! The sections of the vehicle file, each with its defaults (those of `deploy/config/`) and
+//! its checks; every error message names `section.key`.
+
+use crate::ConfigError;
+use serde::Deserialize;
+
+/// Baud rates the VN-300's register 5 accepts.
+pub const BAUD_RATES: [u32; 9] = [
+    9600, 19200, 38400, 57600, 115200, 128000, 230400, 460800, 921600,
+];
+
+/// `key` (seconds) must be a positive number of at most an hour.
+fn positive_seconds(key: &str, v: f64) -> Result<(), ConfigError> {
+    if v.is_finite() && v > 0.0 && v <= 3600.0 {
+        Ok(())
+    } else {
+        Err(ConfigError::invalid(
+            key,
+            format!("{key} = {v}: must be a positive number of seconds"),
+        ))
+    }
+}
+
+/// `key` must be a number within `lo ..= hi`.
+fn within(key: &str, v: f64, lo: f64, hi: f64) -> Result<(), ConfigError> {
+    if v.is_finite() && v >= lo && v <= hi {
+        Ok(())
+    } else {
+        Err(ConfigError::invalid(
+            key,
+            format!("{key} = {v}: must be within {lo} … {hi}"),
+        ))
+    }
+}
+
+/// `[serial]`.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SerialSection {
+    /// Device path (the udev rule in `deploy/` makes `/dev/vectornav`).
+    pub port: String,
+    /// Baud rate; the golf-cart output needs ≥ 460800 (≈ 18 kB/s).
+    pub baud: u32,
+    /// Longest wait of one read, s (bounds shutdown latency).
+    pub read_timeout_s: f64,
+    /// First reconnect delay, s (doubles up to `reconnect_max_s`).
+    pub reconnect_min_s: f64,
+    /// Longest reconnect delay, s.
+    pub reconnect_max_s: f64,
+}
+
+impl Default for SerialSection {
+    fn default() -> Self {
+        SerialSection {
+            port: "/dev/vectornav".into(),
+            baud: 460800,
+            read_timeout_s: 0.05,
+            reconnect_min_s: 0.1,
+            reconnect_max_s: 2.0,
+        }
+    }
+}
+
+impl SerialSection {
+    /// Checks the section; the error names the key.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        if !BAUD_RATES.contains(&self.baud) {
+            return Err(ConfigError::invalid(
+                "serial.baud",
+                format!(
+                    "serial.baud = {}: not a VN-300 baud rate ({BAUD_RATES:?})",
+                    self.baud
+                ),
+            ));
+        }
+        if self.port.is_empty() {
+            return Err(ConfigError::invalid("serial.port", "serial.port is empty"));
+        }
+        positive_seconds("serial.read_timeout_s", self.read_timeout_s)?;
+        positive_seconds("serial.reconnect_min_s", self.reconnect_min_s)?;
+        positive_seconds("serial.reconnect_max_s", self.reconnect_max_s)?;
+        if self.read_timeout_s > 0.5 {
+            return Err(ConfigError::invalid(
+                "serial.read_timeout_s",
+                "serial.read_timeout_s must be ≤ 0.5 (shutdown must take < 1 s)",
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// `[sensor]`: what `--configure` writes.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SensorSection {
+    /// Configure the binary outputs on start (spec §6).
+    pub configure: bool,
+    /// The sensor's ImuRate, Hz: 400 (VN-300), 800 (VN-310); 0 = decide from the model register.
+    pub imu_rate_hz: u32,
+    /// IMU message rate, Hz (≥ 50; must divide the ImuRate).
+    pub imu_output_hz: u32,
+    /// Which sensor serial port (1 or 2) is wired to this computer.
+    pub sensor_port: u8,
+    /// Save the configuration to flash (`$VNWNV`; the cart must stand still).
+    pub save: bool,
+    /// Reply timeout per command, s.
+    pub reply_timeout_s: f64,
+    /// Tries per command.
+    pub retries: u32,
+}
+
+impl Default for SensorSection {
+    fn default() -> Self {
+        SensorSection {
+            configure: false,
+            imu_rate_hz: 0,
+            imu_output_hz: 100,
+            sensor_port: 1,
+            save: false,
+            reply_timeout_s: 0.5,
+            retries: 3,
+        }
+    }
+}
+
+impl SensorSection {
+    /// Checks the section; the error names the key.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        positive_seconds("sensor.reply_timeout_s", self.reply_timeout_s)?;
+        if ![0, 400, 800].contains(&self.imu_rate_hz) {
+            return Err(ConfigError::invalid(
+                "sensor.imu_rate_hz",
+                format!(
+                    "sensor.imu_rate_hz = {}: 0 (auto), 400 or 800",
+                    self.imu_rate_hz
+                ),
+            ));
+        }
+        if self.imu_output_hz < 50 || self.imu_output_hz > 800 {
+            return Err(ConfigError::invalid(
+                "sensor.imu_output_hz",
+                format!(
+                    "sensor.imu_output_hz = {}: between 50 and 800",
+                    self.imu_output_hz
+                ),
+            ));
+        }
+        if ![1, 2].contains(&self.sensor_port) {
+            return Err(ConfigError::invalid(
+                "sensor.sensor_port",
+                format!("sensor.sensor_port = {}: 1 or 2", self.sensor_port),
+            ));
+        }
+        if self.retries == 0 {
+            return Err(ConfigError::invalid(
+                "sensor.retries",
+                "sensor.retries must be ≥ 1",
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// `[health]` of the VN-300 driver.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct HealthSection {
+    /// No packet for this long → the sensor counts as silent, s.
+    pub silence_timeout_s: f64,
+}
+
+impl Default for HealthSection {
+    fn default() -> Self {
+        HealthSection {
+            silence_timeout_s: 0.5,
+        }
+    }
+}
+
+impl HealthSection {
+    /// Checks the section; the error names the key.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        positive_seconds("health.silence_timeout_s", self.silence_timeout_s)
+    }
+}
+
+/// `[can]`.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CanSection {
+    /// Frame source: an interface name (`can0`), `candump:FILE` or `unix:PATH`.
+    pub source: String,
+    /// Pace a `candump:` replay by its timestamps.
+    pub realtime: bool,
+    /// SO_RCVBUF for SocketCAN, bytes.
+    pub recv_buffer_bytes: usize,
+    /// A burst of reports is complete after this long without frames, s.
+    pub burst_gap_s: f64,
+    /// Longest wait of one read, s: shorter than `burst_gap_s`, so the end of a burst is seen
+    /// (and the update published) within a few ms.
+    pub read_timeout_s: f64,
+    /// Reopen delay after the interface went away, s.
+    pub reconnect_s: f64,
+}
+
+impl Default for CanSection {
+    fn default() -> Self {
+        CanSection {
+            source: "can0".into(),
+            realtime: false,
+            recv_buffer_bytes: 1 << 20,
+            burst_gap_s: 0.005,
+            read_timeout_s: 0.004,
+            reconnect_s: 0.5,
+        }
+    }
+}
+
+impl CanSection {
+    /// Checks the section; the error names the key.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        if self.source.is_empty() {
+            return Err(ConfigError::invalid("can.source", "can.source is empty"));
+        }
+        within("can.burst_gap_s", self.burst_gap_s, 1e-4, 0.03)?;
+        within("can.read_timeout_s", self.read_timeout_s, 1e-3, 0.5)?;
+        within("can.reconnect_s", self.reconnect_s, 1e-3, 60.0)
+    }
+}
+
+/// `pacmod.protocol`: which PacMOD generation the bus speaks.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ProtocolSetting {
+    /// Detect it from the ids seen.
+    #[default]
+    Auto,
+    /// PacMOD 2 (DBC 2.0.1).
+    Pacmod2,
+    /// PacMOD 3 (the DBC version detected or `pacmod.dbc`).
+    Pacmod3,
+}
+
+impl ProtocolSetting {
+    /// The setting of its name (`auto`, `pacmod2`, `pacmod3`), as in the file.
+    pub fn parse(name: &str) -> Result<Self, String> {
+        use serde::de::value::{Error, StrDeserializer};
+        ProtocolSetting::deserialize(StrDeserializer::<Error>::new(name))
+            .map_err(|_| format!("{name:?}: auto, pacmod2 or pacmod3"))
+    }
+
+    /// Its name in the file.
+    pub fn name(self) -> &'static str {
+        match self {
+            ProtocolSetting::Auto => "auto",
+            ProtocolSetting::Pacmod2 => "pacmod2",
+            ProtocolSetting::Pacmod3 => "pacmod3",
+        }
+    }
+}
+
+/// `[pacmod]`.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PacmodSection {
+    /// `auto`, `pacmod2` or `pacmod3`.
+    pub protocol: ProtocolSetting,
+    /// PacMOD 3 DBC version (`3.4`, `12.3`, `14.1`, …); empty = detect.
+    pub dbc: String,
+    /// Missed periods before a signal is stale.
+    pub stale_periods: f64,
+}
+
+impl Default for PacmodSection {
+    fn default() -> Self {
+        PacmodSection {
+            protocol: ProtocolSetting::Auto,
+            dbc: String::new(),
+            stale_periods: 3.0,
+        }
+    }
+}
+
+impl PacmodSection {
+    /// Checks the section; the error names the key.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        if !self.dbc.is_empty() && trolley_pacmod_proto::Profile::from_dbc(&self.dbc).is_none() {
+            return Err(ConfigError::invalid(
+                "pacmod.dbc",
+                format!("pacmod.dbc = {:?}: not a PacMOD DBC version", self.dbc),
+            ));
+        }
+        within("pacmod.stale_periods", self.stale_periods, 1.0, 100.0)
+    }
+}
+
+/// `vehicle.steering_map`: how the hand-wheel angle maps to the road-wheel angle.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum SteeringMapKind {
+    /// A constant ratio: δ = (sw − offset) / steering_ratio.
+    #[default]
+    Ratio,
+    /// The GEM form: sw° − offset = a1·δ° + a2·δ°·|δ°|.
+    Quadratic,
+}
+
+/// `[vehicle]`: the steering map and wheel geometry.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct VehicleSection {
+    /// `ratio` (constant steering ratio) or `quadratic` (sw_deg = a2·δ² + a1·δ).
+    pub steering_map: SteeringMapKind,
+    /// Steering ratio (hand-wheel / road-wheel), for `ratio`.
+    pub steering_ratio: f64,
+    /// Hand-wheel angle that drives straight, rad.
+    pub steering_offset_rad: f64,
+    /// `quadratic`: linear coefficient.
+    pub steering_a1: f64,
+    /// `quadratic`: quadratic coefficient, 1/deg.
+    pub steering_a2: f64,
+    /// Largest road-wheel angle, deg.
+    pub max_road_wheel_deg: f64,
+    /// Wheel radius for wheel speeds in m/s, m.
+    pub wheel_radius_m: f64,
+}
+
+impl Default for VehicleSection {
+    fn default() -> Self {
+        VehicleSection {
+            steering_map: SteeringMapKind::Ratio,
+            steering_ratio: 21.5,
+            steering_offset_rad: 0.0,
+            steering_a1: 21.775,
+            steering_a2: -0.1084,
+            max_road_wheel_deg: 35.0,
+            wheel_radius_m: 0.2794,
+        }
+    }
+}
+
+impl VehicleSection {
+    /// Checks the section; the error names the key.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        within("vehicle.steering_ratio", self.steering_ratio, 1.0, 100.0)?;
+        within(
+            "vehicle.steering_offset_rad",
+            self.steering_offset_rad,
+            -1.0,
+            1.0,
+        )?;
+        within("vehicle.steering_a1", self.steering_a1, 1.0, 100.0)?;
+        within("vehicle.steering_a2", self.steering_a2, -1.0, 1.0)?;
+        within(
+            "vehicle.max_road_wheel_deg",
+            self.max_road_wheel_deg,
+            1.0,
+            90.0,
+        )?;
+        within("vehicle.wheel_radius_m", self.wheel_radius_m, 0.05, 2.0)
+    }
+}
+
+/// `[output]` of the estimator.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct OutputSection {
+    /// Fixed publish rate, Hz (the pose is predicted to the publish time).
+    pub rate_hz: f64,
+    /// Also publish right after each batch of fused inputs (lowest latency).
+    pub publish_on_input: bool,
+}
+
+impl Default for OutputSection {
+    fn default() -> Self {
+        OutputSection {
+            rate_hz: 100.0,
+            publish_on_input: true,
+        }
+    }
+}
+
+impl OutputSection {
+    /// Checks the section; the error names the key.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        if !(self.rate_hz.is_finite() && (1.0..=1000.0).contains(&self.rate_hz)) {
+            return Err(ConfigError::invalid(
+                "output.rate_hz",
+                format!("output.rate_hz = {}: within 1 … 1000", self.rate_hz),
+            ));
+        }
+        Ok(())
+    }
+}
