@@ -107,10 +107,7 @@ impl BusConfig {
     pub fn secure_root(&self) -> Result<(), BusError> {
         use std::os::unix::fs::{DirBuilderExt, MetadataExt, PermissionsExt};
         let root = self.root_path();
-        let refuse = |why: String| BusError {
-            context: format!("bus root {root}"),
-            cause: why,
-        };
+        let refuse = |why: String| BusError::refused(format!("bus root {root}"), why);
         // Without the trailing slash, so that a symlink is seen as one.
         let dir = match root.trim_end_matches('/') {
             "" => "/",

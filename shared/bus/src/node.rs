@@ -188,7 +188,7 @@ impl Bus {
 
     /// Runs `f` until it succeeds, cleaning up dead nodes between tries: right after a crash a
     /// dead port may still hold a slot, or a service may be half-created by a racing process.
-    fn retry<R, E: std::fmt::Debug>(
+    fn retry<R, E: std::error::Error + Send + Sync + 'static>(
         &self,
         what: &str,
         mut f: impl FnMut() -> Result<R, E>,
@@ -213,7 +213,7 @@ fn check_type<T: Message>(topic: Topic) -> Result<(), BusError> {
     if T::TYPE_NAME == topic.type_name() {
         Ok(())
     } else {
-        Err(BusError::new(
+        Err(BusError::refused(
             format!("topic {topic}"),
             format!("carries {}, not {}", topic.type_name(), T::TYPE_NAME),
         ))

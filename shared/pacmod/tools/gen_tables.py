@@ -1,24 +1,30 @@
 #!/usr/bin/env python3
-"""Generates src/tables.rs from the per-signal tables of spec/pacmod_layouts.md.
+"""Generates src/tables.rs: the message and signal tables of the PacMOD DBCs 2.0.1, 3.4.1,
+12.3.0 and 14.1.0, from inputs inside the repository:
 
-Usage: python3 tools/gen_tables.py ../../../shared/spec/pacmod_layouts.md > src/tables.rs
+* PacMOD 2 (DBC 2.0.1): AutonomouStuff's MIT DBC file, testdata/pacmod/dbc/as_pacmod_v2_2.0.1.dbc;
+* PacMOD 3 (3.4.1, 12.3.0, 14.1.0): tools/pacmod3_layouts.tsv, our transcription of the layouts
+  (no DBC file of those versions is vendored; its header says where they come from).
 
-The layouts document is itself generated from the public DBC files with cantools, so the Rust
-tables agree with the DBCs by construction. A unit test re-checks the output against the golden
-vectors in data/pacmod.
+Usage (from shared/pacmod):
+    python3 tools/gen_tables.py ../../testdata/pacmod/dbc/as_pacmod_v2_2.0.1.dbc \
+        tools/pacmod3_layouts.tsv | rustfmt --edition 2024 > src/tables.rs
+
+CI regenerates it and fails when the committed file differs (.ci/generated-check). A unit test
+re-checks the tables against the golden vectors in testdata/pacmod.
 """
 import re
 import sys
 
-SECTIONS = {
-    "A": ("PACMOD2_2_0_1", "2.0.1"),
-    "B": ("PACMOD3_3_4_1", "3.4.1"),
-    "C": ("PACMOD3_12_3_0", "12.3.0"),
-    "D": ("PACMOD3_14_1_0", "14.1.0"),
-}
+SECTIONS = [
+    ("PACMOD2_2_0_1", "2.0.1"),
+    ("PACMOD3_3_4_1", "3.4.1"),
+    ("PACMOD3_12_3_0", "12.3.0"),
+    ("PACMOD3_14_1_0", "14.1.0"),
+]
 SENTINEL_LABELS = {"RESERVED", "ERROR", "NOT_AVAIL"}
 
-# Per-message minimum lengths from spec/pacmod.md §9 (core fields); other messages need every
+# Per-message minimum lengths from the driver rules (core fields); other messages need every
 # signal (the highest byte any signal touches).
 MIN_LEN = {
     "3": {0x22C: 7, 0x400: 2, 0x228: 4, 0x200: 7, 0x204: 7, 0x010: 2, 0x407: 8, 0x40D: 2},
@@ -53,68 +59,94 @@ def fnum(x):
     return s if ("e" in s or "." in s) else s + ".0"
 
 
-def main(path):
-    text = open(path, encoding="utf-8").read()
-    section = None
-    messages = {k: [] for k in SECTIONS}
-    others = {k: [] for k in SECTIONS}
-    cur = None
-    in_others = False
-    for line in text.splitlines():
-        m = re.match(r"^## ([A-D])\. ", line)
-        if m:
-            section = m.group(1)
-            cur = None
-            in_others = False
-            continue
-        if section is None:
-            continue
-        m = re.match(r"^#### (\w+) — 0x([0-9A-F]+) \((\d+)\), DLC (\d+), cycle (\S+)", line)
-        if m:
-            name, hid, _, dlc, cycle = m.groups()
-            cyc = 0 if cycle == "–" else int(cycle)
-            cur = {"name": name, "id": int(hid, 16), "dlc": int(dlc), "cycle": cyc, "signals": []}
-            messages[section].append(cur)
-            in_others = False
-            continue
-        if line.startswith("#### Other messages"):
-            cur = None
-            in_others = True
-            continue
-        if in_others:
-            m = re.match(r"^\| 0x([0-9A-F]+) \| (\w+) \| (\d+) \|", line)
-            if m:
-                others[section].append((int(m.group(1), 16), m.group(2)))
-            continue
-        if cur is None or not line.startswith("| ") or line.startswith("| signal") or line.startswith("|---") or "no signals declared" in line:
-            continue
-        cols = [c.strip() for c in line.strip().strip("|").split("|")]
-        sig, _bits, sblen, order, typ, scale, offset, _rng, unit, values = cols[:10]
-        assert order == "BE", line
-        sb, ln = (int(x) for x in sblen.split("/"))
-        signed = typ.startswith("int")
-        sentinels = []
-        for v in filter(None, (x.strip() for x in values.split(";"))):
-            raw, _, label = v.partition("=")
-            if label.strip() in SENTINEL_LABELS:
-                sentinels.append(int(raw))
-        cur["signals"].append({
-            "name": sig, "start": be_offset(sb), "len": ln, "signed": signed,
-            "scale": float(scale), "offset": float(offset), "unit": unit, "sentinels": sentinels,
-        })
+def signal(name, sb, length, signed, scale, offset, unit, labels):
+    return {
+        "name": name, "start": be_offset(sb), "len": length, "signed": signed,
+        "scale": float(scale), "offset": float(offset), "unit": unit,
+        "sentinels": [raw for raw, label in labels if label.strip() in SENTINEL_LABELS],
+    }
 
+
+def read_dbc(path):
+    """The messages of a DBC file (BO_/SG_/VAL_ and GenMsgCycleTime), signals by position."""
+    messages, by_id, cycles, values = [], {}, {}, {}
+    cur = None
+    for line in open(path, encoding="latin-1"):
+        m = re.match(r"^BO_ (\d+) (\w+)\s*:\s*(\d+)", line)
+        if m:
+            cur = {"id": int(m.group(1)) & 0x7FF, "name": m.group(2), "dlc": int(m.group(3)),
+                   "raw": []}
+            messages.append(cur)
+            by_id[cur["id"]] = cur
+            continue
+        m = re.match(r'^\s+SG_ (\w+)\s*:\s*(\d+)\|(\d+)@([01])([+-])\s*\(([^,]+),([^)]+)\)'
+                     r'\s*\[[^\]]*\]\s*"([^"]*)"', line)
+        if m and cur is not None:
+            name, sb, ln, order, sign, scale, offset, unit = m.groups()
+            assert order == "0", f"{name}: only Motorola (big-endian) signals are expected"
+            cur["raw"].append((name, int(sb), int(ln), sign == "-", scale, offset, unit))
+            continue
+        if not line.strip():
+            cur = None
+        m = re.match(r'^BA_ "GenMsgCycleTime" BO_ (\d+) (\d+)\s*;', line)
+        if m:
+            cycles[int(m.group(1)) & 0x7FF] = int(m.group(2))
+        m = re.match(r"^VAL_ (\d+) (\w+) (.*);", line)
+        if m:
+            pairs = re.findall(r'(\d+) "([^"]*)"', m.group(3))
+            values[(int(m.group(1)) & 0x7FF, m.group(2))] = [(int(r), lab) for r, lab in pairs]
+    for msg in messages:
+        msg["cycle"] = cycles.get(msg["id"], 0)
+        sigs = [signal(n, sb, ln, sg, sc, of, u, values.get((msg["id"], n), []))
+                for n, sb, ln, sg, sc, of, u in msg.pop("raw")]
+        msg["signals"] = sorted(sigs, key=lambda s: s["start"])
+    return messages, []
+
+
+def read_tsv(path, version):
+    """The messages of one DBC version in our layout file, in the file's order."""
+    messages, others, by_id = [], [], {}
+    for line in open(path, encoding="utf-8"):
+        if line.startswith("#") or not line.strip():
+            continue
+        f = line.rstrip("\n").split("\t")
+        if f[1] != version:
+            continue
+        if f[0] == "M":
+            msg = {"id": int(f[2], 16), "name": f[3], "dlc": int(f[4]), "cycle": int(f[5]),
+                   "signals": []}
+            messages.append(msg)
+            by_id[msg["id"]] = msg
+        elif f[0] == "S":
+            _, _, hid, name, sb, ln, signed, scale, offset, unit, vals = f
+            labels = []
+            for v in filter(None, (x.strip() for x in vals.split(";"))):
+                raw, _, label = v.partition("=")
+                labels.append((int(raw), label))
+            by_id[int(hid, 16)]["signals"].append(
+                signal(name, int(sb), int(ln), signed == "1", scale, offset, unit, labels))
+        elif f[0] == "O":
+            others.append((int(f[2], 16), f[3]))
+        else:
+            raise SystemExit(f"{path}: unknown row kind {f[0]!r}")
+    return messages, others
+
+
+def main(dbc2, tsv3):
     out = []
     w = out.append
-    w("// @generated by tools/gen_tables.py from spec/pacmod_layouts.md — do not edit by hand.")
+    w("// @generated by tools/gen_tables.py from testdata/pacmod/dbc/as_pacmod_v2_2.0.1.dbc and")
+    w("// tools/pacmod3_layouts.tsv — do not edit by hand.")
     w("//! Message and signal tables of the PacMOD DBCs (2.0.1, 3.4.1, 12.3.0, 14.1.0).")
     w("")
     w("use crate::defs::{MessageDef, MessageKind, SignalDef};")
     w("")
-    for sec, (const, version) in SECTIONS.items():
-        gen = "2" if sec == "A" else "3"
+    for const, version in SECTIONS:
+        gen = "2" if version.startswith("2.") else "3"
+        messages, others = read_dbc(dbc2) if gen == "2" else read_tsv(tsv3, version)
         w(f"/// Every message of DBC {version} that has a layout.")
         w(f"pub static {const}: &[MessageDef] = &[")
-        for msg in sorted(messages[sec], key=lambda m: m["id"]):
+        for msg in sorted(messages, key=lambda m: m["id"]):
             kind = "Command" if msg["name"].endswith("_CMD") or msg["name"] == "SUPERVISORY_CTRL" else "Report"
             top = max((((s["start"] + s["len"] - 1) // 8) + 1 for s in msg["signals"]), default=0)
             min_len = MIN_LEN[gen].get(msg["id"], top)
@@ -138,7 +170,7 @@ def main(path):
         w("")
         w(f"/// Messages of DBC {version} without a layout here (recognised, not decoded).")
         w(f"pub static {const}_OTHER: &[(u16, &str)] = &[")
-        for i, n in sorted(others[sec]):
+        for i, n in sorted(others):
             w(f"    (0x{i:03X}, \"{n}\"),")
         w("];")
         w("")
@@ -146,4 +178,6 @@ def main(path):
 
 
 if __name__ == "__main__":
-    main(sys.argv[1])
+    if len(sys.argv) != 3:
+        raise SystemExit(__doc__)
+    main(sys.argv[1], sys.argv[2])
