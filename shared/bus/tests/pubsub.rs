@@ -113,17 +113,38 @@ fn shutdown_ends_the_loop() {
     let t = std::thread::spawn(move || {
         std::thread::sleep(Duration::from_millis(150));
         trigger.request();
+        std::time::Instant::now()
     });
     let inputs = [Input {
         listener: sub.listener(),
         deadline: None,
     }];
+    let mut ticks_before_request = 0;
     wait::run(&inputs, Some(Duration::from_millis(20)), &shutdown, |_| {
+        if !shutdown.requested() {
+            ticks_before_request += 1;
+        }
         Flow::Continue
     })
     .unwrap();
-    t.join().unwrap();
-    assert!(shutdown.requested());
+    // The loop (whose callback never stops it) returned because shutdown was requested, and
+    // only then: the flag is read here, before the requesting thread is joined.
+    let returned = std::time::Instant::now();
+    assert!(
+        shutdown.requested(),
+        "the loop ended without a shutdown request"
+    );
+    let requested = t.join().unwrap();
+    assert!(
+        ticks_before_request >= 3,
+        "20 ms ticks ran while waiting ({ticks_before_request})"
+    );
+    // Gross sanity bound (the contract: every loop notices within 100 ms, a process ends in 1 s).
+    assert!(
+        returned.duration_since(requested) < Duration::from_secs(1),
+        "ended {:?} after the request",
+        returned.duration_since(requested)
+    );
 }
 
 #[test]

@@ -21,6 +21,7 @@ mod health;
 mod imu;
 mod input;
 mod ins;
+pub mod layout;
 mod pose;
 mod text;
 mod vehicle;
@@ -50,7 +51,12 @@ mod layout_tests {
         // SAFETY: type_name has no preconditions; it is unsafe only because implementors promise
         // uniqueness.
         assert_eq!(unsafe { <T as ZeroCopySend>::type_name() }, name);
-        assert!(size.is_multiple_of(8), "{name} must have no tail padding");
+        // No padding anywhere (tail included): `layout::tests` checks that the fields tile it.
+        let l = layout::ALL
+            .iter()
+            .find(|l| l.type_name == name)
+            .expect("a layout table");
+        assert_eq!(l.size, size, "{name}: layout table");
     }
 
     #[test]

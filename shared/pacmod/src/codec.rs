@@ -224,6 +224,21 @@ mod tests {
         assert_eq!(s.get("VEHICLE_SPEED_VALID"), Some(1.0));
         let n = decode(Profile::Pacmod3V14_1_0, 0x400, &[0x7F, 0xFF]).unwrap();
         assert_eq!(n.valid("VEHICLE_SPEED"), None, "14.x NOT_AVAIL sentinel");
+        // A signed signal whose DBC value table is written unsigned (int16 wheel speed,
+        // NOT_AVAIL = 65535): the sentinel matches the sign-extended raw value.
+        let w = decode(
+            Profile::Pacmod3V14_1_0,
+            0x407,
+            &[0xFF, 0xFF, 0x00, 0x64, 0, 0, 0, 0],
+        )
+        .unwrap();
+        assert_eq!(w.raw_at(0), Some(-1));
+        assert_eq!(
+            w.valid("WHEEL_SPD_AXLE_1_LEFT"),
+            None,
+            "NOT_AVAIL, not −0.01 rad/s"
+        );
+        assert_eq!(w.valid("WHEEL_SPD_AXLE_1_RIGHT"), Some(1.0));
         let b = decode(p, 0x204, &[0x02, 0x01, 0x90, 0x00, 0x00, 0x01, 0x90, 0x00]).unwrap();
         assert_eq!(
             (

@@ -193,12 +193,60 @@ mod tests {
                 "{p:?} sorted, unique"
             );
             for d in m {
+                let all_signals = d
+                    .signals
+                    .iter()
+                    .map(|s| s.bytes_needed())
+                    .max()
+                    .unwrap_or(0);
+                // A frame of the message's DLC decodes; the minimum is a subset of the signals.
                 assert!(
-                    d.min_len as usize <= 8 && d.min_len as usize <= d.dlc.max(d.min_len) as usize
+                    d.min_len <= d.dlc && d.dlc <= 8,
+                    "{p:?} {}: min_len {} > dlc {}",
+                    d.name,
+                    d.min_len,
+                    d.dlc
                 );
+                assert!(
+                    d.min_len as usize <= all_signals,
+                    "{p:?} {}: min_len {} beyond its signals ({all_signals} bytes)",
+                    d.name,
+                    d.min_len
+                );
+                assert!(
+                    d.signals.is_empty() || d.min_len >= 1,
+                    "{p:?} {}: a message with signals needs at least one byte",
+                    d.name
+                );
+                let mut bits = 0u64;
                 for s in d.signals {
-                    assert!(s.bytes_needed() <= 8, "{} {}", d.name, s.name);
-                    assert!(s.len >= 1 && s.len <= 32);
+                    assert!(s.len >= 1 && s.len <= 32, "{} {}", d.name, s.name);
+                    assert!(
+                        s.bytes_needed() <= d.dlc as usize,
+                        "{p:?} {} {}: needs {} bytes, DLC {}",
+                        d.name,
+                        s.name,
+                        s.bytes_needed(),
+                        d.dlc
+                    );
+                    // No two signals share a bit (big-endian bit string, bit 0 = MSB of byte 0).
+                    let mask = (u64::MAX >> (64 - s.len)) << (64 - s.start as u32 - s.len as u32);
+                    assert_eq!(bits & mask, 0, "{p:?} {} {}: overlaps", d.name, s.name);
+                    bits |= mask;
+                    // Sentinels in the decoder's raw domain (sign-extended for signed signals).
+                    let (lo, hi) = if s.signed {
+                        (-(1i64 << (s.len - 1)), 1i64 << (s.len - 1))
+                    } else {
+                        (0, 1i64 << s.len)
+                    };
+                    for &v in s.sentinels {
+                        assert!(
+                            (lo..hi).contains(&v),
+                            "{p:?} {} {}: sentinel {v} never decodes",
+                            d.name,
+                            s.name
+                        );
+                    }
                 }
             }
         }

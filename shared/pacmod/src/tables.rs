@@ -9787,7 +9787,7 @@ pub static PACMOD3_14_1_0: &[MessageDef] = &[
                 inv_scale: 0.0,
                 offset: 0.0,
                 unit: "",
-                sentinels: &[59, 60, 61, 62, 63],
+                sentinels: &[-5, -4, -3, -2, -1],
             },
             SignalDef {
                 name: "DRIVELINE_ENGAGED",
@@ -9882,7 +9882,7 @@ pub static PACMOD3_14_1_0: &[MessageDef] = &[
                 inv_scale: 10000.0,
                 offset: 0.0,
                 unit: "ratio",
-                sentinels: &[65531, 65532, 65533, 65534, 65535],
+                sentinels: &[-5, -4, -3, -2, -1],
             },
             SignalDef {
                 name: "ROTATION_RATE",
@@ -10387,7 +10387,7 @@ pub static PACMOD3_14_1_0: &[MessageDef] = &[
                 inv_scale: 100.0,
                 offset: 0.0,
                 unit: "rad/s",
-                sentinels: &[65531, 65532, 65533, 65534, 65535],
+                sentinels: &[-5, -4, -3, -2, -1],
             },
             SignalDef {
                 name: "WHEEL_SPD_AXLE_1_RIGHT",
@@ -10399,7 +10399,7 @@ pub static PACMOD3_14_1_0: &[MessageDef] = &[
                 inv_scale: 100.0,
                 offset: 0.0,
                 unit: "rad/s",
-                sentinels: &[65531, 65532, 65533, 65534, 65535],
+                sentinels: &[-5, -4, -3, -2, -1],
             },
             SignalDef {
                 name: "WHEEL_SPD_AXLE_2_LEFT",
@@ -10411,7 +10411,7 @@ pub static PACMOD3_14_1_0: &[MessageDef] = &[
                 inv_scale: 100.0,
                 offset: 0.0,
                 unit: "rad/s",
-                sentinels: &[65531, 65532, 65533, 65534, 65535],
+                sentinels: &[-5, -4, -3, -2, -1],
             },
             SignalDef {
                 name: "WHEEL_SPD_AXLE_2_RIGHT",
@@ -10423,7 +10423,7 @@ pub static PACMOD3_14_1_0: &[MessageDef] = &[
                 inv_scale: 100.0,
                 offset: 0.0,
                 unit: "rad/s",
-                sentinels: &[65531, 65532, 65533, 65534, 65535],
+                sentinels: &[-5, -4, -3, -2, -1],
             },
         ],
     },
@@ -11060,7 +11060,7 @@ pub static PACMOD3_14_1_0: &[MessageDef] = &[
                 inv_scale: 100.0,
                 offset: 0.0,
                 unit: "rad/s",
-                sentinels: &[65531, 65532, 65533, 65534, 65535],
+                sentinels: &[-5, -4, -3, -2, -1],
             },
             SignalDef {
                 name: "WHEEL_SPD_AXLE_3_RIGHT",
@@ -11072,7 +11072,7 @@ pub static PACMOD3_14_1_0: &[MessageDef] = &[
                 inv_scale: 100.0,
                 offset: 0.0,
                 unit: "rad/s",
-                sentinels: &[65531, 65532, 65533, 65534, 65535],
+                sentinels: &[-5, -4, -3, -2, -1],
             },
             SignalDef {
                 name: "WHEEL_SPD_AXLE_4_LEFT",
@@ -11084,7 +11084,7 @@ pub static PACMOD3_14_1_0: &[MessageDef] = &[
                 inv_scale: 100.0,
                 offset: 0.0,
                 unit: "rad/s",
-                sentinels: &[65531, 65532, 65533, 65534, 65535],
+                sentinels: &[-5, -4, -3, -2, -1],
             },
             SignalDef {
                 name: "WHEEL_SPD_AXLE_4_RIGHT",
@@ -11096,7 +11096,7 @@ pub static PACMOD3_14_1_0: &[MessageDef] = &[
                 inv_scale: 100.0,
                 offset: 0.0,
                 unit: "rad/s",
-                sentinels: &[65531, 65532, 65533, 65534, 65535],
+                sentinels: &[-5, -4, -3, -2, -1],
             },
         ],
     },

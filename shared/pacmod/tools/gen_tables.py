@@ -59,11 +59,18 @@ def fnum(x):
     return s if ("e" in s or "." in s) else s + ".0"
 
 
+def as_raw(v, length, signed):
+    """A value-table entry as the decoder's raw value: the DBC writes the tables of signed
+    signals with unsigned bit patterns (GEAR_NUMBER, int6: 59..63), the decoder sign-extends."""
+    return v - (1 << length) if signed and v >= (1 << (length - 1)) else v
+
+
 def signal(name, sb, length, signed, scale, offset, unit, labels):
     return {
         "name": name, "start": be_offset(sb), "len": length, "signed": signed,
         "scale": float(scale), "offset": float(offset), "unit": unit,
-        "sentinels": [raw for raw, label in labels if label.strip() in SENTINEL_LABELS],
+        "sentinels": [as_raw(raw, length, signed) for raw, label in labels
+                      if label.strip() in SENTINEL_LABELS],
     }
 
 
