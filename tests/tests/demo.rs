@@ -186,7 +186,8 @@ fn demo_summary_and_replay() {
     let g = |k: &str| c[k].as_f64().unwrap_or_else(|| panic!("{k} missing: {c}"));
     assert!((g("steering_ratio") - 21.2).abs() < 0.5, "{c}");
     assert!(g("steering_ratio_std") > 0.0 && g("residual_rad_s") > 0.0 && g("samples") > 1000.0);
-    assert!((g("steering_offset_rad") - 0.01).abs() < 0.01, "{c}");
+    // A 30 s live run: measured 0.008–0.015 rad over runs; tolerance 0.006 rad (the value is 0.01).
+    assert!((g("steering_offset_rad") - 0.01).abs() < 0.006, "{c}");
     assert!((g("latency_s") - 0.06).abs() < 0.03, "{c}");
     assert!((g("wheel_speed_scale") - 1.02).abs() < 0.005, "{c}");
     // The baseline's criterion (the running heading error of the integrated model) agrees.

@@ -61,6 +61,9 @@ fn soak(dimensions: u8) {
     let epoch_ns: u64 = 1_700_000_000_000_000_000;
     let ticks = (minutes * 60.0 / TICK_S) as u64;
     let (mut faults, mut poses, mut inputs) = (0u64, 0u64, 0u64);
+    // Faults injected, by kind: hostile IMU and INS values, inputs stamped an hour ahead.
+    let (mut imu_faults, mut ins_faults, mut ahead_inputs) = (0u64, 0u64, 0u64);
+    let mut serial_bytes = 0u64;
     let (mut rss_10min, mut worst_err_end) = (0u64, 0.0f64);
     let mut states = Vec::new();
     for k in 0..ticks {
@@ -80,6 +83,7 @@ fn soak(dimensions: u8) {
                     if rng.chance(1e-3) {
                         m.accel[rng.below(3)] = hostile(&mut rng);
                         faults += 1;
+                        imu_faults += 1;
                     }
                     bytes.extend(wire::imu_packet(&m));
                 }
@@ -87,6 +91,7 @@ fn soak(dimensions: u8) {
                     if rng.chance(2e-3) {
                         m.lat_deg = hostile(&mut rng);
                         faults += 1;
+                        ins_faults += 1;
                     }
                     bytes.extend(wire::ins_packet(&m));
                 }
@@ -159,6 +164,7 @@ fn soak(dimensions: u8) {
             mono_ns: host,
             real_ns: host,
         };
+        serial_bytes += bytes.len() as u64;
         framer.push(&bytes, |f| {
             if let Some(Ok(p)) = f.packet().map(|v| v.decode()) {
                 let c = convert(&p, ht);
@@ -171,6 +177,7 @@ fn soak(dimensions: u8) {
                 {
                     est.push(&i);
                     inputs += 1;
+                    ahead_inputs += (host > t_ns + 1_000_000_000) as u64;
                 }
             }
         });
@@ -204,7 +211,7 @@ fn soak(dimensions: u8) {
     let rss_end = resident_kib();
     let s = est.stats();
     eprintln!(
-        "{dimensions}D: {minutes} min simulated: {inputs} inputs, {faults} value/time faults injected (+ serial and CAN faults), \
+        "{dimensions}D: {minutes} min simulated: {inputs} inputs, {faults} value/time faults injected ({imu_faults} IMU, {ins_faults} INS values, {ahead_inputs} inputs an hour ahead; + serial and CAN faults), \
          {poses} poses; refused invalid {:?}, too old {:?}, from the future {:?} ({} stream jumps followed); framer: {:?}; PacMOD: {:?}; \
          worst error in the last minute {worst_err_end:.2} m; RSS {rss_10min} KiB at 10 min → {rss_end} KiB",
         s.invalid,
@@ -218,6 +225,41 @@ fn soak(dimensions: u8) {
         poses as f64 > 0.9 * ticks as f64,
         "poses in {poses} of {ticks} ticks"
     );
+    // Every fault was seen where it belongs. Hostile IMU values: four of the five kinds are
+    // refused (a denormal is a valid number); a few are lost to serial faults first.
+    let inv = s.invalid;
+    assert!(
+        inv[0] <= imu_faults && inv[0] as f64 >= 0.6 * imu_faults as f64,
+        "IMU refused {} of {imu_faults} hostile samples",
+        inv[0]
+    );
+    assert!(
+        inv[2] > 0 && inv[2] <= ins_faults,
+        "INS refused {} of {ins_faults}",
+        inv[2]
+    );
+    assert_eq!(
+        s.from_future.iter().sum::<u64>(),
+        ahead_inputs,
+        "every input stamped an hour ahead refused as from the future, once"
+    );
+    assert_eq!(
+        s.time_jumps, 0,
+        "single stamps ahead are faults, not a jump of the stream"
+    );
+    assert!(
+        s.too_old.iter().sum::<u64>() > 0,
+        "chunks a second behind refused as too old"
+    );
+    let fs = framer.stats();
+    assert_eq!(fs.bytes, serial_bytes, "the framer saw every byte");
+    assert!(fs.crc_failures > 0 && fs.bytes_skipped > 0, "{fs:?}");
+    let c = core.counters();
+    assert!(
+        c.malformed > 0 && c.unknown > 0 && c.bus_errors > 0,
+        "{c:?}"
+    );
+    assert!(c.decoded as f64 > 0.98 * c.frames as f64, "{c:?}");
     assert!(
         worst_err_end < 5.0,
         "the pose lost the truth: {worst_err_end:.2} m"

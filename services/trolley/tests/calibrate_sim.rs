@@ -126,7 +126,9 @@ fn steering_calibration_recovers_ratio_offset_and_lag_and_improves_the_estimator
     let f = steering_fit(&s);
     eprintln!("{f:?}");
     assert!((f.steering_ratio - 21.2).abs() < 0.15, "{f:?}");
-    assert!((f.steering_offset_rad - 0.01).abs() < 0.01, "{f:?}");
+    // Measured 0.0086 (seed 5); seeds spread by ±0.004 rad (the gyro bias drifts between
+    // standstills), so that is the tolerance.
+    assert!((f.steering_offset_rad - 0.01).abs() < 0.004, "{f:?}");
     assert!((f.latency_s - 0.06).abs() <= 0.02, "{f:?}");
     // The quadratic map of a constant-ratio cart: a1 = the ratio, a2 ≈ 0.
     let gyro = steering::gyro_z(&s);

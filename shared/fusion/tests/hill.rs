@@ -237,16 +237,32 @@ fn the_3d_filter_tracks_altitude_and_attitude_over_hills() {
             a[k]
         );
     }
-    assert!(e3.horizontal < 0.2, "3D horizontal {:.3} m", e3.horizontal);
-    assert!(e3.up < 0.25, "3D up {:.3} m", e3.up);
+    // Bounds: the figures measured when this test was written (3D horizontal 0.091 m, up
+    // 0.101 m, roll/pitch 0.05°, yaw 0.12°; 2D horizontal 0.091 m, yaw 0.16°) with a margin of
+    // about 1.5× (2× for the tilts, whose RMS is a few hundredths of a degree).
+    assert!(e3.horizontal < 0.14, "3D horizontal {:.3} m", e3.horizontal);
+    assert!(e3.up < 0.15, "3D up {:.3} m", e3.up);
     assert!(
-        e3.roll < 0.3 && e3.pitch < 0.3,
+        e3.roll < 0.1 && e3.pitch < 0.1,
         "3D tilt {:.2}° / {:.2}°",
         e3.roll,
         e3.pitch
     );
-    assert!(e3.yaw < 1.0, "3D yaw {:.2}°", e3.yaw);
-    // The planar filter has no altitude or tilt (up 0, tilts 0): the truth's pitch of up to
-    // ≈ 6° is its error.
-    assert!(e2.pitch > 2.0);
+    assert!(e3.yaw < 0.2, "3D yaw {:.2}°", e3.yaw);
+    assert!(e2.horizontal < 0.14, "2D horizontal {:.3} m", e2.horizontal);
+    assert!(e2.yaw < 0.25, "2D yaw {:.2}°", e2.yaw);
+    // What only the 3D filter has: altitude and tilt. The planar pose reports up 0 and level,
+    // so the hills' ≈ 4 m of altitude and ≈ 4° of pitch are its error — 3D is 10× better.
+    assert!(
+        e3.up * 10.0 < e2.up,
+        "up 3D {:.3} vs 2D {:.3} m",
+        e3.up,
+        e2.up
+    );
+    assert!(
+        e3.pitch * 10.0 < e2.pitch,
+        "pitch 3D {:.2} vs 2D {:.2}°",
+        e3.pitch,
+        e2.pitch
+    );
 }

@@ -116,7 +116,14 @@ proptest! {
         dimensions in 2u8..=3,
     ) {
         let mut est = Estimator::new(FusionConfig { dimensions: Dimensions::from_number(dimensions).unwrap(), ..FusionConfig::default() });
+        // A clean start first, so that the hostile inputs meet a running filter.
         let mut t: i64 = 10_000_000_000;
+        for _ in 0..50 {
+            t += 20_000_000;
+            est.push(&build(3, [0.5; 6], t as u64));
+        }
+        prop_assert!(est.initialized(), "the clean start initialises the filter");
+        let mut checked = 0;
         for (kind, v, dt) in seq {
             t = (t + dt).max(1);
             est.push(&build(kind, v, t as u64));
@@ -126,7 +133,9 @@ proptest! {
             if let Some(f) = est.strapdown() {
                 prop_assert!(f.is_finite(), "3D state or covariance not finite");
             }
+            // Uninitialised only after a reset (a non-finite state is dropped, never published).
             if let Some(p) = est.pose_at(t as u64 + 5_000_000) {
+                checked += 1;
                 prop_assert!(p.position_enu.iter().chain(&p.ypr).chain(&p.velocity_enu).all(|x| x.is_finite()), "pose not finite");
                 prop_assert!(p.pose_covariance.iter().flatten().all(|x| x.is_finite()));
                 prop_assert!(p.velocity_covariance.iter().flatten().all(|x| x.is_finite()));
@@ -134,6 +143,16 @@ proptest! {
                 prop_assert!(p.lat_deg.is_finite() && p.lon_deg.is_finite());
             }
         }
+        prop_assert!(checked > 0 || !est.initialized(), "poses were checked while it ran");
+        // And it recovers: clean inputs after the storm give a finite pose again (the stream
+        // may have jumped ahead, so they continue from the newest time it accepted).
+        let mut t = est.time().max(t as u64);
+        for _ in 0..200 {
+            t += 20_000_000;
+            est.push(&build(3, [0.5; 6], t));
+        }
+        let p = est.pose_at(t);
+        prop_assert!(p.is_some_and(|p| p.position_enu.iter().all(|x| x.is_finite())), "recovered after the hostile inputs");
     }
 }
 
@@ -181,4 +200,27 @@ fn a_stamp_an_hour_ahead_is_refused_but_a_whole_stream_ahead_is_followed() {
     assert_eq!(first, 25, "after 0.5 s of inputs ahead: {accepted:?}");
     assert!(accepted[first..].iter().all(|a| *a));
     assert_eq!(est.stats().time_jumps, 1);
+}
+
+#[test]
+fn arrival_counters_survive_a_roll_back() {
+    // A roll-back restores the snapshot's update statistics; what arrived (and was refused)
+    // since must still be counted.
+    let mut est = Estimator::new(FusionConfig::default());
+    let t0 = 10_000_000_000u64;
+    for k in 0..100u64 {
+        est.push(&build(3, [0.5; 6], t0 + k * 20_000_000));
+    }
+    let newest = t0 + 99 * 20_000_000;
+    assert!(!est.push(&build(3, [0.5; 6], newest + 3_600_000_000_000)));
+    assert!(!est.push(&build(0, [f64::NAN; 6], newest)));
+    let before = *est.stats();
+    // A late IMU sample 100 ms back: merged by rolling back.
+    assert!(est.push(&build(0, [0.0; 6], newest - 100_000_000)));
+    let after = est.stats();
+    assert_eq!(after.rolled_back, before.rolled_back + 1);
+    assert_eq!(after.from_future, before.from_future);
+    assert_eq!(after.from_future.iter().sum::<u64>(), 1);
+    assert_eq!(after.invalid, before.invalid);
+    assert_eq!(after.received[0], before.received[0] + 1);
 }

@@ -354,7 +354,9 @@ fn gnss_outage_of_30_s_dead_reckons_and_recovers() {
         let during = e[680..700].iter().copied().fold(0.0, f64::max);
         let after = rms(e[900..1050].iter().copied());
         eprintln!("{dims}D outage: error at its end {during:.2} m, RMS 20–35 s after {after:.2} m");
-        assert!(during < 15.0, "dead reckoning over 30 s drifted {during} m");
+        // Measured: 0.74 m (2D) / 0.60 m (3D) at the end of the outage, 1.03 / 1.05 m after;
+        // bounds with a margin of 2× and 1.45×.
+        assert!(during < 1.5, "dead reckoning over 30 s drifted {during} m");
         assert!(after < 1.5, "did not recover: {after} m");
     }
 }
@@ -415,30 +417,15 @@ fn late_measurements_within_the_window_are_merged_by_rolling_back() {
             sensors,
             |_, i| Some(i),
         );
-        // Hold every GNSS fix back by 0.2 s (its timestamp stays the time of validity).
-        let mut held: Vec<(f64, Input)> = Vec::new();
-        let mut late = run(
-            Scenario::campus_loop(),
-            60.0,
-            cfg,
-            sensors,
-            |t, i| match i {
-                Input::Gnss(g) => {
-                    held.push((t, Input::Gnss(g)));
-                    None
-                }
-                i => Some(i),
-            },
-        );
-        let _ = &mut late;
-        assert!(held.len() > 500);
-        // Replay with the delay: a fresh estimator fed in arrival order.
+        // The same drive with every GNSS fix held back by 0.2 s (its timestamp stays the time
+        // of validity): a fresh estimator fed in arrival order.
         let mut est = Estimator::new(FusionConfig {
             datum_lat_deg: Some(30.6187),
             datum_lon_deg: Some(-96.3365),
             datum_alt_m: Some(100.0),
-            ..raw(dims)
+            ..cfg
         });
+        let mut held = 0;
         let wcfg = WorldConfig::default();
         let mut world = World::new(wcfg, Scenario::campus_loop());
         let mut s = Sensors::new(sensors, wcfg, 7);
@@ -452,6 +439,7 @@ fn late_measurements_within_the_window_are_merged_by_rolling_back() {
                 let i = input_of(ev, t);
                 if let Input::Gnss(_) = i {
                     queue.push_back((t + 0.2, i));
+                    held += 1;
                     continue;
                 }
                 est.push(&i);
@@ -472,6 +460,7 @@ fn late_measurements_within_the_window_are_merged_by_rolling_back() {
         );
         let d =
             (p.position_enu[0] - q.position_enu[0]).hypot(p.position_enu[1] - q.position_enu[1]);
+        assert!(held > 500, "{held} fixes held back");
         assert!(est.stats().rolled_back > 200, "{}", est.stats().rolled_back);
         assert!(
             d < 1e-6,

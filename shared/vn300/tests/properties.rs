@@ -165,10 +165,37 @@ proptest! {
     }
 
     #[test]
-    fn sync_heavy_garbage_never_panics(bytes in proptest::collection::vec(prop_oneof![Just(0xFAu8), Just(0xFB), Just(b'$'), Just(0x80), any::<u8>()], 0..1024)) {
-        let mut f = Framer::new();
-        f.push(&bytes, |fr| { let _ = PacketView::parse(fr.bytes).map(|v| v.decode()); });
-        f.flush(|_| {});
+    fn sync_heavy_garbage_is_accounted_for_byte_by_byte(bytes in proptest::collection::vec(prop_oneof![Just(0xFAu8), Just(0xFB), Just(b'$'), Just(0x80), any::<u8>()], 0..1024), split in 0usize..1024) {
+        // Every byte fed is in a delivered frame (ASCII lines without their \r\n) or counted as
+        // skipped; frames do not overlap; the same stream cut in two gives the same frames.
+        let run = |chunks: &[&[u8]]| {
+            let mut f = Framer::new();
+            let mut frames: Vec<(u64, usize, FrameKind)> = Vec::new();
+            for c in chunks {
+                f.push(c, |fr| {
+                    if fr.kind == FrameKind::Binary {
+                        let _ = PacketView::parse(fr.bytes).map(|v| v.decode());
+                    }
+                    frames.push((fr.offset, fr.bytes.len(), fr.kind));
+                });
+            }
+            f.flush(|fr| frames.push((fr.offset, fr.bytes.len(), fr.kind)));
+            (frames, f.stats())
+        };
+        let (frames, st) = run(&[&bytes]);
+        let cut = split.min(bytes.len());
+        let (frames2, st2) = run(&[&bytes[..cut], &bytes[cut..]]);
+        prop_assert_eq!(&frames, &frames2);
+        prop_assert_eq!(st, st2);
+        prop_assert_eq!(st.bytes, bytes.len() as u64);
+        let binary = frames.iter().filter(|f| f.2 == FrameKind::Binary).count() as u64;
+        let ascii = frames.iter().filter(|f| f.2 == FrameKind::Ascii).count() as u64;
+        prop_assert_eq!((st.packets, st.ascii_lines), (binary, ascii));
+        let in_frames: u64 = frames.iter().map(|f| f.1 as u64).sum();
+        prop_assert_eq!(st.bytes_skipped + in_frames + 2 * ascii, bytes.len() as u64, "{:?}", st);
+        for w in frames.windows(2) {
+            prop_assert!(w[0].0 + w[0].1 as u64 <= w[1].0, "frames overlap: {:?}", w);
+        }
     }
 
     #[test]

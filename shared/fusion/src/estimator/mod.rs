@@ -285,9 +285,8 @@ impl Replay<Input> for Engine {
     fn restore(&mut self, snapshot: Core) {
         let now = self.core.stats;
         self.core = snapshot;
-        let st = &mut self.core.stats;
-        (st.received, st.invalid, st.too_old, st.rolled_back) =
-            (now.received, now.invalid, now.too_old, now.rolled_back + 1);
+        self.core.stats.keep_arrivals(&now);
+        self.core.stats.rolled_back += 1;
     }
 
     fn apply(&mut self, t: u64, input: &Input) {

@@ -72,6 +72,20 @@ pub struct Stats {
     pub held_at_rest: u64,
 }
 
+impl Stats {
+    /// Takes the arrival counters — what happened to inputs as they came in, before any filter
+    /// update: received, refused, from the future, time jumps, roll-backs — from `now`. A
+    /// roll-back restores a snapshot's update statistics, but must not forget arrivals.
+    pub(crate) fn keep_arrivals(&mut self, now: &Stats) {
+        self.received = now.received;
+        self.invalid = now.invalid;
+        self.too_old = now.too_old;
+        self.from_future = now.from_future;
+        self.time_jumps = now.time_jumps;
+        self.rolled_back = now.rolled_back;
+    }
+}
+
 /// Counts one update's outcome (`dim`: the measurement dimension).
 pub(crate) fn record(s: &mut UpdateStats, out: UpdateOutcome, dim: usize) {
     s.dim = dim;
