@@ -52,6 +52,7 @@ impl Pty {
         // master really hangs the line up.
         // SAFETY: we own both fds.
         drop(unsafe { OwnedFd::from_raw_fd(slave) });
+        // SAFETY: `master` is an open descriptor that nothing else owns.
         let master = unsafe { File::from_raw_fd(master) };
         let _ = std::fs::remove_file(link);
         std::os::unix::fs::symlink(&slave_path, link).unwrap();

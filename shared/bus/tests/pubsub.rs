@@ -113,7 +113,7 @@ fn shutdown_ends_the_loop() {
     let t = std::thread::spawn(move || {
         std::thread::sleep(Duration::from_millis(150));
         trigger.request();
-        std::time::Instant::now()
+        Instant::now()
     });
     let inputs = [Input {
         listener: sub.listener(),
@@ -129,7 +129,7 @@ fn shutdown_ends_the_loop() {
     .unwrap();
     // The loop (whose callback never stops it) returned because shutdown was requested, and
     // only then: the flag is read here, before the requesting thread is joined.
-    let returned = std::time::Instant::now();
+    let returned = Instant::now();
     assert!(
         shutdown.requested(),
         "the loop ended without a shutdown request"

@@ -1,6 +1,8 @@
 //! Cost of the estimator: one input (predict to its time + update) per input type, and
 //! replay throughput (inputs/s) over 120 s of the simulated campus loop; both filters (planar
 //! 2D and strapdown 3D).
+// criterion's `criterion_group!` generates an undocumented public function.
+#![allow(missing_docs)]
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use std::hint::black_box;

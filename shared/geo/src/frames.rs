@@ -4,7 +4,7 @@
 //!
 //! * world vectors: (N, E, D) → (E, N, −D);
 //! * body vectors: (x_fwd, y_right, z_down) → (x, −y, −z);
-//! * attitude: R_ENU←FLU = T · R_NED←FRD · B with T = [[0,1,0],[1,0,0],[0,0,−1]],
+//! * attitude: R_ENU←FLU = T · R_NED←FRD · B with T = ((0 1 0), (1 0 0), (0 0 −1)),
 //!   B = diag(1, −1, −1); yaw_ENU = π/2 − ψ, pitch = −θ, roll = φ;
 //! * diagonal σ follow the same maps (swap N and E).
 //!

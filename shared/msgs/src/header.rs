@@ -42,9 +42,7 @@ impl Header {
 }
 
 /// A trolley message: a payload with a [`Header`] and a fixed, versioned type name.
-pub trait Message:
-    iceoryx2::prelude::ZeroCopySend + core::fmt::Debug + Copy + Default + Serialize + 'static
-{
+pub trait Message: ZeroCopySend + std::fmt::Debug + Copy + Default + Serialize + 'static {
     /// The versioned type name, e.g. `trolley::Pose/v1` (equal to `ZeroCopySend::type_name()`).
     const TYPE_NAME: &'static str;
     /// The common header.

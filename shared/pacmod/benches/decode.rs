@@ -1,5 +1,7 @@
 //! Frames decoded per second for a realistic bus mix: every frame of the synthetic GEM log
 //! (PacMOD 3 DBC 12.3.0: reports, commands, aux and motor reports), decoded by id.
+// criterion's `criterion_group!` generates an undocumented public function.
+#![allow(missing_docs)]
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use std::hint::black_box;

@@ -1,6 +1,8 @@
 //! Framing + decoding a realistic VN-300 stream: the golf-cart configuration's three messages
 //! (BO1 IMU 104 B at 100 Hz, BO2 INS 136 B at 50 Hz, BO3 GNSS 154 B at 5 Hz), 10 s of data, fed
 //! in 4 KiB chunks as a serial port delivers them.
+// criterion's `criterion_group!` generates an undocumented public function.
+#![allow(missing_docs)]
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use std::hint::black_box;

@@ -347,7 +347,7 @@ group! {
         9 => /** m/s², compensated, with gravity. */ accel: [f32; 3],
         10 => /** rad/s, compensated. */ angular_rate: [f32; 3],
         11 => /** Saturation flags. */ sens_sat: u16,
-        12 => #[serde(skip)] internal12: Raw<40>,
+        12 => /** A field the manual reserves (internal): kept as raw bytes so packets re-encode. */ #[serde(skip)] internal12: Raw<40>,
     }
 }
 
@@ -387,9 +387,9 @@ group! {
         6 => /** m/s², body, gravity removed. */ linear_accel_body: [f32; 3],
         7 => /** m/s², NED, gravity removed. */ linear_accel_ned: [f32; 3],
         8 => /** deg, 1σ of yaw, pitch, roll. */ ypr_u: [f32; 3],
-        9 => #[serde(skip)] internal9: Raw<12>,
-        10 => #[serde(skip)] internal10: Raw<28>,
-        11 => #[serde(skip)] internal11: Raw<24>,
+        9 => /** A field the manual reserves (internal): kept as raw bytes so packets re-encode. */ #[serde(skip)] internal9: Raw<12>,
+        10 => /** A field the manual reserves (internal): kept as raw bytes so packets re-encode. */ #[serde(skip)] internal10: Raw<28>,
+        11 => /** A field the manual reserves (internal): kept as raw bytes so packets re-encode. */ #[serde(skip)] internal11: Raw<24>,
         12 => /** Heave. */ heave: Heave,
         13 => /** deg, 1σ overall attitude. */ att_u: f32,
     }
@@ -409,7 +409,7 @@ group! {
         8 => /** m/s², ECEF, gravity removed. */ linear_accel_ecef: [f32; 3],
         9 => /** m, 1σ. */ pos_u: f32,
         10 => /** m/s, 1σ. */ vel_u: f32,
-        11 => #[serde(skip)] internal11: Raw<68>,
-        12 => #[serde(skip)] internal12: Raw<64>,
+        11 => /** A field the manual reserves (internal): kept as raw bytes so packets re-encode. */ #[serde(skip)] internal11: Raw<68>,
+        12 => /** A field the manual reserves (internal): kept as raw bytes so packets re-encode. */ #[serde(skip)] internal12: Raw<64>,
     }
 }

@@ -169,7 +169,7 @@ impl Filter {
     }
 
     /// Predicts over `dt` s (the strapdown filter with `ctx.imu` as control input).
-    pub fn predict(&mut self, dt: f64, ctx: &Ctx) {
+    pub fn predict(&mut self, dt: f64, ctx: &Ctx<'_>) {
         match self {
             Filter::Planar(k) => k.predict(dt, &ctx.noise.planar, &ctx.noise.lim),
             Filter::Spatial(k) => {
@@ -181,7 +181,7 @@ impl Filter {
 
     /// The gyro's z rate (rad/s, calibrated): an update of the planar filter; the strapdown
     /// filter takes the IMU as its control input instead.
-    pub fn gyro(&mut self, ctx: &Ctx, stats: &mut Stats, gyro_z: f64) {
+    pub fn gyro(&mut self, ctx: &Ctx<'_>, stats: &mut Stats, gyro_z: f64) {
         if let Filter::Planar(k) = self {
             p2::gyro(k, ctx, stats, gyro_z);
         }
@@ -198,7 +198,7 @@ impl Filter {
     /// A vehicle report: wheel speed (`speed_ok`) and the bicycle constraint (`steering_ok`).
     pub fn vehicle(
         &mut self,
-        ctx: &Ctx,
+        ctx: &Ctx<'_>,
         stats: &mut Stats,
         m: &VehicleState,
         speed_ok: bool,
@@ -214,7 +214,7 @@ impl Filter {
     /// the planar filter uses the horizontal parts.
     pub fn position(
         &mut self,
-        ctx: &Ctx,
+        ctx: &Ctx<'_>,
         z: [f64; 3],
         sigma: [f64; 3],
         arm: [f64; 3],
@@ -236,7 +236,7 @@ impl Filter {
     /// GNSS velocity (ENU, m/s, σ `sigma` per axis) of the antenna at `arm`.
     pub fn gnss_velocity(
         &mut self,
-        ctx: &Ctx,
+        ctx: &Ctx<'_>,
         stats: &mut Stats,
         vel: [f64; 3],
         sigma: f64,
@@ -250,7 +250,13 @@ impl Filter {
 
     /// The INS attitude after an applied INS position: its yaw (planar, σ `yaw_sigma`
     /// inflated), or roll, pitch and yaw (3D).
-    pub fn ins_attitude(&mut self, ctx: &Ctx, stats: &mut Stats, m: &InsSolution, yaw_sigma: f64) {
+    pub fn ins_attitude(
+        &mut self,
+        ctx: &Ctx<'_>,
+        stats: &mut Stats,
+        m: &InsSolution,
+        yaw_sigma: f64,
+    ) {
         match self {
             Filter::Planar(k) => {
                 let r = (yaw_sigma * ctx.cfg.ins_inflation).powi(2);
@@ -261,7 +267,7 @@ impl Filter {
     }
 
     /// A yaw measurement (dual-antenna compass), rad, variance `r`.
-    pub fn compass(&mut self, ctx: &Ctx, stats: &mut Stats, yaw: f64, r: f64) {
+    pub fn compass(&mut self, ctx: &Ctx<'_>, stats: &mut Stats, yaw: f64, r: f64) {
         match self {
             Filter::Planar(k) => p2::yaw(k, ctx, stats, yaw, r),
             Filter::Spatial(k) => p3::yaw(k, ctx, stats, yaw, r),
@@ -269,7 +275,7 @@ impl Filter {
     }
 
     /// At standstill: zero velocity and zero rate.
-    pub fn zero_motion(&mut self, ctx: &Ctx, stats: &mut Stats) {
+    pub fn zero_motion(&mut self, ctx: &Ctx<'_>, stats: &mut Stats) {
         match self {
             Filter::Planar(k) => p2::zero_motion(k, ctx, stats),
             Filter::Spatial(k) => p3::zero_motion(k, ctx, stats),
@@ -278,7 +284,7 @@ impl Filter {
 
     /// The pose `dt` s ahead of the filter's time (predicted on a copy), at the configured
     /// output point; flags, times and sequence numbers are the estimator's (`mark`).
-    pub fn pose(&self, ctx: &Ctx, dt: f64, datum: &Datum) -> Pose {
+    pub fn pose(&self, ctx: &Ctx<'_>, dt: f64, datum: &Datum) -> Pose {
         match self {
             Filter::Planar(k) => p2::pose(k, ctx, dt, datum),
             Filter::Spatial(k) => p3::pose(k, ctx, dt, datum),
@@ -324,7 +330,7 @@ impl<const S: usize> Measurement<'static, S, 1> {
 pub(crate) fn gated<const S: usize, const M: usize>(
     kf: &mut Kalman<S>,
     stats: &mut UpdateStats,
-    m: Measurement<S, M>,
+    m: Measurement<'_, S, M>,
     gate: f64,
     lim: &Limits,
 ) -> UpdateOutcome {

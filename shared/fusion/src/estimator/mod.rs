@@ -411,7 +411,7 @@ impl Engine {
 
     /// Runs `f` on the filter (when initialised) with the update context at the filter's time
     /// and the counters.
-    fn update<R>(&mut self, f: impl FnOnce(&mut Filter, &Ctx, &mut Stats) -> R) -> Option<R> {
+    fn update<R>(&mut self, f: impl FnOnce(&mut Filter, &Ctx<'_>, &mut Stats) -> R) -> Option<R> {
         let ctx = Ctx {
             cfg: &self.cfg,
             noise: &self.noise,

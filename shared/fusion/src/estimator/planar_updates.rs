@@ -47,7 +47,7 @@ pub(super) fn start(start: &Start) -> Ekf {
 }
 
 /// The gyro's z rate (rad/s) against ω + b_g.
-pub(super) fn gyro(k: &mut Ekf, ctx: &Ctx, stats: &mut Stats, gyro_z: f64) {
+pub(super) fn gyro(k: &mut Ekf, ctx: &Ctx<'_>, stats: &mut Stats, gyro_z: f64) {
     let (h, hm) = planar::gyro(&k.x);
     let r = ctx.cfg.gyro_sigma * ctx.cfg.gyro_sigma;
     let m = Measurement::scalar(gyro_z, h, hm, r);
@@ -58,7 +58,7 @@ pub(super) fn gyro(k: &mut Ekf, ctx: &Ctx, stats: &mut Stats, gyro_z: f64) {
 /// ω − v/L · tan(δ_measured − δ₀) = 0 while moving.
 pub(super) fn vehicle(
     k: &mut Ekf,
-    ctx: &Ctx,
+    ctx: &Ctx<'_>,
     stats: &mut Stats,
     m: &VehicleState,
     speed_ok: bool,
@@ -94,7 +94,7 @@ pub(super) fn vehicle(
 /// Horizontal position of the point at `arm` measured at `z` (ENU, σ `sigma`, m).
 pub(super) fn position(
     k: &mut Ekf,
-    ctx: &Ctx,
+    ctx: &Ctx<'_>,
     z: [f64; 3],
     sigma: [f64; 3],
     arm: [f64; 3],
@@ -124,7 +124,13 @@ pub(super) fn reanchor(k: &mut Ekf, z: [f64; 3], sigma: [f64; 3], arm: [f64; 3])
 }
 
 /// Horizontal GNSS velocity (ENU, m/s, σ `sigma` per axis).
-pub(super) fn gnss_velocity(k: &mut Ekf, ctx: &Ctx, stats: &mut Stats, vel: [f64; 3], sigma: f64) {
+pub(super) fn gnss_velocity(
+    k: &mut Ekf,
+    ctx: &Ctx<'_>,
+    stats: &mut Stats,
+    vel: [f64; 3],
+    sigma: f64,
+) {
     let (h, hm) = planar::velocity(&k.x);
     let m = Measurement::isotropic(SVector::from([vel[0], vel[1]]), h, hm, sigma * sigma);
     gated(k, &mut stats.gnss_vel, m, ctx.gate(2), &ctx.noise.lim);
@@ -132,7 +138,7 @@ pub(super) fn gnss_velocity(k: &mut Ekf, ctx: &Ctx, stats: &mut Stats, vel: [f64
 
 /// A heading measurement (rad, variance `r`; the innovation wrapped), counted as a compass
 /// update.
-pub(super) fn yaw(k: &mut Ekf, ctx: &Ctx, stats: &mut Stats, yaw: f64, r: f64) {
+pub(super) fn yaw(k: &mut Ekf, ctx: &Ctx<'_>, stats: &mut Stats, yaw: f64, r: f64) {
     let (h, hm) = planar::direct(&k.x, TH);
     let mut m = Measurement::scalar(yaw, h, hm, r);
     m.angles = &[0];
@@ -140,7 +146,7 @@ pub(super) fn yaw(k: &mut Ekf, ctx: &Ctx, stats: &mut Stats, yaw: f64, r: f64) {
 }
 
 /// Zero-velocity (ZUPT, on v) and zero-angular-rate (ZARU, on ω) updates.
-pub(super) fn zero_motion(k: &mut Ekf, ctx: &Ctx, stats: &mut Stats) {
+pub(super) fn zero_motion(k: &mut Ekf, ctx: &Ctx<'_>, stats: &mut Stats) {
     let (zv, zw) = (ctx.cfg.zupt_sigma, ctx.cfg.zaru_sigma);
     for (i, sigma) in [(V, zv), (W, zw)] {
         let (h, hm) = planar::direct(&k.x, i);
@@ -152,7 +158,7 @@ pub(super) fn zero_motion(k: &mut Ekf, ctx: &Ctx, stats: &mut Stats) {
 /// The planar pose `dt` s ahead (predicted on a copy) at the output point. Covariance over
 /// (e, n, u, roll, pitch, yaw): up and the tilts get fixed large variances (the planar filter
 /// has none); twist: velocity from (θ, v), yaw rate from ω.
-pub(super) fn pose(k: &Ekf, ctx: &Ctx, dt: f64, datum: &Datum) -> Pose {
+pub(super) fn pose(k: &Ekf, ctx: &Ctx<'_>, dt: f64, datum: &Datum) -> Pose {
     let (x, p) = if dt > 0.0 {
         let mut e = k.clone();
         e.predict(dt, &ctx.noise.planar, &ctx.noise.lim);

@@ -14,7 +14,7 @@ use trolley_msgs::{InsSolution, Pose, VehicleState, ins_valid};
 
 /// The control input of a prediction: the fresh IMU sample (held), or without one constant
 /// velocity; position and attitude held at standstill.
-pub(super) fn control(k: &Strapdown, ctx: &Ctx) -> Control {
+pub(super) fn control(k: &Strapdown, ctx: &Ctx<'_>) -> Control {
     match ctx.imu {
         Some((accel, gyro)) => Control {
             accel,
@@ -81,7 +81,7 @@ pub(super) fn start(start: &Start) -> Strapdown {
 /// the gyro: ω_z − b_gz − v/L · tan(δ_measured − δ₀) = 0.
 pub(super) fn vehicle(
     k: &mut Strapdown,
-    ctx: &Ctx,
+    ctx: &Ctx<'_>,
     stats: &mut Stats,
     m: &VehicleState,
     speed_ok: bool,
@@ -126,7 +126,7 @@ pub(super) fn vehicle(
 /// 3D position of the point at `arm` (body, m) measured at `z` (ENU, m, σ `sigma`).
 pub(super) fn position(
     k: &mut Strapdown,
-    ctx: &Ctx,
+    ctx: &Ctx<'_>,
     z: [f64; 3],
     sigma: [f64; 3],
     arm: [f64; 3],
@@ -156,7 +156,7 @@ pub(super) fn reanchor(k: &mut Strapdown, z: [f64; 3], sigma: [f64; 3], arm: [f6
 /// `gnss_velocity_up = false`.
 pub(super) fn gnss_velocity(
     k: &mut Strapdown,
-    ctx: &Ctx,
+    ctx: &Ctx<'_>,
     stats: &mut Stats,
     vel: [f64; 3],
     sigma: f64,
@@ -175,7 +175,7 @@ pub(super) fn gnss_velocity(
 }
 
 /// The INS attitude (roll, pitch, yaw; σ from the INS, floored and inflated).
-pub(super) fn attitude(k: &mut Strapdown, ctx: &Ctx, stats: &mut Stats, m: &InsSolution) {
+pub(super) fn attitude(k: &mut Strapdown, ctx: &Ctx<'_>, stats: &mut Stats, m: &InsSolution) {
     let cfg = ctx.cfg;
     let std = if m.header.has(ins_valid::ATTITUDE_STD) {
         m.attitude_std_rpy
@@ -200,7 +200,7 @@ pub(super) fn attitude(k: &mut Strapdown, ctx: &Ctx, stats: &mut Stats, m: &InsS
 }
 
 /// A yaw measurement (dual-antenna compass), rad, variance `r`.
-pub(super) fn yaw(k: &mut Strapdown, ctx: &Ctx, stats: &mut Stats, yaw: f64, r: f64) {
+pub(super) fn yaw(k: &mut Strapdown, ctx: &Ctx<'_>, stats: &mut Stats, yaw: f64, r: f64) {
     let (h, hm) = sd::direct::<1>(&k.x, YAW);
     let mut m = Measurement::scalar(yaw, h[0], hm, r);
     m.angles = &[0];
@@ -208,7 +208,7 @@ pub(super) fn yaw(k: &mut Strapdown, ctx: &Ctx, stats: &mut Stats, yaw: f64, r: 
 }
 
 /// At standstill: zero velocity (ZUPT), and the gyro reading is its bias (ZARU).
-pub(super) fn zero_motion(k: &mut Strapdown, ctx: &Ctx, stats: &mut Stats) {
+pub(super) fn zero_motion(k: &mut Strapdown, ctx: &Ctx<'_>, stats: &mut Stats) {
     let cfg = ctx.cfg;
     let (zv, zw, gs) = (cfg.zupt_sigma, cfg.zaru_sigma, cfg.gyro_sigma);
     let (gate, lim) = (ctx.gate(3), &ctx.noise.lim);
@@ -225,7 +225,7 @@ pub(super) fn zero_motion(k: &mut Strapdown, ctx: &Ctx, stats: &mut Stats) {
 /// The 3D pose `dt` s ahead (predicted on a copy with the IMU control) at the output point.
 /// Covariance over (e, n, u, roll, pitch, yaw); twist over (v_e, v_n, v_u, ω) with the gyro's
 /// noise on the rates.
-pub(super) fn pose(k: &Strapdown, ctx: &Ctx, dt: f64, datum: &Datum) -> Pose {
+pub(super) fn pose(k: &Strapdown, ctx: &Ctx<'_>, dt: f64, datum: &Datum) -> Pose {
     let u = control(k, ctx);
     let (x, p) = if dt > 0.0 {
         let mut e = k.clone();
