@@ -91,13 +91,22 @@ pub fn main(args: impl IntoIterator<Item = String>) -> i32 {
 
 fn start(args: &Args) -> anyhow::Result<()> {
     let (cfg, spec) = load(args)?;
-    if let SourceSpec::Candump(p) = &spec
-        && !p.exists()
-    {
-        return Err(usage(anyhow::anyhow!(
-            "--can candump:{}: no such file",
-            p.display()
-        )));
+    if let SourceSpec::Candump(p) = &spec {
+        match std::fs::metadata(p) {
+            Err(_) => {
+                return Err(usage(anyhow::anyhow!(
+                    "--can candump:{}: no such file",
+                    p.display()
+                )));
+            }
+            Ok(m) if m.is_dir() => {
+                return Err(usage(anyhow::anyhow!(
+                    "--can candump:{}: a directory, not a log",
+                    p.display()
+                )));
+            }
+            Ok(_) => {}
+        }
     }
     run(&cfg, &spec)
 }
@@ -143,6 +152,10 @@ fn run(cfg: &TrolleyConfig, spec: &SourceSpec) -> anyhow::Result<()> {
                         narrow(s.as_mut(), p);
                     }
                 }
+                Err(e) if matches!(spec, SourceSpec::Candump(_)) => {
+                    // A file is read once: it cannot be opened, so there is nothing to retry.
+                    return Err(anyhow::Error::from(e).context(format!("{spec:?}")));
+                }
                 Err(e) => {
                     if !open_failed_logged {
                         tracing::warn!(source = ?spec, error = %e, "cannot open the frame source; retrying");
@@ -186,6 +199,12 @@ fn run(cfg: &TrolleyConfig, spec: &SourceSpec) -> anyhow::Result<()> {
                 &mut out,
             ),
             Ok(Event::End) => {
+                if let Some(sk) = source.as_ref().and_then(|s| s.lines_skipped()) {
+                    meters.lines_skipped = sk.total();
+                    if sk.total() > 0 {
+                        tracing::warn!(skipped = sk.total(), kinds = %sk.summary(), "lines of the log skipped");
+                    }
+                }
                 core.flush(&mut out);
                 publish_all(
                     &mut publisher,
@@ -201,6 +220,9 @@ fn run(cfg: &TrolleyConfig, spec: &SourceSpec) -> anyhow::Result<()> {
                 ));
                 meters.report(&mut health, &core, source.is_some());
                 break;
+            }
+            Err(e) if source.as_ref().is_some_and(|s| s.is_file()) => {
+                return Err(anyhow::Error::from(e).context("reading the candump log"));
             }
             Err(e) => {
                 tracing::warn!(error = %e, "frame source lost; reopening");
@@ -219,6 +241,9 @@ fn run(cfg: &TrolleyConfig, spec: &SourceSpec) -> anyhow::Result<()> {
             &mut meters.publish_errors,
         );
         if health.due() {
+            if let Some(sk) = source.as_ref().and_then(|s| s.lines_skipped()) {
+                meters.lines_skipped = sk.total();
+            }
             let now = now_monotonic_ns();
             sd.status(&format!(
                 "{} | {:.0} frames/s, {:.0} updates/s | malformed {}, bus errors {}",
@@ -278,18 +303,21 @@ struct Meters {
     per_id_prev: (std::collections::BTreeMap<u16, u64>, Option<Instant>),
     last_frame_us: i64,
     replay: bool,
+    /// Lines of a candump log that could not be read.
+    lines_skipped: u64,
 }
 
 impl Meters {
     /// Publishes the health report now.
     fn report(&mut self, health: &mut HealthReporter, core: &Core, source_open: bool) {
-        let (frames, updates, publish_errors, per_id_prev, last_frame_us, replay) = (
+        let (frames, updates, publish_errors, per_id_prev, last_frame_us, replay, lines_skipped) = (
             &mut self.frames,
             &mut self.updates,
             self.publish_errors,
             &mut self.per_id_prev,
             self.last_frame_us,
             self.replay,
+            self.lines_skipped,
         );
         let now = now_monotonic_ns();
         let c = core.counters();
@@ -323,6 +351,7 @@ impl Meters {
             h.set("unknown", c.unknown as f64);
             h.set("commands", c.commands as f64);
             h.set("bus_errors", c.bus_errors as f64);
+            h.set("lines_skipped", lines_skipped as f64);
             h.set("bus_off", c.bus_off as f64);
             h.set("stale_mask", stale as f64);
             h.set("stale_signals", stale.count_ones() as f64);

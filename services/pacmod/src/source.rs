@@ -7,6 +7,7 @@ use std::io;
 use std::os::unix::net::UnixDatagram;
 use std::path::PathBuf;
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+use trolley_capture::Skipped;
 use trolley_capture::candump::{self, CanFrame};
 pub use trolley_ingest::pacmod::Received;
 
@@ -32,6 +33,14 @@ pub trait FrameSource {
     }
     /// For logs.
     fn describe(&self) -> String;
+    /// Lines of a file source that could not be read.
+    fn lines_skipped(&self) -> Option<Skipped> {
+        None
+    }
+    /// A file (read to its end, never reopened), not an interface.
+    fn is_file(&self) -> bool {
+        false
+    }
 }
 
 /// A read error that only means "nothing arrived in time" becomes [`Event::Idle`].
@@ -51,41 +60,99 @@ fn now_us() -> i64 {
         .unwrap_or(0)
 }
 
-/// A `candump -L` log, as fast as possible or paced by its timestamps.
+/// A `candump -L` log (a file or a FIFO), as fast as possible or paced by its timestamps. A
+/// reader thread streams it (memory bounded for any size; a FIFO may block in `open` or `read`
+/// without holding up shutdown); bad lines are skipped and counted ([`CandumpSource::skipped`]),
+/// the first few logged with their line numbers.
 pub struct CandumpSource {
     path: PathBuf,
-    records: Vec<candump::Record>,
-    pos: usize,
+    rx: std::sync::mpsc::Receiver<Read>,
+    pending: Option<candump::Record>,
     realtime: bool,
     tick: Duration,
     anchor: Option<(Instant, i64)>,
+    skipped: std::sync::Arc<std::sync::Mutex<Skipped>>,
+}
+
+/// What the reader thread sends.
+enum Read {
+    Record(candump::Record),
+    Failed(io::Error),
+    End,
 }
 
 impl CandumpSource {
-    /// Reads the whole log (blank and `#` lines ignored); a bad line is an error naming it.
+    /// Starts reading `path` (opened on the reader thread: a FIFO waits there for its writer).
     pub fn open(path: PathBuf, realtime: bool, tick: Duration) -> io::Result<Self> {
-        let text = std::fs::read_to_string(&path)?;
-        let records = candump::read_all(&text).map_err(|e| {
-            io::Error::new(
-                io::ErrorKind::InvalidData,
-                format!("{}: {e}", path.display()),
-            )
-        })?;
+        let (tx, rx) = std::sync::mpsc::sync_channel(4096);
+        let skipped = std::sync::Arc::new(std::sync::Mutex::new(Skipped::default()));
+        let (p, shared) = (path.clone(), skipped.clone());
+        std::thread::Builder::new()
+            .name("candump-reader".into())
+            .spawn(move || {
+                let file = match std::fs::File::open(&p) {
+                    Ok(f) => f,
+                    Err(e) => {
+                        let _ = tx.send(Read::Failed(e));
+                        return;
+                    }
+                };
+                let mut reader = candump::Reader::new(io::BufReader::with_capacity(1 << 16, file));
+                while let Some(item) = reader.next() {
+                    match item {
+                        Ok((_, r)) => {
+                            if tx.send(Read::Record(r)).is_err() {
+                                return; // the source was dropped
+                            }
+                        }
+                        Err(e) => {
+                            if reader.skipped.total() <= Skipped::KEEP as u64 {
+                                tracing::warn!(file = %p.display(), "skipped {e}");
+                            }
+                            if let Ok(mut s) = shared.lock() {
+                                s.note(e);
+                            }
+                        }
+                    }
+                }
+                let _ = tx.send(match reader.take_io_error() {
+                    Some(e) => Read::Failed(e),
+                    None => Read::End,
+                });
+            })?;
         Ok(CandumpSource {
             path,
-            records,
-            pos: 0,
+            rx,
+            pending: None,
             realtime,
             tick,
             anchor: None,
+            skipped,
         })
+    }
+
+    /// The lines skipped so far.
+    pub fn skipped(&self) -> Skipped {
+        self.skipped.lock().map(|s| s.clone()).unwrap_or_default()
     }
 }
 
 impl FrameSource for CandumpSource {
     fn next(&mut self) -> io::Result<Event> {
-        let Some(r) = self.records.get(self.pos) else {
-            return Ok(Event::End);
+        let r = match self.pending.take() {
+            Some(r) => r,
+            None => match self.rx.recv_timeout(self.tick) {
+                Ok(Read::Record(r)) => r,
+                Ok(Read::End) => return Ok(Event::End),
+                Ok(Read::Failed(e)) => {
+                    return Err(io::Error::new(
+                        e.kind(),
+                        format!("{}: {e}", self.path.display()),
+                    ));
+                }
+                Err(std::sync::mpsc::RecvTimeoutError::Timeout) => return Ok(Event::Idle),
+                Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => return Ok(Event::End),
+            },
         };
         if self.realtime {
             let (t0, log0) = *self.anchor.get_or_insert((Instant::now(), r.t.0));
@@ -94,11 +161,11 @@ impl FrameSource for CandumpSource {
             if due > now {
                 std::thread::sleep((due - now).min(self.tick));
                 if Instant::now() < due {
+                    self.pending = Some(r);
                     return Ok(Event::Idle);
                 }
             }
         }
-        self.pos += 1;
         Ok(Event::Frame(Received {
             t_us: r.t.0,
             mono_ns: 0,
@@ -108,6 +175,14 @@ impl FrameSource for CandumpSource {
 
     fn describe(&self) -> String {
         format!("candump:{}", self.path.display())
+    }
+
+    fn lines_skipped(&self) -> Option<Skipped> {
+        Some(self.skipped())
+    }
+
+    fn is_file(&self) -> bool {
+        true
     }
 }
 

@@ -4,7 +4,11 @@
 //! followed by a length digit) for a remote frame. An 8-digit id with bit 29 (0x20000000) set is
 //! an error frame, as candump prints them.
 
-use crate::{LineError, Micros, decode_hex, encode_hex, err, is_ignored, split_line};
+use crate::{
+    Fault, LineError, LineReader, Micros, Skipped, decode_hex, encode_hex, err, is_ignored,
+    split_line,
+};
+use std::io::BufRead;
 
 /// CAN_EFF_FLAG: extended frame format.
 pub const EFF_FLAG: u32 = 0x8000_0000;
@@ -139,7 +143,10 @@ pub fn parse_line(line: &str) -> Result<Record, LineError> {
         .split_once('#')
         .ok_or_else(|| err("missing '#' between id and data"))?;
     if data_hex.starts_with('#') {
-        return Err(err("CAN FD frames are not supported"));
+        return Err(LineError {
+            fault: Fault::CanFd,
+            ..err("a CAN FD frame (`##`): only classic CAN frames are read")
+        });
     }
     let id = u32::from_str_radix(id_hex, 16).map_err(|_| err(format!("bad CAN id {id_hex:?}")))?;
     let mut frame = match id_hex.len() {
@@ -185,16 +192,77 @@ pub fn parse_line(line: &str) -> Result<Record, LineError> {
     })
 }
 
-/// Parses a whole log; blank and `#` lines are skipped; errors name the line.
-pub fn read_all(text: &str) -> Result<Vec<Record>, LineError> {
-    let mut out = Vec::new();
-    for (i, line) in text.lines().enumerate() {
-        if is_ignored(line) {
-            continue;
+/// The records of a `candump -L` log as a stream. Bad lines are yielded as errors (with their
+/// number) and counted in [`Reader::skipped`]; blank and `#` lines are skipped silently; a last
+/// line cut short is [`Fault::Truncated`].
+#[derive(Debug)]
+pub struct Reader<R> {
+    lines: LineReader<R>,
+    /// The lines that could not be read, by fault.
+    pub skipped: Skipped,
+    /// Records read.
+    pub records: u64,
+}
+
+impl<R: BufRead> Reader<R> {
+    /// Records of `inner`.
+    pub fn new(inner: R) -> Self {
+        Reader {
+            lines: LineReader::new(inner),
+            skipped: Skipped::default(),
+            records: 0,
         }
-        out.push(parse_line(line).map_err(|e| LineError { line: i + 1, ..e })?);
     }
-    Ok(out)
+
+    /// A read error that ended the stream early.
+    pub fn take_io_error(&mut self) -> Option<std::io::Error> {
+        self.lines.take_io_error()
+    }
+}
+
+impl<R: BufRead> Iterator for Reader<R> {
+    type Item = Result<(usize, Record), LineError>;
+
+    fn next(&mut self) -> Option<Self::Item> {
+        loop {
+            let line = self.lines.next_line()?;
+            let result = match line.text {
+                Ok(t) if is_ignored(t) => continue,
+                Ok(t) => parse_line(t),
+                Err(fault) => Err(LineError {
+                    fault,
+                    ..err(fault.name())
+                }),
+            };
+            return Some(match result {
+                Ok(r) => {
+                    self.records += 1;
+                    Ok((line.number, r))
+                }
+                Err(e) => {
+                    let fault = if line.terminated {
+                        e.fault
+                    } else {
+                        Fault::Truncated
+                    };
+                    let e = LineError {
+                        line: line.number,
+                        fault,
+                        ..e
+                    };
+                    self.skipped.note(e.clone());
+                    Err(e)
+                }
+            });
+        }
+    }
+}
+
+/// Parses a whole log, refusing the first bad line; blank and `#` lines are skipped.
+pub fn read_all(text: &str) -> Result<Vec<Record>, LineError> {
+    Reader::new(text.as_bytes())
+        .map(|r| r.map(|(_, rec)| rec))
+        .collect()
 }
 
 #[cfg(test)]
@@ -244,6 +312,19 @@ mod tests {
                 .line,
             4
         );
+    }
+
+    #[test]
+    fn the_reader_skips_and_counts_bad_lines_and_keeps_the_good_ones() {
+        let log = "(1.0) can0 06E#00\r\n(2.0) can0 zz#\n(3.0) can0 123##0011\n\u{ff}\n(4.0) can0 06E#01\n(5.0) can0 06";
+        let mut r = Reader::new(log.as_bytes());
+        let good: Vec<usize> = r.by_ref().filter_map(Result::ok).map(|(n, _)| n).collect();
+        assert_eq!(good, [1, 5]);
+        assert_eq!(r.records, 2);
+        assert_eq!(r.skipped.count(Fault::Malformed), 2, "{:?}", r.skipped);
+        assert_eq!(r.skipped.count(Fault::CanFd), 1);
+        assert_eq!(r.skipped.count(Fault::Truncated), 1);
+        assert_eq!(r.skipped.first[0].line, 2);
     }
 
     #[test]

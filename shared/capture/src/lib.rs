@@ -6,10 +6,16 @@
 //!
 //! Timestamps are kept as integer microseconds ([`Micros`]) so a file round-trips exactly.
 //! Blank lines and lines starting with `#` are ignored by the readers.
+//!
+//! The readers stream (memory bounded for any file size, [`lines`]) and never give up on a bad
+//! line: they skip it and count why ([`Skipped`]); a caller that wants `--strict` stops at the
+//! first one.
 
 pub mod candump;
+pub mod lines;
 pub mod serial;
 
+pub use lines::{Fault, Line, LineError, LineReader, Skipped};
 use std::fmt;
 
 /// A capture timestamp: microseconds since the Unix epoch (CLOCK_REALTIME of the host).
@@ -37,26 +43,10 @@ impl fmt::Display for Micros {
     }
 }
 
-/// What is wrong with a capture line.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub struct LineError {
-    /// 1-based line number (0 when parsing a single line).
-    pub line: usize,
-    /// What is wrong.
-    pub reason: String,
-}
-
-impl fmt::Display for LineError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "line {}: {}", self.line, self.reason)
-    }
-}
-
-impl std::error::Error for LineError {}
-
 fn err(reason: impl Into<String>) -> LineError {
     LineError {
         line: 0,
+        fault: Fault::Malformed,
         reason: reason.into(),
     }
 }

@@ -460,6 +460,48 @@ impl FusionConfig {
         self.validate()
     }
 
+    /// The input's time of validity, ns: host receive time minus the configured latency of its
+    /// sensor (the speed and steering parts of a vehicle report each their own).
+    pub fn validity_time(&self, input: &trolley_msgs::Input) -> u64 {
+        use trolley_msgs::{Input, vehicle_signal};
+        let latency = match input {
+            Input::Vehicle(m) if m.header.valid & (1 << vehicle_signal::SPEED) != 0 => {
+                self.speed_latency_s
+            }
+            Input::Vehicle(_) => self.steering_latency_s,
+            Input::Gnss(_) => self.gnss_latency_s,
+            _ => 0.0,
+        };
+        input
+            .header()
+            .host_mono_ns
+            .saturating_sub((latency * 1e9) as u64)
+    }
+
+    /// A vehicle report whose speed and steering have different latencies, as two inputs:
+    /// the speed part (steering bit cleared) and the steering part (speed bit cleared), each
+    /// applied at its own time of validity. Other inputs come back whole.
+    pub fn split(
+        &self,
+        input: &trolley_msgs::Input,
+    ) -> (trolley_msgs::Input, Option<trolley_msgs::Input>) {
+        use trolley_msgs::{Input, vehicle_signal};
+        let (speed, steering) = (1 << vehicle_signal::SPEED, 1 << vehicle_signal::STEERING);
+        match input {
+            Input::Vehicle(m)
+                if m.header.valid & speed != 0
+                    && m.header.valid & steering != 0
+                    && self.speed_latency_s != self.steering_latency_s =>
+            {
+                let (mut a, mut b) = (*m, *m);
+                a.header.valid &= !steering;
+                b.header.valid &= !speed;
+                (Input::Vehicle(a), Some(Input::Vehicle(b)))
+            }
+            _ => (*input, None),
+        }
+    }
+
     /// An IMU sample corrected with the configured calibration: (A·(f − b), ω − b_g), body FLU.
     pub fn correct_imu(&self, accel: [f64; 3], gyro: [f64; 3]) -> ([f64; 3], [f64; 3]) {
         let a = &self.imu_accel_matrix;

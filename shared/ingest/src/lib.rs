@@ -14,6 +14,7 @@
 //! all call this code, so a capture replays exactly as the live drive ran.
 
 pub mod captures;
+pub mod order;
 pub mod pacmod;
 pub mod record;
 pub mod vn300;

@@ -6,8 +6,10 @@
 
 pub mod bench;
 pub mod calibrate;
+pub mod captures;
 pub mod demo;
 pub mod echo;
+pub mod files;
 pub mod hz;
 pub mod pacmod_decode;
 pub mod plot;

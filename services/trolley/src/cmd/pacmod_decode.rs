@@ -2,7 +2,7 @@
 //! (contract: `t`, `id`, `msg`, then the DBC signal names in snake_case with physical values,
 //! flags as booleans); malformed frames reported on stderr; a summary line at the end.
 
-use anyhow::Context;
+use super::files::{open_input, report_skipped, stdout_line};
 use serde_json::{Map, Value};
 use std::io::Write;
 use std::path::PathBuf;
@@ -32,6 +32,9 @@ pub struct Args {
     /// PacMOD 3 DBC version (3.4 … 14.1); default: detected from the frames.
     #[arg(long)]
     dbc: Option<String>,
+    /// Refuse the log at its first bad line (default: skip and count bad lines).
+    #[arg(long)]
+    strict: bool,
 }
 
 /// Chooses the profile for a whole log: the configured one, or what the detector concludes.
@@ -75,18 +78,61 @@ pub fn choose_profile(
     }
 }
 
-/// Runs the command.
+/// Frames held to detect the protocol before decoding starts (beyond: the best guess).
+const DETECT_FRAMES: usize = 100_000;
+
+/// Runs the command: streams the log, skipping and counting bad lines.
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let text =
-        std::fs::read_to_string(&args.file).with_context(|| format!("{}", args.file.display()))?;
-    let records = candump::read_all(&text).with_context(|| format!("{}", args.file.display()))?;
-    let profile = choose_profile(&records, args.protocol, args.dbc.as_deref())?;
+    let f = open_input("", &args.file)?;
+    let mut reader = candump::Reader::new(std::io::BufReader::with_capacity(1 << 16, f));
+    let mut strict_error = None;
+    let mut next_record = |reader: &mut candump::Reader<_>| -> Option<candump::Record> {
+        for item in reader.by_ref() {
+            match item {
+                Ok((_, r)) => return Some(r),
+                Err(e) if args.strict && e.fault != trolley_capture::Fault::Truncated => {
+                    strict_error = Some(e);
+                    return None;
+                }
+                Err(_) => {}
+            }
+        }
+        None
+    };
+    // Hold the head of the log until the protocol is known.
+    let mut head = Vec::new();
+    let mut detector = Detector::new();
+    let mut decided = None;
+    if args.protocol != ProtocolArg::Pacmod2 && args.dbc.is_none() {
+        while decided.is_none() && head.len() < DETECT_FRAMES {
+            let Some(r) = next_record(&mut reader) else {
+                break;
+            };
+            if !r.frame.error
+                && !r.frame.extended
+                && !r.frame.remote
+                && let Detection::Decided(p) =
+                    detector.observe(r.t.0, r.frame.id as u16, r.frame.len)
+            {
+                decided = Some(p);
+            }
+            head.push(r);
+        }
+    }
+    let profile = match decided {
+        Some(p) if args.protocol == ProtocolArg::Auto || p.protocol() == Protocol::Pacmod3 => p,
+        _ => choose_profile(&head, args.protocol, args.dbc.as_deref())?,
+    };
     eprintln!("protocol {:?} (DBC {})", profile.protocol(), profile.dbc());
     let stdout = std::io::stdout();
     let mut out = std::io::BufWriter::new(stdout.lock());
-    let (mut decoded, mut unknown, mut malformed, mut commands, mut errors) =
-        (0u64, 0u64, 0u64, 0u64, 0u64);
-    for r in &records {
+    let (mut frames, mut decoded, mut unknown, mut malformed, mut commands, mut errors) =
+        (0u64, 0u64, 0u64, 0u64, 0u64, 0u64);
+    let mut written = 0u64;
+    let mut line = Vec::with_capacity(512);
+    let mut records = head.into_iter();
+    while let Some(r) = records.next().or_else(|| next_record(&mut reader)) {
+        frames += 1;
         if r.frame.error || r.frame.remote || r.frame.extended {
             errors += r.frame.error as u64;
             unknown += !r.frame.error as u64;
@@ -110,8 +156,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                     };
                     m.insert(s.key.into(), value);
                 }
-                if serde_json::to_writer(&mut out, &m).is_err() || writeln!(out).is_err() {
-                    break; // stdout closed
+                line.clear();
+                serde_json::to_writer(&mut line, &m).expect("values serialise");
+                if !stdout_line(&mut out, &line, &mut written)? {
+                    return Ok(()); // the reader went away
                 }
                 decoded += 1;
             }
@@ -128,10 +176,26 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             Err(DecodeError::UnknownId(_) | DecodeError::NoLayout(_)) => unknown += 1,
         }
     }
-    let _ = out.flush();
+    if let Err(e) = out.flush()
+        && e.kind() != std::io::ErrorKind::BrokenPipe
+    {
+        return Err(
+            anyhow::Error::from(e).context(format!("stdout: writing failed after {written} lines"))
+        );
+    }
+    if let Some(e) = reader.take_io_error() {
+        return Err(anyhow::Error::from(e).context(args.file.display().to_string()));
+    }
+    report_skipped("", &args.file, &reader.skipped);
+    if let Some(e) = strict_error {
+        anyhow::bail!("{}: {e} (--strict)", args.file.display());
+    }
     eprintln!(
-        "frames {} decoded {decoded} unknown {unknown} malformed {malformed} commands {commands} errors {errors}",
-        records.len()
+        "frames {frames} decoded {decoded} unknown {unknown} malformed {malformed} commands {commands} errors {errors} lines_skipped {}",
+        reader.skipped.total()
     );
+    if frames == 0 {
+        anyhow::bail!("{}: no valid frame", args.file.display());
+    }
     Ok(())
 }

@@ -1,13 +1,17 @@
 //! `trolley replay`: the estimator over recorded captures, as fast as the CPU allows, with the
-//! live service's code (`trolley-fusion`; `trolley-ingest`'s VN-300 conversion and PacMOD core). Deterministic:
-//! inputs are ordered by (time, source priority, arrival); poses are written every 10 ms of
-//! data time; the same input gives byte-identical `poses.csv`.
+//! live service's code (`trolley-fusion`; `trolley-ingest`'s VN-300 conversion and PacMOD
+//! core). Deterministic: inputs are ordered by (time, source priority, arrival); poses are
+//! written every 10 ms of data time; the same input gives byte-identical `poses.csv`. The files
+//! stream (memory bounded for any size); bad lines are skipped and counted.
 
-use anyhow::Context;
+use super::captures::{Captures, Order, ReadArgs};
+use super::files::{Output, open_input, report_skipped};
 use std::fmt::Write as _;
+use std::io::BufReader;
 use std::path::{Path, PathBuf};
+use trolley_bus::process::usage;
+use trolley_capture::{Fault, LineError, LineReader, Skipped};
 use trolley_fusion::{Estimator, FusionConfig, Input};
-use trolley_ingest::captures;
 use trolley_ingest::record::Event;
 use trolley_msgs::{Pose, PoseMode, pose_flags};
 use trolley_pacmod_proto::vehicle::VehicleConfig;
@@ -75,24 +79,122 @@ pub struct ReplayArgs {
     /// `trolley-estimator` and every other subscriber see the drive as if live. Ctrl-C stops.
     #[arg(long, conflicts_with = "record")]
     pub realtime: bool,
+    /// How the captures are read.
+    #[command(flatten)]
+    pub read: ReadArgs,
 }
 
-/// Replays a record of a live run: the live `poses.csv`, row for row (the consumer's rows are
-/// stamped with each pose's real time).
-pub fn replay_record(text: &str, cfg: FusionConfig) -> anyhow::Result<String> {
+/// Pose rows are written every this much data time, ns.
+const STEP_NS: u64 = 10_000_000;
+
+/// No rows are written through a gap of the inputs longer than this, ns (the pose there would
+/// be the filter's prediction over nothing).
+const GAP_NS: u64 = 10_000_000_000;
+
+/// Runs the estimator over `inputs` (in replay order) and hands `row` the `poses.csv` lines:
+/// the header, then one row per 10 ms of data time from the first input to the last (none
+/// through gaps of more than 10 s). Returns the inputs pushed.
+pub fn replay_rows(
+    inputs: impl Iterator<Item = Input>,
+    cfg: FusionConfig,
+    mut row: impl FnMut(&str) -> anyhow::Result<()>,
+) -> anyhow::Result<u64> {
     let mut est = Estimator::new(cfg);
-    let mut out = String::from(POSES_HEADER);
-    out.push('\n');
-    for (n, line) in text.lines().enumerate() {
-        let Some(ev) = Event::parse(line) else {
-            continue;
+    row(POSES_HEADER)?;
+    let mut next: Option<u64> = None;
+    let mut last: Option<u64> = None;
+    let mut pushed = 0;
+    for i in inputs {
+        let t = est.validity_time(&i);
+        if last.is_some_and(|l| t > l.saturating_add(GAP_NS)) {
+            next = Some((t / STEP_NS + 1) * STEP_NS);
+        } else if let Some(mut n) = next {
+            while n <= t {
+                if let Some(p) = est.pose_at(n) {
+                    row(&pose_row(n as f64 * 1e-9, &p))?;
+                }
+                n += STEP_NS;
+            }
+            next = Some(n);
+        } else {
+            next = Some((t / STEP_NS + 1) * STEP_NS);
+        }
+        last = Some(last.map_or(t, |l| l.max(t)));
+        est.push(&i);
+        pushed += 1;
+    }
+    Ok(pushed)
+}
+
+/// Runs the estimator over `inputs` (time-ordered, as [`load_inputs`] gives them); returns
+/// `poses.csv` (header and one row per 10 ms).
+pub fn replay(inputs: &[Input], cfg: FusionConfig) -> String {
+    let mut out = String::new();
+    let order = Estimator::new(cfg.clone()).replay_order(inputs);
+    replay_rows(order.into_iter(), cfg, |r| {
+        out.push_str(r);
+        out.push('\n');
+        Ok(())
+    })
+    .expect("writing to a string");
+    out
+}
+
+/// Reads the captures into time-ordered inputs (arrival order: host time, source priority),
+/// reporting skipped lines on stderr; errors name the flag and the file.
+pub fn load_inputs(
+    vn300: Option<&Path>,
+    can: Option<&Path>,
+    vehicle: VehicleConfig,
+) -> anyhow::Result<Vec<Input>> {
+    let mut caps = Captures::open(vn300, can, &ReadArgs::default(), vehicle)?;
+    let inputs: Vec<Input> = caps.ordered(Order::Arrival)?.collect();
+    caps.finish()?;
+    Ok(inputs)
+}
+
+/// Replays a record of a live run into `row` (the consumer's rows are stamped with each
+/// pose's real time): the live `poses.csv`, row for row. Bad lines are skipped and counted (a
+/// record cut by a killed estimator ends in a cut line).
+pub fn replay_record_rows(
+    lines: &mut LineReader<impl std::io::BufRead>,
+    cfg: FusionConfig,
+    skipped: &mut Skipped,
+    mut row: impl FnMut(&str) -> anyhow::Result<()>,
+) -> anyhow::Result<u64> {
+    let mut est = Estimator::new(cfg);
+    row(POSES_HEADER)?;
+    let mut events = 0;
+    while let Some(line) = lines.next_line() {
+        let parsed = match line.text {
+            Ok(t) => match Event::parse(t) {
+                None => continue,
+                Some(Ok(ev)) => Ok(ev),
+                Some(Err(e)) => Err((Fault::Malformed, e.to_string())),
+            },
+            Err(f) => Err((f, f.name().to_string())),
         };
-        let ev = ev.with_context(|| format!("line {}", n + 1))?;
+        let ev = match parsed {
+            Ok(ev) => ev,
+            Err((fault, reason)) => {
+                let fault = if line.terminated {
+                    fault
+                } else {
+                    Fault::Truncated
+                };
+                skipped.note(LineError {
+                    line: line.number,
+                    fault,
+                    reason,
+                });
+                continue;
+            }
+        };
+        events += 1;
         match ev {
             Event::Publish { mono_ns, real_ns } => {
                 if let Some(p) = est.publication(mono_ns, real_ns) {
-                    out.push_str(&pose_row(p.header.host_real_ns as f64 * 1e-9, &p));
-                    out.push('\n');
+                    row(&pose_row(p.header.host_real_ns as f64 * 1e-9, &p))?;
                 }
             }
             input => {
@@ -102,61 +204,24 @@ pub fn replay_record(text: &str, cfg: FusionConfig) -> anyhow::Result<String> {
             }
         }
     }
+    Ok(events)
+}
+
+/// Replays a record of a live run held in memory (see [`replay_record_rows`]).
+pub fn replay_record(text: &str, cfg: FusionConfig) -> anyhow::Result<String> {
+    let mut out = String::new();
+    let mut skipped = Skipped::default();
+    replay_record_rows(
+        &mut LineReader::new(text.as_bytes()),
+        cfg,
+        &mut skipped,
+        |r| {
+            out.push_str(r);
+            out.push('\n');
+            Ok(())
+        },
+    )?;
     Ok(out)
-}
-
-/// Reads the captures into time-ordered inputs (`trolley_ingest::captures`); errors name the
-/// flag and the file.
-pub fn load_inputs(
-    vn300: Option<&Path>,
-    can: Option<&Path>,
-    vehicle: VehicleConfig,
-) -> anyhow::Result<Vec<Input>> {
-    let mut inputs: Vec<Input> = Vec::new();
-    if let Some(path) = vn300 {
-        let data = std::fs::read(path).with_context(|| format!("--vn300 {}", path.display()))?;
-        inputs =
-            captures::vn300_inputs(&data).with_context(|| format!("--vn300 {}", path.display()))?;
-    }
-    if let Some(path) = can {
-        let text =
-            std::fs::read_to_string(path).with_context(|| format!("--can {}", path.display()))?;
-        inputs.extend(
-            captures::can_inputs(&text, vehicle)
-                .with_context(|| format!("--can {}", path.display()))?,
-        );
-    }
-    captures::order_by_time(&mut inputs);
-    Ok(inputs)
-}
-
-/// Runs the estimator over `inputs`; returns `poses.csv` (header and one row per 10 ms).
-/// Inputs are applied in order of their time of validity (per-sensor latency applied), so the
-/// filter never has to roll back; the result is the same as the live order would give.
-pub fn replay(inputs: &[Input], cfg: FusionConfig) -> String {
-    let mut est = Estimator::new(cfg);
-    let order = est.replay_order(inputs);
-    let mut out = String::from(POSES_HEADER);
-    out.push('\n');
-    const STEP: u64 = 10_000_000;
-    let mut next: Option<u64> = None;
-    for i in &order {
-        let t = est.validity_time(i);
-        if let Some(mut n) = next {
-            while n <= t {
-                if let Some(p) = est.pose_at(n) {
-                    out.push_str(&pose_row(n as f64 * 1e-9, &p));
-                    out.push('\n');
-                }
-                n += STEP;
-            }
-            next = Some(n);
-        } else {
-            next = Some((t / STEP + 1) * STEP);
-        }
-        est.push(i);
-    }
-    out
 }
 
 /// Runs the command (`bus`: where `--realtime` publishes).
@@ -167,25 +232,57 @@ pub fn run(
     bus: &trolley_bus::BusConfig,
 ) -> anyhow::Result<()> {
     if let Some(path) = &args.record {
-        let text = std::fs::read_to_string(path)
-            .with_context(|| format!("--record {}", path.display()))?;
-        let csv =
-            replay_record(&text, cfg).with_context(|| format!("--record {}", path.display()))?;
-        std::fs::write(&args.out, csv).with_context(|| format!("--out {}", args.out.display()))?;
+        let f = open_input("--record", path)?;
+        let mut out = Output::create("--out", &args.out, &[path])?;
+        let mut lines = LineReader::new(BufReader::with_capacity(1 << 16, f));
+        let mut skipped = Skipped::default();
+        let events = replay_record_rows(&mut lines, cfg, &mut skipped, |r| out.line(r))?;
+        if let Some(e) = lines.take_io_error() {
+            return Err(anyhow::Error::from(e).context(format!("--record {}", path.display())));
+        }
+        report_skipped("--record", path, &skipped);
+        if args.read.strict {
+            super::files::check_strict("--record", path, &skipped)?;
+        }
+        let rows = out.finish()?;
+        if events == 0 {
+            anyhow::bail!("--record {}: nothing valid was read", path.display());
+        }
+        eprintln!(
+            "replayed {events} record events, {} poses",
+            rows.saturating_sub(1)
+        );
         return Ok(());
     }
     if args.vn300.is_none() && args.can.is_none() {
-        return Err(trolley_bus::process::usage(anyhow::anyhow!(
+        return Err(usage(anyhow::anyhow!(
             "give --vn300 and/or --can, or --record"
         )));
     }
-    let inputs = load_inputs(args.vn300.as_deref(), args.can.as_deref(), vehicle)?;
-    let csv = replay(&inputs, cfg);
-    std::fs::write(&args.out, csv).with_context(|| format!("--out {}", args.out.display()))?;
-    eprintln!("replayed {} inputs", inputs.len());
+    let mut caps = Captures::open(
+        args.vn300.as_deref(),
+        args.can.as_deref(),
+        &args.read,
+        vehicle.clone(),
+    )?;
+    let mut out = Output::create("--out", &args.out, &caps.paths())?;
+    let pulled = {
+        let mut ordered = caps.ordered(Order::Replay(&cfg))?;
+        replay_rows(ordered.by_ref(), cfg.clone(), |r| out.line(r))?;
+        ordered.pulled()
+    };
+    caps.finish()?;
+    let rows = out.finish()?;
+    eprintln!("replayed {pulled} inputs, {} poses", rows.saturating_sub(1));
     if args.realtime {
         let shutdown = trolley_bus::process::Shutdown::install()?;
-        let sent = publish_realtime(&inputs, bus, &shutdown)?;
+        let mut caps = Captures::open(
+            args.vn300.as_deref(),
+            args.can.as_deref(),
+            &args.read,
+            vehicle,
+        )?;
+        let sent = publish_realtime(caps.ordered(Order::Arrival)?, bus, &shutdown)?;
         eprintln!("published {sent} inputs in real time");
     }
     Ok(())
@@ -195,7 +292,7 @@ pub fn run(
 /// its offset from the first one, on this host's monotonic and real-time clocks; returns how
 /// many were published (fewer when `shutdown` is requested).
 pub fn publish_realtime(
-    inputs: &[Input],
+    inputs: impl IntoIterator<Item = Input>,
     domain: &trolley_bus::BusConfig,
     shutdown: &trolley_bus::process::Shutdown,
 ) -> anyhow::Result<usize> {
@@ -205,7 +302,8 @@ pub fn publish_realtime(
     let mut gnss = bus.publisher(Topic::Gnss)?;
     let mut ins = bus.publisher(Topic::Ins)?;
     let mut vehicle = bus.publisher(Topic::Vehicle)?;
-    let Some(first) = inputs.first().map(|i| i.header().host_mono_ns) else {
+    let mut inputs = inputs.into_iter().peekable();
+    let Some(first) = inputs.peek().map(|i| i.header().host_mono_ns) else {
         return Ok(0);
     };
     let (start, mono0, real0) = (
@@ -214,7 +312,7 @@ pub fn publish_realtime(
         trolley_msgs::now_realtime_ns(),
     );
     let mut sent = 0;
-    for input in inputs {
+    for mut input in inputs {
         let offset = input.header().host_mono_ns.saturating_sub(first);
         let due = start + std::time::Duration::from_nanos(offset);
         loop {
@@ -227,7 +325,6 @@ pub fn publish_realtime(
             }
             std::thread::sleep((due - now).min(std::time::Duration::from_millis(100)));
         }
-        let mut input = *input;
         let h = input.header_mut();
         h.host_mono_ns = mono0 + offset;
         h.host_real_ns = real0 + offset;

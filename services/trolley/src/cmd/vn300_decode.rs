@@ -1,6 +1,8 @@
 //! `trolley vn300 decode FILE`: one JSON object per valid binary packet (contract: JSON Lines,
 //! wire units, field names of the spec in snake_case), a summary line on stderr.
 
+use super::captures::ReadArgs;
+use super::files::{open_input, report_skipped, stdout_line};
 use anyhow::Context;
 use serde::Serialize;
 use std::io::Write;
@@ -13,6 +15,9 @@ use trolley_vn300_proto::{FrameKind, Framer, Packet};
 pub struct Args {
     /// A timestamped serial capture (`trolley-vn300 --capture`) or a raw binary file.
     file: PathBuf,
+    /// How the file is read.
+    #[command(flatten)]
+    read: ReadArgs,
 }
 
 #[derive(Serialize)]
@@ -24,52 +29,86 @@ struct Line<'a> {
     packet: &'a Packet,
 }
 
-/// Runs the command.
+/// Runs the command: streams the file (memory bounded for any size), skips and counts bad
+/// capture lines.
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let data = std::fs::read(&args.file).with_context(|| format!("{}", args.file.display()))?;
-    let chunks = serial::read_all(&data).with_context(|| format!("{}", args.file.display()))?;
+    let f = open_input("", &args.file)?;
+    let reader = serial::Reader::open(f, args.read.format()?)
+        .with_context(|| args.file.display().to_string())?;
+    let mut reader = reader;
     let stdout = std::io::stdout();
     let mut out = std::io::BufWriter::new(stdout.lock());
     let mut framer = Framer::new();
-    let mut undecodable = 0u64;
-    let mut write_error = None;
+    let (mut undecodable, mut written) = (0u64, 0u64);
+    let mut failure: Option<anyhow::Error> = None;
+    let open = std::cell::Cell::new(true);
+    let mut line = Vec::with_capacity(1024);
     let mut emit = |t: Option<f64>, frame: trolley_vn300_proto::Frame<'_>| {
-        if frame.kind != FrameKind::Binary || write_error.is_some() {
+        if frame.kind != FrameKind::Binary || !open.get() {
             return;
         }
         match frame.packet().map(|v| v.decode()) {
             Some(Ok(packet)) => {
-                let line = Line {
+                line.clear();
+                let l = Line {
                     offset: frame.offset,
                     t_host: t,
                     len: frame.bytes.len(),
                     packet: &packet,
                 };
-                if let Err(e) = serde_json::to_writer(&mut out, &line)
-                    .map_err(std::io::Error::from)
-                    .and_then(|_| writeln!(out))
-                {
-                    write_error = Some(e);
+                serde_json::to_writer(&mut line, &l).expect("packets serialise");
+                match stdout_line(&mut out, &line, &mut written) {
+                    Ok(more) => open.set(more),
+                    Err(e) => {
+                        failure = Some(e);
+                        open.set(false);
+                    }
                 }
             }
             _ => undecodable += 1,
         }
     };
-    for chunk in &chunks {
-        let t = chunk.t.map(|m| m.as_secs_f64());
-        framer.push(&chunk.bytes, |f| emit(t, f));
+    let mut last_t = None;
+    let mut strict_error = None;
+    for item in reader.by_ref() {
+        match item {
+            Ok((_, chunk)) => {
+                let t = chunk.t.map(|m| m.as_secs_f64());
+                last_t = t;
+                framer.push(&chunk.bytes, |f| emit(t, f));
+            }
+            Err(e) if args.read.strict && e.fault != trolley_capture::Fault::Truncated => {
+                strict_error = Some(e);
+                break;
+            }
+            Err(_) => {}
+        }
+        if !open.get() {
+            break;
+        }
     }
-    let last_t = chunks.last().and_then(|c| c.t).map(|m| m.as_secs_f64());
     framer.flush(|f| emit(last_t, f));
-    if let Some(e) = write_error
+    if let Some(e) = failure {
+        return Err(e);
+    }
+    if open.get()
+        && let Err(e) = out.flush()
         && e.kind() != std::io::ErrorKind::BrokenPipe
     {
-        return Err(anyhow::Error::from(e).context("stdout"));
+        return Err(
+            anyhow::Error::from(e).context(format!("stdout: writing failed after {written} lines"))
+        );
     }
-    let _ = out.flush();
+    if let Some(e) = reader.take_io_error() {
+        return Err(anyhow::Error::from(e).context(args.file.display().to_string()));
+    }
+    report_skipped("", &args.file, &reader.skipped);
+    if let Some(e) = strict_error {
+        anyhow::bail!("{}: {e} (--strict)", args.file.display());
+    }
     let s = framer.stats();
     eprintln!(
-        "packets {} bytes {} crc_failures {} bytes_skipped {} bad_headers {} ascii_lines {} ascii_bad_checksum {} split_packets {} undecodable {}",
+        "packets {} bytes {} crc_failures {} bytes_skipped {} bad_headers {} ascii_lines {} ascii_bad_checksum {} split_packets {} undecodable {} lines_skipped {}",
         s.packets,
         s.bytes,
         s.crc_failures,
@@ -78,7 +117,15 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         s.ascii_lines,
         s.ascii_bad_checksum,
         s.split_packets,
-        undecodable
+        undecodable,
+        reader.skipped.total()
     );
+    if s.packets == 0 && s.bytes > 0 {
+        anyhow::bail!(
+            "{}: no valid packet in {} bytes",
+            args.file.display(),
+            s.bytes
+        );
+    }
     Ok(())
 }

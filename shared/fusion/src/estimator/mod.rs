@@ -162,25 +162,10 @@ impl Estimator {
         self.engine.time_of(input)
     }
 
-    /// A vehicle report whose speed and steering have different latencies, as two inputs:
-    /// the speed part (steering bit cleared) and the steering part (speed bit cleared), each
-    /// applied at its own time of validity. Other inputs come back whole.
+    /// A vehicle report whose speed and steering have different latencies, as two inputs
+    /// ([`FusionConfig::split`]).
     pub fn split(&self, input: &Input) -> (Input, Option<Input>) {
-        let (speed, steering) = (1 << vehicle_signal::SPEED, 1 << vehicle_signal::STEERING);
-        let cfg = &self.engine.cfg;
-        match input {
-            Input::Vehicle(m)
-                if m.header.valid & speed != 0
-                    && m.header.valid & steering != 0
-                    && cfg.speed_latency_s != cfg.steering_latency_s =>
-            {
-                let (mut a, mut b) = (*m, *m);
-                a.header.valid &= !steering;
-                b.header.valid &= !speed;
-                (Input::Vehicle(a), Some(Input::Vehicle(b)))
-            }
-            _ => (*input, None),
-        }
+        self.engine.cfg.split(input)
     }
 
     /// Inputs as an offline replay applies them: vehicle reports split into their speed and
@@ -375,18 +360,7 @@ impl Engine {
     }
 
     fn time_of(&self, input: &Input) -> u64 {
-        let latency = match input {
-            Input::Vehicle(m) if m.header.valid & (1 << vehicle_signal::SPEED) != 0 => {
-                self.cfg.speed_latency_s
-            }
-            Input::Vehicle(_) => self.cfg.steering_latency_s,
-            Input::Gnss(_) => self.cfg.gnss_latency_s,
-            _ => 0.0,
-        };
-        input
-            .header()
-            .host_mono_ns
-            .saturating_sub((latency * 1e9) as u64)
+        self.cfg.validity_time(input)
     }
 
     /// The newest IMU sample when it is fresh at `t` (ns): (force, rate), body FLU.
