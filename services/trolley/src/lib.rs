@@ -2,6 +2,7 @@
 //! configuration file is `trolley-config`'s, the same as every process's); [`report`] the demo's
 //! summary against the truth; [`pty`] the pseudo-terminal the simulator's VN-300 talks through.
 
+pub mod cli;
 pub mod cmd;
 pub mod pty;
 pub mod report;

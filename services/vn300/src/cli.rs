@@ -142,6 +142,11 @@ impl<L: Link> Link for Capturing<L> {
     }
 }
 
+/// The command line's definition (for tests that sweep every flag).
+pub fn command() -> clap::Command {
+    <Args as clap::CommandFactory>::command()
+}
+
 /// Runs the process with `args` (argv, program name first); exits with the contract's codes.
 pub fn main(args: impl IntoIterator<Item = String>) -> i32 {
     let args = Args::parse_from(args);

@@ -160,6 +160,55 @@ mod tests {
     }
 
     #[test]
+    fn values_a_user_can_type_are_checked_before_anything_starts() {
+        for (text, key) in [
+            (
+                "[estimator]\ngnss_lever_arm_m = [1.0, 0.5, 7.0]\n",
+                "estimator.gnss_lever_arm_m",
+            ),
+            (
+                "[estimator]\nimu_lever_arm_m = [1.0]\n",
+                "estimator.imu_lever_arm_m",
+            ),
+            (
+                "[estimator]\nimu_accel_matrix = [[1.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]\n",
+                "estimator.imu_accel_matrix",
+            ),
+        ] {
+            let e = parse::<TrolleyConfig>(text).unwrap_err();
+            assert_eq!(e.key(), Some(key), "{text}: {e}");
+        }
+        for (text, key) in [
+            (
+                "[estimator]\ndatum_lat_deg = 30.0\ndatum_lon_deg = -96.0\ndatum_alt_m = nan\n",
+                "estimator.datum_alt_m",
+            ),
+            (
+                "[estimator]\ndatum_lat_deg = nan\ndatum_lon_deg = -96.0\n",
+                "estimator.datum_lat_deg",
+            ),
+            (
+                "[estimator]\noutput_point_m = [1e300, 0.0]\n",
+                "estimator.output_point_m[0]",
+            ),
+            (
+                "[estimator]\ngnss_lever_arm_m = [0.0, inf]\n",
+                "estimator.gnss_lever_arm_m[1]",
+            ),
+        ] {
+            let c: TrolleyConfig = parse(text).unwrap();
+            let e = c.validate_estimator().unwrap_err();
+            assert_eq!(e.key(), Some(key), "{text}: {e}");
+        }
+        let c: TrolleyConfig =
+            parse("[serial]\nreconnect_min_s = 5.0\nreconnect_max_s = 2.0\n").unwrap();
+        assert_eq!(
+            c.validate_vn300().unwrap_err().key(),
+            Some("serial.reconnect_min_s")
+        );
+    }
+
+    #[test]
     fn bad_values_name_their_key() {
         let mut c = TrolleyConfig::default();
         c.serial.baud = 12345;

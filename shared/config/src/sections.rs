@@ -79,6 +79,15 @@ impl SerialSection {
         positive_seconds("serial.read_timeout_s", self.read_timeout_s)?;
         positive_seconds("serial.reconnect_min_s", self.reconnect_min_s)?;
         positive_seconds("serial.reconnect_max_s", self.reconnect_max_s)?;
+        if self.reconnect_min_s > self.reconnect_max_s {
+            return Err(ConfigError::invalid(
+                "serial.reconnect_min_s",
+                format!(
+                    "serial.reconnect_min_s = {} is above serial.reconnect_max_s = {}",
+                    self.reconnect_min_s, self.reconnect_max_s
+                ),
+            ));
+        }
         if self.read_timeout_s > 0.5 {
             return Err(ConfigError::invalid(
                 "serial.read_timeout_s",

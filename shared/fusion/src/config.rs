@@ -75,6 +75,30 @@ impl<'de> Deserialize<'de> for Dimensions {
     }
 }
 
+/// An array of exactly `N` numbers (serde's arrays take the first `N` of a longer list).
+fn exactly<'de, D: serde::Deserializer<'de>, const N: usize>(d: D) -> Result<[f64; N], D::Error> {
+    let v = Vec::<f64>::deserialize(d)?;
+    let n = v.len();
+    v.try_into()
+        .map_err(|_| serde::de::Error::invalid_length(n, &format!("exactly {N} numbers").as_str()))
+}
+
+/// A 3 × 3 matrix: exactly three rows of exactly three numbers.
+fn matrix3<'de, D: serde::Deserializer<'de>>(d: D) -> Result<[[f64; 3]; 3], D::Error> {
+    let rows = Vec::<Vec<f64>>::deserialize(d)?;
+    let n = rows.len();
+    let rows: Vec<[f64; 3]> = rows
+        .into_iter()
+        .map(|r| {
+            let k = r.len();
+            r.try_into()
+                .map_err(|_| serde::de::Error::invalid_length(k, &"rows of exactly 3 numbers"))
+        })
+        .collect::<Result<_, _>>()?;
+    rows.try_into()
+        .map_err(|_| serde::de::Error::invalid_length(n, &"exactly 3 rows"))
+}
+
 /// A configuration value that is out of range or inconsistent with another: the key
 /// (`estimator.…`, or the flag that set it) and a one-line message naming it.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -121,10 +145,13 @@ pub struct FusionConfig {
     /// Wheelbase, m (rear axle = reference point).
     pub wheelbase_m: f64,
     /// GNSS antenna A position in the body frame (x forward, y left) from the rear axle, m.
+    #[serde(deserialize_with = "exactly")]
     pub gnss_lever_arm_m: [f64; 2],
     /// VN-300 (INS solution point) position in the body frame from the rear axle, m.
+    #[serde(deserialize_with = "exactly")]
     pub ins_lever_arm_m: [f64; 2],
     /// Output reference point in the body frame from the rear axle, m.
+    #[serde(deserialize_with = "exactly")]
     pub output_point_m: [f64; 2],
     /// Height of GNSS antenna A above the reference point, m (3D filter).
     pub gnss_lever_arm_up_m: f64,
@@ -132,6 +159,7 @@ pub struct FusionConfig {
     pub ins_lever_arm_up_m: f64,
     /// IMU position in the body frame (x forward, y left, z up) from the rear axle, m: the 3D
     /// filter removes the centripetal acceleration of that offset, ω × (ω × r).
+    #[serde(deserialize_with = "exactly")]
     pub imu_lever_arm_m: [f64; 3],
     /// 3D filter: accelerometer white noise and unmodelled acceleration, m/s²/√Hz.
     pub imu_accel_noise: f64,
@@ -221,10 +249,13 @@ pub struct FusionConfig {
     /// Largest variance of any state.
     pub max_variance: f64,
     /// Gyro bias removed from every IMU sample (body FLU), rad/s: from `trolley calibrate imu`.
+    #[serde(deserialize_with = "exactly")]
     pub imu_gyro_bias_rad_s: [f64; 3],
     /// Accelerometer bias b (body FLU), m/s²: f = A·(f_meas − b).
+    #[serde(deserialize_with = "exactly")]
     pub imu_accel_bias_mps2: [f64; 3],
     /// Accelerometer scale/misalignment correction A (rows x, y, z of the corrected force).
+    #[serde(deserialize_with = "matrix3")]
     pub imu_accel_matrix: [[f64; 3]; 3],
 }
 
@@ -393,6 +424,12 @@ impl FusionConfig {
             }
         }
         for (k, v) in [
+            ("gnss_lever_arm_m[0]", self.gnss_lever_arm_m[0]),
+            ("gnss_lever_arm_m[1]", self.gnss_lever_arm_m[1]),
+            ("ins_lever_arm_m[0]", self.ins_lever_arm_m[0]),
+            ("ins_lever_arm_m[1]", self.ins_lever_arm_m[1]),
+            ("output_point_m[0]", self.output_point_m[0]),
+            ("output_point_m[1]", self.output_point_m[1]),
             ("gnss_lever_arm_up_m", self.gnss_lever_arm_up_m),
             ("ins_lever_arm_up_m", self.ins_lever_arm_up_m),
             ("imu_lever_arm_m[0]", self.imu_lever_arm_m[0]),
@@ -421,8 +458,17 @@ impl FusionConfig {
                 "estimator.moving_speed must be ≥ estimator.stationary_speed (hysteresis)",
             ));
         }
+        if let Some(h) = self.datum_alt_m
+            && !(h.is_finite() && (-500.0..=9000.0).contains(&h))
+        {
+            return Err(InvalidSetting::new(
+                "estimator.datum_alt_m",
+                format!("estimator.datum_alt_m = {h}: must be within −500 … 9000 m (ellipsoid)"),
+            ));
+        }
         match (self.datum_lat_deg, self.datum_lon_deg) {
             (Some(la), Some(lo)) if !(la.abs() <= 90.0 && lo.abs() <= 180.0) => {
+                // (NaN fails both comparisons and lands here too.)
                 Err(InvalidSetting::new(
                     "estimator.datum_lat_deg",
                     format!("estimator.datum_lat_deg/datum_lon_deg = {la}, {lo}: out of range"),

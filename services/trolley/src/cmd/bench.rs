@@ -8,7 +8,7 @@
 //! domain: the single-hop iceoryx2 event latency, the floor (the pipeline has two hops: driver →
 //! estimator → consumer). CPU time and peak RSS per process come from `/proc`.
 
-use crate::cmd::demo::{Proc, estimator_toml_for_sim, spawn, spawn_pacmod, stop};
+use crate::cmd::demo::{Proc, RunDir, estimator_toml_for_sim, spawn, spawn_pacmod, stop};
 use crate::pty::Pty;
 use std::io::Write;
 use std::os::unix::net::UnixDatagram;
@@ -52,6 +52,7 @@ pub struct HopArgs {
 /// The child of the floor measurement: publishes `ImuSample`s stamped with CLOCK_MONOTONIC at
 /// the publish call, at `rate`, until SIGTERM.
 pub fn hop_publisher(args: &HopArgs, bus_cfg: &BusConfig) -> anyhow::Result<()> {
+    super::checks::within("--rate", args.rate, 10.0, 5000.0, "Hz")?;
     let shutdown = Shutdown::install()?;
     let bus = Bus::open("bench_hop", bus_cfg)?;
     let mut publisher = bus.publisher::<ImuSample>(Topic::Imu)?;
@@ -198,15 +199,26 @@ fn feed_sensors(mut pty: Pty, can: PathBuf, rate: f64, stop: Arc<AtomicBool>) {
     let _ = pty.master.flush();
 }
 
+/// Sets the flags when dropped (stops the bench's threads on every exit path).
+struct StopOnDrop(Vec<Arc<AtomicBool>>);
+
+impl Drop for StopOnDrop {
+    fn drop(&mut self) {
+        for f in &self.0 {
+            f.store(true, Ordering::Relaxed);
+        }
+    }
+}
+
 /// Runs the benchmark.
 pub fn run_pipeline(args: &PipelineArgs) -> anyhow::Result<PipelineReport> {
-    if !(args.rate.is_finite() && (10.0..=5000.0).contains(&args.rate)) {
-        anyhow::bail!("--rate {}: must be within 10 … 5000 Hz", args.rate);
-    }
+    super::checks::within("--rate", args.rate, 10.0, 5000.0, "Hz")?;
+    super::checks::count("--samples", args.samples as u64, 100, 100_000_000)?;
+    let max = super::checks::seconds("--max-seconds", args.max_seconds, super::checks::DAY_S)?;
     let shutdown = Shutdown::install()?;
     let pid = std::process::id();
-    let run_dir = PathBuf::from(format!("/tmp/tbench{pid}"));
-    std::fs::create_dir_all(&run_dir)?;
+    let run = RunDir::create(PathBuf::from(format!("/tmp/tbench{pid}")))?;
+    let run_dir = &run.0;
     let logs = run_dir.join("logs");
     std::fs::create_dir_all(&logs)?;
     let domain = BusConfig {
@@ -252,13 +264,16 @@ pub fn run_pipeline(args: &PipelineArgs) -> anyhow::Result<PipelineReport> {
     )?;
     let mut procs: Vec<Proc> = vec![estimator, pacmod, vn300, hop];
     let stop_feed = Arc::new(AtomicBool::new(false));
+    let stop_hop = Arc::new(AtomicBool::new(false));
+    // Whatever ends this function (an error, a panic), the threads stop first, then the
+    // children (`Proc`), then the run directory goes (`RunDir`).
+    let _stop_threads = StopOnDrop(vec![stop_feed.clone(), stop_hop.clone()]);
     let feeder = {
         let (stop, can, rate) = (stop_feed.clone(), sock.clone(), args.rate);
         std::thread::spawn(move || feed_sensors(pty, can, rate, stop))
     };
     // The floor: the single hop, in a thread of this process with its own node.
     let hops = Arc::new(Mutex::new(Vec::<f64>::new()));
-    let stop_hop = Arc::new(AtomicBool::new(false));
     let hop_thread = {
         let (hops, stop, domain) = (hops.clone(), stop_hop.clone(), hop_domain.clone());
         std::thread::spawn(move || -> anyhow::Result<()> {
@@ -298,7 +313,6 @@ pub fn run_pipeline(args: &PipelineArgs) -> anyhow::Result<PipelineReport> {
         listener: poses.listener(),
         deadline: None,
     }];
-    let max = Duration::from_secs_f64(args.max_seconds);
     wait::run(
         &inputs,
         Some(Duration::from_millis(100)),
@@ -344,8 +358,7 @@ pub fn run_pipeline(args: &PipelineArgs) -> anyhow::Result<PipelineReport> {
     for pr in procs.iter_mut().rev() {
         stop(pr);
     }
-    drop((poses, bus));
-    let _ = std::fs::remove_dir_all(&run_dir);
+    drop((poses, bus, procs, run));
 
     let names = ["imu", "gnss", "ins", "vehicle"];
     debug_assert_eq!(pose_inputs::VEHICLE, 3);

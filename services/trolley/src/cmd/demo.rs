@@ -94,10 +94,37 @@ pub fn consume(args: &ConsumerArgs, bus_cfg: &BusConfig) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// A child process of the demo or the benchmark.
+/// A child process of the demo or the benchmark. Dropping it stops it (SIGTERM, then SIGKILL
+/// after 3 s), so no exit path — an error, a panic — leaves a child running.
 pub(crate) struct Proc {
     pub(crate) name: &'static str,
     pub(crate) child: Child,
+}
+
+impl Drop for Proc {
+    fn drop(&mut self) {
+        if let Ok(None) = self.child.try_wait() {
+            stop(self);
+        }
+    }
+}
+
+/// The private run directory of the demo or the benchmark (bus root, pty, sockets), removed
+/// when dropped — after the children, which are declared after it.
+pub(crate) struct RunDir(pub(crate) PathBuf);
+
+impl RunDir {
+    /// Creates `path`.
+    pub(crate) fn create(path: PathBuf) -> anyhow::Result<Self> {
+        std::fs::create_dir_all(&path).with_context(|| path.display().to_string())?;
+        Ok(RunDir(path))
+    }
+}
+
+impl Drop for RunDir {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
 }
 
 /// Spawns this binary with `args` in `domain`, stderr to `logs/<name>.log`.
@@ -178,13 +205,14 @@ fn s(v: impl ToString) -> String {
 
 /// Runs the demo.
 pub fn run(args: &DemoArgs) -> anyhow::Result<()> {
+    super::checks::seconds("--seconds", args.seconds, super::checks::DAY_S)?;
     let shutdown = Shutdown::install()?;
     let out = &args.out;
     let logs = out.join("logs");
     std::fs::create_dir_all(&logs).with_context(|| format!("--out {}", out.display()))?;
     let pid = std::process::id();
-    let run_dir = PathBuf::from(format!("/tmp/tdemo{pid}"));
-    std::fs::create_dir_all(&run_dir)?;
+    let run = RunDir::create(PathBuf::from(format!("/tmp/tdemo{pid}")))?;
+    let run_dir = &run.0;
     let domain = BusConfig {
         prefix: format!("demo{pid}_"),
         root: Some(format!("{}/", run_dir.display())),
@@ -341,7 +369,8 @@ pub fn run(args: &DemoArgs) -> anyhow::Result<()> {
     std::thread::sleep(Duration::from_millis(100));
     stop(&mut consumer);
     drop((poses, h_vn, h_pm, h_est, h_sim, bus));
-    let _ = std::fs::remove_dir_all(&run_dir);
+    drop((sim, vn300, pacmod, estimator, consumer));
+    drop(run);
 
     // The raw mode, offline over the captures of this run (same code as the live estimator).
     let inputs = load_inputs(

@@ -23,11 +23,16 @@ pub struct Args {
 
 /// Runs the command.
 pub fn run(config: &TrolleyConfig, args: Args) -> anyhow::Result<()> {
+    let duration = args
+        .seconds
+        .map(|s| super::checks::seconds("--seconds", s, super::checks::YEAR_S))
+        .transpose()?;
     let bus = Bus::open("trolley_echo", &config.bus.domain())?;
     let shutdown = Shutdown::install()?;
     args.topic.visit(Echo {
         bus: &bus,
         args: &args,
+        duration,
         shutdown: &shutdown,
     })
 }
@@ -35,6 +40,7 @@ pub fn run(config: &TrolleyConfig, args: Args) -> anyhow::Result<()> {
 struct Echo<'a> {
     bus: &'a Bus,
     args: &'a Args,
+    duration: Option<Duration>,
     shutdown: &'a Shutdown,
 }
 
@@ -46,10 +52,7 @@ impl TopicVisitor for Echo<'_> {
         let stdout = std::io::stdout();
         let mut out = std::io::BufWriter::new(stdout.lock());
         let limit = self.args.count.unwrap_or(u64::MAX);
-        let end = self
-            .args
-            .seconds
-            .map(|s| Instant::now() + Duration::from_secs_f64(s));
+        let end = self.duration.map(|d| Instant::now() + d);
         let mut printed = 0u64;
         let mut failure = None;
         let mut print_all = |out: &mut std::io::BufWriter<_>| -> Flow {

@@ -96,6 +96,7 @@ impl RateWindow {
 
 /// Runs the command.
 pub fn run(config: &TrolleyConfig, args: Args) -> anyhow::Result<()> {
+    super::checks::count("--window", args.window as u64, 2, 1_000_000)?;
     let bus = Bus::open("trolley_hz", &config.bus.domain())?;
     let shutdown = Shutdown::install()?;
     args.topic.visit(Hz {

@@ -7,6 +7,7 @@
 pub mod bench;
 pub mod calibrate;
 pub mod captures;
+pub mod checks;
 pub mod demo;
 pub mod echo;
 pub mod files;

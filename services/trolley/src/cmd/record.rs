@@ -6,8 +6,6 @@
 //! the estimator see the inputs interleave differently (the estimator's own `--record` is the
 //! exact one).
 
-use anyhow::Context;
-use std::io::Write;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 use trolley_bus::process::Shutdown;
@@ -41,6 +39,10 @@ fn publish_event(p: &Pose) -> Event {
 
 /// Records until `--seconds` or SIGINT/SIGTERM; prints what it wrote.
 pub fn run(args: &RecordArgs, bus_cfg: &BusConfig) -> anyhow::Result<()> {
+    let duration = args
+        .seconds
+        .map(|s| super::checks::seconds("--seconds", s, super::checks::YEAR_S))
+        .transpose()?;
     let shutdown = Shutdown::install()?;
     let bus = Bus::open("recorder", bus_cfg)?;
     let imu = bus.subscriber::<ImuSample>(Topic::Imu)?;
@@ -48,10 +50,8 @@ pub fn run(args: &RecordArgs, bus_cfg: &BusConfig) -> anyhow::Result<()> {
     let ins = bus.subscriber::<InsSolution>(Topic::Ins)?;
     let vehicle = bus.subscriber::<VehicleState>(Topic::Vehicle)?;
     let poses = bus.subscriber::<Pose>(Topic::Pose)?;
-    let file = std::fs::File::create(&args.out)
-        .with_context(|| format!("--out {}", args.out.display()))?;
-    let mut w = std::io::BufWriter::new(file);
-    writeln!(w, "{RECORD_MAGIC}")?;
+    let mut w = super::files::Output::create("--out", &args.out, &[])?;
+    w.line(RECORD_MAGIC)?;
     let inputs = [
         imu.listener(),
         gnss.listener(),
@@ -63,13 +63,16 @@ pub fn run(args: &RecordArgs, bus_cfg: &BusConfig) -> anyhow::Result<()> {
         listener,
         deadline: None,
     });
-    let end = args
-        .seconds
-        .map(|s| Instant::now() + Duration::from_secs_f64(s.max(0.0)));
+    let end = duration.map(|d| Instant::now() + d);
     let mut counts = [0u64; 5];
-    let mut put = |w: &mut std::io::BufWriter<std::fs::File>, k: usize, ev: Event| {
-        counts[k] += 1;
-        let _ = writeln!(w, "{}", ev.to_line());
+    let failed: std::cell::RefCell<Option<anyhow::Error>> = Default::default();
+    let mut put = |w: &mut super::files::Output, k: usize, ev: Event| {
+        if failed.borrow().is_none() {
+            counts[k] += 1;
+            if let Err(e) = w.line(&ev.to_line()) {
+                *failed.borrow_mut() = Some(e);
+            }
+        }
     };
     wait::run(&inputs, Some(Duration::from_millis(100)), &shutdown, |_| {
         let _ = imu.drain(|m| put(&mut w, 0, Event::Imu(*m)));
@@ -77,13 +80,16 @@ pub fn run(args: &RecordArgs, bus_cfg: &BusConfig) -> anyhow::Result<()> {
         let _ = ins.drain(|m| put(&mut w, 2, Event::Ins(*m)));
         let _ = gnss.drain(|m| put(&mut w, 1, Event::Gnss(*m)));
         let _ = poses.drain(|p| put(&mut w, 4, publish_event(p)));
-        if end.is_some_and(|e| Instant::now() >= e) {
+        if failed.borrow().is_some() || end.is_some_and(|e| Instant::now() >= e) {
             Flow::Stop
         } else {
             Flow::Continue
         }
     })?;
-    w.flush()?;
+    if let Some(e) = failed.into_inner() {
+        return Err(e);
+    }
+    w.finish()?;
     eprintln!(
         "recorded {} IMU, {} GNSS, {} INS, {} vehicle, {} poses → {}",
         counts[0],

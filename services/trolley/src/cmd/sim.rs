@@ -289,9 +289,21 @@ pub fn write_offline(
 pub fn write_offline_with(
     dir: &Path,
     seconds: f64,
+    world: World,
+    sensors: Sensors,
+    pacmod: Profile,
+) -> anyhow::Result<()> {
+    write_offline_until(dir, seconds, world, sensors, pacmod, None)
+}
+
+/// [`write_offline_with`], ending early (the files complete up to there) on `shutdown`.
+fn write_offline_until(
+    dir: &Path,
+    seconds: f64,
     mut world: World,
     mut sensors: Sensors,
     pacmod: Profile,
+    shutdown: Option<&Shutdown>,
 ) -> anyhow::Result<()> {
     let mut logs = Logs::create(dir, true)?;
     logs.pacmod = pacmod;
@@ -300,6 +312,10 @@ pub fn write_offline_with(
     let ticks = (seconds / TICK_S).round() as u64;
     let mut line = String::new();
     for k in 0..ticks {
+        if k % 1000 == 0 && shutdown.is_some_and(Shutdown::requested) {
+            eprintln!("stopped after {:.1} s of {seconds} s", k as f64 * TICK_S);
+            break;
+        }
         world.step(TICK_S);
         let truth = world.truth();
         let t = Micros(OFFLINE_EPOCH_US + (truth.t * 1e6).round() as i64);
@@ -321,18 +337,20 @@ pub fn write_offline_with(
 
 /// Runs the simulator until `seconds` have passed or shutdown (or, with `--fast`, offline).
 pub fn run(args: &SimArgs, bus_cfg: &BusConfig, shutdown: &Shutdown) -> anyhow::Result<()> {
+    super::checks::seconds("--seconds", args.seconds, super::checks::DAY_S)?;
     let scenario = match &args.scenario {
         Some(p) => load_scenario(p)?,
         None => Scenario::campus_loop(),
     };
     let (world, sensors) = world_with(scenario, args.seed);
     let (Some(vn300), Some(can_path)) = (&args.vn300, &args.can) else {
-        return write_offline_with(
+        return write_offline_until(
             &args.out,
             args.seconds,
             world,
             sensors,
             profile_of(args.pacmod),
+            Some(shutdown),
         );
     };
     run_live(args, vn300, can_path, bus_cfg, shutdown, world, sensors)

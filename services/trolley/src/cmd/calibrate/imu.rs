@@ -60,9 +60,7 @@ fn print_table(f: &ImuFit, window_s: f64) {
 
 /// Runs the command; exit code 3 when the data cannot support the estimate.
 pub fn run_imu(args: &ImuArgs) -> anyhow::Result<i32> {
-    if !(args.window.is_finite() && (0.1..=30.0).contains(&args.window)) {
-        anyhow::bail!("--window {}: must be within 0.1 … 30 s", args.window);
-    }
+    crate::cmd::checks::within("--window", args.window, 0.1, 30.0, "s")?;
     let s = load_series(&args.vn300, args.can.as_deref())?;
     let f = match imu::fit(&s, args.window) {
         Ok(f) => f,

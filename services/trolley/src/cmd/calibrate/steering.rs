@@ -29,6 +29,9 @@ pub struct SteeringArgs {
 
 /// Runs the command; exit code 3 when the data cannot support the estimate.
 pub fn run_steering(args: &SteeringArgs) -> anyhow::Result<i32> {
+    use crate::cmd::checks::within;
+    within("--wheelbase", args.wheelbase, 0.5, 10.0, "m")?;
+    within("--prior-ratio", args.prior_ratio, 1.0, 100.0, "")?;
     let s = load_series(&args.vn300, Some(&args.can))?;
     let report = match steering::calibrate(&s, args.wheelbase, args.prior_ratio) {
         Ok(r) => r,
