@@ -194,7 +194,8 @@ pub fn parse_line(line: &str) -> Result<Record, LineError> {
 
 /// The records of a `candump -L` log as a stream. Bad lines are yielded as errors (with their
 /// number) and counted in [`Reader::skipped`]; blank and `#` lines are skipped silently; a last
-/// line cut short is [`Fault::Truncated`].
+/// line without its line end is [`Fault::Truncated`] and skipped, even when what is left of it
+/// parses (it may have lost data bytes).
 #[derive(Debug)]
 pub struct Reader<R> {
     lines: LineReader<R>,
@@ -228,6 +229,9 @@ impl<R: BufRead> Iterator for Reader<R> {
             let line = self.lines.next_line()?;
             let result = match line.text {
                 Ok(t) if is_ignored(t) => continue,
+                // `candump -L` ends every line: one without an end was cut, and may still
+                // parse as a frame with fewer data bytes than were sent.
+                Ok(_) if !line.terminated => Err(err("cut before its line end")),
                 Ok(t) => parse_line(t),
                 Err(fault) => Err(LineError {
                     fault,
@@ -325,6 +329,21 @@ mod tests {
         assert_eq!(r.skipped.count(Fault::CanFd), 1);
         assert_eq!(r.skipped.count(Fault::Truncated), 1);
         assert_eq!(r.skipped.first[0].line, 2);
+    }
+
+    #[test]
+    fn a_last_line_without_its_end_is_skipped_even_when_it_parses() {
+        // Cut after two of its eight data bytes: it would parse as a two-byte frame.
+        let log = "(1.0) can0 06E#0011223344556677\n(2.0) can0 06E#0011";
+        let mut r = Reader::new(log.as_bytes());
+        let good: Vec<usize> = r.by_ref().filter_map(Result::ok).map(|(n, _)| n).collect();
+        assert_eq!(good, [1]);
+        assert_eq!(r.skipped.count(Fault::Truncated), 1);
+        assert_eq!(r.skipped.first[0].line, 2);
+        // A last line with its end (and an ignored line without one) is fine.
+        let mut r = Reader::new("(1.0) can0 06E#00\n# end".as_bytes());
+        assert_eq!(r.by_ref().filter(Result::is_ok).count(), 1);
+        assert_eq!(r.skipped.total(), 0);
     }
 
     #[test]

@@ -76,7 +76,11 @@ pub(crate) fn split_line(line: &str) -> Result<(Micros, &str, &str), LineError> 
     Ok((t, iface, payload))
 }
 
-/// Parses `seconds.micros` (exactly 6 decimals, as candump writes; fewer are accepted).
+/// The latest stamp a capture may carry, µs: its nanoseconds still fit an `i64` (2262-04-11).
+pub const MAX_STAMP_US: i64 = i64::MAX / 1000;
+
+/// Parses `seconds.micros` (exactly 6 decimals, as candump writes; fewer are accepted), at most
+/// [`MAX_STAMP_US`].
 pub fn parse_timestamp(s: &str) -> Result<Micros, LineError> {
     let (sec, frac) = s.split_once('.').unwrap_or((s, ""));
     if sec.is_empty()
@@ -99,8 +103,9 @@ pub fn parse_timestamp(s: &str) -> Result<Micros, LineError> {
     }
     secs.checked_mul(1_000_000)
         .and_then(|v| v.checked_add(us))
+        .filter(|&us| us <= MAX_STAMP_US)
         .map(Micros)
-        .ok_or_else(|| err("timestamp out of range"))
+        .ok_or_else(|| err(format!("timestamp {s} out of range")))
 }
 
 /// Decodes hex digits (upper or lower case) into bytes.
@@ -151,6 +156,12 @@ mod tests {
         assert_eq!(parse_timestamp("5.25").unwrap(), Micros(5_250_000));
         assert!(parse_timestamp("5.1234567").is_err());
         assert!(parse_timestamp("-5.0").is_err());
+        // The last stamp whose nanoseconds fit an i64, and one past it.
+        assert_eq!(
+            parse_timestamp("9223372036.854775").unwrap(),
+            Micros(MAX_STAMP_US)
+        );
+        assert!(parse_timestamp("9223372036.854776").is_err());
         assert!(parse_timestamp("x").is_err());
     }
 

@@ -80,7 +80,7 @@ impl std::error::Error for LineError {}
 #[derive(Debug, Clone, Default, PartialEq, Eq)]
 pub struct Skipped {
     counts: [u64; 6],
-    /// The first few skipped lines, with their numbers and reasons.
+    /// The first few skipped lines (by line number), with their numbers and reasons.
     pub first: Vec<LineError>,
 }
 
@@ -91,8 +91,15 @@ impl Skipped {
     /// Counts one skipped line.
     pub fn note(&mut self, e: LineError) {
         self.counts[e.fault.index()] += 1;
-        if self.first.len() < Self::KEEP {
-            self.first.push(e);
+        self.keep(e);
+    }
+
+    /// Keeps `e` among the first lines if it is one of the [`Skipped::KEEP`] earliest.
+    fn keep(&mut self, e: LineError) {
+        let at = self.first.partition_point(|f| f.line <= e.line);
+        if at < Self::KEEP {
+            self.first.insert(at, e);
+            self.first.truncate(Self::KEEP);
         }
     }
 
@@ -118,9 +125,7 @@ impl Skipped {
             *a += b;
         }
         for e in &other.first {
-            if self.first.len() < Self::KEEP {
-                self.first.push(e.clone());
-            }
+            self.keep(e.clone());
         }
     }
 
@@ -319,5 +324,32 @@ mod tests {
         assert_eq!(s.first.len(), Skipped::KEEP);
         assert_eq!(s.summary(), "7 malformed, 1 CAN FD");
         assert_eq!(Skipped::default().summary(), "none");
+    }
+
+    #[test]
+    fn the_first_lines_kept_are_the_earliest_whatever_the_order_they_were_found_in() {
+        let at = |lines: &[usize]| {
+            let mut s = Skipped::default();
+            for &line in lines {
+                s.note(LineError {
+                    line,
+                    fault: Fault::Malformed,
+                    reason: String::new(),
+                });
+            }
+            s
+        };
+        let mut s = at(&[90, 3, 50, 7, 60, 1]);
+        assert_eq!(
+            s.first.iter().map(|e| e.line).collect::<Vec<_>>(),
+            [1, 3, 7, 50, 60]
+        );
+        // A time outlier found late (its guard decides after the lines around it) merges in.
+        s.merge(&at(&[2, 95]));
+        assert_eq!(
+            s.first.iter().map(|e| e.line).collect::<Vec<_>>(),
+            [1, 2, 3, 7, 50]
+        );
+        assert_eq!(s.total(), 8);
     }
 }

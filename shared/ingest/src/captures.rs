@@ -128,6 +128,15 @@ impl CaptureStats {
     }
 }
 
+/// Why a stamp of `t_us` was refused (seconds, as captures write them).
+fn outlier_reason(t_us: i64) -> String {
+    format!(
+        "stamp ({}.{:06}) far from its neighbours'",
+        t_us.div_euclid(1_000_000),
+        t_us.rem_euclid(1_000_000)
+    )
+}
+
 /// The inputs of a VN-300 serial capture or raw binary file, in stream order.
 pub struct Vn300Inputs<R> {
     reader: serial::Reader<R>,
@@ -206,7 +215,7 @@ impl<R: BufRead> Vn300Inputs<R> {
                 };
                 match t {
                     Some(us) => {
-                        push_packet(&p, (us.max(0) as u64) * 1000, out, stats);
+                        push_packet(&p, crate::ns_from_us(us), out, stats);
                     }
                     None => {
                         let sensor = sensor_time(&p) as i64;
@@ -236,7 +245,7 @@ impl<R: BufRead> Vn300Inputs<R> {
         });
         for p in flushed {
             match last {
-                Some(us) => push_packet(&p, (us.max(0) as u64) * 1000, out, stats),
+                Some(us) => push_packet(&p, crate::ns_from_us(us), out, stats),
                 None => {
                     let sensor = sensor_time(&p) as i64;
                     for decided in raw_guard.push(sensor, p) {
@@ -320,15 +329,14 @@ impl<R: BufRead> Iterator for Vn300Inputs<R> {
                 Some(Err(e)) => {
                     if self.strict && e.fault != Fault::Truncated {
                         self.strict_error = Some(e);
-                        self.done = true;
+                        self.end();
                     }
                 }
                 None => {
                     let decided: Vec<_> = self.guard.finish().collect();
                     self.take_decided(decided);
                     self.finish();
-                    self.stats.skipped.merge(&self.reader.skipped);
-                    self.done = true;
+                    self.end();
                 }
             }
         }
@@ -336,6 +344,15 @@ impl<R: BufRead> Iterator for Vn300Inputs<R> {
 }
 
 impl<R: BufRead> Vn300Inputs<R> {
+    /// Ends the stream (at its end, or at a bad line with `strict`): the reader's skipped lines
+    /// join the stats, once.
+    fn end(&mut self) {
+        if !self.done {
+            self.stats.skipped.merge(&self.reader.skipped);
+            self.done = true;
+        }
+    }
+
     fn take_decided(&mut self, decided: Vec<Decided<Numbered<serial::Chunk>>>) {
         for d in decided {
             match d {
@@ -344,12 +361,12 @@ impl<R: BufRead> Vn300Inputs<R> {
                     let e = LineError {
                         line,
                         fault: Fault::TimeOutlier,
-                        reason: format!("stamp {t} µs far from its neighbours'"),
+                        reason: outlier_reason(t),
                     };
                     self.stats.skipped.note(e.clone());
                     if self.strict {
                         self.strict_error = Some(e);
-                        self.done = true;
+                        self.end();
                     }
                 }
             }
@@ -406,6 +423,15 @@ impl<R: BufRead> CanInputs<R> {
         self.reader.take_io_error()
     }
 
+    /// Ends the stream (see [`Vn300Inputs`]'s): the reader's skipped lines join the stats,
+    /// once.
+    fn end(&mut self) {
+        if !self.done {
+            self.stats.skipped.merge(&self.reader.skipped);
+            self.done = true;
+        }
+    }
+
     fn take_decided(&mut self, decided: Vec<Decided<Numbered<candump::Record>>>) {
         for d in decided {
             match d {
@@ -428,12 +454,12 @@ impl<R: BufRead> CanInputs<R> {
                     let e = LineError {
                         line,
                         fault: Fault::TimeOutlier,
-                        reason: format!("stamp {t} µs far from its neighbours'"),
+                        reason: outlier_reason(t),
                     };
                     self.stats.skipped.note(e.clone());
                     if self.strict {
                         self.strict_error = Some(e);
-                        self.done = true;
+                        self.end();
                     }
                 }
             }
@@ -466,7 +492,7 @@ impl<R: BufRead> Iterator for CanInputs<R> {
                 Some(Err(e)) => {
                     if self.strict && e.fault != Fault::Truncated {
                         self.strict_error = Some(e);
-                        self.done = true;
+                        self.end();
                     }
                 }
                 None => {
@@ -474,8 +500,7 @@ impl<R: BufRead> Iterator for CanInputs<R> {
                     self.take_decided(decided);
                     self.core.flush(&mut self.states);
                     self.take_decided(Vec::new());
-                    self.stats.skipped.merge(&self.reader.skipped);
-                    self.done = true;
+                    self.end();
                 }
             }
         }
@@ -548,5 +573,7 @@ mod tests {
         let mut strict = CanInputs::new(log.as_bytes(), VehicleConfig::default(), true);
         let _: Vec<Input> = strict.by_ref().collect();
         assert_eq!(strict.strict_error().map(|e| e.line), Some(2));
+        // The stats say why it stopped, as without --strict.
+        assert_eq!(strict.stats.skipped.first.first().map(|e| e.line), Some(2));
     }
 }

@@ -18,3 +18,9 @@ pub mod order;
 pub mod pacmod;
 pub mod record;
 pub mod vn300;
+
+/// Nanoseconds of a capture stamp in µs, for message headers: 0 before the epoch, saturating
+/// past 2554 (the readers refuse stamps beyond 2262 already).
+pub(crate) fn ns_from_us(us: i64) -> u64 {
+    (us.max(0) as u64).saturating_mul(1000)
+}

@@ -205,9 +205,9 @@ impl Core {
         let v = self.vehicle.view();
         let mut s = VehicleState {
             header: Header {
-                sensor_time_ns: (self.last_t_us.max(0) as u64) * 1000,
+                sensor_time_ns: crate::ns_from_us(self.last_t_us),
                 host_mono_ns: self.last_mono_ns,
-                host_real_ns: (self.last_t_us.max(0) as u64) * 1000,
+                host_real_ns: crate::ns_from_us(self.last_t_us),
                 valid: self.vehicle.seen_mask(),
                 ..Header::default()
             },
@@ -237,7 +237,7 @@ impl Core {
             ..VehicleState::default()
         };
         for (i, t) in v.signal_time_us.iter().enumerate() {
-            s.signal_time_ns[i] = t.map_or(0, |t| (t.max(0) as u64) * 1000);
+            s.signal_time_ns[i] = t.map_or(0, crate::ns_from_us);
         }
         let mut f = 0;
         if v.enabled {

@@ -169,6 +169,11 @@ pub fn replay_record_rows(
         let parsed = match line.text {
             Ok(t) => match Event::parse(t) {
                 None => continue,
+                // A record ends every line: one without an end was cut, and what is left may
+                // still parse (a number that lost digits).
+                Some(Ok(_)) if !line.terminated => {
+                    Err((Fault::Truncated, "cut before its line end".to_string()))
+                }
                 Some(Ok(ev)) => Ok(ev),
                 Some(Err(e)) => Err((Fault::Malformed, e.to_string())),
             },
