@@ -731,3 +731,94 @@ fn the_commands_report_skipped_lines_and_strict_refuses_them() {
     assert!(err.contains("--strict"), "{err}");
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// The drive's lines repeated `times` times, each repetition stamped `DRIVE_S` after the one
+/// before (a drive `times` as long).
+fn repeated(lines: &[Vec<u8>], times: usize) -> Vec<u8> {
+    let mut out = Vec::new();
+    for k in 0..times {
+        let shift = (k as f64 * DRIVE_S * 1e6).round() as i64;
+        for l in lines {
+            let close = l.iter().position(|&c| c == b')').expect("a stamped line");
+            let t = trolley_capture::parse_timestamp(std::str::from_utf8(&l[1..close]).unwrap())
+                .unwrap();
+            out.extend_from_slice(format!("({})", Micros(t.0 + shift)).as_bytes());
+            out.extend_from_slice(&l[close + 1..]);
+            out.push(b'\n');
+        }
+    }
+    out
+}
+
+/// Peak resident memory of `trolley args…`, KiB: its `VmHWM`, read until it exits (the
+/// kernel's rusage of a child would count the test process's own peak, inherited at the spawn).
+fn peak_rss_kib(args: &[&str]) -> u64 {
+    let mut child = std::process::Command::new(trolley_tests::workspace_bin("trolley"))
+        .args(args)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let status_file = format!("/proc/{}/status", child.id());
+    let mut peak = 0;
+    let status = loop {
+        if let Some(hwm) = std::fs::read_to_string(&status_file).ok().and_then(|s| {
+            s.lines()
+                .find_map(|l| l.strip_prefix("VmHWM:"))
+                .and_then(|v| v.trim().trim_end_matches("kB").trim().parse::<u64>().ok())
+        }) {
+            peak = peak.max(hwm);
+        }
+        if let Some(status) = child.try_wait().unwrap() {
+            break status;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(2));
+    };
+    assert!(status.success(), "trolley {args:?}: {status}");
+    assert!(peak > 0, "trolley {args:?} ended before its memory was read");
+    peak
+}
+
+/// Memory does not grow with the file: the decoders and the replay over a drive eight times as
+/// long (with a stamp at 0 in it, which once made the replay's output loop run from 1970) peak
+/// within a few MiB of the short one.
+#[test]
+fn memory_is_bounded_whatever_the_length_of_the_file() {
+    let drive = drive();
+    let dir = scratch("memory");
+    let mut peaks = Vec::new();
+    for times in [1, 8] {
+        let vn = dir.join(format!("vn300-{times}.cap"));
+        let can = dir.join(format!("pacmod-{times}.log"));
+        let mut vn_bytes = repeated(&drive.vn300, times);
+        // One line stamped 0 in the middle.
+        let mid = vn_bytes.len() / 2;
+        let at = mid + vn_bytes[mid..].iter().position(|&c| c == b'\n').unwrap() + 1;
+        vn_bytes.splice(at..at, b"(0.000000) vn300 FA\n".iter().copied());
+        std::fs::write(&vn, vn_bytes).unwrap();
+        std::fs::write(&can, repeated(&drive.can, times)).unwrap();
+        let out = dir.join(format!("poses-{times}.csv"));
+        let (vn, can, out) = (
+            vn.to_str().unwrap(),
+            can.to_str().unwrap(),
+            out.to_str().unwrap(),
+        );
+        peaks.push([
+            peak_rss_kib(&["vn300", "decode", vn]),
+            peak_rss_kib(&["pacmod", "decode", can]),
+            peak_rss_kib(&["replay", "--vn300", vn, "--can", can, "--out", out]),
+        ]);
+        let rows = std::fs::read_to_string(out).unwrap().lines().count();
+        // One row per 10 ms of the drive, not one from 1970 on.
+        let want = (times as f64 * DRIVE_S * 100.0) as usize;
+        assert!(rows.abs_diff(want) < 200, "{rows} rows for {want}");
+    }
+    eprintln!(
+        "peak RSS, KiB (vn300 decode, pacmod decode, replay): 1× {:?}, 8× {:?}",
+        peaks[0], peaks[1]
+    );
+    for (short, long) in peaks[0].iter().zip(&peaks[1]) {
+        assert!(*long < short + 8 * 1024, "{short} KiB → {long} KiB");
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}
