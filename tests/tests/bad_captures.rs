@@ -775,7 +775,10 @@ fn peak_rss_kib(args: &[&str]) -> u64 {
         std::thread::sleep(std::time::Duration::from_millis(2));
     };
     assert!(status.success(), "trolley {args:?}: {status}");
-    assert!(peak > 0, "trolley {args:?} ended before its memory was read");
+    assert!(
+        peak > 0,
+        "trolley {args:?} ended before its memory was read"
+    );
     peak
 }
 

@@ -5,7 +5,7 @@
 //! an error frame, as candump prints them.
 
 use crate::{
-    Fault, LineError, LineReader, Micros, Skipped, decode_hex, encode_hex, err, is_ignored,
+    CutLastLine, Fault, LineError, LineReader, Micros, Skipped, decode_hex, encode_hex, err,
     split_line,
 };
 use std::io::BufRead;
@@ -225,40 +225,13 @@ impl<R: BufRead> Iterator for Reader<R> {
     type Item = Result<(usize, Record), LineError>;
 
     fn next(&mut self) -> Option<Self::Item> {
-        loop {
-            let line = self.lines.next_line()?;
-            let result = match line.text {
-                Ok(t) if is_ignored(t) => continue,
-                // `candump -L` ends every line: one without an end was cut, and may still
-                // parse as a frame with fewer data bytes than were sent.
-                Ok(_) if !line.terminated => Err(err("cut before its line end")),
-                Ok(t) => parse_line(t),
-                Err(fault) => Err(LineError {
-                    fault,
-                    ..err(fault.name())
-                }),
-            };
-            return Some(match result {
-                Ok(r) => {
-                    self.records += 1;
-                    Ok((line.number, r))
-                }
-                Err(e) => {
-                    let fault = if line.terminated {
-                        e.fault
-                    } else {
-                        Fault::Truncated
-                    };
-                    let e = LineError {
-                        line: line.number,
-                        fault,
-                        ..e
-                    };
-                    self.skipped.note(e.clone());
-                    Err(e)
-                }
-            });
-        }
+        // `candump -L` ends every line: one without an end was cut, and may still parse as a
+        // frame with fewer data bytes than were sent.
+        let r = self
+            .lines
+            .next_parsed(CutLastLine::Skip, &mut self.skipped, parse_line)?;
+        self.records += u64::from(r.is_ok());
+        Some(r)
     }
 }
 

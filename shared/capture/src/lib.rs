@@ -15,7 +15,7 @@ pub mod candump;
 pub mod lines;
 pub mod serial;
 
-pub use lines::{Fault, Line, LineError, LineReader, Skipped};
+pub use lines::{CutLastLine, Fault, Line, LineError, LineReader, Skipped};
 use std::fmt;
 
 /// A capture timestamp: microseconds since the Unix epoch (CLOCK_REALTIME of the host).

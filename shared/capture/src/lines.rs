@@ -253,6 +253,63 @@ impl<R: BufRead> LineReader<R> {
     }
 }
 
+/// Whether a last line without its line end may still be used.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum CutLastLine {
+    /// Used when it parses (a serial capture's bytes are genuine, however few).
+    Parse,
+    /// Always skipped as [`Fault::Truncated`]: the format ends every line, and what is left
+    /// may parse to a different value (a CAN frame that lost data bytes).
+    Skip,
+}
+
+impl<R: BufRead> LineReader<R> {
+    /// The next line that is neither blank nor a `#` comment, parsed by `parse`, with its
+    /// number; a bad line comes back as its error (numbered) and is counted in `skipped`, a
+    /// last line cut short as [`Fault::Truncated`].
+    pub fn next_parsed<T>(
+        &mut self,
+        cut: CutLastLine,
+        skipped: &mut Skipped,
+        mut parse: impl FnMut(&str) -> Result<T, LineError>,
+    ) -> Option<Result<(usize, T), LineError>> {
+        loop {
+            let line = self.next_line()?;
+            let result = match line.text {
+                Ok(t) if crate::is_ignored(t) => continue,
+                Ok(_) if !line.terminated && cut == CutLastLine::Skip => Err(LineError {
+                    line: 0,
+                    fault: Fault::Truncated,
+                    reason: "cut before its line end".into(),
+                }),
+                Ok(t) => parse(t),
+                Err(fault) => Err(LineError {
+                    line: 0,
+                    fault,
+                    reason: fault.name().into(),
+                }),
+            };
+            return Some(match result {
+                Ok(v) => Ok((line.number, v)),
+                Err(e) => {
+                    let fault = if line.terminated {
+                        e.fault
+                    } else {
+                        Fault::Truncated
+                    };
+                    let e = LineError {
+                        line: line.number,
+                        fault,
+                        ..e
+                    };
+                    skipped.note(e.clone());
+                    Err(e)
+                }
+            });
+        }
+    }
+}
+
 /// Appends `bytes` to `buf` up to [`MAX_LINE`]; beyond it only marks the line as too long.
 fn take(buf: &mut Vec<u8>, bytes: &[u8], too_long: &mut bool) {
     let room = MAX_LINE.saturating_sub(buf.len());

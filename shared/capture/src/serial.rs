@@ -5,7 +5,7 @@
 //! format it is told.
 
 use crate::{
-    Fault, LineError, LineReader, Micros, Skipped, decode_hex, encode_hex, err, is_ignored,
+    CutLastLine, Fault, LineError, LineReader, Micros, Skipped, decode_hex, encode_hex, is_ignored,
     split_line,
 };
 use std::io::{BufRead, BufReader, Read};
@@ -174,37 +174,9 @@ impl<R: BufRead> Iterator for Reader<R> {
             }
             Inner::Capture(lines) => lines,
         };
-        loop {
-            let line = lines.next_line()?;
-            let result = match line.text {
-                Ok(t) if is_ignored(t) => continue,
-                Ok(t) => parse_line(t),
-                Err(fault) => Err(LineError {
-                    fault,
-                    ..err(fault.name())
-                }),
-            };
-            return Some(match result {
-                Ok((t, _, bytes)) => {
-                    self.chunks += 1;
-                    Ok((line.number, Chunk { t: Some(t), bytes }))
-                }
-                Err(e) => {
-                    let fault = if line.terminated {
-                        e.fault
-                    } else {
-                        Fault::Truncated
-                    };
-                    let e = LineError {
-                        line: line.number,
-                        fault,
-                        ..e
-                    };
-                    self.skipped.note(e.clone());
-                    Err(e)
-                }
-            });
-        }
+        let r = lines.next_parsed(CutLastLine::Parse, &mut self.skipped, parse_line)?;
+        self.chunks += u64::from(r.is_ok());
+        Some(r.map(|(n, (t, _, bytes))| (n, Chunk { t: Some(t), bytes })))
     }
 }
 

@@ -65,7 +65,12 @@ impl Event {
         if l.is_empty() || l.starts_with('#') {
             return None;
         }
-        Some(serde_json::from_str(l))
+        Some(Event::from_line(l))
+    }
+
+    /// Parses a line known to be an event (not blank, not a comment).
+    pub fn from_line(line: &str) -> Result<Event, serde_json::Error> {
+        serde_json::from_str(line.trim())
     }
 }
 

@@ -9,7 +9,7 @@ use std::io::{BufWriter, Write};
 use std::os::unix::fs::MetadataExt;
 use std::path::Path;
 use trolley_bus::process::usage;
-use trolley_capture::Skipped;
+use trolley_capture::{LineError, Skipped};
 
 /// `--flag path`, or the path alone for a positional argument (`flag` empty).
 pub fn label(flag: &str, path: &Path) -> String {
@@ -113,11 +113,38 @@ pub fn stdout_line(out: &mut impl Write, line: &[u8], written: &mut u64) -> anyh
             Ok(true)
         }
         Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => Ok(false),
-        Err(e) => {
-            Err(anyhow::Error::from(e)
-                .context(format!("stdout: writing failed after {written} lines")))
-        }
+        Err(e) => Err(stdout_failed(e, *written)),
     }
+}
+
+fn stdout_failed(e: std::io::Error, written: u64) -> anyhow::Error {
+    anyhow::Error::from(e).context(format!("stdout: writing failed after {written} lines"))
+}
+
+/// The end of a decode of `path` to stdout: flushes it (a reader that went away is no error),
+/// fails on a read error of the file, reports what was skipped, and fails a `--strict` read
+/// at the bad line that stopped it.
+pub fn finish_decode(
+    out: &mut impl Write,
+    written: u64,
+    path: &Path,
+    io_error: Option<std::io::Error>,
+    skipped: &Skipped,
+    strict_error: Option<LineError>,
+) -> anyhow::Result<()> {
+    if let Err(e) = out.flush()
+        && e.kind() != std::io::ErrorKind::BrokenPipe
+    {
+        return Err(stdout_failed(e, written));
+    }
+    if let Some(e) = io_error {
+        return Err(anyhow::Error::from(e).context(path.display().to_string()));
+    }
+    report_skipped("", path, skipped);
+    if let Some(e) = strict_error {
+        anyhow::bail!("{}: {e} (--strict)", path.display());
+    }
+    Ok(())
 }
 
 /// Prints what a reader of `flag`'s file skipped: the first few lines with their numbers and

@@ -2,9 +2,8 @@
 //! (contract: `t`, `id`, `msg`, then the DBC signal names in snake_case with physical values,
 //! flags as booleans); malformed frames reported on stderr; a summary line at the end.
 
-use super::files::{open_input, report_skipped, stdout_line};
+use super::files::{finish_decode, open_input, stdout_line};
 use serde_json::{Map, Value};
-use std::io::Write;
 use std::path::PathBuf;
 use trolley_bus::process::usage;
 use trolley_capture::candump;
@@ -176,20 +175,15 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             Err(DecodeError::UnknownId(_) | DecodeError::NoLayout(_)) => unknown += 1,
         }
     }
-    if let Err(e) = out.flush()
-        && e.kind() != std::io::ErrorKind::BrokenPipe
-    {
-        return Err(
-            anyhow::Error::from(e).context(format!("stdout: writing failed after {written} lines"))
-        );
-    }
-    if let Some(e) = reader.take_io_error() {
-        return Err(anyhow::Error::from(e).context(args.file.display().to_string()));
-    }
-    report_skipped("", &args.file, &reader.skipped);
-    if let Some(e) = strict_error {
-        anyhow::bail!("{}: {e} (--strict)", args.file.display());
-    }
+    let io_error = reader.take_io_error();
+    finish_decode(
+        &mut out,
+        written,
+        &args.file,
+        io_error,
+        &reader.skipped,
+        strict_error,
+    )?;
     eprintln!(
         "frames {frames} decoded {decoded} unknown {unknown} malformed {malformed} commands {commands} errors {errors} lines_skipped {}",
         reader.skipped.total()

@@ -10,7 +10,7 @@ use std::fmt::Write as _;
 use std::io::BufReader;
 use std::path::{Path, PathBuf};
 use trolley_bus::process::usage;
-use trolley_capture::{Fault, LineError, LineReader, Skipped};
+use trolley_capture::{CutLastLine, Fault, LineError, LineReader, Skipped};
 use trolley_fusion::{Estimator, FusionConfig, Input};
 use trolley_ingest::record::Event;
 use trolley_msgs::{Pose, PoseMode, pose_flags};
@@ -165,36 +165,15 @@ pub fn replay_record_rows(
     let mut est = Estimator::new(cfg);
     row(POSES_HEADER)?;
     let mut events = 0;
-    while let Some(line) = lines.next_line() {
-        let parsed = match line.text {
-            Ok(t) => match Event::parse(t) {
-                None => continue,
-                // A record ends every line: one without an end was cut, and what is left may
-                // still parse (a number that lost digits).
-                Some(Ok(_)) if !line.terminated => {
-                    Err((Fault::Truncated, "cut before its line end".to_string()))
-                }
-                Some(Ok(ev)) => Ok(ev),
-                Some(Err(e)) => Err((Fault::Malformed, e.to_string())),
-            },
-            Err(f) => Err((f, f.name().to_string())),
-        };
-        let ev = match parsed {
-            Ok(ev) => ev,
-            Err((fault, reason)) => {
-                let fault = if line.terminated {
-                    fault
-                } else {
-                    Fault::Truncated
-                };
-                skipped.note(LineError {
-                    line: line.number,
-                    fault,
-                    reason,
-                });
-                continue;
-            }
-        };
+    // A record ends every line: one without an end was cut, and what is left may still parse.
+    while let Some(parsed) = lines.next_parsed(CutLastLine::Skip, skipped, |t| {
+        Event::from_line(t).map_err(|e| LineError {
+            line: 0,
+            fault: Fault::Malformed,
+            reason: e.to_string(),
+        })
+    }) {
+        let Ok((_, ev)) = parsed else { continue };
         events += 1;
         match ev {
             Event::Publish { mono_ns, real_ns } => {

@@ -2,10 +2,9 @@
 //! wire units, field names of the spec in snake_case), a summary line on stderr.
 
 use super::captures::ReadArgs;
-use super::files::{open_input, report_skipped, stdout_line};
+use super::files::{finish_decode, open_input, stdout_line};
 use anyhow::Context;
 use serde::Serialize;
-use std::io::Write;
 use std::path::PathBuf;
 use trolley_capture::serial;
 use trolley_vn300_proto::{FrameKind, Framer, Packet};
@@ -91,21 +90,15 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     if let Some(e) = failure {
         return Err(e);
     }
-    if open.get()
-        && let Err(e) = out.flush()
-        && e.kind() != std::io::ErrorKind::BrokenPipe
-    {
-        return Err(
-            anyhow::Error::from(e).context(format!("stdout: writing failed after {written} lines"))
-        );
-    }
-    if let Some(e) = reader.take_io_error() {
-        return Err(anyhow::Error::from(e).context(args.file.display().to_string()));
-    }
-    report_skipped("", &args.file, &reader.skipped);
-    if let Some(e) = strict_error {
-        anyhow::bail!("{}: {e} (--strict)", args.file.display());
-    }
+    let io_error = reader.take_io_error();
+    finish_decode(
+        &mut out,
+        written,
+        &args.file,
+        io_error,
+        &reader.skipped,
+        strict_error,
+    )?;
     let s = framer.stats();
     eprintln!(
         "packets {} bytes {} crc_failures {} bytes_skipped {} bad_headers {} ascii_lines {} ascii_bad_checksum {} split_packets {} undecodable {} lines_skipped {}",
