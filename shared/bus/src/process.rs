@@ -92,13 +92,11 @@ pub fn exit_code(e: &anyhow::Error) -> i32 {
     }
 }
 
-/// The one error path of every binary: logs `e`, prints `<program>: <error>: <cause>: …` on
-/// one line to stderr and returns the exit code ([`exit_code`]).
+/// The one error path of every binary: prints `<program>: <error>: <cause>: …` on one line to
+/// stderr (where the logs go too: once, not again as a log line) and returns the exit code
+/// ([`exit_code`]).
 pub fn report_failure(program: &str, e: &anyhow::Error) -> i32 {
     let code = exit_code(e);
-    if code == EXIT_RUNTIME {
-        tracing::error!("{e:#}");
-    }
     eprintln!("{program}: {}", format!("{e:#}").replace('\n', " "));
     code
 }
