@@ -10,6 +10,21 @@
 //! The readers stream (memory bounded for any file size, [`lines`]) and never give up on a bad
 //! line: they skip it and count why ([`Skipped`]); a caller that wants `--strict` stops at the
 //! first one.
+//!
+//! ```
+//! use trolley_capture::{Fault, candump};
+//!
+//! let log = "(1700000000.250000) can0 06E#00C8\n\
+//!            (1700000000.260000) can0 06E#zz\n\
+//!            (1700000000.270000) can0 06E#00C9";
+//! let mut reader = candump::Reader::new(log.as_bytes());
+//! let frames: Vec<_> = reader.by_ref().filter_map(Result::ok).collect();
+//! assert_eq!(frames.len(), 1); // line 2 is malformed, line 3 was cut before its end
+//! assert_eq!(frames[0].1.frame.payload(), [0x00, 0xC8]);
+//! assert_eq!(reader.skipped.count(Fault::Malformed), 1);
+//! assert_eq!(reader.skipped.count(Fault::Truncated), 1);
+//! assert_eq!(reader.skipped.first[0].line, 2);
+//! ```
 
 pub mod candump;
 pub mod lines;

@@ -8,8 +8,36 @@
 //! * [`ascii`]: `$VN…` commands with XOR8 or CRC16 checksums, replies, `$VNERR` codes, and the
 //!   binary-output registers 75–77.
 //!
-//! Conversion to trolley's conventions (ENU, FLU, radians) is not done here: see the
-//! `trolley-vn300` driver's `convert` module.
+//! Conversion to trolley's conventions (ENU, FLU, radians) is not done here: see
+//! `trolley-ingest`'s `vn300` module.
+//!
+//! A packet encoded, broken up by noise and a cut, and found again:
+//!
+//! ```
+//! use trolley_vn300_proto::{Common, Framer, Packet};
+//!
+//! let packet = Packet {
+//!     common: Some(Common {
+//!         time_startup: Some(1_000_000_000),
+//!         ypr: Some([90.0, 1.5, -0.5]),
+//!         ..Common::default()
+//!     }),
+//!     ..Packet::default()
+//! };
+//! let bytes = packet.encode();
+//! let mut stream = vec![0xFA, 0x01, 0x02]; // a false sync byte and noise
+//! stream.extend_from_slice(&bytes);
+//!
+//! let mut framer = Framer::new();
+//! let mut found = Vec::new();
+//! // Any chunking: here the packet arrives in two reads.
+//! for chunk in stream.chunks(7) {
+//!     framer.push(chunk, |f| found.extend(f.packet().and_then(|p| p.decode().ok())));
+//! }
+//! assert_eq!(found, [packet]);
+//! assert_eq!(framer.stats().packets, 1);
+//! assert!(framer.stats().bytes_skipped >= 3);
+//! ```
 
 pub mod ascii;
 pub mod crc;
