@@ -166,19 +166,29 @@ impl Damaged {
             Damage::Garble(k, j) => {
                 let k = k % n;
                 let bytes = j.bytes(&self.lines[k].1);
-                self.lines[k] = (Tag::Junk(j.fault(self.shape)), bytes);
+                self.lines[k] = (Tag::Junk(self.fault_of(j, &bytes)), bytes);
             }
             Damage::Insert(k, j) => {
                 let k = k % (n + 1);
                 let bytes = j.bytes(&self.lines[k.min(n - 1)].1);
                 self.lines
-                    .insert(k, (Tag::Junk(j.fault(self.shape)), bytes));
+                    .insert(k, (Tag::Junk(self.fault_of(j, &bytes)), bytes));
             }
             Damage::Delete(k) => {
                 if n > 1 {
                     self.lines.remove(k % n);
                 }
             }
+        }
+    }
+
+    /// The fault of junk `j` made into `bytes`: junk built from an overlong neighbour (a NUL
+    /// put into it) is overlong itself, and length is checked first.
+    fn fault_of(&self, j: &Junk, bytes: &[u8]) -> Fault {
+        if bytes.len() > trolley_capture::lines::MAX_LINE {
+            Fault::TooLong
+        } else {
+            j.fault(self.shape)
         }
     }
 
@@ -323,7 +333,8 @@ fn drive() -> &'static Drive {
     static DRIVE: OnceLock<Drive> = OnceLock::new();
     DRIVE.get_or_init(|| {
         let dir = scratch("drive");
-        let (world, sensors) = trolley::cmd::sim::default_world(7);
+        let (world, sensors) =
+            trolley::cmd::sim::default_world(7, trolley_sim::sensors::SensorProfile::Harsh);
         trolley::cmd::sim::write_offline(&dir, DRIVE_S, world, sensors).expect("the drive");
         let vn300 = std::fs::read(dir.join("vn300.cap")).unwrap();
         let can = std::fs::read(dir.join("pacmod.log")).unwrap();

@@ -13,8 +13,11 @@ fn demo_summary_and_replay() {
     let status = std::process::Command::new(workspace_bin("trolley"))
         .args([
             "demo",
+            // 60 s: the loop's underpass is at 36–42 s. In the first 30 s of open sky the
+            // realistic INS is off by only 7 cm (its wander starts at zero) and the fused pose
+            // is level with it (8 cm), not better.
             "--seconds",
-            "30",
+            "60",
             "--quiet",
             "--out",
             out.to_str().unwrap(),

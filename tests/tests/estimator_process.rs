@@ -40,7 +40,7 @@ fn silent_input_is_flagged_and_fusion_resumes_quickly() {
 
     let w = WorldConfig::default();
     let mut world = World::new(w, Scenario::campus_loop());
-    let mut sensors = Sensors::new(SensorConfig::default(), w, 5);
+    let mut sensors = Sensors::new(SensorConfig::harsh(), w, 5);
     let start = Instant::now();
     let mut last_pose: Option<Pose> = None;
     let (mut ins_gap_flagged, mut mode_during_gap) = (false, None);

@@ -185,10 +185,17 @@ fn drivers_killed_hung_and_restarted_the_pose_keeps_flowing() {
             s.first_imu_after.push(None);
             s.first_vehicle_after.push(None);
         }
+        // The flag rises `input_timeout_s` (0.5 s) after the driver's last input and reaches
+        // this process a pose later: on a loaded machine that can be after the random dead
+        // time, so the driver stays dead until the flag is seen (at most 2 s).
         let mask = if is_vn { vn_mask } else { veh_mask };
-        let dead: Vec<_> = poses_since(killed_at);
-        if dead.iter().any(|x| x.2 & mask != 0) {
-            flagged += 1;
+        let flag_deadline = killed_at + Duration::from_secs(2);
+        while Instant::now() < flag_deadline {
+            if poses_since(killed_at).iter().any(|x| x.2 & mask != 0) {
+                flagged += 1;
+                break;
+            }
+            std::thread::sleep(Duration::from_millis(20));
         }
         let spawned = Instant::now();
         if is_vn {

@@ -47,7 +47,7 @@ fn soak(dimensions: u8) {
         .unwrap_or(60.0);
     let w = WorldConfig::default();
     let mut world = World::new(w, Scenario::campus_loop());
-    let mut sensors = Sensors::new(SensorConfig::default(), w, 77);
+    let mut sensors = Sensors::new(SensorConfig::harsh(), w, 77);
     let mut est = Estimator::new(FusionConfig {
         dimensions: Dimensions::from_number(dimensions).unwrap(),
         datum_lat_deg: Some(w.datum[0]),

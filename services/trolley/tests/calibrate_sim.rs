@@ -35,7 +35,7 @@ fn imu_calibration_recovers_the_design_misalignment_and_biases() {
     let cfg = SensorConfig {
         accel_matrix: m,
         accel_bias: b,
-        ..SensorConfig::default()
+        ..SensorConfig::harsh()
     };
     let dir = simulate("imu", 240.0, cfg, 11);
     let fit = imu::fit(&load(&dir), 1.0).unwrap();
@@ -67,7 +67,7 @@ fn imu_calibration_recovers_the_design_misalignment_and_biases() {
         }
     }
     // Gyro bias: x, y exact but for noise; z also drifts (random walk) during the run.
-    let truth = SensorConfig::default().gyro_bias;
+    let truth = SensorConfig::harsh().gyro_bias;
     for (k, tol_deg) in [(0, 0.01), (1, 0.01), (2, 0.03)] {
         let e = (fit.gyro_bias[k] - truth[k]).to_degrees();
         assert!(e.abs() < tol_deg, "gyro bias {k}: error {e:.4} °/s");
@@ -79,7 +79,7 @@ fn imu_calibration_recovers_the_design_misalignment_and_biases() {
 
 #[test]
 fn imu_calibration_refuses_a_capture_without_standstill_or_ins() {
-    let s = load(&simulate("imu-refuse", 40.0, SensorConfig::default(), 3));
+    let s = load(&simulate("imu-refuse", 40.0, SensorConfig::harsh(), 3));
     let moving_only = Series {
         imu: s.imu.iter().filter(|r| !s.still_at(r.t)).copied().collect(),
         vehicle: Vec::new(),
@@ -105,7 +105,10 @@ fn imu_calibration_refuses_a_capture_without_standstill_or_ins() {
         imu: s.imu.iter().filter(|r| r.t < 20.0).copied().collect(),
         ..s
     };
-    assert!(imu::fit(&short, 1.0).unwrap_err().0.contains("too short"));
+    // 20 s of it: refused for what the data cannot tell, not for its duration.
+    let e = imu::fit(&short, 1.0).unwrap_err().0;
+    eprintln!("20 s: {e}");
+    assert!(e.contains("cannot tell") || e.contains("windows"), "{e}");
 }
 
 /// Steering fit on a series: gyro z and PacMOD reports with the INS forward speed.
@@ -121,7 +124,7 @@ fn steering_fit(s: &Series) -> trolley_calib::SteeringFit {
 
 #[test]
 fn steering_calibration_recovers_ratio_offset_and_lag_and_improves_the_estimator() {
-    let dir = simulate("steering", 180.0, SensorConfig::default(), 5);
+    let dir = simulate("steering", 180.0, SensorConfig::harsh(), 5);
     let s = load(&dir);
     let f = steering_fit(&s);
     eprintln!("{f:?}");
@@ -173,7 +176,13 @@ fn steering_calibration_recovers_ratio_offset_and_lag_and_improves_the_estimator
             .unwrap()
             .0
     };
-    for mode in [ModeSetting::Auto, ModeSetting::DeadReckoning] {
+    // Where the vehicle model carries the pose (GNSS alone, dead reckoning) the calibration
+    // must help; in mode `auto` (→ `ins`) the INS carries it and the model changes little.
+    for mode in [
+        ModeSetting::Raw,
+        ModeSetting::DeadReckoning,
+        ModeSetting::Auto,
+    ] {
         let before = error(&base, vehicle(22.17, 0.0), mode);
         let after = error(
             &calibrated,
@@ -181,7 +190,14 @@ fn steering_calibration_recovers_ratio_offset_and_lag_and_improves_the_estimator
             mode,
         );
         eprintln!("{mode:?}: horizontal RMS {before:.3} m uncalibrated → {after:.3} m calibrated");
-        assert!(after < before, "{mode:?}: {before:.3} → {after:.3} m");
+        if mode == ModeSetting::Auto {
+            assert!(
+                after < before * 1.05,
+                "{mode:?}: {before:.3} → {after:.3} m"
+            );
+        } else {
+            assert!(after < before, "{mode:?}: {before:.3} → {after:.3} m");
+        }
     }
     let _ = std::fs::remove_dir_all(&dir);
 }

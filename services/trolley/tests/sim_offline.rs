@@ -22,7 +22,7 @@ fn a_pacmod2_cart_decodes_as_pacmod2() {
         &d,
         30.0,
         World::new(w, Scenario::campus_loop()),
-        Sensors::new(SensorConfig::default(), w, 2),
+        Sensors::new(SensorConfig::harsh(), w, 2),
         Profile::Pacmod2V2_0_1,
     )
     .unwrap();

@@ -216,17 +216,19 @@ fn gyro_bias(s: &Series, period: f64) -> Result<([f64; 3], [f64; 3], f64), Refus
     ))
 }
 
-/// Fits the IMU errors; `Err(reason)` when the data cannot support it.
+/// The largest 1σ of a fitted matrix entry (1 % of scale, 0.57° of misalignment).
+pub const MAX_MATRIX_STD: f64 = 0.01;
+/// The largest 1σ of the fitted accelerometer bias, m/s².
+pub const MAX_BIAS_STD: f64 = 0.05;
+
+/// Fits the IMU errors; `Err(reason)` when the data cannot support it (too little
+/// excitation, or estimates whose σ exceeds [`MAX_MATRIX_STD`] / [`MAX_BIAS_STD`]).
 pub fn fit(s: &Series, window_s: f64) -> Result<ImuFit, Refusal> {
     if s.ins.len() < 100 {
         return Err("needs the INS solution (attitude and velocity) in the capture".into());
     }
     if s.imu.len() < 1000 {
         return Err("too little IMU data (fewer than 1000 samples)".into());
-    }
-    let span = s.imu.last().unwrap().t - s.imu[0].t;
-    if span < 30.0 {
-        return Err(format!("too short: {span:.0} s of data, need ≥ 30 s").into());
     }
     let period = imu_period(s);
     let (gb, gb_std, stationary_s) = gyro_bias(s, period)?;
@@ -299,6 +301,20 @@ pub fn fit(s: &Series, window_s: f64) -> Result<ImuFit, Refusal> {
     let cov_b = jac * cov * jac.transpose();
     let sd = |p: usize| cov[(p, p)].max(0.0).sqrt();
     let per_axis = |r: f64, n: usize| (r / (3 * n).max(1) as f64).sqrt();
+    let worst_matrix = (0..6).map(sd).fold(0.0, f64::max);
+    let worst_bias = (0..3)
+        .map(|k| cov_b[(k, k)].max(0.0).sqrt())
+        .fold(0.0, f64::max);
+    if worst_matrix.is_nan()
+        || worst_bias.is_nan()
+        || worst_matrix > MAX_MATRIX_STD
+        || worst_bias > MAX_BIAS_STD
+    {
+        return Err(format!(
+            "the drive cannot tell the IMU errors: σ up to {worst_matrix:.4} in the matrix (need ≤ {MAX_MATRIX_STD}), {worst_bias:.3} m/s² in the bias (need ≤ {MAX_BIAS_STD}) — drive longer, with more acceleration and turns"
+        )
+        .into());
+    }
     Ok(ImuFit {
         accel_bias: b.into(),
         accel_bias_std: std::array::from_fn(|k| cov_b[(k, k)].max(0.0).sqrt()),

@@ -46,10 +46,6 @@ pub fn fit(
     if gyro.len() < 100 || vehicle.len() < 100 {
         return Err("too little data (need IMU and PacMOD reports)".into());
     }
-    let span = vehicle.last().unwrap().0 - vehicle[0].0;
-    if span < 20.0 {
-        return Err(format!("too short: {span:.0} s of data, need ≥ 20 s of driving").into());
-    }
     // Gyro bias from standstill: speed ≈ 0 for ±0.3 s around the sample (the speed report lags).
     let still_at = |t: f64| {
         [t - 0.3, t, t + 0.3]
@@ -67,8 +63,8 @@ pub fn fit(
         0.0
     };
     let moving = vehicle.iter().filter(|v| v.1.abs() > 1.0).count();
-    if moving < 300 {
-        return Err("standing still: fewer than 300 reports above 1 m/s".into());
+    if moving < 100 {
+        return Err("standing still: fewer than 100 reports above 1 m/s".into());
     }
     let sw: Vec<f64> = vehicle
         .iter()
@@ -116,7 +112,10 @@ pub fn fit(
         let a = sxy / sxx;
         let b = my - a * mx;
         let resid: Vec<f64> = rows.iter().map(|r| r.1 - (a * r.0 + b)).collect();
-        let s2 = resid.iter().map(|e| e * e).sum::<f64>() / (n - 2.0);
+        // The residuals are correlated from sample to sample (the model's errors are slow):
+        // the variance of the fit grows by (1 + ρ)/(1 − ρ) for a lag-1 correlation ρ.
+        let s2 =
+            resid.iter().map(|e| e * e).sum::<f64>() / (n - 2.0) * correlation_inflation(&resid);
         let var_a = s2 / sxx;
         let var_b = s2 * (1.0 / n + mx * mx / sxx);
         let cov_ab = -mx * s2 / sxx;
@@ -148,8 +147,36 @@ pub fn fit(
             best = Some((resid_w, fit));
         }
     }
-    best.map(|(_, f)| f)
-        .ok_or_else(|| "no usable moving samples".into())
+    let f = best
+        .map(|(_, f)| f)
+        .ok_or_else(|| Refusal::from("no usable moving samples"))?;
+    let relative = f.steering_ratio_std / f.steering_ratio.abs();
+    if relative.is_nan() || relative > MAX_RATIO_STD {
+        return Err(format!(
+            "the drive cannot tell the ratio: {:.2} ± {:.2} ({:.1} %, need ≤ {:.0} %) — drive longer or with more turns",
+            f.steering_ratio,
+            f.steering_ratio_std,
+            100.0 * relative,
+            100.0 * MAX_RATIO_STD
+        )
+        .into());
+    }
+    Ok(f)
+}
+
+/// The largest 1σ of the ratio, as a fraction of it, that a fit may report.
+pub const MAX_RATIO_STD: f64 = 0.02;
+
+/// The factor by which correlated residuals inflate a least-squares variance: (1 + ρ)/(1 − ρ)
+/// for their lag-1 autocorrelation ρ (clamped to [0, 0.99]); 1 for white residuals.
+pub(crate) fn correlation_inflation(resid: &[f64]) -> f64 {
+    let var: f64 = resid.iter().map(|e| e * e).sum();
+    if resid.len() < 3 || var <= 0.0 {
+        return 1.0;
+    }
+    let lag1: f64 = resid.windows(2).map(|w| w[0] * w[1]).sum();
+    let rho = (lag1 / var).clamp(0.0, 0.99);
+    (1.0 + rho) / (1.0 - rho)
 }
 
 /// The GEM-form steering map fitted with the ratio fit's offset, latency and gyro bias:
@@ -456,11 +483,34 @@ mod tests {
     }
 
     #[test]
-    fn refuses_straight_driving_and_short_or_still_data() {
+    fn refuses_on_information_not_on_duration() {
+        // 18 s with turns: the data tells the ratio.
+        let (g, v) = drive(21.2, 0.01, 0.06, 4.0, 18.0);
+        let f = fit(&g, &v, 3.404).unwrap();
+        assert!((f.steering_ratio - 21.2).abs() < 0.3, "{f:?}");
+        // The same 18 s with a yaw-rate error that does not average out: σ too large.
+        let (mut g, v) = drive(21.2, 0.01, 0.06, 4.0, 18.0);
+        for (k, x) in g.iter_mut().enumerate() {
+            x.1 += 0.05 * (k as f64 * 0.0123).sin() + 0.03 * (k as f64 * 0.071).cos();
+        }
+        let e = fit(&g, &v, 3.404).unwrap_err().0;
+        assert!(e.contains("cannot tell the ratio"), "{e}");
+    }
+
+    #[test]
+    fn correlated_residuals_inflate_the_variance() {
+        let white: Vec<f64> = (0..1000)
+            .map(|k| if k % 2 == 0 { 1.0 } else { -1.0 })
+            .collect();
+        assert_eq!(correlation_inflation(&white), 1.0);
+        let slow: Vec<f64> = (0..1000).map(|k| (k as f64 * 0.01).sin()).collect();
+        assert!(correlation_inflation(&slow) > 100.0);
+    }
+
+    #[test]
+    fn refuses_straight_driving_and_still_data() {
         let (g, v) = drive(21.2, 0.01, 0.06, 0.05, 120.0);
         assert!(fit(&g, &v, 3.404).unwrap_err().0.contains("few degrees"));
-        let (g, v) = drive(21.2, 0.01, 0.06, 4.0, 10.0);
-        assert!(fit(&g, &v, 3.404).unwrap_err().0.contains("too short"));
         let (g, mut v) = drive(21.2, 0.01, 0.06, 4.0, 60.0);
         v.iter_mut().for_each(|x| x.1 = 0.0);
         assert!(fit(&g, &v, 3.404).unwrap_err().0.contains("standing still"));

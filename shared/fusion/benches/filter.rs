@@ -14,7 +14,7 @@ use trolley_sim::{Scenario, World, WorldConfig};
 fn inputs(seconds: f64) -> Vec<Input> {
     let w = WorldConfig::default();
     let mut world = World::new(w, Scenario::campus_loop());
-    let mut s = Sensors::new(SensorConfig::default(), w, 3);
+    let mut s = Sensors::new(SensorConfig::harsh(), w, 3);
     let mut out = Vec::new();
     for _ in 0..(seconds / TICK_S) as usize {
         world.step(TICK_S);

@@ -207,10 +207,21 @@ pub struct FusionConfig {
     pub gnss_vel_sigma_floor: f64,
     /// Minimum GNSS fix type (3 = 3D).
     pub gnss_min_fix: u8,
-    /// INS position σ inflation (the INS is filtered and time-correlated).
+    /// Inflation of the INS's white position noise (`ins_white_sigma_m`) and of its yaw σ.
     pub ins_inflation: f64,
-    /// Floor of the INS position σ, m.
+    /// Floor of the INS position σ the filter starts from, m.
     pub ins_pos_sigma_floor: f64,
+    /// The INS position's white noise per axis, m: what is left once its slowly varying
+    /// error (`ins_error_sigma_m`, `ins_error_tau_s`) is modelled as states of the filter.
+    pub ins_white_sigma_m: f64,
+    /// The INS position error's stationary σ per axis, m (a Gauss–Markov state of the filter).
+    pub ins_error_sigma_m: f64,
+    /// The INS position error's correlation time, s.
+    pub ins_error_tau_s: f64,
+    /// Fuse the INS velocity (ENU, at the VN-300) with every INS position.
+    pub ins_velocity: bool,
+    /// Floor of the INS velocity σ, m/s.
+    pub ins_vel_sigma_floor: f64,
     /// Floor of the INS / compass yaw σ, rad.
     pub yaw_sigma_floor: f64,
     /// INS updates at most at this rate, Hz.
@@ -296,10 +307,15 @@ impl Default for FusionConfig {
             gnss_pos_sigma_floor: 0.5,
             gnss_vel_sigma_floor: 0.05,
             gnss_min_fix: 3,
-            ins_inflation: 2.0,
+            ins_inflation: 1.0,
             ins_pos_sigma_floor: 0.3,
+            ins_white_sigma_m: 0.02,
+            ins_error_sigma_m: 0.25,
+            ins_error_tau_s: 20.0,
+            ins_velocity: true,
+            ins_vel_sigma_floor: 0.05,
             yaw_sigma_floor: 0.3f64.to_radians(),
-            ins_rate_hz: 5.0,
+            ins_rate_hz: 100.0,
             gate_p: 1e-3,
             reanchor_after_s: 5.0,
             stationary_speed: 0.05,
@@ -323,6 +339,14 @@ impl Default for FusionConfig {
 }
 
 impl FusionConfig {
+    /// The INS position error's model (`ins_error_sigma_m`, `ins_error_tau_s`).
+    pub fn ins_error(&self) -> crate::ekf::GaussMarkov {
+        crate::ekf::GaussMarkov {
+            sigma: self.ins_error_sigma_m,
+            tau_s: self.ins_error_tau_s,
+        }
+    }
+
     /// Checks values; the error names the key (prefixed with `estimator.`).
     pub fn validate(&self) -> Result<(), InvalidSetting> {
         let pos = [
@@ -341,6 +365,10 @@ impl FusionConfig {
             ("gnss_vel_sigma_floor", self.gnss_vel_sigma_floor),
             ("ins_inflation", self.ins_inflation),
             ("ins_pos_sigma_floor", self.ins_pos_sigma_floor),
+            ("ins_white_sigma_m", self.ins_white_sigma_m),
+            ("ins_error_sigma_m", self.ins_error_sigma_m),
+            ("ins_error_tau_s", self.ins_error_tau_s),
+            ("ins_vel_sigma_floor", self.ins_vel_sigma_floor),
             ("yaw_sigma_floor", self.yaw_sigma_floor),
             ("ins_rate_hz", self.ins_rate_hz),
             ("reanchor_after_s", self.reanchor_after_s),

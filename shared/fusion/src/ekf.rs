@@ -1,16 +1,18 @@
 //! The Kalman filter core shared by both models (the gated Joseph-form update, covariance
 //! conditioning) and the planar model: state, prediction.
 //!
-//! State (rear-axle reference point, local ENU): `[e, n, θ, v, ω, b_g, s, δ₀]` — east and north
-//! (m), heading (rad, 0 = east, CCW), forward speed (m/s, signed), yaw rate (rad/s), gyro z bias
-//! (rad/s), wheel-speed scale (reported / true, ≈ 1), road-wheel angle offset (rad). The last
-//! three are slow states: the filter calibrates them online.
+//! State (rear-axle reference point, local ENU): `[e, n, θ, v, ω, b_g, s, δ₀, εₑ, εₙ]` — east
+//! and north (m), heading (rad, 0 = east, CCW), forward speed (m/s, signed), yaw rate (rad/s),
+//! gyro z bias (rad/s), wheel-speed scale (reported / true, ≈ 1), road-wheel angle offset
+//! (rad); the INS's position error east and north (m, a first-order Gauss–Markov process: the
+//! VN-300's own solution errs smoothly and slowly, not white). The bias, scale and offset are
+//! slow states the filter calibrates online.
 
 use nalgebra::{SMatrix, SVector};
 use trolley_geo::wrap;
 
 /// Number of states.
-pub const N: usize = 8;
+pub const N: usize = 10;
 /// Index of east.
 pub const E: usize = 0;
 /// Index of north.
@@ -27,6 +29,10 @@ pub const BG: usize = 5;
 pub const SC: usize = 6;
 /// Index of the road-wheel angle offset.
 pub const DO: usize = 7;
+/// Index of the INS's east position error (north follows).
+pub const IE: usize = 8;
+/// Index of the INS's north position error.
+pub const IN: usize = 9;
 
 /// State vector.
 pub type State = SVector<f64, N>;
@@ -48,6 +54,29 @@ pub struct ProcessNoise {
     pub speed_scale: f64,
     /// Road-wheel offset random walk, rad/√s.
     pub steer_offset: f64,
+    /// The INS's position error, per axis.
+    pub ins_error: GaussMarkov,
+}
+
+/// A first-order Gauss–Markov process: ẋ = −x/τ + w, stationary σ.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GaussMarkov {
+    /// Stationary standard deviation (the state's unit).
+    pub sigma: f64,
+    /// Correlation time, s.
+    pub tau_s: f64,
+}
+
+impl GaussMarkov {
+    /// The decay over `dt` s, e^(−dt/τ).
+    pub fn pole(&self, dt: f64) -> f64 {
+        (-dt / self.tau_s).exp()
+    }
+
+    /// The variance the process gains over `dt` s, σ²·(1 − e^(−2dt/τ)).
+    pub fn variance(&self, dt: f64) -> f64 {
+        self.sigma * self.sigma * (1.0 - self.pole(dt).powi(2))
+    }
 }
 
 /// Bounds that keep the covariance sane.
@@ -133,8 +162,13 @@ impl Ekf {
         if dt <= 0.0 {
             return;
         }
-        let f = Self::jacobian(&self.x, dt);
+        let mut f = Self::jacobian(&self.x, dt);
         self.x = Self::f(&self.x, dt);
+        let a = q.ins_error.pole(dt);
+        for i in [IE, IN] {
+            f[(i, i)] = a;
+            self.x[i] *= a;
+        }
         let mut qm = Cov::zeros();
         // Discrete white-acceleration model for (position, speed) along the heading and
         // (heading, yaw rate); bias and position random walks.
@@ -152,6 +186,8 @@ impl Ekf {
         qm[(BG, BG)] = q.gyro_bias * q.gyro_bias * dt;
         qm[(SC, SC)] = q.speed_scale * q.speed_scale * dt;
         qm[(DO, DO)] = q.steer_offset * q.steer_offset * dt;
+        qm[(IE, IE)] = q.ins_error.variance(dt);
+        qm[(IN, IN)] = q.ins_error.variance(dt);
         self.p = f * self.p * f.transpose() + qm;
         self.condition(lim);
     }
@@ -166,6 +202,18 @@ impl<const S: usize> Kalman<S> {
             frozen: [false; S],
             angles,
         }
+    }
+
+    /// Runs `f` (an update) with every state but `free` frozen: the measurement corrects only
+    /// those (the Joseph form keeps P consistent for that gain). The frozen set is restored.
+    pub fn with_only<R>(&mut self, free: &[usize], f: impl FnOnce(&mut Self) -> R) -> R {
+        let saved = self.frozen;
+        for (i, frozen) in self.frozen.iter_mut().enumerate() {
+            *frozen = !free.contains(&i);
+        }
+        let out = f(self);
+        self.frozen = saved;
+        out
     }
 
     /// Gated update with measurement `z`, prediction `h` (angle rows listed in `angles` are
@@ -309,7 +357,7 @@ mod tests {
 
     #[test]
     fn jacobian_matches_numerical_differentiation() {
-        let x = State::from([3.0, -2.0, 0.7, 4.5, 0.3, 0.01, 1.02, 0.003]);
+        let x = State::from([3.0, -2.0, 0.7, 4.5, 0.3, 0.01, 1.02, 0.003, 0.2, -0.1]);
         let dt = 0.05;
         let j = Ekf::jacobian(&x, dt);
         for k in 0..N {
@@ -334,9 +382,9 @@ mod tests {
             min_variance: 1e-12,
         };
         let mut f = Ekf::new(State::zeros(), [1.0; N]);
-        let hm = SMatrix::<f64, 2, N>::from_row_slice(&[
-            1., 0., 0., 0., 0., 0., 0., 0., 0., 1., 0., 0., 0., 0., 0., 0.,
-        ]);
+        let mut hm = SMatrix::<f64, 2, N>::zeros();
+        hm[(0, E)] = 1.0;
+        hm[(1, NO)] = 1.0;
         let out = f.update(
             SVector::from([1.0, 2.0]),
             SVector::zeros(),
@@ -386,8 +434,12 @@ mod tests {
             max_variance: 1e6,
             min_variance: 1e-12,
         };
-        let mut f = Ekf::new(State::from([0., 0., 3.1, 0., 0., 0., 1., 0.]), [1.0; N]);
-        let hm = SMatrix::<f64, 1, N>::from_row_slice(&[0., 0., 1., 0., 0., 0., 0., 0.]);
+        let mut f = Ekf::new(
+            State::from([0., 0., 3.1, 0., 0., 0., 1., 0., 0., 0.]),
+            [1.0; N],
+        );
+        let mut hm = SMatrix::<f64, 1, N>::zeros();
+        hm[TH] = 1.0;
         f.update(
             SVector::from([-3.1]),
             SVector::from([3.1]),

@@ -1,8 +1,9 @@
-//! Measurement models of the planar filter ([`crate::ekf`], state `[e, n, θ, v, ω, b_g, s, δ₀]`)
+//! Measurement models of the planar filter ([`crate::ekf`], state
+//! `[e, n, θ, v, ω, b_g, s, δ₀, εₑ, εₙ]`)
 //! as pure `(h, ∂h/∂x)` functions, beside the 3D filter's in [`crate::strapdown`]. Units: m,
 //! rad, m/s, rad/s; ENU world, FLU body; arms from the rear axle (the reference point).
 
-use crate::ekf::{BG, DO, E, N, NO, SC, State, TH, V, W};
+use crate::ekf::{BG, DO, E, IE, IN, N, NO, SC, State, TH, V, W};
 use nalgebra::{SMatrix, SVector};
 
 /// A measurement row block: `M` rows over the planar state.
@@ -51,17 +52,35 @@ pub fn position(x: &State, arm: [f64; 2]) -> (SVector<f64, 2>, Jac<2>) {
     (h, hm)
 }
 
-/// East and north velocity of the reference point (the antenna's differs by ω × arm, which the
-/// planar model neglects), m/s.
-pub fn velocity(x: &State) -> (SVector<f64, 2>, Jac<2>) {
+/// The INS's east and north of its point at `arm`: the point plus the INS's own error
+/// (εₑ, εₙ), m.
+pub fn ins_position(x: &State, arm: [f64; 2]) -> (SVector<f64, 2>, Jac<2>) {
+    let (mut h, mut hm) = position(x, arm);
+    h[0] += x[IE];
+    h[1] += x[IN];
+    hm[(0, IE)] = 1.0;
+    hm[(1, IN)] = 1.0;
+    (h, hm)
+}
+
+/// East and north velocity of a point at `arm` (body x, y from the reference point, m): the
+/// reference point's v·(cos θ, sin θ) plus ω × arm, m/s.
+pub fn velocity(x: &State, arm: [f64; 2]) -> (SVector<f64, 2>, Jac<2>) {
     let (s, c) = x[TH].sin_cos();
-    let v = x[V];
+    let (v, w) = (x[V], x[W]);
+    // d/dθ of the arm in the world, (−s·ax − c·ay, c·ax − s·ay): the point's velocity for ω.
+    let lever = [-s * arm[0] - c * arm[1], c * arm[0] - s * arm[1]];
     let mut hm = Jac::<2>::zeros();
-    hm[(0, TH)] = -v * s;
+    hm[(0, TH)] = -v * s - w * (c * arm[0] - s * arm[1]);
     hm[(0, V)] = c;
-    hm[(1, TH)] = v * c;
+    hm[(0, W)] = lever[0];
+    hm[(1, TH)] = v * c + w * (-s * arm[0] - c * arm[1]);
     hm[(1, V)] = s;
-    (SVector::from([v * c, v * s]), hm)
+    hm[(1, W)] = lever[1];
+    (
+        SVector::from([v * c + w * lever[0], v * s + w * lever[1]]),
+        hm,
+    )
 }
 
 /// State `i` observed directly.
@@ -76,7 +95,7 @@ mod tests {
     use super::*;
 
     fn sample() -> State {
-        State::from([3.0, -2.0, 0.7, 4.5, 0.3, 0.01, 1.02, 0.003])
+        State::from([3.0, -2.0, 0.7, 4.5, 0.3, 0.01, 1.02, 0.003, 0.2, -0.1])
     }
 
     /// ∂g/∂x by central differences.
@@ -124,7 +143,16 @@ mod tests {
             position(&x, arm).1,
             numeric(&x, |x| position(x, arm).0),
         );
-        check("velocity", velocity(&x).1, numeric(&x, |x| velocity(x).0));
+        check(
+            "INS position",
+            ins_position(&x, arm).1,
+            numeric(&x, |x| ins_position(x, arm).0),
+        );
+        check(
+            "velocity",
+            velocity(&x, arm).1,
+            numeric(&x, |x| velocity(x, arm).0),
+        );
         check(
             "direct",
             direct(&x, TH).1,
@@ -140,7 +168,13 @@ mod tests {
         x[TH] = std::f64::consts::FRAC_PI_2;
         let (h, _) = position(&x, [2.0, 0.0]);
         assert!(h[0].abs() < 1e-12 && (h[1] - 2.0).abs() < 1e-12, "{h}");
-        let (v, _) = velocity(&x);
+        let (v, _) = velocity(&x, [0.0, 0.0]);
         assert!(v[0].abs() < 1e-12 && (v[1] - 4.5).abs() < 1e-12, "{v}");
+        // 2 m ahead while turning left at 0.3 rad/s: 0.6 m/s to the west besides.
+        let (v, _) = velocity(&x, [2.0, 0.0]);
+        assert!(
+            (v[0] + 0.6).abs() < 1e-12 && (v[1] - 4.5).abs() < 1e-12,
+            "{v}"
+        );
     }
 }

@@ -2,10 +2,11 @@
 //! (`estimator.md` §1.3), and its measurement models as pure functions `(h(x), ∂h/∂x)`.
 //!
 //! State (rear-axle reference point, local ENU, body FLU): `[p(3), v(3), φ, θ, ψ, b_a(3),
-//! b_g(3), s, δ₀]` — position (m) and velocity (m/s) in ENU; roll, pitch, yaw (rad; ZYX Euler
-//! angles of the body w.r.t. ENU, R = R_z(ψ)·R_y(θ)·R_x(φ) maps body → world, yaw 0 = east,
-//! pitch positive nose down); accelerometer bias (m/s², body); gyro bias (rad/s, body);
-//! wheel-speed scale (reported / true); road-wheel angle offset (rad).
+//! b_g(3), s, δ₀, ε(3)]` — position (m) and velocity (m/s) in ENU; roll, pitch, yaw (rad; ZYX
+//! Euler angles of the body w.r.t. ENU, R = R_z(ψ)·R_y(θ)·R_x(φ) maps body → world, yaw 0 =
+//! east, pitch positive nose down); accelerometer bias (m/s², body); gyro bias (rad/s, body);
+//! wheel-speed scale (reported / true); road-wheel angle offset (rad); the INS's position error
+//! (m, ENU, first-order Gauss–Markov).
 //!
 //! Prediction over Δt with the control u = (f, ω) (specific force, m/s², and angular rate,
 //! rad/s, body FLU, at the reference point): a_w = R·(f − b_a) + g_w with g_w = (0, 0, −g);
@@ -13,12 +14,12 @@
 //! Jacobian is I + D with D sparse (54 entries), so P ← (I + D)·P·(I + D)ᵀ + Q costs O(54·S)
 //! instead of O(S³).
 
-use crate::ekf::{Kalman, Limits};
+use crate::ekf::{GaussMarkov, Kalman, Limits};
 use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
 use trolley_geo::GRAVITY;
 
 /// Number of states.
-pub const NS: usize = 17;
+pub const NS: usize = 20;
 /// Index of east (north, up follow).
 pub const POS: usize = 0;
 /// Index of the east velocity (north, up follow).
@@ -35,6 +36,8 @@ pub const BG: usize = 12;
 pub const SC: usize = 15;
 /// Index of the road-wheel angle offset.
 pub const DO: usize = 16;
+/// Index of the INS's east position error (north, up follow).
+pub const INS_ERR: usize = 17;
 
 /// State vector.
 pub type State3 = SVector<f64, NS>;
@@ -101,6 +104,8 @@ pub struct ImuNoise {
     pub speed_scale: f64,
     /// Road-wheel offset random walk, rad/√s.
     pub steer_offset: f64,
+    /// The INS's position error, per axis.
+    pub ins_error: GaussMarkov,
 }
 
 /// Body → world rotation of the state's attitude.
@@ -340,6 +345,17 @@ impl Strapdown {
         }
         b[(SC, SC)] += q.speed_scale * q.speed_scale * dt;
         b[(DO, DO)] += q.steer_offset * q.steer_offset * dt;
+        // The INS error decays by a = e^(−dt/τ): its rows and columns of P scale by a (D
+        // leaves them alone), and it gains σ²(1 − a²).
+        let a = q.ins_error.pole(dt);
+        for i in INS_ERR..INS_ERR + 3 {
+            self.x[i] *= a;
+            for j in 0..NS {
+                b[(i, j)] *= a;
+                b[(j, i)] *= a;
+            }
+            b[(i, i)] += q.ins_error.variance(dt);
+        }
         self.p = b;
         self.clamp(lim);
     }
@@ -354,6 +370,16 @@ pub fn position(x: &State3, arm: [f64; 3]) -> (SVector<f64, 3>, Jac<3>) {
         .copy_from(&Matrix3::identity());
     hm.fixed_view_mut::<3, 3>(0, ATT)
         .copy_from(&rotated_derivative(x, &a));
+    (h, hm)
+}
+
+/// The INS's position of its point at `arm`: the point plus the INS's own error ε, ENU, m.
+pub fn ins_position(x: &State3, arm: [f64; 3]) -> (SVector<f64, 3>, Jac<3>) {
+    let (mut h, mut hm) = position(x, arm);
+    for k in 0..3 {
+        h[k] += x[INS_ERR + k];
+        hm[(k, INS_ERR + k)] = 1.0;
+    }
     (h, hm)
 }
 
@@ -447,7 +473,7 @@ mod tests {
     fn sample_state() -> State3 {
         State3::from_column_slice(&[
             3.0, -2.0, 0.4, 2.5, 1.2, -0.1, 0.05, -0.08, 0.7, 0.02, -0.03, 0.05, 0.001, -0.002,
-            0.003, 1.02, 0.004,
+            0.003, 1.02, 0.004, 0.2, -0.1, 0.05,
         ])
     }
 
@@ -518,6 +544,10 @@ mod tests {
             position: 0.0,
             speed_scale: 0.0,
             steer_offset: 0.0,
+            ins_error: GaussMarkov {
+                sigma: 0.0,
+                tau_s: f64::INFINITY,
+            },
         };
         kf.predict(dt, &u, &zero, &lim());
         assert!((kf.p - dense).norm() < 1e-12, "{}", (kf.p - dense).norm());
@@ -532,6 +562,11 @@ mod tests {
             "position",
             &position(&x, arm).1,
             &numeric(&x, |x| position(x, arm).0),
+        );
+        assert_close(
+            "INS position",
+            &ins_position(&x, arm).1,
+            &numeric(&x, |x| ins_position(x, arm).0),
         );
         assert_close(
             "velocity",
@@ -588,6 +623,10 @@ mod tests {
             position: 0.0,
             speed_scale: 1e-4,
             steer_offset: 1e-5,
+            ins_error: GaussMarkov {
+                sigma: 0.25,
+                tau_s: 20.0,
+            },
         }
     }
 

@@ -4,7 +4,7 @@
 
 use trolley_fusion::Dimensions;
 use trolley_fusion::{Estimator, FusionConfig, Input, ModeSetting};
-use trolley_msgs::{GnssFix, Header, InsSolution};
+use trolley_msgs::Header;
 use trolley_sim::sensors::{Event, SensorConfig, Sensors, TICK_S};
 use trolley_sim::{Scenario, Segment, World, WorldConfig};
 
@@ -13,9 +13,36 @@ const T0_NS: u64 = 1_000_000_000;
 /// Every test runs the planar (2) and the strapdown (3) filter.
 const DIMENSIONS: [u8; 2] = [2, 3];
 
+/// The pose against the truth at one 10 Hz instant.
+#[derive(Debug, Clone, Copy)]
+struct Sample {
+    /// Truth east, north of the reference point, m.
+    truth: [f64; 2],
+    /// The estimate, m.
+    est: [f64; 2],
+    /// The filter's standstill decision.
+    stationary: bool,
+    /// The truth's speed, m/s.
+    speed: f64,
+    /// Horizontal error of the newest INS solution (at the VN-300), m.
+    ins_err: f64,
+    /// The truth is inside a GNSS outage (under the bridge).
+    gnss_outage: bool,
+}
+
+impl Sample {
+    fn error(&self) -> f64 {
+        (self.est[0] - self.truth[0]).hypot(self.est[1] - self.truth[1])
+    }
+
+    fn moving(&self) -> bool {
+        self.speed.abs() > 0.05
+    }
+}
+
 struct Run {
-    /// (truth east, north, estimate east, north, stationary) per 10 Hz sample.
-    samples: Vec<(f64, f64, f64, f64, bool)>,
+    /// One per 10 Hz instant.
+    samples: Vec<Sample>,
     ins_err: Vec<f64>,
     gnss_err: Vec<f64>,
     est: Estimator,
@@ -75,6 +102,7 @@ fn run(
         est: Estimator::new(FusionConfig::default()),
     };
     let steps = (seconds / TICK_S) as usize;
+    let mut last_ins_err = f64::NAN;
     for k in 0..steps {
         world.step(TICK_S);
         let truth = world.truth();
@@ -85,9 +113,9 @@ fn run(
             match &input {
                 Input::Ins(m) => {
                     let e = datum.to_enu(m.lat_deg, m.lon_deg, m.alt_m);
-                    out.ins_err.push(
-                        (e[0] - (truth.east + c * 1.0)).hypot(e[1] - (truth.north + sn * 1.0)),
-                    );
+                    last_ins_err =
+                        (e[0] - (truth.east + c * 1.0)).hypot(e[1] - (truth.north + sn * 1.0));
+                    out.ins_err.push(last_ins_err);
                 }
                 Input::Gnss(m) if m.header.source == 1 => {
                     let e = datum.to_enu(m.lat_deg, m.lon_deg, m.alt_m);
@@ -105,13 +133,14 @@ fn run(
         if k % 10 == 9
             && let Some(p) = est.pose_at(T0_NS + (t * 1e9).round() as u64)
         {
-            out.samples.push((
-                truth.east,
-                truth.north,
-                p.position_enu[0],
-                p.position_enu[1],
-                est.stationary(),
-            ));
+            out.samples.push(Sample {
+                truth: [truth.east, truth.north],
+                est: [p.position_enu[0], p.position_enu[1]],
+                stationary: est.stationary(),
+                speed: truth.speed,
+                ins_err: last_ins_err,
+                gnss_outage: truth.gnss_outage,
+            });
             assert!(
                 p.position_enu
                     .iter()
@@ -138,7 +167,7 @@ fn raw(dims: u8) -> FusionConfig {
 fn without_gnss_jumps() -> SensorConfig {
     SensorConfig {
         gnss_jump_prob: 0.0,
-        ..Default::default()
+        ..SensorConfig::harsh()
     }
 }
 
@@ -148,10 +177,7 @@ fn rms(v: impl Iterator<Item = f64>) -> f64 {
 }
 
 fn errors(r: &Run) -> Vec<f64> {
-    r.samples
-        .iter()
-        .map(|(te, tn, e, n, _)| (e - te).hypot(n - tn))
-        .collect()
+    r.samples.iter().map(Sample::error).collect()
 }
 
 #[test]
@@ -165,7 +191,7 @@ fn ins_mode_beats_the_ins_on_the_campus_loop() {
                 mode: ModeSetting::Ins,
                 ..Default::default()
             },
-            SensorConfig::default(),
+            SensorConfig::harsh(),
             |_, i| Some(i),
         );
         let e = errors(&r);
@@ -194,7 +220,7 @@ fn raw_mode_beats_gnss_alone_on_the_campus_loop() {
             Scenario::campus_loop(),
             120.0,
             raw(dims),
-            SensorConfig::default(),
+            SensorConfig::harsh(),
             |_, i| Some(i),
         );
         let fused = rms(errors(&r).into_iter().skip(50));
@@ -229,7 +255,7 @@ fn parked_ten_minutes_with_a_wandering_ins_the_pose_moves_less_than_a_centimetre
         };
         let sensors = SensorConfig {
             ins_rest_walk: 0.06,
-            ..SensorConfig::default()
+            ..SensorConfig::harsh()
         };
         let r = run(
             scenario,
@@ -243,11 +269,14 @@ fn parked_ten_minutes_with_a_wandering_ins_the_pose_moves_less_than_a_centimetre
         );
         // From 15 s (stopped and settled) to the end.
         let parked: Vec<_> = r.samples.iter().skip(150).collect();
-        assert!(parked.iter().all(|s| s.4), "stationary detected throughout");
-        let (e0, n0) = (parked[0].2, parked[0].3);
+        assert!(
+            parked.iter().all(|s| s.stationary),
+            "stationary detected throughout"
+        );
+        let [e0, n0] = parked[0].est;
         let motion = parked
             .iter()
-            .map(|s| (s.2 - e0).hypot(s.3 - n0))
+            .map(|s| (s.est[0] - e0).hypot(s.est[1] - n0))
             .fold(0.0, f64::max);
         let ins_span = r.ins_err.iter().skip(750).fold(0.0f64, |m, e| m.max(*e));
         eprintln!(
@@ -312,7 +341,7 @@ fn a_lasting_gnss_shift_is_rejected_then_re_anchored() {
         let s = r.est.stats();
         let offset = |from: usize, to: usize| {
             let w = &r.samples[from..to];
-            w.iter().map(|(_, tn, _, n, _)| n - tn).sum::<f64>() / w.len() as f64
+            w.iter().map(|s| s.est[1] - s.truth[1]).sum::<f64>() / w.len() as f64
         };
         let (before, held, after) = (offset(380, 400), offset(405, 440), offset(520, 590));
         eprintln!(
@@ -372,7 +401,7 @@ fn non_finite_inputs_are_refused_and_the_state_stays_finite() {
                 dimensions: Dimensions::from_number(dims).unwrap(),
                 ..Default::default()
             },
-            SensorConfig::default(),
+            SensorConfig::harsh(),
             |_, i| {
                 n += 1;
                 Some(match (n % 50, i) {
@@ -491,5 +520,169 @@ fn normalised_innovations_are_consistent_with_white_gnss_noise() {
     }
 }
 
-#[allow(dead_code)]
-fn unused(_: GnssFix, _: InsSolution) {}
+/// Scores of one run: RMS while driving (fused, the INS at the same instants), the pose's
+/// motion while parked, and the largest jump when the cart drives off, m.
+#[derive(Debug, Clone, Copy)]
+struct Scores {
+    fused_moving: f64,
+    ins_moving: f64,
+    fused_rest_motion: f64,
+    ins_rest_motion: f64,
+    /// Within 2 s of leaving a stop, the largest step of the pose beyond the truth's step
+    /// between two 10 Hz instants.
+    departure_jump: f64,
+}
+
+/// From 10 s on: RMS of the errors while moving; at rest, how far the pose (and the INS's
+/// error) moves within each stop, at most; the jumps when driving off.
+fn scores(r: &Run) -> Scores {
+    let s: Vec<&Sample> = r.samples.iter().skip(100).collect();
+    let moving = || s.iter().filter(|x| x.moving());
+    let mut rest = (0.0f64, 0.0f64);
+    let mut stop: Option<&Sample> = None;
+    for x in &s {
+        if x.moving() || !x.stationary {
+            stop = None;
+            continue;
+        }
+        let first = *stop.get_or_insert(x);
+        rest.0 = rest
+            .0
+            .max((x.est[0] - first.est[0]).hypot(x.est[1] - first.est[1]));
+        rest.1 = rest.1.max((x.ins_err - first.ins_err).abs());
+    }
+    let mut departure_jump = 0.0f64;
+    let mut since_stop = usize::MAX;
+    for w in s.windows(2) {
+        since_stop = if w[0].stationary {
+            0
+        } else {
+            since_stop.saturating_add(1)
+        };
+        if since_stop < 20 {
+            let step =
+                [0, 1].map(|k| (w[1].est[k] - w[0].est[k]) - (w[1].truth[k] - w[0].truth[k]));
+            departure_jump = departure_jump.max(step[0].hypot(step[1]));
+        }
+    }
+    Scores {
+        fused_moving: rms(moving().map(|x| x.error())),
+        ins_moving: rms(moving().map(|x| x.ins_err)),
+        fused_rest_motion: rest.0,
+        ins_rest_motion: rest.1,
+        departure_jump,
+    }
+}
+
+/// The campus loop without its underpass: the sky open all the way.
+fn open_sky() -> Scenario {
+    let mut s = Scenario::campus_loop();
+    for g in &mut s.segments {
+        g.gnss_outage = false;
+    }
+    s.name = "open_sky".into();
+    s
+}
+
+/// Mode `ins` on the profile that looks like a real VN-300 on a cart in open sky: while
+/// driving the fused pose is never worse than the INS it consumes, and at rest it is still.
+#[test]
+fn realistic_profile_the_fused_pose_is_never_worse_than_the_ins() {
+    for dims in DIMENSIONS {
+        let r = run(
+            open_sky(),
+            240.0,
+            FusionConfig {
+                dimensions: Dimensions::from_number(dims).unwrap(),
+                mode: ModeSetting::Ins,
+                ..Default::default()
+            },
+            SensorConfig::realistic(),
+            |_, i| Some(i),
+        );
+        let sc = scores(&r);
+        eprintln!(
+            "realistic ins {dims}D: moving fused {:.3} m, INS {:.3} m; motion at rest fused {:.4} m, INS {:.4} m; driving off {:.4} m",
+            sc.fused_moving,
+            sc.ins_moving,
+            sc.fused_rest_motion,
+            sc.ins_rest_motion,
+            sc.departure_jump
+        );
+        // Measured: 0.228 (2D) / 0.237 (3D) against the INS's 0.241; 0.0000 at rest
+        // against 0.106.
+        assert!(sc.fused_moving <= sc.ins_moving, "{sc:?}");
+        assert!(sc.fused_rest_motion < 0.01, "{sc:?}");
+        assert!(
+            sc.ins_rest_motion > 0.05,
+            "the INS does move at rest: {sc:?}"
+        );
+    }
+}
+
+/// Mode `raw` on the realistic profile beats its GNSS (whose error wanders, correlated).
+#[test]
+fn realistic_profile_raw_mode_beats_gnss_alone() {
+    for dims in DIMENSIONS {
+        let r = run(
+            open_sky(),
+            240.0,
+            raw(dims),
+            SensorConfig::realistic(),
+            |_, i| Some(i),
+        );
+        let sc = scores(&r);
+        let gnss = rms(r.gnss_err.iter().copied());
+        eprintln!(
+            "realistic raw {dims}D: moving fused {:.3} m, GNSS {gnss:.3} m; at rest {:.4} m",
+            sc.fused_moving, sc.fused_rest_motion
+        );
+        assert!(sc.fused_moving < gnss, "{sc:?} vs GNSS {gnss}");
+        assert!(sc.fused_rest_motion < 0.01, "{sc:?}");
+    }
+}
+
+/// The campus loop's underpass (GNSS lost, the INS drifting on its IMU): the fused pose on
+/// either profile is better than the INS inside it.
+#[test]
+fn in_the_underpass_the_fused_pose_is_better_than_the_ins() {
+    use trolley_sim::sensors::SensorProfile;
+    for profile in SensorProfile::ALL {
+        for dims in DIMENSIONS {
+            let r = run(
+                Scenario::campus_loop(),
+                240.0,
+                FusionConfig {
+                    dimensions: Dimensions::from_number(dims).unwrap(),
+                    mode: ModeSetting::Ins,
+                    ..Default::default()
+                },
+                profile.config(),
+                |_, i| Some(i),
+            );
+            let inside: Vec<&Sample> = r.samples.iter().filter(|x| x.gnss_outage).collect();
+            assert!(inside.len() > 50, "the loop has an underpass");
+            let fused = rms(inside.iter().map(|x| x.error()));
+            let ins = rms(inside.iter().map(|x| x.ins_err));
+            let sc = scores(&r);
+            // The largest step of the pose beyond the truth's (10 Hz) after the start-up.
+            let jump = r.samples[100..]
+                .windows(2)
+                .map(|w| {
+                    let d = [0, 1]
+                        .map(|k| (w[1].est[k] - w[0].est[k]) - (w[1].truth[k] - w[0].truth[k]));
+                    d[0].hypot(d[1])
+                })
+                .fold(0.0, f64::max);
+            eprintln!(
+                "{profile} ins {dims}D in the underpass: fused {fused:.3} m, INS {ins:.3} m; whole loop {:.3} m; largest jump {jump:.3} m, driving off {:.3} m",
+                sc.fused_moving, sc.departure_jump
+            );
+            assert!(fused < ins, "{profile} {dims}D: fused {fused} vs INS {ins}");
+            if profile == SensorProfile::Realistic {
+                // The INS comes back 2.4 m off and pulls back (τ 5 s); its PosU says so.
+                assert!(jump < 0.1, "{profile} {dims}D: a {jump} m jump");
+            }
+        }
+    }
+}

@@ -12,7 +12,7 @@
 //! use trolley_pacmod_proto::{Profile, decode, encode};
 //!
 //! let profile = Profile::Pacmod3V12_3_0;
-//! let def = profile.message_named("STEERING_RPT_1").expect("in the DBC");
+//! let def = profile.message_named("STEERING_RPT").expect("in the DBC");
 //! let frame = encode(def, &[("MANUAL_INPUT", 0.25), ("OUTPUT_VALUE", -1.5)]);
 //! let report = decode(profile, def.id, &frame).expect("a report");
 //! assert_eq!(report.get("MANUAL_INPUT"), Some(0.25));

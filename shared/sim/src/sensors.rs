@@ -31,14 +31,29 @@ pub struct SensorConfig {
     pub ins_velocity_sigma: f64,
     /// GNSS white position noise, m.
     pub gnss_sigma: f64,
-    /// GNSS slow wander (Gauss–Markov σ, m; τ 60 s).
+    /// GNSS slow wander (Gauss–Markov σ per axis, m).
     pub gnss_wander: f64,
+    /// Correlation time of the GNSS wander, s.
+    pub gnss_wander_tau_s: f64,
     /// Probability of a multipath jump per fix.
     pub gnss_jump_prob: f64,
     /// Size of a multipath jump, m.
     pub gnss_jump_m: f64,
-    /// INS wander (Gauss–Markov σ, m; τ 30 s).
+    /// INS wander: the stationary σ per axis of a Gauss–Markov error, m.
     pub ins_wander: f64,
+    /// Correlation time of the INS wander, s.
+    pub ins_wander_tau_s: f64,
+    /// Order of the INS wander: 1 (first-order Gauss–Markov: rough) or 2 (two cascaded
+    /// first-order stages of the same τ: a smooth error, as a real VN-300 shows).
+    pub ins_wander_order: u8,
+    /// Correlated INS heading error: the stationary σ of a first-order Gauss–Markov, rad.
+    pub ins_yaw_wander: f64,
+    /// Correlation time of the INS heading error, s.
+    pub ins_yaw_tau_s: f64,
+    /// INS jumps at rest: how many per second on average.
+    pub ins_rest_jump_rate: f64,
+    /// Size of an INS jump at rest (σ per axis), m.
+    pub ins_rest_jump_m: f64,
     /// INS white position noise, m.
     pub ins_noise: f64,
     /// INS drift without GNSS, m/s (direction random per outage).
@@ -59,10 +74,60 @@ pub struct SensorConfig {
     pub antenna_b: [f64; 2],
     /// VN-300 position in the body frame, m.
     pub ins_point: [f64; 2],
+    /// Serial transport delay of the VN-300's bytes: uniform in 0 … this, s (what a capture
+    /// stamps on receipt; the messages' own times stay the sensor's).
+    pub transport_jitter_s: f64,
 }
 
-impl Default for SensorConfig {
-    fn default() -> Self {
+/// Which sensor error statistics the simulator draws from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SensorProfile {
+    /// A real VN-300 on a cart in open sky ([`SensorConfig::realistic`]).
+    #[default]
+    Realistic,
+    /// Rough sensors, harder than a real VN-300 ([`SensorConfig::harsh`]).
+    Harsh,
+}
+
+impl SensorProfile {
+    /// Every profile.
+    pub const ALL: [SensorProfile; 2] = [SensorProfile::Realistic, SensorProfile::Harsh];
+
+    /// The name (`realistic`, `harsh`), as flags and files spell it.
+    pub fn name(self) -> &'static str {
+        match self {
+            SensorProfile::Realistic => "realistic",
+            SensorProfile::Harsh => "harsh",
+        }
+    }
+
+    /// The profile called `name`.
+    pub fn parse(name: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|p| p.name() == name)
+    }
+
+    /// Its sensor errors.
+    pub fn config(self) -> SensorConfig {
+        match self {
+            SensorProfile::Realistic => SensorConfig::realistic(),
+            SensorProfile::Harsh => SensorConfig::harsh(),
+        }
+    }
+}
+
+impl std::fmt::Display for SensorProfile {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl SensorConfig {
+    /// Rough sensors, harder than a real VN-300 in every respect: an INS that wanders 0.3 m
+    /// (first-order, τ 30 s) with 0.2 m of white noise and 0.3° of heading noise, walks
+    /// 0.15 m/√s at rest; GNSS with 0.3 m white noise, 0.8 m of wander (τ 60 s) and 6 m
+    /// multipath jumps. The filter must still beat both.
+    pub fn harsh() -> Self {
         SensorConfig {
             gyro_sigma: 0.0035f64.to_radians() * 10.0 * 5.0,
             gyro_bias: [
@@ -81,9 +146,16 @@ impl Default for SensorConfig {
             ins_velocity_sigma: 0.03,
             gnss_sigma: 0.3,
             gnss_wander: 0.8,
+            gnss_wander_tau_s: 60.0,
             gnss_jump_prob: 0.004,
             gnss_jump_m: 6.0,
             ins_wander: 0.3,
+            ins_wander_tau_s: 30.0,
+            ins_wander_order: 1,
+            ins_yaw_wander: 0.0,
+            ins_yaw_tau_s: 30.0,
+            ins_rest_jump_rate: 0.0,
+            ins_rest_jump_m: 0.0,
             ins_noise: 0.2,
             ins_outage_drift: 0.4,
             ins_rest_walk: 0.15,
@@ -94,11 +166,40 @@ impl Default for SensorConfig {
             antenna_a: [1.0, 0.5],
             antenna_b: [1.0, -0.5],
             ins_point: [1.0, 0.0],
+            transport_jitter_s: 0.0,
         }
     }
-}
 
-impl SensorConfig {
+    /// A real VN-300 on a cart in open sky, as a recorded 18 s drive against RTK showed it
+    /// (issue 14): an INS error that is smooth and slowly varying — 0.25 m RMS horizontally
+    /// (second-order Gauss–Markov, τ 20 s), no visible white noise at 50 Hz (3 mm), a
+    /// correlated heading error (0.1°, τ 30 s) — still at rest to a few cm, with an occasional
+    /// 2 cm jump; GNSS fixes whose error is correlated from fix to fix (0.7 m, τ 30 s; 5 cm
+    /// white) with rare 3 m multipath jumps; the serial port delivering within 3 ms. The IMU,
+    /// vehicle and mount errors are the harsh profile's.
+    pub fn realistic() -> Self {
+        SensorConfig {
+            ins_velocity_sigma: 0.03,
+            gnss_sigma: 0.05,
+            gnss_wander: 0.7,
+            gnss_wander_tau_s: 30.0,
+            gnss_jump_prob: 0.0005,
+            gnss_jump_m: 3.0,
+            ins_wander: 0.25 / std::f64::consts::SQRT_2,
+            ins_wander_tau_s: 20.0,
+            ins_wander_order: 2,
+            ins_yaw_wander: 0.1f64.to_radians(),
+            ins_yaw_tau_s: 30.0,
+            ins_rest_jump_rate: 0.3,
+            ins_rest_jump_m: 0.02,
+            ins_noise: 0.003,
+            ins_rest_walk: 0.003,
+            ins_yaw_sigma: 0.02f64.to_radians(),
+            transport_jitter_s: 0.003,
+            ..Self::harsh()
+        }
+    }
+
     /// A mount: scale error `scale` (fraction) on x and y, yaw misalignment `yaw` rad, z axis
     /// tilted by `tilt` rad towards x (small angles).
     pub fn mount(scale: f64, yaw: f64, tilt: f64) -> [[f64; 3]; 3] {
@@ -180,6 +281,9 @@ pub struct Sensors {
     bias: [f64; 3],
     gnss_wander: [[f64; 2]; 2],
     ins_wander: [f64; 2],
+    /// The second stage of a second-order INS wander (its output), m.
+    ins_wander_smooth: [f64; 2],
+    ins_yaw_wander: f64,
     ins_rest_offset: [f64; 2],
     ins_outage_offset: [f64; 2],
     outage_dir: Option<f64>,
@@ -195,7 +299,7 @@ pub const TICK_S: f64 = 0.01;
 impl Sensors {
     /// Sensors with `cfg` on a cart of geometry `world`, seeded.
     pub fn new(cfg: SensorConfig, world: WorldConfig, seed: u64) -> Self {
-        Sensors {
+        let mut s = Sensors {
             cfg,
             world,
             datum: Datum::new(world.datum[0], world.datum[1], world.datum[2]),
@@ -204,12 +308,62 @@ impl Sensors {
             bias: cfg.gyro_bias,
             gnss_wander: [[0.0; 2]; 2],
             ins_wander: [0.0; 2],
+            ins_wander_smooth: [0.0; 2],
+            ins_yaw_wander: 0.0,
             ins_rest_offset: [0.0; 2],
             ins_outage_offset: [0.0; 2],
             outage_dir: None,
             jump: None,
             since_outage: u64::MAX / 2,
             steering_history: VecDeque::new(),
+        };
+        if cfg.ins_wander_order == 2 {
+            // A smooth wander starts from its stationary distribution (a first-order one, as
+            // the harsh profile always did, starts from zero).
+            let input = s.ins_wander_input_sigma();
+            let a = s.ins_wander_pole();
+            for k in 0..2 {
+                s.ins_wander[k] = input * s.rng.normal();
+                s.ins_wander_smooth[k] =
+                    s.ins_wander[k] / (1.0 + a) + input * a / (1.0 + a) * s.rng.normal();
+            }
+        }
+        s
+    }
+
+    /// The per-tick pole of the INS wander, exp(−Δt/τ).
+    fn ins_wander_pole(&self) -> f64 {
+        (-TICK_S / self.cfg.ins_wander_tau_s).exp()
+    }
+
+    /// The σ of the first stage of the INS wander, m: the output of a second-order wander has
+    /// the variance σ₁²·(1 + a²)/(1 + a)², so σ₁ is scaled to make it
+    /// [`SensorConfig::ins_wander`].
+    fn ins_wander_input_sigma(&self) -> f64 {
+        let a = self.ins_wander_pole();
+        match self.cfg.ins_wander_order {
+            2 => self.cfg.ins_wander * (1.0 + a) / (1.0 + a * a).sqrt(),
+            _ => self.cfg.ins_wander,
+        }
+    }
+
+    /// The INS's position error now (wander, rest offset, outage drift; no white noise), m.
+    fn ins_error(&self) -> [f64; 2] {
+        let wander = if self.cfg.ins_wander_order == 2 {
+            self.ins_wander_smooth
+        } else {
+            self.ins_wander
+        };
+        std::array::from_fn(|k| wander[k] + self.ins_rest_offset[k] + self.ins_outage_offset[k])
+    }
+
+    /// The serial transport's delay for one tick's VN-300 bytes, s (uniform in 0 …
+    /// [`SensorConfig::transport_jitter_s`]; no draw when that is 0).
+    pub fn transport_delay_s(&mut self) -> f64 {
+        if self.cfg.transport_jitter_s > 0.0 {
+            self.cfg.transport_jitter_s * self.rng.uniform()
+        } else {
+            0.0
         }
     }
 
@@ -234,6 +388,28 @@ impl Sensors {
             t.east + c * arm[0] - s * arm[1],
             t.north + s * arm[0] + c * arm[1],
         ]
+    }
+
+    /// Velocity of the point at `arm`: the reference point's plus ω × arm, ENU, m/s.
+    fn point_velocity(t: &Truth, arm: [f64; 2]) -> [f64; 2] {
+        let (s, c) = t.yaw.sin_cos();
+        [
+            t.speed * c - t.yaw_rate * (s * arm[0] + c * arm[1]),
+            t.speed * s + t.yaw_rate * (c * arm[0] - s * arm[1]),
+        ]
+    }
+
+    /// How fast the INS's error moves, m/s: a smooth (second-order) wander moves, and the
+    /// INS's velocity carries that motion; a first-order one is taken as jitter of the position
+    /// only.
+    fn ins_error_rate(&self) -> [f64; 2] {
+        if self.cfg.ins_wander_order != 2 {
+            return [0.0; 2];
+        }
+        let a = self.ins_wander_pole();
+        std::array::from_fn(|k| {
+            (1.0 - a) * (self.ins_wander[k] - self.ins_wander_smooth[k]) / TICK_S
+        })
     }
 
     fn header(t: &Truth) -> Header {
@@ -310,14 +486,29 @@ impl Sensors {
         }
         // INS, 50 Hz.
         let moving = t.speed.abs() > 0.05;
-        let a = (-TICK_S / 30.0f64).exp();
-        for w in &mut self.ins_wander {
-            *w = a * *w + c.ins_wander * (1.0 - a * a).sqrt() * self.rng.normal();
+        let a = self.ins_wander_pole();
+        let input = self.ins_wander_input_sigma();
+        for k in 0..2 {
+            let w = &mut self.ins_wander[k];
+            *w = a * *w + input * (1.0 - a * a).sqrt() * self.rng.normal();
+            if c.ins_wander_order == 2 {
+                self.ins_wander_smooth[k] = a * self.ins_wander_smooth[k] + (1.0 - a) * *w;
+            }
+        }
+        if c.ins_yaw_wander > 0.0 {
+            let a = (-TICK_S / c.ins_yaw_tau_s).exp();
+            self.ins_yaw_wander = a * self.ins_yaw_wander
+                + c.ins_yaw_wander * (1.0 - a * a).sqrt() * self.rng.normal();
         }
         if !moving {
-            // The VN-300 INS jumps when the cart stands still.
+            // The VN-300 INS wanders and jumps when the cart stands still.
             for o in &mut self.ins_rest_offset {
                 *o += c.ins_rest_walk * TICK_S.sqrt() * self.rng.normal();
+            }
+            if c.ins_rest_jump_rate > 0.0 && self.rng.uniform() < c.ins_rest_jump_rate * TICK_S {
+                for o in &mut self.ins_rest_offset {
+                    *o += c.ins_rest_jump_m * self.rng.normal();
+                }
             }
         } else {
             for o in &mut self.ins_rest_offset {
@@ -339,19 +530,17 @@ impl Sensors {
         }
         if n.is_multiple_of(2) {
             let p = Self::point(t, c.ins_point);
-            let e = p[0]
-                + self.ins_wander[0]
-                + self.ins_rest_offset[0]
-                + self.ins_outage_offset[0]
-                + c.ins_noise * self.rng.normal();
-            let nn = p[1]
-                + self.ins_wander[1]
-                + self.ins_rest_offset[1]
-                + self.ins_outage_offset[1]
-                + c.ins_noise * self.rng.normal();
+            let err = self.ins_error();
+            let e = p[0] + err[0] + c.ins_noise * self.rng.normal();
+            let nn = p[1] + err[1] + c.ins_noise * self.rng.normal();
             let (lat, lon, alt) = self.datum.to_lla([e, nn, 0.0]);
-            let yaw = trolley_geo::wrap(t.yaw + c.ins_yaw_sigma * self.rng.normal());
-            let (s, cc) = t.yaw.sin_cos();
+            let yaw = trolley_geo::wrap(
+                t.yaw + self.ins_yaw_wander + c.ins_yaw_sigma * self.rng.normal(),
+            );
+            // A VN-300 computes its velocity where its IMU is (here the reference point), its
+            // position at `ins_point`.
+            let v = Self::point_velocity(t, [0.0, 0.0]);
+            let drift = self.ins_error_rate();
             let mode: u16 = if t.gnss_outage { 1 } else { 2 };
             let status = mode | (1 << 2) | (1 << 8) | (1 << 9);
             let mut ins = InsSolution {
@@ -362,17 +551,19 @@ impl Sensors {
                     | trolley_msgs::ins_flags::GNSS_COMPASS,
                 ypr: [yaw, 0.0, 0.0],
                 orientation: [0.0, 0.0, (yaw / 2.0).sin(), (yaw / 2.0).cos()],
-                attitude_std_rpy: [0.002, 0.002, c.ins_yaw_sigma],
+                attitude_std_rpy: [0.002, 0.002, c.ins_yaw_sigma.hypot(c.ins_yaw_wander)],
                 lat_deg: lat,
                 lon_deg: lon,
                 alt_m: alt,
                 velocity_enu: [
-                    t.speed * cc + c.ins_velocity_sigma * self.rng.normal(),
-                    t.speed * s + c.ins_velocity_sigma * self.rng.normal(),
+                    v[0] + drift[0] + c.ins_velocity_sigma * self.rng.normal(),
+                    v[1] + drift[1] + c.ins_velocity_sigma * self.rng.normal(),
                     c.ins_velocity_sigma * self.rng.normal(),
                 ],
                 velocity_body: [t.speed, 0.0, 0.0],
-                position_std: 0.5,
+                // The INS knows what it drifted without GNSS: PosU grows with it.
+                position_std: 0.5f64
+                    .hypot(self.ins_outage_offset[0].hypot(self.ins_outage_offset[1])),
                 velocity_std: 0.05,
                 ..InsSolution::default()
             };
@@ -396,7 +587,7 @@ impl Sensors {
         };
         let degraded = self.since_outage < 300;
         if n.is_multiple_of(20) && !t.gnss_outage {
-            let a = (-0.2f64 / 60.0).exp();
+            let a = (-0.2 / c.gnss_wander_tau_s).exp();
             if self.jump.is_some_and(|(until, _)| n >= until) {
                 self.jump = None;
             }
@@ -425,7 +616,7 @@ impl Sensors {
                 let e = p[0] + self.gnss_wander[i][0] + j[0] + sigma * self.rng.normal();
                 let nn = p[1] + self.gnss_wander[i][1] + j[1] + sigma * self.rng.normal();
                 let (lat, lon, alt) = self.datum.to_lla([e, nn, 0.0]);
-                let (s, cc) = t.yaw.sin_cos();
+                let v = Self::point_velocity(t, arm);
                 let mut fix = GnssFix {
                     tow_ns: (t.t * 1e9) as u64,
                     week: 2345,
@@ -437,8 +628,8 @@ impl Sensors {
                     lon_deg: lon,
                     alt_m: alt,
                     velocity_enu: [
-                        t.speed * cc + 0.05 * self.rng.normal(),
-                        t.speed * s + 0.05 * self.rng.normal(),
+                        v[0] + 0.05 * self.rng.normal(),
+                        v[1] + 0.05 * self.rng.normal(),
                         0.0,
                     ],
                     position_std_enu: if degraded {

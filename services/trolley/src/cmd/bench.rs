@@ -154,7 +154,7 @@ pub struct PipelineReport {
 fn feed_sensors(mut pty: Pty, can: PathBuf, rate: f64, stop: Arc<AtomicBool>) {
     let w = WorldConfig::default();
     let mut world = World::new(w, Scenario::campus_loop());
-    let mut sensors = Sensors::new(SensorConfig::default(), w, 3);
+    let mut sensors = Sensors::new(SensorConfig::harsh(), w, 3);
     let tx = UnixDatagram::unbound().expect("unix socket");
     let period = Duration::from_secs_f64(1.0 / rate);
     let per_tick = (TICK_S * rate).round().max(1.0) as u64;

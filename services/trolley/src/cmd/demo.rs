@@ -36,6 +36,9 @@ pub struct DemoArgs {
     /// PacMOD generation of the simulated cart (the driver detects it): 3 or 2.
     #[arg(long, default_value_t = 3, value_parser = clap::value_parser!(u8).range(2..=3))]
     pub pacmod: u8,
+    /// The simulated sensors' error statistics: `realistic` or `harsh` (`trolley sim`).
+    #[arg(long, value_name = "realistic|harsh", default_value = "realistic", value_parser = super::sim::sensor_profile)]
+    pub sensor_profile: trolley_sim::sensors::SensorProfile,
 }
 
 /// Arguments of the hidden pose consumer.
@@ -170,7 +173,7 @@ pub(crate) fn spawn_pacmod(sock: &Path, domain: &BusConfig, logs: &Path) -> anyh
 /// and the poses share the ENU origin), its antenna and VN-300 lever arms, and `mode`.
 pub fn estimator_toml_for_sim(mode: &str) -> String {
     let w = WorldConfig::default();
-    let sc = SensorConfig::default();
+    let sc = SensorConfig::harsh();
     format!(
         "[estimator]\nmode = \"{mode}\"\ndatum_lat_deg = {}\ndatum_lon_deg = {}\ndatum_alt_m = {}\ngnss_lever_arm_m = [{}, {}]\nins_lever_arm_m = [{}, {}]\n",
         w.datum[0],
@@ -280,6 +283,8 @@ pub fn run(args: &DemoArgs) -> anyhow::Result<()> {
             s(args.seconds),
             s("--pacmod"),
             s(args.pacmod),
+            s("--sensor-profile"),
+            s(args.sensor_profile),
             s("--out"),
             p(out),
         ],

@@ -21,7 +21,7 @@ use trolley_capture::serial;
 use trolley_geo::Datum;
 use trolley_msgs::now_realtime_ns;
 use trolley_pacmod_proto::Profile;
-use trolley_sim::sensors::{Event, SensorConfig, Sensors, TICK_S};
+use trolley_sim::sensors::{Event, SensorConfig, SensorProfile, Sensors, TICK_S};
 use trolley_sim::{Scenario, Truth, World, WorldConfig, responder, wire};
 use trolley_vn300_proto::{FrameKind, Framer};
 
@@ -47,6 +47,10 @@ pub struct SimArgs {
     /// PacMOD generation the simulated cart carries: 3 (DBC 12.3) or 2 (DBC 2.0.1).
     #[arg(long, default_value_t = 3, value_parser = clap::value_parser!(u8).range(2..=3))]
     pub pacmod: u8,
+    /// The sensors' error statistics: `realistic` (a real VN-300 on a cart in open sky) or
+    /// `harsh` (rougher in every respect).
+    #[arg(long, value_name = "realistic|harsh", default_value = "realistic", value_parser = sensor_profile)]
+    pub sensor_profile: SensorProfile,
     /// A scenario file (TOML: `name`, then `[[segments]]` with `seconds`, `speed` m/s,
     /// `steering` rad of hand wheel, optional `gnss_outage`) instead of the campus loop.
     #[arg(long, value_name = "FILE")]
@@ -54,6 +58,11 @@ pub struct SimArgs {
     /// Directory for truth.csv, sensors.csv, pacmod.log (and vn300.cap with `--fast`).
     #[arg(long, value_name = "DIR", default_value = ".")]
     pub out: PathBuf,
+}
+
+/// `--sensor-profile`'s value.
+pub fn sensor_profile(name: &str) -> Result<SensorProfile, String> {
+    SensorProfile::parse(name).ok_or_else(|| format!("{name:?}: realistic or harsh"))
 }
 
 fn us_now() -> Micros {
@@ -228,15 +237,15 @@ impl Logs {
 }
 
 /// The simulated world and sensors of `trolley sim` (default cart, campus loop).
-pub fn default_world(seed: u64) -> (World, Sensors) {
-    world_with(Scenario::campus_loop(), seed)
+pub fn default_world(seed: u64, profile: SensorProfile) -> (World, Sensors) {
+    world_with(Scenario::campus_loop(), seed, profile)
 }
 
-fn world_with(scenario: Scenario, seed: u64) -> (World, Sensors) {
+fn world_with(scenario: Scenario, seed: u64, profile: SensorProfile) -> (World, Sensors) {
     let wcfg = WorldConfig::default();
     (
         World::new(wcfg, scenario),
-        Sensors::new(SensorConfig::default(), wcfg, seed),
+        Sensors::new(profile.config(), wcfg, seed),
     )
 }
 
@@ -327,8 +336,9 @@ fn write_offline_until(
         if let Some(cap) = logs.vn300.as_mut()
             && !bytes.is_empty()
         {
+            let received = Micros(t.0 + (sensors.transport_delay_s() * 1e6).round() as i64);
             line.clear();
-            line.push_str(&serial::format_line(t, "vn300", &bytes));
+            line.push_str(&serial::format_line(received, "vn300", &bytes));
             writeln!(cap, "{line}")?;
         }
     }
@@ -342,7 +352,7 @@ pub fn run(args: &SimArgs, bus_cfg: &BusConfig, shutdown: &Shutdown) -> anyhow::
         Some(p) => load_scenario(p)?,
         None => Scenario::campus_loop(),
     };
-    let (world, sensors) = world_with(scenario, args.seed);
+    let (world, sensors) = world_with(scenario, args.seed, args.sensor_profile);
     let (Some(vn300), Some(can_path)) = (&args.vn300, &args.can) else {
         return write_offline_until(
             &args.out,
@@ -397,6 +407,10 @@ fn run_live(
             }
         }
         if streaming.load(Ordering::Relaxed) {
+            let delay = sensors.transport_delay_s();
+            if delay > 0.0 {
+                std::thread::sleep(Duration::from_secs_f64(delay));
+            }
             let _ = writer.lock().unwrap().write_all(&bytes);
         }
         if health.due() {

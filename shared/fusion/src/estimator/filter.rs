@@ -7,11 +7,21 @@
 use super::stats::{Stats, UpdateStats, record};
 use super::{planar_updates as p2, spatial_updates as p3};
 use crate::config::FusionConfig;
-use crate::ekf::{Ekf, Kalman, Limits, ProcessNoise, UpdateOutcome};
-use crate::strapdown::{ImuNoise, Strapdown};
+use crate::ekf::{Ekf, IE, IN, Kalman, Limits, ProcessNoise, UpdateOutcome};
+use crate::strapdown::{INS_ERR, ImuNoise, Strapdown};
 use nalgebra::{SMatrix, SVector};
 use trolley_geo::Datum;
 use trolley_msgs::{InsSolution, Pose, VehicleState, pose_flags};
+
+/// Where an absolute position comes from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Fix {
+    /// A GNSS receiver's fix (its antenna).
+    Gnss,
+    /// The VN-300's INS solution: the point plus the INS's own slowly varying error, which the
+    /// filter carries as states.
+    Ins,
+}
 
 /// Which filter a configuration runs.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -58,6 +68,9 @@ pub(crate) struct Ctx<'a> {
     pub imu: Option<([f64; 3], [f64; 3])>,
     /// The stationary detector's verdict.
     pub stationary: bool,
+    /// The INS error's σ per axis now (the configured one, or more while the INS says its
+    /// error is larger), m.
+    pub ins_error_sigma: f64,
 }
 
 impl Ctx<'_> {
@@ -94,6 +107,8 @@ pub(crate) struct Start {
     pub speed: f64,
     /// The newest specific force, body FLU, m/s² (levels the 3D filter without a tilt).
     pub force: Option<[f64; 3]>,
+    /// The INS position error's σ per axis, m (its states start at zero with it).
+    pub ins_error_sigma: f64,
 }
 
 impl Start {
@@ -107,6 +122,7 @@ impl Start {
             tilt: None,
             speed: 0.0,
             force: None,
+            ins_error_sigma: 0.0,
         }
     }
 }
@@ -171,10 +187,16 @@ impl Filter {
     /// Predicts over `dt` s (the strapdown filter with `ctx.imu` as control input).
     pub fn predict(&mut self, dt: f64, ctx: &Ctx<'_>) {
         match self {
-            Filter::Planar(k) => k.predict(dt, &ctx.noise.planar, &ctx.noise.lim),
+            Filter::Planar(k) => {
+                let mut q = ctx.noise.planar;
+                q.ins_error.sigma = ctx.ins_error_sigma;
+                k.predict(dt, &q, &ctx.noise.lim);
+            }
             Filter::Spatial(k) => {
                 let u = p3::control(k, ctx);
-                k.predict(dt, &u, &ctx.noise.spatial, &ctx.noise.lim);
+                let mut q = ctx.noise.spatial;
+                q.ins_error.sigma = ctx.ins_error_sigma;
+                k.predict(dt, &u, &q, &ctx.noise.lim);
             }
         }
     }
@@ -210,9 +232,25 @@ impl Filter {
         }
     }
 
-    /// Position update of the point at `arm` (body, m) measured at `z` (ENU, m, σ `sigma`);
-    /// the planar filter uses the horizontal parts.
+    /// Position update of the point at `arm` (body, m) measured by `fix` at `z` (ENU, m, white
+    /// σ `sigma`); the planar filter uses the horizontal parts.
     pub fn position(
+        &mut self,
+        ctx: &Ctx<'_>,
+        fix: Fix,
+        z: [f64; 3],
+        sigma: [f64; 3],
+        arm: [f64; 3],
+    ) -> UpdateOutcome {
+        match self {
+            Filter::Planar(k) => p2::position(k, ctx, fix, z, sigma, arm),
+            Filter::Spatial(k) => p3::position(k, ctx, fix, z, sigma, arm),
+        }
+    }
+
+    /// An INS fix at standstill, where the pose is held: it corrects only the INS's error
+    /// states (what the INS reports moving while the cart stands is the INS's error).
+    pub fn ins_error_at_rest(
         &mut self,
         ctx: &Ctx<'_>,
         z: [f64; 3],
@@ -220,20 +258,51 @@ impl Filter {
         arm: [f64; 3],
     ) -> UpdateOutcome {
         match self {
-            Filter::Planar(k) => p2::position(k, ctx, z, sigma, arm),
-            Filter::Spatial(k) => p3::position(k, ctx, z, sigma, arm),
+            Filter::Planar(k) => p2::ins_error_at_rest(k, ctx, z, sigma, arm),
+            Filter::Spatial(k) => p3::ins_error_at_rest(k, ctx, z, sigma, arm),
         }
     }
 
-    /// Puts the position on the fix `z` of the point at `arm`, with twice its σ.
-    pub fn reanchor(&mut self, z: [f64; 3], sigma: [f64; 3], arm: [f64; 3]) {
+    /// The INS is back after a gap: its error is unknown again, zero with σ `sigma` per axis
+    /// (m), uncorrelated with the rest.
+    pub fn restart_ins_error(&mut self, sigma: f64) {
+        match self {
+            Filter::Planar(k) => {
+                k.x[IE] = 0.0;
+                k.x[IN] = 0.0;
+                reset_states(k, &[(IE, sigma), (IN, sigma)]);
+            }
+            Filter::Spatial(k) => {
+                let e = INS_ERR;
+                for i in e..e + 3 {
+                    k.x[i] = 0.0;
+                }
+                reset_states(k, &[(e, sigma), (e + 1, sigma), (e + 2, sigma)]);
+            }
+        }
+    }
+
+    /// Puts the position on the fix `z` of the point at `arm`, with twice its σ; after an INS
+    /// fix, the INS error starts again from zero with its σ `ins_error_sigma`.
+    pub fn reanchor(
+        &mut self,
+        fix: Fix,
+        z: [f64; 3],
+        sigma: [f64; 3],
+        arm: [f64; 3],
+        ins_error_sigma: f64,
+    ) {
         match self {
             Filter::Planar(k) => p2::reanchor(k, z, sigma, arm),
             Filter::Spatial(k) => p3::reanchor(k, z, sigma, arm),
         }
+        if fix == Fix::Ins {
+            self.restart_ins_error(ins_error_sigma);
+        }
     }
 
-    /// GNSS velocity (ENU, m/s, σ `sigma` per axis) of the antenna at `arm`.
+    /// GNSS velocity (ENU, m/s, σ `sigma` per axis) of the antenna at `arm` (the vertical
+    /// part with `gnss_velocity_up`).
     pub fn gnss_velocity(
         &mut self,
         ctx: &Ctx<'_>,
@@ -242,9 +311,29 @@ impl Filter {
         sigma: f64,
         arm: [f64; 3],
     ) {
+        let up = ctx.cfg.gnss_velocity_up;
         match self {
-            Filter::Planar(k) => p2::gnss_velocity(k, ctx, stats, vel, sigma),
-            Filter::Spatial(k) => p3::gnss_velocity(k, ctx, stats, vel, sigma, arm),
+            Filter::Planar(k) => p2::velocity(k, ctx, &mut stats.gnss_vel, vel, sigma, arm),
+            Filter::Spatial(k) => {
+                p3::velocity(k, ctx, &mut stats.gnss_vel, vel, sigma, arm, up);
+            }
+        }
+    }
+
+    /// The INS's velocity (ENU, m/s, σ `sigma` per axis) of its point at `arm`.
+    pub fn ins_velocity(
+        &mut self,
+        ctx: &Ctx<'_>,
+        stats: &mut Stats,
+        vel: [f64; 3],
+        sigma: f64,
+        arm: [f64; 3],
+    ) {
+        match self {
+            Filter::Planar(k) => p2::velocity(k, ctx, &mut stats.ins_vel, vel, sigma, arm),
+            Filter::Spatial(k) => {
+                p3::velocity(k, ctx, &mut stats.ins_vel, vel, sigma, arm, true);
+            }
         }
     }
 

@@ -15,6 +15,7 @@
 //! * `timeline`: the roll-back history, generic over what it snapshots;
 //! * `stats`: the counters.
 
+mod adapt;
 mod filter;
 mod output;
 mod planar_updates;
@@ -29,7 +30,8 @@ use crate::config::{Dimensions, FusionConfig, ModeSetting, chi2_quantile};
 use crate::ekf::{Cov, Ekf, Limits, ProcessNoise, UpdateOutcome};
 use crate::stationary::{Stationary, StationaryConfig};
 use crate::strapdown::{ImuNoise, Strapdown};
-use filter::{Ctx, Filter, Kind, Noise, Start};
+use adapt::{InsErrorBound, NoiseScale};
+use filter::{Ctx, Filter, Fix, Kind, Noise, Start};
 use nalgebra::Vector3;
 use stats::record;
 use timeline::{Replay, Timeline};
@@ -53,6 +55,12 @@ struct Core {
     last_seq: [u64; 4],
     last_host: [u64; 4],
     last_ins_fused: Option<u64>,
+    /// The INS's white noise as its innovations show it, a multiple of `ins_white_sigma_m`.
+    ins_noise: NoiseScale,
+    /// How far the INS's error may range now (from its PosU).
+    ins_error_bound: InsErrorBound,
+    /// The INS error's σ per axis now, m (≥ `ins_error_sigma_m`).
+    ins_error_sigma: f64,
     ins_usable_at: Option<u64>,
     gnss_usable_at: Option<u64>,
     reject_run_since: Option<u64>,
@@ -280,6 +288,9 @@ impl Replay<Input> for Engine {
 }
 
 impl Engine {
+    /// An INS unusable this long (s) comes back with an error the filter no longer knows.
+    const INS_GAP_S: f64 = 1.0;
+
     fn new(cfg: FusionConfig) -> Self {
         let datum = match (cfg.datum_lat_deg, cfg.datum_lon_deg) {
             (Some(la), Some(lo)) => Some(Datum::new(la, lo, cfg.datum_alt_m.unwrap_or(0.0))),
@@ -300,6 +311,7 @@ impl Engine {
                 position: cfg.q_position,
                 speed_scale: cfg.q_speed_scale,
                 steer_offset: cfg.q_steer_offset,
+                ins_error: cfg.ins_error(),
             },
             spatial: ImuNoise {
                 accel: cfg.imu_accel_noise,
@@ -309,6 +321,7 @@ impl Engine {
                 position: cfg.q_position,
                 speed_scale: cfg.q_speed_scale,
                 steer_offset: cfg.q_steer_offset,
+                ins_error: cfg.ins_error(),
             },
             lim: Limits {
                 max_variance: cfg.max_variance,
@@ -342,6 +355,9 @@ impl Engine {
                 gnss_usable_at: None,
                 reject_run_since: None,
                 last_reanchor: None,
+                ins_noise: NoiseScale::default(),
+                ins_error_bound: InsErrorBound::default(),
+                ins_error_sigma: cfg.ins_error_sigma_m,
                 last_gnss_rejected: false,
                 last_ins_rejected: false,
                 last_speed: None,
@@ -380,6 +396,7 @@ impl Engine {
             gates: &self.gates,
             imu: self.fresh_imu(t),
             stationary: self.core.stationary.is_stationary(),
+            ins_error_sigma: self.core.ins_error_sigma,
         }
     }
 
@@ -392,6 +409,7 @@ impl Engine {
             gates: &self.gates,
             imu: self.fresh_imu(self.core.t),
             stationary: self.core.stationary.is_stationary(),
+            ins_error_sigma: self.core.ins_error_sigma,
         };
         let filter = self.core.filter.as_mut()?;
         Some(f(filter, &ctx, &mut self.core.stats))
@@ -419,6 +437,7 @@ impl Engine {
                 gates: &self.gates,
                 imu,
                 stationary,
+                ins_error_sigma: self.core.ins_error_sigma,
             };
             if let Some(f) = self.core.filter.as_mut() {
                 f.predict(dt, &ctx);
@@ -523,19 +542,18 @@ impl Engine {
         z: [f64; 3],
         sigma: [f64; 3],
         arm: [f64; 3],
-        is_ins: bool,
+        fix: Fix,
         t: u64,
     ) -> UpdateOutcome {
         let (out, dims) = self
-            .update(|f, ctx, _| (f.position(ctx, z, sigma, arm), f.position_dims()))
+            .update(|f, ctx, _| (f.position(ctx, fix, z, sigma, arm), f.position_dims()))
             .unwrap_or((UpdateOutcome::Singular, 2));
-        let stats = if is_ins {
-            &mut self.core.stats.ins
-        } else {
-            &mut self.core.stats.gnss_pos
+        let stats = match fix {
+            Fix::Ins => &mut self.core.stats.ins,
+            Fix::Gnss => &mut self.core.stats.gnss_pos,
         };
         record(stats, out, dims);
-        self.after_absolute(out, z, sigma, arm, is_ins, t);
+        self.after_absolute(out, z, sigma, arm, fix, t);
         out
     }
 
@@ -545,6 +563,7 @@ impl Engine {
         let start = Start {
             speed: self.core.last_speed.map_or(0.0, |(_, v)| v),
             force: self.core.imu.map(|(_, f, _)| f),
+            ins_error_sigma: self.cfg.ins_error_sigma_m,
             ..start
         };
         self.core.filter = Some(Filter::start(self.kind, &start));
@@ -593,7 +612,7 @@ impl Engine {
             self.core.stats.held_at_rest += 1;
             return;
         }
-        self.position_update(enu, sigma, arm, false, t);
+        self.position_update(enu, sigma, arm, Fix::Gnss, t);
         if m.header.has(gnss_valid::VELOCITY) {
             let sv = if m.header.has(gnss_valid::VELOCITY_STD) {
                 m.velocity_std.max(self.cfg.gnss_vel_sigma_floor)
@@ -637,8 +656,25 @@ impl Engine {
         }
         let ins_mode = self.cfg.mode == ModeSetting::Ins || self.cfg.mode == ModeSetting::Auto;
         if tracking && ins_mode && m.header.has(ins_valid::POSITION) {
+            let since = self
+                .core
+                .ins_usable_at
+                .map(|u| t.saturating_sub(u) as f64 * 1e-9);
             self.core.ins_usable_at = Some(t);
-            // Subsample: the INS output is filtered and time-correlated.
+            if m.header.has(ins_valid::POSITION_STD) {
+                self.core.ins_error_sigma = self.core.ins_error_bound.observe(
+                    m.position_std,
+                    since.unwrap_or(0.0),
+                    self.cfg.ins_error_sigma_m,
+                );
+            }
+            // Back after a gap (an outage, a restart): what the INS's error is now is unknown.
+            if since.is_none_or(|s| s > Self::INS_GAP_S) {
+                let sigma = self.core.ins_error_sigma;
+                self.update(|f, _, _| f.restart_ins_error(sigma));
+            }
+            // The INS's slowly varying error is a state of the filter, so every sample may be
+            // fused with its white noise alone (at most `ins_rate_hz`).
             let period = (1e9 / self.cfg.ins_rate_hz) as u64;
             if self
                 .core
@@ -648,16 +684,37 @@ impl Engine {
                 return;
             }
             self.core.last_ins_fused = Some(t);
+            let datum = self.ensure_datum(m.lat_deg, m.lon_deg, m.alt_m);
+            let enu = datum.to_enu(m.lat_deg, m.lon_deg, m.alt_m);
+            let sp =
+                self.cfg.ins_white_sigma_m * self.cfg.ins_inflation * self.core.ins_noise.factor();
+            let arm = self.ins_arm();
             if self.core.stationary.is_stationary() {
+                // The pose is held; the INS's motion is its own error.
+                let out = self.update(|f, ctx, _| f.ins_error_at_rest(ctx, enu, [sp; 3], arm));
+                if let Some(out) = out {
+                    self.core.ins_noise.observe(out, 2);
+                }
                 self.core.stats.held_at_rest += 1;
                 return;
             }
-            let datum = self.ensure_datum(m.lat_deg, m.lon_deg, m.alt_m);
-            let enu = datum.to_enu(m.lat_deg, m.lon_deg, m.alt_m);
-            let sp = m.position_std.max(self.cfg.ins_pos_sigma_floor) * self.cfg.ins_inflation;
-            let out = self.position_update(enu, [sp; 3], self.ins_arm(), true, t);
-            if has_att && matches!(out, UpdateOutcome::Applied(_)) {
-                self.update(|f, ctx, st| f.ins_attitude(ctx, st, m, yaw_sigma));
+            let out = self.position_update(enu, [sp; 3], arm, Fix::Ins, t);
+            let dims = self.core.filter.as_ref().map_or(2, Filter::position_dims);
+            self.core.ins_noise.observe(out, dims);
+            if matches!(out, UpdateOutcome::Applied(_)) {
+                if has_att {
+                    self.update(|f, ctx, st| f.ins_attitude(ctx, st, m, yaw_sigma));
+                }
+                if self.cfg.ins_velocity && m.header.has(ins_valid::VELOCITY) {
+                    let sv = if m.header.has(ins_valid::VELOCITY_STD) {
+                        m.velocity_std.max(self.cfg.ins_vel_sigma_floor)
+                    } else {
+                        0.2
+                    };
+                    // The VN-300's velocity is that of its IMU.
+                    let imu_arm = self.cfg.imu_lever_arm_m;
+                    self.update(|f, ctx, st| f.ins_velocity(ctx, st, m.velocity_enu, sv, imu_arm));
+                }
             }
         } else if compass
             && !self.core.stationary.is_stationary()

@@ -1,9 +1,9 @@
 //! The planar filter's side of each estimator update ([`super::filter::Filter::Planar`]): the
 //! models of [`crate::planar`] with their noise and gates, the start, and the planar pose.
 
-use super::filter::{Ctx, Measurement, Start, gated, reset_states};
-use super::stats::Stats;
-use crate::ekf::{DO, E, Ekf, NO, State, TH, UpdateOutcome, V, W};
+use super::filter::{Ctx, Fix, Measurement, Start, gated, reset_states};
+use super::stats::{Stats, UpdateStats};
+use crate::ekf::{DO, E, Ekf, IE, IN, N, NO, State, TH, UpdateOutcome, V, W};
 use crate::planar;
 use nalgebra::{SMatrix, SVector};
 use trolley_geo::{Datum, wrap};
@@ -19,6 +19,7 @@ pub(super) fn start(start: &Start) -> Ekf {
         heading,
         heading_sigma,
         speed,
+        ins_error_sigma,
         ..
     } = *start;
     let pos_sigma = pos_sigma[0].max(pos_sigma[1]);
@@ -32,6 +33,8 @@ pub(super) fn start(start: &Start) -> Ekf {
         0.0,
         1.0,
         0.0,
+        0.0,
+        0.0,
     ]);
     let var = [
         pos_sigma * pos_sigma,
@@ -42,6 +45,8 @@ pub(super) fn start(start: &Start) -> Ekf {
         0.01f64.powi(2),
         0.05f64.powi(2),
         0.02f64.powi(2),
+        ins_error_sigma * ins_error_sigma,
+        ins_error_sigma * ins_error_sigma,
     ];
     Ekf::new(x, var)
 }
@@ -91,15 +96,48 @@ pub(super) fn vehicle(
     }
 }
 
-/// Horizontal position of the point at `arm` measured at `z` (ENU, σ `sigma`, m).
+/// Horizontal position of the point at `arm` measured by `fix` at `z` (ENU, white σ
+/// `sigma`, m).
 pub(super) fn position(
+    k: &mut Ekf,
+    ctx: &Ctx<'_>,
+    fix: Fix,
+    z: [f64; 3],
+    sigma: [f64; 3],
+    arm: [f64; 3],
+) -> UpdateOutcome {
+    let arm = [arm[0], arm[1]];
+    let model = match fix {
+        Fix::Gnss => planar::position(&k.x, arm),
+        Fix::Ins => planar::ins_position(&k.x, arm),
+    };
+    position_update(k, ctx, z, sigma, model)
+}
+
+/// An INS position at standstill: the pose is known not to move, so the sample measures the
+/// INS's error alone — the pose's own uncertainty left out of the gain, only ε corrected.
+pub(super) fn ins_error_at_rest(
     k: &mut Ekf,
     ctx: &Ctx<'_>,
     z: [f64; 3],
     sigma: [f64; 3],
     arm: [f64; 3],
 ) -> UpdateOutcome {
-    let (h, hm) = planar::position(&k.x, [arm[0], arm[1]]);
+    let (h, mut hm) = planar::ins_position(&k.x, [arm[0], arm[1]]);
+    for j in (0..IE).chain(IN + 1..hm.ncols()) {
+        hm.column_mut(j).fill(0.0);
+    }
+    k.with_only(&[IE, IN], |k| position_update(k, ctx, z, sigma, (h, hm)))
+}
+
+/// The gated update of a horizontal position `z` (white σ `sigma`, m) with its model.
+fn position_update(
+    k: &mut Ekf,
+    ctx: &Ctx<'_>,
+    z: [f64; 3],
+    sigma: [f64; 3],
+    (h, hm): (SVector<f64, 2>, SMatrix<f64, 2, N>),
+) -> UpdateOutcome {
     let r = SMatrix::<f64, 2, 2>::from_diagonal(&SVector::from([
         sigma[0] * sigma[0],
         sigma[1] * sigma[1],
@@ -123,17 +161,19 @@ pub(super) fn reanchor(k: &mut Ekf, z: [f64; 3], sigma: [f64; 3], arm: [f64; 3])
     reset_states(k, &[(E, 2.0 * sigma[0]), (NO, 2.0 * sigma[1])]);
 }
 
-/// Horizontal GNSS velocity (ENU, m/s, σ `sigma` per axis).
-pub(super) fn gnss_velocity(
+/// Horizontal velocity (ENU, m/s, σ `sigma` per axis) of the point at `arm`, counted in
+/// `stats`.
+pub(super) fn velocity(
     k: &mut Ekf,
     ctx: &Ctx<'_>,
-    stats: &mut Stats,
+    stats: &mut UpdateStats,
     vel: [f64; 3],
     sigma: f64,
+    arm: [f64; 3],
 ) {
-    let (h, hm) = planar::velocity(&k.x);
+    let (h, hm) = planar::velocity(&k.x, [arm[0], arm[1]]);
     let m = Measurement::isotropic(SVector::from([vel[0], vel[1]]), h, hm, sigma * sigma);
-    gated(k, &mut stats.gnss_vel, m, ctx.gate(2), &ctx.noise.lim);
+    gated(k, stats, m, ctx.gate(2), &ctx.noise.lim);
 }
 
 /// A heading measurement (rad, variance `r`; the innovation wrapped), counted as a compass
@@ -230,6 +270,6 @@ mod tests {
         assert!((k.x[E] - 10.0).abs() < 1e-12 && (k.x[NO] - 19.0).abs() < 1e-12);
         assert_eq!(k.x[V], 2.0);
         assert!((k.p[(E, E)] - 0.49).abs() < 1e-12, "the larger σ");
-        assert_eq!(k.x.len(), crate::ekf::N);
+        assert_eq!(k.x.len(), N);
     }
 }

@@ -3,6 +3,7 @@
 //! and where a heading comes from when no sensor gives one.
 
 use super::Engine;
+use super::filter::Fix;
 use crate::config::ModeSetting;
 use crate::ekf::UpdateOutcome;
 use trolley_geo::wrap;
@@ -70,12 +71,12 @@ impl Engine {
         z: [f64; 3],
         sigma: [f64; 3],
         arm: [f64; 3],
-        is_ins: bool,
+        fix: Fix,
         t: u64,
     ) {
         match out {
             UpdateOutcome::Rejected(_) => {
-                if is_ins {
+                if fix == Fix::Ins {
                     self.core.last_ins_rejected = true;
                 } else {
                     self.core.last_gnss_rejected = true;
@@ -83,7 +84,7 @@ impl Engine {
                 let since = *self.core.reject_run_since.get_or_insert(t);
                 if (t - since) as f64 * 1e-9 >= self.cfg.reanchor_after_s {
                     if let Some(f) = self.core.filter.as_mut() {
-                        f.reanchor(z, sigma, arm);
+                        f.reanchor(fix, z, sigma, arm, self.core.ins_error_sigma);
                     }
                     self.core.stats.reanchors += 1;
                     self.core.last_reanchor = Some(t);
@@ -92,7 +93,7 @@ impl Engine {
             }
             UpdateOutcome::Applied(_) => {
                 self.core.reject_run_since = None;
-                if is_ins {
+                if fix == Fix::Ins {
                     self.core.last_ins_rejected = false;
                 } else {
                     self.core.last_gnss_rejected = false;

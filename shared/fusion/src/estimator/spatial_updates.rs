@@ -2,8 +2,8 @@
 //! control input, 3D position/velocity/attitude, wheel speed with the non-holonomic constraint,
 //! the bicycle yaw rate against the gyro, ZUPT/ZARU, the start, and the 3D pose.
 
-use super::filter::{Ctx, Measurement, Start, gated, reset_states};
-use super::stats::Stats;
+use super::filter::{Ctx, Fix, Measurement, Start, gated, reset_states};
+use super::stats::{Stats, UpdateStats};
 use crate::ekf::UpdateOutcome;
 use crate::strapdown::{
     self as sd, ATT, BA, BG, Control, DO, NS, POS, SC, State3, Strapdown, VEL, YAW, rotation,
@@ -43,6 +43,7 @@ pub(super) fn start(start: &Start) -> Strapdown {
         tilt,
         speed,
         force,
+        ins_error_sigma,
     } = *start;
     let (roll, pitch, tilt_sigma) = match (tilt, force) {
         (Some((r, p)), _) => (r, p, 0.01),
@@ -64,6 +65,7 @@ pub(super) fn start(start: &Start) -> Strapdown {
         var[VEL + k] = 0.5;
         var[BA + k] = 0.1f64.powi(2);
         var[BG + k] = 0.01f64.powi(2);
+        var[sd::INS_ERR + k] = ins_error_sigma * ins_error_sigma;
     }
     x[ATT] = roll;
     x[ATT + 1] = pitch;
@@ -127,11 +129,44 @@ pub(super) fn vehicle(
 pub(super) fn position(
     k: &mut Strapdown,
     ctx: &Ctx<'_>,
+    fix: Fix,
     z: [f64; 3],
     sigma: [f64; 3],
     arm: [f64; 3],
 ) -> UpdateOutcome {
-    let (h, hm) = sd::position(&k.x, arm);
+    let model = match fix {
+        Fix::Gnss => sd::position(&k.x, arm),
+        Fix::Ins => sd::ins_position(&k.x, arm),
+    };
+    position_update(k, ctx, z, sigma, model)
+}
+
+/// An INS position at standstill: the pose is known not to move, so the sample measures the
+/// INS's error alone — the pose's own uncertainty left out of the gain, only ε corrected.
+pub(super) fn ins_error_at_rest(
+    k: &mut Strapdown,
+    ctx: &Ctx<'_>,
+    z: [f64; 3],
+    sigma: [f64; 3],
+    arm: [f64; 3],
+) -> UpdateOutcome {
+    let (h, mut hm) = sd::ins_position(&k.x, arm);
+    let eps = sd::INS_ERR..sd::INS_ERR + 3;
+    for j in (0..hm.ncols()).filter(|j| !eps.contains(j)) {
+        hm.column_mut(j).fill(0.0);
+    }
+    let free: Vec<usize> = eps.collect();
+    k.with_only(&free, |k| position_update(k, ctx, z, sigma, (h, hm)))
+}
+
+/// The gated update of a position `z` (white σ `sigma`, m) with its model.
+fn position_update(
+    k: &mut Strapdown,
+    ctx: &Ctx<'_>,
+    z: [f64; 3],
+    sigma: [f64; 3],
+    (h, hm): (Vector3<f64>, SMatrix<f64, 3, NS>),
+) -> UpdateOutcome {
     let r = SMatrix::from_diagonal(&Vector3::from(sigma).component_mul(&Vector3::from(sigma)));
     k.update(Vector3::from(z), h, hm, r, &[], ctx.gate(3), &ctx.noise.lim)
 }
@@ -152,22 +187,23 @@ pub(super) fn reanchor(k: &mut Strapdown, z: [f64; 3], sigma: [f64; 3], arm: [f6
     );
 }
 
-/// GNSS velocity (ENU, m/s, σ `sigma` per axis) of the antenna at `arm`; horizontal only with
-/// `gnss_velocity_up = false`.
-pub(super) fn gnss_velocity(
+/// Velocity (ENU, m/s, σ `sigma` per axis) of the point at `arm`, counted in `stats`;
+/// horizontal only unless `vertical`.
+#[allow(clippy::too_many_arguments)]
+pub(super) fn velocity(
     k: &mut Strapdown,
     ctx: &Ctx<'_>,
-    stats: &mut Stats,
+    stats: &mut UpdateStats,
     vel: [f64; 3],
     sigma: f64,
     arm: [f64; 3],
+    vertical: bool,
 ) {
     let x = k.x;
     let gyro = ctx.imu.map_or([x[BG], x[BG + 1], x[BG + 2]], |(_, w)| w);
     let (h, hm) = sd::velocity(&x, arm, gyro);
     let (z, r, lim) = (Vector3::from(vel), sigma * sigma, &ctx.noise.lim);
-    let stats = &mut stats.gnss_vel;
-    if ctx.cfg.gnss_velocity_up {
+    if vertical {
         gated(k, stats, first_rows::<3>(z, h, hm, r), ctx.gates[3], lim);
     } else {
         gated(k, stats, first_rows::<2>(z, h, hm, r), ctx.gates[2], lim);

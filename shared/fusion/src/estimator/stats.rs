@@ -60,6 +60,8 @@ pub struct Stats {
     pub gnss_vel: UpdateStats,
     /// INS position + yaw updates.
     pub ins: UpdateStats,
+    /// INS velocity updates.
+    pub ins_vel: UpdateStats,
     /// Compass yaw updates (mode raw).
     pub compass: UpdateStats,
     /// Zero-velocity / zero-rate updates.
