@@ -195,10 +195,10 @@ fn rms(v: &[f64]) -> f64 {
     (v.iter().map(|x| x * x).sum::<f64>() / v.len().max(1) as f64).sqrt()
 }
 
-/// Mode `raw` with fix latency `latency` and the planar (2) or strapdown (3) filter:
-/// (horizontal RMS against the reference from 5 s on, poses scored, mean GNSS position NIS).
-fn fused(drive: &Drive, latency: f64, dimensions: u8) -> (f64, usize, f64) {
-    let cfg = FusionConfig {
+/// Mode `raw` on this car with fix latency `latency` and the planar (2) or strapdown (3)
+/// filter.
+fn config(drive: &Drive, latency: f64, dimensions: u8) -> FusionConfig {
+    FusionConfig {
         mode: ModeSetting::Raw,
         dimensions: Dimensions::from_number(dimensions).unwrap(),
         datum_lat_deg: Some(drive.datum.0),
@@ -212,26 +212,60 @@ fn fused(drive: &Drive, latency: f64, dimensions: u8) -> (f64, usize, f64) {
         // The u-blox log has ground speed and course only.
         gnss_velocity_up: false,
         ..FusionConfig::default()
-    };
+    }
+}
+
+/// Replays the inputs `keep` lets through (given the input and its receipt time, s) and
+/// scores the pose at every reference instant: (time s, horizontal error m), and the
+/// estimator.
+fn run(
+    drive: &Drive,
+    cfg: FusionConfig,
+    keep: impl Fn(&Input, f64) -> bool,
+) -> (Vec<(f64, f64)>, Estimator) {
     let mut est = Estimator::new(cfg);
     let order = est.replay_order(&drive.inputs);
-    let start = drive.reference[0].0 + 5.0;
     let (mut ri, mut err) = (0, Vec::new());
     for input in &order {
         let t = est.validity_time(input) as f64 * 1e-9;
         while ri < drive.reference.len() && drive.reference[ri].0 <= t {
             let (rt, r) = drive.reference[ri];
-            if rt > start
-                && let Some(p) = est.pose_at((rt * 1e9).round() as u64)
-            {
-                err.push((p.position_enu[0] - r[0]).hypot(p.position_enu[1] - r[1]));
+            if let Some(p) = est.pose_at((rt * 1e9).round() as u64) {
+                err.push((
+                    rt,
+                    (p.position_enu[0] - r[0]).hypot(p.position_enu[1] - r[1]),
+                ));
             }
             ri += 1;
         }
-        est.push(input);
+        if keep(input, input.header().host_mono_ns as f64 * 1e-9) {
+            est.push(input);
+        }
     }
+    (err, est)
+}
+
+/// Mode `raw` with fix latency `latency` and the planar (2) or strapdown (3) filter:
+/// (horizontal RMS against the reference from 5 s on, poses scored, mean GNSS position NIS).
+fn fused(drive: &Drive, latency: f64, dimensions: u8) -> (f64, usize, f64) {
+    let start = drive.reference[0].0 + 5.0;
+    let (err, est) = run(drive, config(drive, latency, dimensions), |_, _| true);
+    let err: Vec<f64> = err.iter().filter(|e| e.0 > start).map(|e| e.1).collect();
     let g = est.stats().gnss_pos;
     (rms(&err), err.len(), g.nis_sum / g.applied.max(1) as f64)
+}
+
+/// Distance the reference travels from `a` to `b` s, m.
+fn driven(drive: &Drive, a: f64, b: f64) -> f64 {
+    let pts: Vec<[f64; 3]> = drive
+        .reference
+        .iter()
+        .filter(|r| (a..=b).contains(&r.0))
+        .map(|r| r.1)
+        .collect();
+    pts.windows(2)
+        .map(|w| (w[1][0] - w[0][0]).hypot(w[1][1] - w[0][1]))
+        .sum()
 }
 
 /// The u-blox fixes alone, each scored at its receipt time minus `latency`.
@@ -284,4 +318,84 @@ fn raw_mode_beats_the_ublox_fix_on_a_real_car() {
         f3 < g,
         "raw mode, 3D filter {f3:.3} m vs GNSS alone {g:.3} m"
     );
+}
+
+/// GNSS cut from `from` for `secs` s (the IMU kept, the CAN reports kept when `vehicle`): at
+/// the end of the cut, the error against the reference and how far the pose is from the same
+/// run's with GNSS kept (the drift the cut caused), and the distance driven in the cut, m.
+fn outage(drive: &Drive, dimensions: u8, from: f64, secs: f64, vehicle: bool) -> Outage {
+    let to = from + secs;
+    let cut = |t: f64| (from..to).contains(&t);
+    let cfg = config(drive, 0.1, dimensions);
+    let pose_at_end = |keep: &dyn Fn(&Input, f64) -> bool| {
+        let mut est = Estimator::new(cfg.clone());
+        for input in est.replay_order(&drive.inputs) {
+            if est.validity_time(&input) as f64 * 1e-9 > to {
+                break;
+            }
+            if keep(&input, input.header().host_mono_ns as f64 * 1e-9) {
+                est.push(&input);
+            }
+        }
+        let p = est.pose_at((to * 1e9).round() as u64).expect("a pose");
+        [p.position_enu[0], p.position_enu[1]]
+    };
+    let with_gnss = pose_at_end(&|_, _| true);
+    let cut_pose = pose_at_end(&|i, t| match i {
+        Input::Gnss(_) => !cut(t),
+        Input::Vehicle(_) => vehicle || !cut(t),
+        _ => true,
+    });
+    let r = interp(&drive.reference, to).expect("the reference covers the cut");
+    Outage {
+        error: (cut_pose[0] - r[0]).hypot(cut_pose[1] - r[1]),
+        drift: (cut_pose[0] - with_gnss[0]).hypot(cut_pose[1] - with_gnss[1]),
+        driven: driven(drive, from, to),
+    }
+}
+
+/// What a GNSS outage did (see [`outage`]), m.
+#[derive(Debug, Clone, Copy)]
+struct Outage {
+    error: f64,
+    drift: f64,
+    driven: f64,
+}
+
+/// GNSS lost for 5 s and 10 s (an overpass, trees) at six places of the highway minute, the IMU
+/// and the CAN reports kept: the pose's drift per 100 m driven, with the vehicle model and
+/// without it (the gyro alone: the planar filter coasts on its last speed).
+#[test]
+fn gnss_outages_on_a_real_car_drift_little_per_100_m() {
+    let drive = load_drive(&dataset());
+    let t0 = drive.reference[0].0;
+    for dims in [2, 3] {
+        for secs in [5.0, 10.0] {
+            let cuts: Vec<(Outage, Outage)> = (0..6)
+                .map(|k| {
+                    let from = t0 + 10.0 + 7.0 * k as f64;
+                    (
+                        outage(&drive, dims, from, secs, true),
+                        outage(&drive, dims, from, secs, false),
+                    )
+                })
+                .collect();
+            let per_100 = |o: &Outage| 100.0 * o.drift / o.driven;
+            let mean = |f: &dyn Fn(&(Outage, Outage)) -> f64| {
+                cuts.iter().map(f).sum::<f64>() / cuts.len() as f64
+            };
+            let worst =
+                |f: &dyn Fn(&(Outage, Outage)) -> f64| cuts.iter().map(f).fold(f64::MIN, f64::max);
+            let (with, without) = (mean(&|c| per_100(&c.0)), mean(&|c| per_100(&c.1)));
+            eprintln!(
+                "{dims}D, {secs:.0} s without GNSS ({:.0} m driven): drift {with:.2} m per 100 m (worst {:.2}), error at the end {:.2} m (worst {:.2}); without the CAN reports {without:.2} m per 100 m (worst {:.2})",
+                mean(&|c| c.0.driven),
+                worst(&|c| per_100(&c.0)),
+                mean(&|c| c.0.error),
+                worst(&|c| c.0.error),
+                worst(&|c| per_100(&c.1)),
+            );
+            assert!(with.is_finite() && with < 1.0, "{dims}D {secs} s: {cuts:?}");
+        }
+    }
 }

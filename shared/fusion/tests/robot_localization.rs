@@ -59,8 +59,14 @@ fn stamp(t: f64) -> Header {
     }
 }
 
-#[test]
-fn husky_bag_stands_still_during_its_stop() {
+/// The bag's inputs in time order, (time s, source priority, input), and the odometry's
+/// forward speed, (time s, m/s).
+struct Bag {
+    inputs: Vec<(f64, u8, Input)>,
+    odom: Vec<(f64, f64)>,
+}
+
+fn load() -> Bag {
     let path = bag();
     let bag = rosbag::RosBag::new(&path).unwrap();
     // base_link → imu_link: yaw −π/2, pitch 0, roll +π/2 (the upstream test's static TF).
@@ -147,6 +153,23 @@ fn husky_bag_stands_still_during_its_stop() {
         }
     }
     inputs.sort_by(|a, b| (a.0, a.1).partial_cmp(&(b.0, b.1)).unwrap());
+    Bag { inputs, odom }
+}
+
+/// Mode `raw` on the Husky with the planar (2) or strapdown (3) filter.
+fn config(dims: u8) -> FusionConfig {
+    FusionConfig {
+        mode: ModeSetting::Raw,
+        dimensions: Dimensions::from_number(dims).unwrap(),
+        gnss_lever_arm_m: [0.0, 0.0],
+        ins_lever_arm_m: [0.0, 0.0],
+        ..FusionConfig::default()
+    }
+}
+
+#[test]
+fn husky_bag_stands_still_during_its_stop() {
+    let Bag { inputs, odom } = load();
     let t0 = inputs[0].0;
     assert!(inputs.len() > 16_000, "{} messages", inputs.len());
     // The stop: odometry |vx| < 0.01 m/s from ≈ 236.5 s to ≈ 247.0 s after the start.
@@ -191,13 +214,7 @@ fn husky_bag_stands_still_during_its_stop() {
     }
     // Both filters: planar (2) and strapdown (3).
     for dims in [2u8, 3] {
-        let mut est = Estimator::new(FusionConfig {
-            mode: ModeSetting::Raw,
-            dimensions: Dimensions::from_number(dims).unwrap(),
-            gnss_lever_arm_m: [0.0, 0.0],
-            ins_lever_arm_m: [0.0, 0.0],
-            ..FusionConfig::default()
-        });
+        let mut est = Estimator::new(config(dims));
         let (mut first, mut at_rest, mut last) = (None, Vec::new(), None);
         let mut next_pose = t0;
         for (t, _, i) in &inputs {
@@ -252,5 +269,70 @@ fn husky_bag_stands_still_during_its_stop() {
             (closure - 13.4).abs() < 5.0,
             "the loop closes {closure:.1} m from its start, the GPS says 13.4 m"
         );
+    }
+}
+
+/// The pose at `to` (s of the bag's time) after the inputs `keep` lets through.
+fn pose_at(bag: &Bag, dims: u8, to: f64, keep: impl Fn(&Input, f64) -> bool) -> [f64; 2] {
+    let mut est = Estimator::new(config(dims));
+    for (t, _, i) in bag.inputs.iter().take_while(|x| x.0 <= to) {
+        if keep(i, *t) {
+            est.push(i);
+        }
+    }
+    let p = est.pose_at((to * 1e9).round() as u64).expect("a pose");
+    [p.position_enu[0], p.position_enu[1]]
+}
+
+/// GNSS lost for 5 s and 10 s at six places of the drive (none in the stop), the IMU and
+/// the odometry kept: how far the pose ends from the same run's with GNSS, per 100 m driven
+/// (the odometry's distance) — the bag has no truth, so the run with every fix is the
+/// reference — and the same without the odometry (the gyro alone, coasting on the last speed).
+#[test]
+fn husky_gnss_outages_drift_per_100_m() {
+    let bag = load();
+    let t0 = bag.inputs[0].0;
+    let driven = |a: f64, b: f64| -> f64 {
+        bag.odom
+            .windows(2)
+            .filter(|w| (a..b).contains(&w[0].0))
+            .map(|w| w[0].1.abs() * (w[1].0 - w[0].0))
+            .sum()
+    };
+    for dims in [2u8, 3] {
+        for secs in [5.0, 10.0] {
+            let (mut with, mut without, mut metres) = (Vec::new(), Vec::new(), 0.0);
+            for start in [60.0, 100.0, 140.0, 180.0, 280.0, 320.0] {
+                let (from, to) = (t0 + start, t0 + start + secs);
+                let cut = |t: f64| (from..to).contains(&t);
+                let reference = pose_at(&bag, dims, to, |_, _| true);
+                let drift = |p: [f64; 2]| (p[0] - reference[0]).hypot(p[1] - reference[1]);
+                let d = driven(from, to);
+                let kept = pose_at(&bag, dims, to, |i, t| {
+                    !(matches!(i, Input::Gnss(_)) && cut(t))
+                });
+                let coasting = pose_at(&bag, dims, to, |i, t| {
+                    !(matches!(i, Input::Gnss(_) | Input::Vehicle(_)) && cut(t))
+                });
+                with.push(100.0 * drift(kept) / d);
+                without.push(100.0 * drift(coasting) / d);
+                metres += d;
+            }
+            let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
+            let worst = |v: &[f64]| v.iter().copied().fold(f64::MIN, f64::max);
+            eprintln!(
+                "{dims}D, {secs:.0} s without GNSS ({:.1} m driven on average): drift {:.2} m per 100 m (worst {:.2}); without the odometry {:.2} m per 100 m (worst {:.2})",
+                metres / 6.0,
+                mean(&with),
+                worst(&with),
+                mean(&without),
+                worst(&without)
+            );
+            assert!(mean(&with).is_finite());
+            assert!(
+                mean(&with) < mean(&without),
+                "{dims}D {secs} s: the odometry must help: {with:?} vs {without:?}"
+            );
+        }
     }
 }
