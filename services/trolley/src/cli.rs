@@ -1,7 +1,7 @@
 //! The `trolley` command line: the subcommands and their dispatch to `cmd/`.
 
 use crate::cmd::{
-    bench, calibrate, demo, echo, hz, pacmod_decode, plot, record, replay, sim, topics,
+    bench, calibrate, demo, echo, hz, pacmod_decode, plot, record, replay, sim, topics, tune,
     vn300_decode,
 };
 use clap::{Parser, Subcommand};
@@ -43,6 +43,8 @@ enum Command {
     Calibrate(CalibrateCommand),
     /// Run the estimator over recorded captures (offline, deterministic).
     Replay(replay::ReplayArgs),
+    /// Fit the estimator's noise parameters to a recorded drive (no truth needed).
+    Tune(tune::TuneArgs),
     /// Run a trolley service (trolley-vn300, trolley-pacmod, trolley-estimator) in this process.
     #[command(hide = true, trailing_var_arg = true)]
     Exec {
@@ -140,6 +142,10 @@ pub fn main(argv: Vec<String>) -> i32 {
             .map_err(anyhow::Error::from)
             .and_then(|s| sim::run(&a, &config.bus.domain(), &s)),
         Command::Replay(a) => replay(&config, &a),
+        Command::Tune(a) => match tune(&config, &a) {
+            Ok(code) => return code,
+            Err(e) => Err(e),
+        },
         Command::Calibrate(CalibrateCommand::Steering(a)) => match calibrate::run_steering(&a) {
             Ok(code) => return code,
             Err(e) => Err(e),
@@ -174,4 +180,13 @@ fn replay(config: &TrolleyConfig, a: &replay::ReplayArgs) -> anyhow::Result<()> 
         .map_err(process::usage)?;
     config.vehicle.validate().map_err(process::usage)?;
     replay::run(a, fusion, config.vehicle_config(), &config.bus.domain())
+}
+
+fn tune(config: &TrolleyConfig, a: &tune::TuneArgs) -> anyhow::Result<i32> {
+    let mut fusion = config.estimator.clone();
+    fusion
+        .apply_flags(a.mode.as_deref(), a.dimensions)
+        .map_err(process::usage)?;
+    config.vehicle.validate().map_err(process::usage)?;
+    tune::run(a, fusion, config.vehicle_config())
 }

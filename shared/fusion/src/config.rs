@@ -1,9 +1,9 @@
 //! Estimator configuration: every parameter with its unit; defaults from `estimator.md` §8/§11.
 
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 
 /// `mode`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Serialize)]
 #[serde(rename_all = "snake_case")]
 pub enum ModeSetting {
     /// The best mode the live inputs support, switching at run time.
@@ -24,6 +24,16 @@ impl ModeSetting {
         use serde::de::value::{Error, StrDeserializer};
         ModeSetting::deserialize(StrDeserializer::<Error>::new(name))
             .map_err(|_| format!("{name:?}: auto, ins, raw or dead_reckoning"))
+    }
+
+    /// The configuration name.
+    pub fn name(self) -> &'static str {
+        match self {
+            ModeSetting::Auto => "auto",
+            ModeSetting::Ins => "ins",
+            ModeSetting::Raw => "raw",
+            ModeSetting::DeadReckoning => "dead_reckoning",
+        }
     }
 }
 

@@ -113,6 +113,27 @@ pub struct Kalman<const S: usize> {
     pub frozen: [bool; S],
     /// Angle states, re-wrapped to (−π, π] after every update.
     pub angles: [bool; S],
+    /// The innovations' log-likelihood so far (what `trolley tune` maximises).
+    pub likelihood: Likelihood,
+}
+
+/// The Gaussian log-likelihood of a filter's innovations: Σ −½(d² + ln|S| + M·ln 2π) over
+/// the updates applied; a gated-out innovation counts at the gate (its likelihood under the
+/// model is at most that), so a noise model cannot gain by rejecting what it cannot explain.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Likelihood {
+    /// The sum, nats.
+    pub log_sum: f64,
+    /// Innovations counted.
+    pub count: u64,
+}
+
+impl Likelihood {
+    fn add(&mut self, d2: f64, log_det_s: f64, dim: usize) {
+        const LN_TAU: f64 = 1.837_877_066_409_345_3;
+        self.log_sum += -0.5 * (d2 + log_det_s + dim as f64 * LN_TAU);
+        self.count += 1;
+    }
 }
 
 /// The planar filter.
@@ -201,6 +222,7 @@ impl<const S: usize> Kalman<S> {
             p: SMatrix::from_diagonal(&SVector::from(var)),
             frozen: [false; S],
             angles,
+            likelihood: Likelihood::default(),
         }
     }
 
@@ -257,9 +279,18 @@ impl<const S: usize> Kalman<S> {
         if !d2.is_finite() {
             return UpdateOutcome::Singular;
         }
+        let log_det_s = 2.0
+            * chol
+                .l_dirty()
+                .diagonal()
+                .iter()
+                .map(|l| l.ln())
+                .sum::<f64>();
         if d2 > gate {
+            self.likelihood.add(gate, log_det_s, M);
             return UpdateOutcome::Rejected(d2);
         }
+        self.likelihood.add(d2, log_det_s, M);
         // K = P Hᵀ S⁻¹, with S⁻¹ from the Cholesky factor (M ≤ 3: one small inverse instead of
         // S·M triangular solves).
         let mut k = pht * chol.inverse();

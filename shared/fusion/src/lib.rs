@@ -15,6 +15,7 @@ mod estimator;
 pub mod planar;
 pub mod stationary;
 pub mod strapdown;
+pub mod tune;
 
 pub use config::{Dimensions, FusionConfig, InvalidSetting, ModeSetting};
 pub use estimator::{Estimator, Stats, UpdateStats};

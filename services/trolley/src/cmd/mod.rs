@@ -18,4 +18,5 @@ pub mod record;
 pub mod replay;
 pub mod sim;
 pub mod topics;
+pub mod tune;
 pub mod vn300_decode;

@@ -263,6 +263,14 @@ impl Filter {
         }
     }
 
+    /// The innovations' log-likelihood so far.
+    pub fn likelihood(&self) -> crate::ekf::Likelihood {
+        match self {
+            Filter::Planar(k) => k.likelihood,
+            Filter::Spatial(k) => k.likelihood,
+        }
+    }
+
     /// The INS is back after a gap: its error is unknown again, zero with σ `sigma` per axis
     /// (m), uncorrelated with the rest.
     pub fn restart_ins_error(&mut self, sigma: f64) {

@@ -124,6 +124,15 @@ impl Estimator {
         &self.engine.core.stats
     }
 
+    /// The innovations' log-likelihood since the filter started (zero before).
+    pub fn likelihood(&self) -> crate::ekf::Likelihood {
+        self.engine
+            .core
+            .filter
+            .as_ref()
+            .map_or_else(Default::default, Filter::likelihood)
+    }
+
     /// The current mode.
     pub fn mode(&self) -> PoseMode {
         self.engine.core.mode

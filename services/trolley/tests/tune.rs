@@ -1,0 +1,117 @@
+//! `trolley tune` on simulated captures of both sensor profiles (`trolley sim --fast`): it
+//! recovers the simulator's INS white noise within a factor 3, the tuned filter is no worse than the
+//! defaults against the truth, and a drive without enough motion is refused (exit 3).
+
+use std::path::{Path, PathBuf};
+use trolley::cmd::replay::{load_inputs, replay};
+use trolley::cmd::sim::write_offline;
+use trolley_fusion::tune::tune;
+use trolley_fusion::{FusionConfig, ModeSetting};
+use trolley_pacmod_proto::vehicle::VehicleConfig;
+use trolley_sim::sensors::SensorProfile;
+use trolley_sim::{Scenario, Sensors, World, WorldConfig};
+
+fn simulate(name: &str, seconds: f64, profile: SensorProfile) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("trolley-tune-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let w = WorldConfig::default();
+    write_offline(
+        &dir,
+        seconds,
+        World::new(w, Scenario::campus_loop()),
+        Sensors::new(profile.config(), w, 21),
+    )
+    .unwrap();
+    dir
+}
+
+/// Horizontal RMS against the truth of a replay of `dir` with `cfg`, m.
+fn error(dir: &Path, cfg: &FusionConfig) -> f64 {
+    let inputs = load_inputs(
+        Some(&dir.join("vn300.cap")),
+        Some(&dir.join("pacmod.log")),
+        VehicleConfig::default(),
+    )
+    .unwrap();
+    let poses = dir.join("poses.csv");
+    std::fs::write(&poses, replay(&inputs, cfg.clone())).unwrap();
+    trolley::report::horizontal_error(&poses, &dir.join("truth.csv"))
+        .unwrap()
+        .0
+}
+
+#[test]
+fn tune_recovers_the_ins_noise_and_is_no_worse_than_the_defaults() {
+    // (profile, the simulator's INS white noise per axis, its slow error's σ per axis).
+    let cases = [
+        (
+            SensorProfile::Realistic,
+            0.003,
+            0.25 / std::f64::consts::SQRT_2,
+        ),
+        (SensorProfile::Harsh, 0.2, 0.3),
+    ];
+    for (profile, white, slow) in cases {
+        let dir = simulate(profile.name(), 180.0, profile);
+        let inputs = load_inputs(
+            Some(&dir.join("vn300.cap")),
+            Some(&dir.join("pacmod.log")),
+            VehicleConfig::default(),
+        )
+        .unwrap();
+        // The simulator's datum, so that the poses and `truth.csv` share the ENU origin.
+        let datum = WorldConfig::default().datum;
+        let base = FusionConfig {
+            mode: ModeSetting::Ins,
+            datum_lat_deg: Some(datum[0]),
+            datum_lon_deg: Some(datum[1]),
+            datum_alt_m: Some(datum[2]),
+            ..FusionConfig::default()
+        };
+        let t = tune(&inputs, &base).unwrap();
+        eprintln!("{profile}:\n{}", t.toml());
+        let key = |name: &str| t.keys.iter().find(|k| k.0 == name).map(|k| k.1);
+        // The white noise within a factor 3: on the realistic profile it is 3 mm, below what
+        // the 0–3 ms transport jitter makes of the motion (up to 1.5 cm at 5 m/s), and the
+        // innovation-driven scale (never below the configured σ) covers part of it.
+        let w = key("ins_white_sigma_m").expect("the white noise is identified");
+        assert!(
+            (white / 3.0..white * 3.0).contains(&w),
+            "{profile}: white {w} vs {white}"
+        );
+        // The slow error is fitted as σ at the configured τ: the innovations see its density
+        // σ·√(2/τ), not σ and τ apart, and the simulator's is a smooth second-order process.
+        let s = key("ins_error_sigma_m").unwrap_or(base.ins_error_sigma_m);
+        eprintln!(
+            "{profile}: slow error σ {s:.3} m at τ {} s (the simulator's {slow:.3} m)",
+            base.ins_error_tau_s
+        );
+        assert!(t.after.log_likelihood > t.before.log_likelihood);
+        let (before, after) = (error(&dir, &base), error(&dir, &t.config));
+        eprintln!("{profile}: horizontal RMS {before:.3} m with the defaults, {after:.3} m tuned");
+        assert!(
+            after <= before * 1.02,
+            "{profile}: {before:.3} → {after:.3} m"
+        );
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+}
+
+#[test]
+fn a_drive_with_too_little_motion_is_refused_with_exit_3() {
+    // The campus loop's first 12 s: 4 s standing, 8 s of driving.
+    let dir = simulate("short", 12.0, SensorProfile::Realistic);
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_trolley"))
+        .args(["tune", "--json", "--vn300"])
+        .arg(dir.join("vn300.cap"))
+        .arg("--can")
+        .arg(dir.join("pacmod.log"))
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert_eq!(out.status.code(), Some(3), "{stdout}");
+    let v: serde_json::Value = serde_json::from_str(&stdout).unwrap();
+    let reason = v["refused"].as_str().unwrap();
+    assert!(reason.contains("too little motion"), "{reason}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
