@@ -238,18 +238,28 @@ fn soak(dimensions: u8) {
         "INS refused {} of {ins_faults}",
         inv[2]
     );
+    // The VN-300's messages carry their sensor time: one stamped an hour ahead or a second
+    // behind on the host clock is placed at its sensor instant (the sensor clock counts it as
+    // an outlier) instead of being lost.
+    let clock = est.sensor_clock();
+    eprintln!("{dimensions}D sensor clock: {clock:?}");
     assert_eq!(
         s.from_future.iter().sum::<u64>(),
-        ahead_inputs,
-        "every input stamped an hour ahead refused as from the future, once"
+        0,
+        "stamps an hour ahead placed by their sensor time"
+    );
+    assert!(
+        clock.outliers >= ahead_inputs && clock.relocks == 0,
+        "{clock:?}, {ahead_inputs} inputs an hour ahead"
     );
     assert_eq!(
         s.time_jumps, 0,
         "single stamps ahead are faults, not a jump of the stream"
     );
-    assert!(
-        s.too_old.iter().sum::<u64>() > 0,
-        "chunks a second behind refused as too old"
+    assert_eq!(
+        s.too_old[..3].iter().sum::<u64>(),
+        0,
+        "VN-300 chunks a second behind placed by their sensor time"
     );
     let fs = framer.stats();
     assert_eq!(fs.bytes, serial_bytes, "the framer saw every byte");

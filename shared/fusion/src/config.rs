@@ -230,6 +230,9 @@ pub struct FusionConfig {
     pub ins_error_tau_s: f64,
     /// Fuse the INS velocity (ENU, at the VN-300) with every INS position.
     pub ins_velocity: bool,
+    /// Place the VN-300's messages at their sensor instants (its TimeStartup on the host clock,
+    /// through the lower envelope of receipt − sensor time) instead of at their receipt.
+    pub sensor_clock: bool,
     /// Floor of the INS velocity σ, m/s.
     pub ins_vel_sigma_floor: f64,
     /// Floor of the INS / compass yaw σ, rad.
@@ -323,6 +326,7 @@ impl Default for FusionConfig {
             ins_error_sigma_m: 0.25,
             ins_error_tau_s: 20.0,
             ins_velocity: true,
+            sensor_clock: true,
             ins_vel_sigma_floor: 0.05,
             yaw_sigma_floor: 0.3f64.to_radians(),
             ins_rate_hz: 100.0,

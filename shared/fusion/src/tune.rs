@@ -22,6 +22,16 @@ struct Key {
     field: fn(&mut FusionConfig) -> &mut f64,
 }
 
+/// The process noise of the motion model, tuned in every mode.
+const Q_ACCEL: Key = Key {
+    name: "q_accel",
+    field: |c| &mut c.q_accel,
+};
+const Q_YAW_ACCEL: Key = Key {
+    name: "q_yaw_accel",
+    field: |c| &mut c.q_yaw_accel,
+};
+
 /// Mode `ins`. Not `ins_error_tau_s`: the innovations see the INS error's density σ·√(2/τ)
 /// far more than σ and τ apart, so σ is fitted at the configured τ. Fitted together on the
 /// harsh profile, τ ran to 134 s (an error that looks like a bias while driving, which cannot
@@ -35,14 +45,8 @@ const INS_KEYS: [Key; 4] = [
         name: "ins_error_sigma_m",
         field: |c| &mut c.ins_error_sigma_m,
     },
-    Key {
-        name: "q_accel",
-        field: |c| &mut c.q_accel,
-    },
-    Key {
-        name: "q_yaw_accel",
-        field: |c| &mut c.q_yaw_accel,
-    },
+    Q_ACCEL,
+    Q_YAW_ACCEL,
 ];
 
 /// Mode `raw`.
@@ -51,14 +55,8 @@ const RAW_KEYS: [Key; 4] = [
         name: "gnss_pos_sigma_floor",
         field: |c| &mut c.gnss_pos_sigma_floor,
     },
-    Key {
-        name: "q_accel",
-        field: |c| &mut c.q_accel,
-    },
-    Key {
-        name: "q_yaw_accel",
-        field: |c| &mut c.q_yaw_accel,
-    },
+    Q_ACCEL,
+    Q_YAW_ACCEL,
     Key {
         name: "gyro_sigma",
         field: |c| &mut c.gyro_sigma,

@@ -437,7 +437,12 @@ fn non_finite_inputs_are_refused_and_the_state_stays_finite() {
 #[test]
 fn late_measurements_within_the_window_are_merged_by_rolling_back() {
     for dims in DIMENSIONS {
-        let cfg = raw(dims);
+        // Late on the receipt clock, exactly: without the sensor clock, whose window would
+        // see the late fixes in another order (a nanosecond of rounding apart).
+        let cfg = FusionConfig {
+            sensor_clock: false,
+            ..raw(dims)
+        };
         let sensors = without_gnss_jumps();
         let in_order = run(
             Scenario::campus_loop(),
@@ -684,5 +689,80 @@ fn in_the_underpass_the_fused_pose_is_better_than_the_ins() {
                 assert!(jump < 0.1, "{profile} {dims}D: a {jump} m jump");
             }
         }
+    }
+}
+
+/// A USB serial adapter on a loaded computer: the VN-300's packets arrive 1–30 ms late, in
+/// order (FIFO, so in bursts), and the sensor reboots at 60 s (its time starts again). Placed
+/// at their sensor instants, the pose is as good as with no delay and does not jump at the
+/// reboot; placed at their receipt (`sensor_clock = false`) it is worse.
+#[test]
+fn transport_jitter_and_a_sensor_reboot_leave_the_pose_alone() {
+    let jitter = || {
+        let (mut k, mut last) = (0u64, 0u64);
+        move |t: f64, mut i: Input| {
+            if matches!(i, Input::Imu(_) | Input::Ins(_) | Input::Gnss(_)) {
+                k += 1;
+                let h = i.header_mut();
+                // 1–30 ms (splitmix64 of the message's number).
+                let mut x = k.wrapping_add(0x9E37_79B9_7F4A_7C15);
+                x = (x ^ (x >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+                x = (x ^ (x >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+                let delay = 1_000_000 + (x ^ (x >> 31)) % 29_000_000;
+                let receipt = (h.host_mono_ns + delay).max(last);
+                last = receipt;
+                h.host_real_ns += receipt - h.host_mono_ns;
+                h.host_mono_ns = receipt;
+                if t >= 60.0 {
+                    h.sensor_time_ns -= 55_000_000_000;
+                }
+            }
+            Some(i)
+        }
+    };
+    for dims in DIMENSIONS {
+        let cfg = |sensor_clock| FusionConfig {
+            dimensions: Dimensions::from_number(dims).unwrap(),
+            mode: ModeSetting::Ins,
+            sensor_clock,
+            ..Default::default()
+        };
+        let realistic = SensorConfig::realistic;
+        let clean_run = run(open_sky(), 120.0, cfg(true), realistic(), |_, i| Some(i));
+        let r = run(open_sky(), 120.0, cfg(true), realistic(), jitter());
+        let late_run = run(open_sky(), 120.0, cfg(false), realistic(), jitter());
+        let (clean, jittered) = (scores(&clean_run), scores(&r));
+        // How far a run's poses are from the undelayed run's, RMS over the 10 Hz instants, m.
+        let apart = |x: &Run| {
+            rms(x
+                .samples
+                .iter()
+                .zip(&clean_run.samples)
+                .map(|(a, b)| (a.est[0] - b.est[0]).hypot(a.est[1] - b.est[1])))
+        };
+        let (on_clock, at_receipt) = (apart(&r), apart(&late_run));
+        let jump = r.samples[590..620]
+            .windows(2)
+            .map(|w| {
+                let d =
+                    [0, 1].map(|k| (w[1].est[k] - w[0].est[k]) - (w[1].truth[k] - w[0].truth[k]));
+                d[0].hypot(d[1])
+            })
+            .fold(0.0, f64::max);
+        let (offset, relocks) = (
+            r.est.sensor_clock().offset_ns(),
+            r.est.sensor_clock().relocks,
+        );
+        eprintln!(
+            "{dims}D: moving RMS {:.3} m without delay, {:.3} m with 1–30 ms on the sensor clock; poses {on_clock:.4} m from the undelayed run's on the sensor clock, {at_receipt:.4} m at receipt; largest step around the reboot {jump:.3} m; {relocks} re-lock, offset {offset:?} ns",
+            clean.fused_moving, jittered.fused_moving
+        );
+        assert!(
+            jittered.fused_moving < clean.fused_moving * 1.05 + 0.005,
+            "{jittered:?} vs {clean:?}"
+        );
+        assert!(on_clock * 3.0 < at_receipt, "{on_clock} vs {at_receipt} m");
+        assert_eq!(relocks, 1, "the reboot re-locks once");
+        assert!(jump < 0.03, "a {jump} m step at the reboot");
     }
 }

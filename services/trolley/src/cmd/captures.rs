@@ -9,7 +9,7 @@ use std::io::{BufReader, Chain, Cursor};
 use std::path::{Path, PathBuf};
 use trolley_bus::process::usage;
 use trolley_capture::serial::Format;
-use trolley_fusion::FusionConfig;
+use trolley_fusion::{FusionConfig, SensorClock};
 use trolley_ingest::captures::{CanInputs, CaptureStats, Vn300Inputs};
 use trolley_ingest::order::Reorder;
 use trolley_msgs::Input;
@@ -131,6 +131,7 @@ impl Captures {
             order,
             reorder: Reorder::default(),
             pulled: 0,
+            clock: SensorClock::default(),
         };
         for k in 0..o.streams.len() {
             o.pull(k);
@@ -264,6 +265,8 @@ pub struct Ordered<'a> {
     order: Order<'a>,
     reorder: Reorder<Key, Input>,
     pulled: u64,
+    /// The VN-300's clock, over its messages in receipt order.
+    clock: SensorClock,
 }
 
 impl Ordered<'_> {
@@ -290,9 +293,14 @@ impl Ordered<'_> {
                 .reorder
                 .push((host, prio, host, k as u8, seq, 0), input),
             Order::Replay(cfg) => {
+                // Ordered by the sensor instant (the estimator places the VN-300's messages
+                // there when it takes them, with the same clock over the same messages).
+                let placed = self.clock.place(cfg.sensor_clock, &input);
                 let (a, b) = cfg.split(&input);
-                for (part, i) in std::iter::once(a).chain(b).enumerate() {
-                    let key = (cfg.validity_time(&i), prio, host, k as u8, seq, part as u8);
+                let (pa, pb) = cfg.split(&placed);
+                let parts = std::iter::once((a, pa)).chain(b.zip(pb));
+                for (part, (i, p)) in parts.enumerate() {
+                    let key = (cfg.validity_time(&p), prio, host, k as u8, seq, part as u8);
                     self.reorder.push(key, i);
                 }
             }

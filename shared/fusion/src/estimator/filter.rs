@@ -320,12 +320,7 @@ impl Filter {
         arm: [f64; 3],
     ) {
         let up = ctx.cfg.gnss_velocity_up;
-        match self {
-            Filter::Planar(k) => p2::velocity(k, ctx, &mut stats.gnss_vel, vel, sigma, arm),
-            Filter::Spatial(k) => {
-                p3::velocity(k, ctx, &mut stats.gnss_vel, vel, sigma, arm, up);
-            }
-        }
+        self.velocity(ctx, &mut stats.gnss_vel, (vel, sigma), arm, up);
     }
 
     /// The INS's velocity (ENU, m/s, σ `sigma` per axis) of its point at `arm`.
@@ -337,11 +332,22 @@ impl Filter {
         sigma: f64,
         arm: [f64; 3],
     ) {
+        self.velocity(ctx, &mut stats.ins_vel, (vel, sigma), arm, true);
+    }
+
+    /// A velocity (ENU, m/s, with its σ per axis) of the point at `arm`, counted in `stats`;
+    /// the 3D filter uses the vertical part with `up`.
+    fn velocity(
+        &mut self,
+        ctx: &Ctx<'_>,
+        stats: &mut UpdateStats,
+        (vel, sigma): ([f64; 3], f64),
+        arm: [f64; 3],
+        up: bool,
+    ) {
         match self {
-            Filter::Planar(k) => p2::velocity(k, ctx, &mut stats.ins_vel, vel, sigma, arm),
-            Filter::Spatial(k) => {
-                p3::velocity(k, ctx, &mut stats.ins_vel, vel, sigma, arm, true);
-            }
+            Filter::Planar(k) => p2::velocity(k, ctx, stats, vel, sigma, arm),
+            Filter::Spatial(k) => p3::velocity(k, ctx, stats, vel, sigma, arm, up),
         }
     }
 

@@ -16,6 +16,7 @@
 //! * `stats`: the counters.
 
 mod adapt;
+pub(crate) mod clock;
 mod filter;
 mod output;
 mod planar_updates;
@@ -31,6 +32,7 @@ use crate::ekf::{Cov, Ekf, Limits, ProcessNoise, UpdateOutcome};
 use crate::stationary::{Stationary, StationaryConfig};
 use crate::strapdown::{ImuNoise, Strapdown};
 use adapt::{InsErrorBound, NoiseScale};
+use clock::SensorClock;
 use filter::{Ctx, Filter, Fix, Kind, Noise, Start};
 use nalgebra::Vector3;
 use stats::record;
@@ -102,6 +104,8 @@ pub struct Estimator {
     timeline: Timeline<Core, Input>,
     /// Inputs far ahead of the filter, as a run: (first, last) time of validity, ns.
     ahead: Option<(u64, u64)>,
+    /// The VN-300's clock on the host's (IMU, INS and GNSS at their sensor instants).
+    clock: SensorClock,
 }
 
 impl Estimator {
@@ -111,6 +115,7 @@ impl Estimator {
             engine: Engine::new(cfg),
             timeline: Timeline::new(SNAPSHOT_EVERY),
             ahead: None,
+            clock: SensorClock::default(),
         }
     }
 
@@ -188,20 +193,42 @@ impl Estimator {
     /// Inputs as an offline replay applies them: vehicle reports split into their speed and
     /// steering parts ([`Estimator::split`]), ordered by (time of validity, source priority),
     /// so that nothing has to be rolled back (the result equals the live order's).
+    ///
+    /// The VN-300's messages are ordered by their sensor instants (the clock mapping run over
+    /// them in receipt order, as live); the returned inputs keep their receipt stamps, which
+    /// [`Estimator::push`] maps the same way.
     pub fn replay_order<'a>(&self, inputs: impl IntoIterator<Item = &'a Input>) -> Vec<Input> {
-        let mut order: Vec<Input> = Vec::new();
+        let mut order: Vec<(u64, Input)> = Vec::new();
         for i in inputs {
             let (a, b) = self.split(i);
-            order.push(a);
-            order.extend(b);
+            order.push((0, a));
+            order.extend(b.map(|b| (0, b)));
         }
-        order.sort_by_key(|i| (self.validity_time(i), i.priority()));
-        order
+        let mut clock = self.clock.clone();
+        let mut by_receipt: Vec<usize> = (0..order.len()).collect();
+        // Receipt order; within one receipt (a burst read at once), the sensor's own order —
+        // as the driver read the packets.
+        by_receipt.sort_by_key(|&k| {
+            let h = order[k].1.header();
+            (h.host_mono_ns, h.sensor_time_ns)
+        });
+        for k in by_receipt {
+            let mapped = clock.place(self.engine.cfg.sensor_clock, &order[k].1);
+            order[k].0 = self.validity_time(&mapped);
+        }
+        order.sort_by_key(|(t, i)| (*t, i.priority()));
+        order.into_iter().map(|(_, i)| i).collect()
+    }
+
+    /// The VN-300's clock on the host's: its offset, re-locks, outliers and jitter.
+    pub fn sensor_clock(&self) -> &SensorClock {
+        &self.clock
     }
 
     /// Applies one input. Returns false when it was refused (invalid, too old or a stamp far
     /// ahead).
     pub fn push(&mut self, input: &Input) -> bool {
+        let input = &self.clock.place(self.engine.cfg.sensor_clock, input);
         let src = input.source();
         self.engine.core.stats.received[src] += 1;
         if !valid(input) {
