@@ -186,7 +186,12 @@ pub fn tune(inputs: &[Input], base: &FusionConfig) -> Result<Tuned, Refused> {
         mode,
         ..base.clone()
     };
-    let before_est = replay(&order, &start);
+    // The configured run is the first one unless `auto` had to be resolved.
+    let before_est = if start.mode == base.mode {
+        first
+    } else {
+        replay(&order, &start)
+    };
     let absolute = if mode == ModeSetting::Ins {
         before_est.stats().ins.applied
     } else {

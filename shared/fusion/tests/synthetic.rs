@@ -38,6 +38,20 @@ impl Sample {
     fn moving(&self) -> bool {
         self.speed.abs() > 0.05
     }
+
+    /// How far the pose stepped from `before` to this instant beyond the truth's step, m.
+    fn step_beyond_truth(&self, before: &Sample) -> f64 {
+        let d = [0, 1].map(|k| (self.est[k] - before.est[k]) - (self.truth[k] - before.truth[k]));
+        d[0].hypot(d[1])
+    }
+}
+
+/// The largest step of the pose beyond the truth's between consecutive `samples`, m.
+fn largest_step(samples: &[Sample]) -> f64 {
+    samples
+        .windows(2)
+        .map(|w| w[1].step_beyond_truth(&w[0]))
+        .fold(0.0, f64::max)
 }
 
 struct Run {
@@ -565,9 +579,7 @@ fn scores(r: &Run) -> Scores {
             since_stop.saturating_add(1)
         };
         if since_stop < 20 {
-            let step =
-                [0, 1].map(|k| (w[1].est[k] - w[0].est[k]) - (w[1].truth[k] - w[0].truth[k]));
-            departure_jump = departure_jump.max(step[0].hypot(step[1]));
+            departure_jump = departure_jump.max(w[1].step_beyond_truth(w[0]));
         }
     }
     Scores {
@@ -671,14 +683,7 @@ fn in_the_underpass_the_fused_pose_is_better_than_the_ins() {
             let ins = rms(inside.iter().map(|x| x.ins_err));
             let sc = scores(&r);
             // The largest step of the pose beyond the truth's (10 Hz) after the start-up.
-            let jump = r.samples[100..]
-                .windows(2)
-                .map(|w| {
-                    let d = [0, 1]
-                        .map(|k| (w[1].est[k] - w[0].est[k]) - (w[1].truth[k] - w[0].truth[k]));
-                    d[0].hypot(d[1])
-                })
-                .fold(0.0, f64::max);
+            let jump = largest_step(&r.samples[100..]);
             eprintln!(
                 "{profile} ins {dims}D in the underpass: fused {fused:.3} m, INS {ins:.3} m; whole loop {:.3} m; largest jump {jump:.3} m, driving off {:.3} m",
                 sc.fused_moving, sc.departure_jump
@@ -741,14 +746,7 @@ fn transport_jitter_and_a_sensor_reboot_leave_the_pose_alone() {
                 .map(|(a, b)| (a.est[0] - b.est[0]).hypot(a.est[1] - b.est[1])))
         };
         let (on_clock, at_receipt) = (apart(&r), apart(&late_run));
-        let jump = r.samples[590..620]
-            .windows(2)
-            .map(|w| {
-                let d =
-                    [0, 1].map(|k| (w[1].est[k] - w[0].est[k]) - (w[1].truth[k] - w[0].truth[k]));
-                d[0].hypot(d[1])
-            })
-            .fold(0.0, f64::max);
+        let jump = largest_step(&r.samples[590..620]);
         let (offset, relocks) = (
             r.est.sensor_clock().offset_ns(),
             r.est.sensor_clock().relocks,
