@@ -1,18 +1,22 @@
 #!/usr/bin/env bash
 # Installs trolley on a vehicle computer (idempotent): binaries, systemd units, the udev rule,
 # the can0 network file, the trolley system user, and the default configurations (existing ones
-# in /etc/trolley are kept).
-#   deploy/install.sh [--prefix DIR] [--dry-run] [--bin-dir target/release]
-# With --prefix other than /, nothing is started or reloaded (used by CI into a temporary root).
+# in /etc/trolley are kept), and the client SDK for controllers (libtrolley, its headers,
+# trolley.pc and the CMake package) under /usr/local.
+#   deploy/install.sh [--prefix DIR] [--dry-run] [--bin-dir target/release] [--sdk]
+# --sdk installs only the client SDK (a developer machine that runs no services; the examples
+# stage it into target/sdk this way). With --prefix other than /, nothing is started or
+# reloaded (used by CI into a temporary root).
 set -euo pipefail
 here="$(cd "$(dirname "$0")" && pwd)"
-prefix=/ dry=0 bindir="$here/../target/release"
+prefix=/ dry=0 bindir="$here/../target/release" sdk_only=0
 while [ $# -gt 0 ]; do
   case "$1" in
     --prefix) prefix="$2"; shift 2 ;;
     --dry-run) dry=1; shift ;;
     --bin-dir) bindir="$2"; shift 2 ;;
-    -h|--help) sed -n '2,6p' "$0"; exit 0 ;;
+    --sdk) sdk_only=1; shift ;;
+    -h|--help) sed -n '2,9p' "$0"; exit 0 ;;
     *) echo "install.sh: unknown option $1" >&2; exit 2 ;;
   esac
 done
@@ -23,6 +27,33 @@ put() { # put MODE SRC DEST [keep]
   if [ -e "$dest" ] && cmp -s "$2" "$dest"; then return; fi
   run install -D -m "$1" "$2" "$dest"
 }
+install_sdk() { # the client library for C, C++ and Python consumers, relocatable
+  local lib="$bindir/libtrolley_c.so" version
+  for f in "$lib" "$bindir/libtrolley_c.a"; do
+    [ -f "$f" ] || { echo "install.sh: $f missing (cargo build --release -p trolley-c)" >&2; exit 2; }
+  done
+  version="$(sed -n 's/^version = "\(.*\)"/\1/p' "$here/../Cargo.toml" | head -1)"
+  put 0755 "$lib" "/usr/local/lib/libtrolley.so.$version"
+  run ln -sfn "libtrolley.so.$version" "$prefix/usr/local/lib/libtrolley.so.0"
+  run ln -sfn "libtrolley.so.0" "$prefix/usr/local/lib/libtrolley.so"
+  put 0644 "$bindir/libtrolley_c.a" /usr/local/lib/libtrolley.a
+  for h in "$here"/../shared/client-c/include/trolley/*; do
+    put 0644 "$h" "/usr/local/include/trolley/$(basename "$h")"
+  done
+  local tmp; tmp="$(mktemp -d)"
+  sed "s/@VERSION@/$version/" "$here/sdk/trolley.pc.in" > "$tmp/trolley.pc"
+  sed "s/@VERSION@/$version/" "$here/sdk/trolleyConfigVersion.cmake.in" > "$tmp/trolleyConfigVersion.cmake"
+  put 0644 "$tmp/trolley.pc" /usr/local/lib/pkgconfig/trolley.pc
+  put 0644 "$here/sdk/trolleyConfig.cmake" /usr/local/lib/cmake/trolley/trolleyConfig.cmake
+  put 0644 "$tmp/trolleyConfigVersion.cmake" /usr/local/lib/cmake/trolley/trolleyConfigVersion.cmake
+  rm -rf "$tmp"
+  if [ "$prefix" = / ]; then run ldconfig; fi
+}
+install_sdk
+if [ "$sdk_only" = 1 ]; then
+  echo "client SDK installed into ${prefix%/}/usr/local (pkg-config trolley, find_package(trolley))"
+  exit 0
+fi
 for b in trolley trolley-vn300 trolley-pacmod trolley-estimator; do
   [ -x "$bindir/$b" ] || { echo "install.sh: $bindir/$b missing (cargo build --release --workspace)" >&2; exit 2; }
   put 0755 "$bindir/$b" "/usr/local/bin/$b"

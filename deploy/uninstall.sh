@@ -17,9 +17,14 @@ if [ "$prefix" = / ]; then
   run systemctl disable --now trolley.target trolley-vn300.service trolley-pacmod.service trolley-estimator.service || true
 fi
 files=(/usr/local/bin/trolley /usr/local/bin/trolley-vn300 /usr/local/bin/trolley-pacmod /usr/local/bin/trolley-estimator
-       /etc/udev/rules.d/99-trolley-vectornav.rules /etc/systemd/network/80-trolley-can0.network /usr/lib/sysusers.d/trolley.conf)
+       /etc/udev/rules.d/99-trolley-vectornav.rules /etc/systemd/network/80-trolley-can0.network /usr/lib/sysusers.d/trolley.conf
+       /usr/local/lib/libtrolley.so /usr/local/lib/libtrolley.so.0 /usr/local/lib/libtrolley.a
+       /usr/local/lib/pkgconfig/trolley.pc /usr/local/lib/cmake/trolley/trolleyConfig.cmake
+       /usr/local/lib/cmake/trolley/trolleyConfigVersion.cmake)
+for f in "$prefix"/usr/local/lib/libtrolley.so.*.*; do [ -e "$f" ] && files+=("${f#"$prefix"}"); done
+for h in "$here"/../shared/client-c/include/trolley/*; do files+=("/usr/local/include/trolley/$(basename "$h")"); done
 for u in "$here"/systemd/*; do files+=("/etc/systemd/system/$(basename "$u")"); done
-for f in "${files[@]}"; do [ -e "$prefix$f" ] && run rm -f "$prefix$f"; done
+for f in "${files[@]}"; do if [ -e "$prefix$f" ] || [ -L "$prefix$f" ]; then run rm -f "$prefix$f"; fi; done
 [ "$purge" = 1 ] && [ -d "$prefix/etc/trolley" ] && run rm -rf "$prefix/etc/trolley"
 [ "$prefix" = / ] && run systemctl daemon-reload
 echo "uninstalled"

@@ -10,7 +10,7 @@ use trolley_tests::workspace_bin;
 fn demo_summary_and_replay() {
     let out = std::env::temp_dir().join(format!("trolley-demo-test-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&out);
-    let status = std::process::Command::new(workspace_bin("trolley"))
+    let mut demo = std::process::Command::new(workspace_bin("trolley"))
         .args([
             "demo",
             // 60 s: the loop's underpass is at 36–42 s. In the first 30 s of open sky the
@@ -22,8 +22,46 @@ fn demo_summary_and_replay() {
             "--out",
             out.to_str().unwrap(),
         ])
-        .status()
+        .stderr(std::process::Stdio::piped())
+        .spawn()
         .unwrap();
+    // The demo says how to attach to its private bus; `trolley echo` then sees its poses.
+    let stderr = std::io::BufReader::new(demo.stderr.take().unwrap());
+    let (tx, rx) = std::sync::mpsc::channel();
+    let relay = std::thread::spawn(move || {
+        use std::io::BufRead;
+        for line in stderr.lines().map_while(Result::ok) {
+            if line.trim_start().starts_with("export ") {
+                let _ = tx.send(line.clone());
+            }
+            eprintln!("{line}");
+        }
+    });
+    let exports = rx
+        .recv_timeout(std::time::Duration::from_secs(30))
+        .expect("the demo prints the command to attach");
+    let mut echo = std::process::Command::new(workspace_bin("trolley"));
+    echo.args(["echo", "estimator/pose", "-n", "3", "--seconds", "30"]);
+    for kv in exports
+        .trim_start()
+        .trim_start_matches("export ")
+        .split_whitespace()
+    {
+        let (k, v) = kv.split_once('=').unwrap();
+        echo.env(k, v);
+    }
+    let echoed = echo.output().unwrap();
+    let poses: Vec<serde_json::Value> = String::from_utf8_lossy(&echoed.stdout)
+        .lines()
+        .filter_map(|l| serde_json::from_str(l).ok())
+        .collect();
+    assert_eq!(poses.len(), 3, "trolley echo on the demo's bus: {echoed:?}");
+    assert_eq!(
+        std::fs::read_to_string(out.join("bus.env")).unwrap().trim(),
+        exports.trim()
+    );
+    let status = demo.wait().unwrap();
+    relay.join().unwrap();
     assert!(status.success());
     let summary: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();

@@ -12,7 +12,7 @@ use trolley_bus::health::{HealthReporter, RateMeter};
 use trolley_bus::process::{self, Shutdown, SystemdNotify, usage};
 use trolley_bus::wait::{self, Input as WaitInput};
 use trolley_bus::{Bus, Flow, ProcessName, Publisher, Subscriber, Topic, Wake};
-use trolley_config::TrolleyConfig;
+use trolley_config::{OutputTiming, TrolleyConfig};
 use trolley_fusion::{Estimator, Input};
 use trolley_ingest::record::{Event, RECORD_MAGIC};
 use trolley_msgs::{
@@ -170,7 +170,7 @@ fn run(cfg: &TrolleyConfig, mut rec: Recorder) -> anyhow::Result<()> {
     let period = Duration::from_secs_f64(1.0 / cfg.output.rate_hz);
     let mut last_publish = Instant::now();
     let mut missed = [0u64; 4];
-    tracing::info!(mode = ?cfg.estimator.mode, rate_hz = cfg.output.rate_hz, "starting");
+    tracing::info!(mode = ?cfg.estimator.mode, rate_hz = cfg.output.rate_hz, timing = ?cfg.output.timing, "starting");
     let waits = [
         WaitInput {
             listener: inputs.imu.listener(),
@@ -198,7 +198,7 @@ fn run(cfg: &TrolleyConfig, mut rec: Recorder) -> anyhow::Result<()> {
         match wake {
             Wake::Data(_) => {
                 if inputs.drain_all(&mut est, &mut rates, &mut rec) > 0
-                    && cfg.output.publish_on_input
+                    && cfg.output.publishes_on_input()
                     && publish(&est, &mut publisher, &mut pose_rate, &mut rec)
                 {
                     last_publish = Instant::now();
@@ -208,9 +208,13 @@ fn run(cfg: &TrolleyConfig, mut rec: Recorder) -> anyhow::Result<()> {
             Wake::Tick | Wake::Idle => {
                 // A restarted driver is picked up here even before its first notification.
                 inputs.drain_all(&mut est, &mut rates, &mut rec);
-                if last_publish.elapsed() >= period.mul_f64(0.9)
-                    && publish(&est, &mut publisher, &mut pose_rate, &mut rec)
-                {
+                // Fixed timing publishes on the grid's ticks only; event timing also catches up
+                // on an idle wake when a tick was missed.
+                let due = match cfg.output.timing {
+                    OutputTiming::Fixed => wake == Wake::Tick,
+                    OutputTiming::Event => last_publish.elapsed() >= period.mul_f64(0.9),
+                };
+                if due && publish(&est, &mut publisher, &mut pose_rate, &mut rec) {
                     last_publish = Instant::now();
                 }
             }

@@ -125,10 +125,13 @@ impl BusConfig {
                 // SAFETY: geteuid(2) has no arguments and cannot fail.
                 let me = unsafe { libc::geteuid() };
                 if m.uid() != me {
-                    return Err(refuse(format!(
-                        "owned by uid {}, not by this process's uid {me}: another user controls it; remove it or set another root",
-                        m.uid()
-                    )));
+                    return Err(BusError::permission(
+                        format!("bus root {root}"),
+                        format!(
+                            "owned by uid {}, not by this process's uid {me}: another user controls it (run as that user, or set another root)",
+                            m.uid()
+                        ),
+                    ));
                 }
                 let mode = m.permissions().mode() & 0o7777;
                 if mode & 0o022 != 0 {

@@ -10,6 +10,7 @@ pub struct BusError {
     /// What we were doing ("open service trolley/vn300/imu", "send on …", …).
     pub context: String,
     cause: Arc<dyn std::error::Error + Send + Sync + 'static>,
+    permission: bool,
 }
 
 /// A cause that is only a sentence (our own checks).
@@ -30,15 +31,41 @@ impl BusError {
         context: impl Into<String>,
         cause: impl std::error::Error + Send + Sync + 'static,
     ) -> Self {
+        // iceoryx2 reports file-permission failures as `…InsufficientPermissions` variants.
+        let permission = format!("{cause:?}").contains("InsufficientPermissions");
         BusError {
             context: context.into(),
             cause: Arc::new(cause),
+            permission,
         }
+    }
+
+    /// `context` failed because of `cause`: for layers above the bus (the client library) that
+    /// drive iceoryx2 objects of their own.
+    pub fn from_cause(
+        context: impl Into<String>,
+        cause: impl std::error::Error + Send + Sync + 'static,
+    ) -> Self {
+        BusError::new(context, cause)
     }
 
     /// `context` failed for `reason` (one of our own checks).
     pub(crate) fn refused(context: impl Into<String>, reason: impl Into<String>) -> Self {
         BusError::new(context, Reason(reason.into()))
+    }
+
+    /// `context` is not this user's to use (another user owns the domain's files).
+    pub(crate) fn permission(context: impl Into<String>, reason: impl Into<String>) -> Self {
+        BusError {
+            permission: true,
+            ..BusError::refused(context, reason)
+        }
+    }
+
+    /// True when the cause is file ownership or permissions: the domain belongs to another user
+    /// (iceoryx2's files are owner-only; run as the user that runs the services).
+    pub fn is_permission_denied(&self) -> bool {
+        self.permission
     }
 
     /// The underlying error (iceoryx2's, or our reason).

@@ -4,7 +4,8 @@
 //! * [`Bus`]: a process's node (named per process, dead nodes cleaned on start, iceoryx2's own
 //!   signal handling off);
 //! * [`Publisher`] / [`Subscriber`]: typed ports that stamp sequence numbers and notify listeners;
-//! * [`wait`]: a WaitSet loop with per-input deadlines and a periodic tick, no busy polling;
+//! * [`wait`]: a WaitSet loop with per-input deadlines and a periodic tick on a fixed grid
+//!   ([`timer`]), no busy polling;
 //! * [`process`]: logging setup and our own SIGINT/SIGTERM handling;
 //! * [`BusConfig`]: the iceoryx2 domain (prefix, root path), with per-test isolation.
 
@@ -15,10 +16,11 @@ mod node;
 pub mod process;
 mod publisher;
 mod subscriber;
+pub mod timer;
 pub mod topics;
 pub mod wait;
 
-pub use config::{BusConfig, BusSection};
+pub use config::{BusConfig, BusSection, ENV_PREFIX, ENV_ROOT};
 pub use error::BusError;
 pub use node::Bus;
 pub use publisher::Publisher;

@@ -1,4 +1,8 @@
 //! Process lifecycle: logging, and our own SIGINT/SIGTERM handling (iceoryx2's is disabled).
+//!
+//! Signal handlers, logging and the exit-code error path need the `process` feature (on by
+//! default; the services use it); a consumer library keeps only [`Shutdown`] and
+//! [`SystemdNotify`].
 
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -19,6 +23,7 @@ impl Shutdown {
     /// checks it at least every 100 ms, so the process ends cleanly (Drop releases the shared
     /// memory) well within the 1 s the contract allows. A second signal while shutting down
     /// ends the process at once (exit code 130).
+    #[cfg(feature = "process")]
     pub fn install() -> std::io::Result<Self> {
         let s = Shutdown::new();
         for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
@@ -42,6 +47,7 @@ impl Shutdown {
 
 /// Sets up `tracing` to stderr, filtered by `RUST_LOG` (default `info`), and routes iceoryx2's
 /// log (through its `tracing` backend) at warning level unless `IOX2_LOG_LEVEL` says otherwise.
+#[cfg(feature = "process")]
 pub fn init_logging() {
     use tracing_subscriber::EnvFilter;
     let filter = EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new("info"));
@@ -66,22 +72,27 @@ pub fn exit_usage(program: &str, message: impl std::fmt::Display) -> ! {
 
 /// Marks an error as bad usage or bad configuration (the flag, key or file at fault): the
 /// process exits with [`EXIT_USAGE`] instead of [`EXIT_RUNTIME`]. Its causes are kept.
+#[cfg(feature = "process")]
 #[derive(Debug)]
 pub struct Usage(pub anyhow::Error);
 
+#[cfg(feature = "process")]
 impl std::fmt::Display for Usage {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         write!(f, "{:#}", self.0)
     }
 }
 
+#[cfg(feature = "process")]
 impl std::error::Error for Usage {}
 
+#[cfg(feature = "process")]
 /// `e` as a bad-usage error (exit code 2).
 pub fn usage(e: impl Into<anyhow::Error>) -> anyhow::Error {
     anyhow::Error::new(Usage(e.into()))
 }
 
+#[cfg(feature = "process")]
 /// The exit code of a failed command: [`EXIT_USAGE`] when bad usage caused it, else
 /// [`EXIT_RUNTIME`].
 pub fn exit_code(e: &anyhow::Error) -> i32 {
@@ -92,6 +103,7 @@ pub fn exit_code(e: &anyhow::Error) -> i32 {
     }
 }
 
+#[cfg(feature = "process")]
 /// The one error path of every binary: prints `<program>: <error>: <cause>: …` on one line to
 /// stderr (where the logs go too: once, not again as a log line) and returns the exit code
 /// ([`exit_code`]).
@@ -218,6 +230,7 @@ mod notify_tests {
     }
 }
 
+#[cfg(feature = "process")]
 #[cfg(test)]
 mod error_path_tests {
     use super::*;

@@ -3,6 +3,7 @@
 
 use crate::BusError;
 use crate::process::Shutdown;
+use crate::timer::GridTimer;
 use iceoryx2::port::listener::Listener;
 use iceoryx2::prelude::*;
 use std::time::Duration;
@@ -17,7 +18,8 @@ pub enum Wake {
     Data(usize),
     /// Input `i` produced nothing for longer than its deadline.
     Deadline(usize),
-    /// The periodic tick.
+    /// The periodic tick (on a fixed grid of CLOCK_MONOTONIC; one per wake even when the loop
+    /// was late and periods passed).
     Tick,
     /// Nothing happened for [`SHUTDOWN_POLL`] (lets callers do housekeeping).
     Idle,
@@ -61,11 +63,13 @@ pub fn run(
         .map_err(|e| BusError::new("attach listener to waitset", e))?;
         guards.push(guard);
     }
-    let tick_guard = match tick {
+    // The tick is a timerfd on a fixed CLOCK_MONOTONIC grid: no drift, no millisecond rounding.
+    let timer = tick.map(GridTimer::new).transpose()?;
+    let tick_guard = match &timer {
         Some(t) => Some(
             waitset
-                .attach_interval(t)
-                .map_err(|e| BusError::new("attach interval to waitset", e))?,
+                .attach_notification(t)
+                .map_err(|e| BusError::new("attach timer to waitset", e))?,
         ),
         None => None,
     };
@@ -83,6 +87,9 @@ pub fn run(
             } else if let Some(i) = guards.iter().position(|g| id.has_missed_deadline(g)) {
                 Wake::Deadline(i)
             } else if tick_guard.as_ref().is_some_and(|g| id.has_event_from(g)) {
+                if timer.as_ref().is_some_and(|t| t.expirations() == 0) {
+                    return CallbackProgression::Continue; // already consumed
+                }
                 Wake::Tick
             } else if id.has_event_from(&idle_guard) {
                 Wake::Idle

@@ -25,8 +25,8 @@ mod sections;
 pub use error::ConfigError;
 pub use load::{load, parse};
 pub use sections::{
-    BAUD_RATES, CanSection, HealthSection, OutputSection, PacmodSection, ProtocolSetting,
-    SensorSection, SerialSection, SteeringMapKind, VehicleSection,
+    BAUD_RATES, CanSection, HealthSection, OutputSection, OutputTiming, PacmodSection,
+    ProtocolSetting, SensorSection, SerialSection, SteeringMapKind, VehicleSection,
 };
 pub use trolley_bus::BusSection;
 pub use trolley_fusion::FusionConfig;

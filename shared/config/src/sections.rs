@@ -370,13 +370,28 @@ impl VehicleSection {
     }
 }
 
+/// When the estimator publishes the pose (`[output] timing`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum OutputTiming {
+    /// `rate_hz` on a fixed grid, plus one pose right after each batch of fused inputs
+    /// (`publish_on_input`): the lowest latency, irregular periods (≈ 130 Hz, 0.1–15 ms).
+    Event,
+    /// Exactly `rate_hz` on a fixed grid of the monotonic clock, each pose predicted to its
+    /// publish instant: the steady period a fixed-rate control loop expects.
+    Fixed,
+}
+
 /// `[output]` of the estimator.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct OutputSection {
-    /// Fixed publish rate, Hz (the pose is predicted to the publish time).
+    /// Publish rate, Hz (the pose is predicted to the publish time).
     pub rate_hz: f64,
-    /// Also publish right after each batch of fused inputs (lowest latency).
+    /// `event` (default) or `fixed`: see [`OutputTiming`].
+    pub timing: OutputTiming,
+    /// With `timing = "event"`: also publish right after each batch of fused inputs (default
+    /// true; `timing = "fixed"` never does).
     pub publish_on_input: bool,
 }
 
@@ -384,6 +399,7 @@ impl Default for OutputSection {
     fn default() -> Self {
         OutputSection {
             rate_hz: 100.0,
+            timing: OutputTiming::Event,
             publish_on_input: true,
         }
     }
@@ -399,5 +415,10 @@ impl OutputSection {
             ));
         }
         Ok(())
+    }
+
+    /// Whether a pose follows each batch of fused inputs.
+    pub fn publishes_on_input(&self) -> bool {
+        self.timing == OutputTiming::Event && self.publish_on_input
     }
 }

@@ -206,6 +206,25 @@ fn s(v: impl ToString) -> String {
     v.to_string()
 }
 
+/// The demo's bus is private to the run (its own prefix and root, so that demos and tests never
+/// meet): says how to join it from another terminal — on stderr, even with `--quiet`, and as
+/// `DIR/bus.env` for scripts (`. DIR/bus.env`).
+fn announce_domain(domain: &BusConfig, out: &Path) -> anyhow::Result<()> {
+    let exports = format!(
+        "export {}={} {}={}",
+        trolley_bus::ENV_PREFIX,
+        domain.prefix,
+        trolley_bus::ENV_ROOT,
+        domain.root_path()
+    );
+    eprintln!(
+        "demo: this run's bus is private; attach from another terminal with\n  {exports}\n  trolley echo estimator/pose      (or trolley hz estimator/pose, a pose listener, ...)"
+    );
+    let env = out.join("bus.env");
+    std::fs::write(&env, format!("{exports}\n")).with_context(|| env.display().to_string())?;
+    Ok(())
+}
+
 /// Runs the demo.
 pub fn run(args: &DemoArgs) -> anyhow::Result<()> {
     super::checks::seconds("--seconds", args.seconds, super::checks::DAY_S)?;
@@ -220,6 +239,7 @@ pub fn run(args: &DemoArgs) -> anyhow::Result<()> {
         prefix: format!("demo{pid}_"),
         root: Some(format!("{}/", run_dir.display())),
     };
+    announce_domain(&domain, out)?;
     let (link, sock) = (run_dir.join("vectornav"), run_dir.join("can.sock"));
 
     let est_cfg = estimator_toml_for_sim(&args.mode);

@@ -42,6 +42,10 @@ pub struct RateReport {
     pub max_s: f64,
     /// Standard deviation of the period, s.
     pub std_s: f64,
+    /// Median period, s.
+    pub p50_s: f64,
+    /// 99th-percentile period, s.
+    pub p99_s: f64,
     /// Periods in the window.
     pub window: usize,
 }
@@ -79,6 +83,11 @@ impl RateWindow {
             .collect();
         let n = periods.len() as f64;
         let mean = periods.iter().sum::<f64>() / n;
+        let mut sorted = periods.clone();
+        sorted.sort_by(f64::total_cmp);
+        let quantile = |q: f64| {
+            sorted[((q * (sorted.len() - 1) as f64).round() as usize).min(sorted.len() - 1)]
+        };
         let var = periods.iter().map(|p| (p - mean).powi(2)).sum::<f64>() / n;
         Some(RateReport {
             rate_hz: if mean > 0.0 {
@@ -89,6 +98,8 @@ impl RateWindow {
             min_s: periods.iter().cloned().fold(f64::INFINITY, f64::min),
             max_s: periods.iter().cloned().fold(0.0, f64::max),
             std_s: var.sqrt(),
+            p50_s: quantile(0.5),
+            p99_s: quantile(0.99),
             window: periods.len(),
         })
     }
@@ -117,7 +128,11 @@ impl TopicVisitor for Hz<'_> {
 
     fn visit<T: Message>(self, topic: Topic) -> Self::Output {
         let sub = self.bus.subscriber::<T>(topic)?;
+        // Two views of the period: the publisher's (its `header.host_mono_ns` stamps: how steady
+        // it publishes) and this subscriber's (arrival times: what a consumer sees, scheduling
+        // of both processes included).
         let mut window = RateWindow::new(self.args.window);
+        let mut arrival = RateWindow::new(self.args.window);
         let mut last_stamp_ns: Option<u64> = None;
         let mut reports = 0u64;
         let mut next_report = Instant::now() + Duration::from_secs(1);
@@ -139,6 +154,7 @@ impl TopicVisitor for Hz<'_> {
                     };
                     if started {
                         window.push(stamp);
+                        arrival.push(now_monotonic_ns());
                     }
                     last_stamp_ns = Some(stamp);
                 });
@@ -154,7 +170,13 @@ impl TopicVisitor for Hz<'_> {
             next_report += Duration::from_secs(1);
             started = true;
             let age = last_stamp_ns.map(|t| now_monotonic_ns().saturating_sub(t) as f64 * 1e-9);
-            print_report(topic, window.report(), age, self.args.json);
+            print_report(
+                topic,
+                window.report(),
+                arrival.report(),
+                age,
+                self.args.json,
+            );
             reports += 1;
             if self.args.reports.is_some_and(|n| reports >= n) {
                 Flow::Stop
@@ -166,19 +188,37 @@ impl TopicVisitor for Hz<'_> {
     }
 }
 
-fn print_report(topic: Topic, r: Option<RateReport>, age_s: Option<f64>, json: bool) {
+fn print_report(
+    topic: Topic,
+    r: Option<RateReport>,
+    arrival: Option<RateReport>,
+    age_s: Option<f64>,
+    json: bool,
+) {
     if json {
-        let v = serde_json::json!({"topic": topic.service_name(), "stats": r, "age_s": age_s});
+        let v = serde_json::json!({"topic": topic.service_name(), "stats": r,
+            "arrival": arrival, "age_s": age_s});
         println!("{v}");
         return;
     }
     let age = age_s.map_or("no sample yet".to_string(), |a| format!("age {a:.3} s"));
-    match r {
-        Some(r) => println!(
-            "{topic}: rate {:.3} Hz  min {:.6} s  max {:.6} s  std {:.6} s  window {}  {age}",
-            r.rate_hz, r.min_s, r.max_s, r.std_s, r.window
+    match (r, arrival) {
+        (Some(r), Some(a)) => println!(
+            "{topic}: rate {:.3} Hz  period min {:.6} p50 {:.6} p99 {:.6} max {:.6} std {:.6} s  \
+             | arrival p50 {:.6} p99 {:.6} max {:.6} std {:.6} s  window {}  {age}",
+            r.rate_hz,
+            r.min_s,
+            r.p50_s,
+            r.p99_s,
+            r.max_s,
+            r.std_s,
+            a.p50_s,
+            a.p99_s,
+            a.max_s,
+            a.std_s,
+            r.window
         ),
-        None => println!("{topic}: no rate yet  {age}"),
+        _ => println!("{topic}: no rate yet  {age}"),
     }
 }
 

@@ -1,0 +1,11 @@
+# The C++ examples, built against the installed trolley package: find_package(trolley).
+cmake_minimum_required(VERSION 3.16)
+project(trolley_cpp_examples CXX)
+set(CMAKE_CXX_STANDARD 17)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+find_package(trolley 0.1 REQUIRED)
+foreach(example pose_listener path_follower)
+  add_executable(${example} ${example}.cpp)
+  target_link_libraries(${example} PRIVATE trolley::trolley)
+  target_compile_options(${example} PRIVATE -Wall -Wextra -Werror)
+endforeach()
