@@ -69,9 +69,10 @@ int main(int argc, char **argv) {
     snprintf(node, sizeof node, "pose_listener_c_%d", (int)getpid());
     trolley_client *client = NULL;
     trolley_subscriber *poses = NULL;
-    if (trolley_client_open(node, &client) != TROLLEY_OK ||
-        trolley_subscribe(client, "trolley/estimator/pose", &poses) != TROLLEY_OK) {
-        fprintf(stderr, "pose_listener: %s\n", trolley_last_error());
+    int32_t s = trolley_client_open(node, &client);
+    if (s == TROLLEY_OK) s = trolley_subscribe(client, "trolley/estimator/pose", &poses);
+    if (s != TROLLEY_OK) {
+        fprintf(stderr, "pose_listener: %s: %s\n", trolley_status_name(s), trolley_last_error());
         trolley_client_close(client);
         return 1;
     }

@@ -46,7 +46,7 @@ def main() -> int:
         client = trolley.Client(f"pose_listener_py_{os.getpid()}")
         poses = client.subscribe(trolley.Pose)
     except trolley.TrolleyError as e:
-        print(f"pose_listener: {e}", file=sys.stderr)
+        print(f"pose_listener: {type(e).__name__}: {e}", file=sys.stderr)
         return 1
     last_pose = time.monotonic()
     stale = False
