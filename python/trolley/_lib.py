@@ -73,8 +73,10 @@ def layout_mismatches() -> list:
         if have != size:
             out.append(f"{name}: library size {have} != {size}")
         for field, off in offsets.items():
-            if getattr(cls, field).offset != off:
-                out.append(f"{name}.{field}: ctypes offset {getattr(cls, field).offset} != {off}")
+            mirror = getattr(cls, field, None)
+            if mirror is None or mirror.offset != off:
+                have = "missing" if mirror is None else mirror.offset
+                out.append(f"{name}.{field}: ctypes offset {have} != {off}")
             lib_off = lib.trolley_layout_offset(name.encode(), field.encode())
             if lib_off != off:
                 out.append(f"{name}.{field}: library offset {lib_off} != {off}")

@@ -519,7 +519,7 @@ class Pose(ctypes.Structure):
     ``angular_rate_body``: Angular rate, rad/s, body FLU.
     ``pose_covariance``: Pose covariance, row-major 6×6 over (east, north, up, roll, pitch, yaw): m², rad², m·rad.
     ``velocity_covariance``: Twist covariance, row-major 6×6 over (v_east, v_north, v_up, ω_x, ω_y, ω_z).
-    ``input_host_mono_ns``: Host CLOCK_MONOTONIC ns of the newest sample of each input included (`pose_inputs`).
+    ``input_host_mono_ns``: Host receive time (CLOCK_MONOTONIC ns: the input's `header.host_mono_ns`) of the newest sample of each input included (`pose_inputs`).
     ``input_seq``: Header `seq` of the newest sample of each input included.
     ``flags``: `pose_flags` bits.
     ``mode``: `PoseMode` as u8.

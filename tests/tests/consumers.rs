@@ -241,11 +241,11 @@ fn listeners_in_four_languages_see_the_same_poses_and_outlive_an_estimator_resta
     loop {
         let resumed = listeners.iter().all(|(_, c)| {
             c.events().iter().any(|e| e["event"] == "resumed")
-                && epochs(
-                    c.lines()
-                        .iter()
-                        .map(|l| serde_json::from_str::<Value>(l).unwrap()["seq"].as_u64().unwrap()),
-                )
+                && epochs(c.lines().iter().map(|l| {
+                    serde_json::from_str::<Value>(l).unwrap()["seq"]
+                        .as_u64()
+                        .unwrap()
+                }))
                 .iter()
                 .filter(|(e, _)| *e == 1)
                 .count()
@@ -280,6 +280,32 @@ fn listeners_in_four_languages_see_the_same_poses_and_outlive_an_estimator_resta
 
     // Same poses, bit for bit.
     let record = record.lock().unwrap().clone();
+    // Fixed timing: one pose per 10 ms period on the grid, none in between (event timing adds
+    // one per input batch: ≈ 130 Hz). A late tick (a busy machine) is followed by the next one
+    // on the grid, so the count over the run, not the shortest period, tells.
+    let first_run: Vec<&Pose> = record
+        .iter()
+        .zip(epochs(record.iter().map(|p| p.header.seq)))
+        .filter(|(_, (e, _))| *e == 0)
+        .map(|(p, _)| p)
+        .collect();
+    let span_s = (first_run[first_run.len() - 1].header.host_mono_ns
+        - first_run[0].header.host_mono_ns) as f64
+        * 1e-9;
+    let rate = (first_run.len() - 1) as f64 / span_s;
+    let mut periods_ms: Vec<f64> = first_run
+        .windows(2)
+        .map(|w| (w[1].header.host_mono_ns - w[0].header.host_mono_ns) as f64 * 1e-6)
+        .collect();
+    periods_ms.sort_by(f64::total_cmp);
+    let median = periods_ms[periods_ms.len() / 2];
+    eprintln!(
+        "fixed timing: {rate:.2} Hz over {span_s:.1} s, period median {median:.3} ms (min {:.3}, max {:.3})",
+        periods_ms[0],
+        periods_ms[periods_ms.len() - 1]
+    );
+    assert!((97.0..=101.0).contains(&rate), "fixed timing at {rate} Hz");
+    assert!((9.9..10.1).contains(&median), "median period {median} ms");
     let keys = epochs(record.iter().map(|p| p.header.seq));
     let by_key: HashMap<(usize, u64), &Pose> = keys.iter().copied().zip(record.iter()).collect();
     for (lang, lines, stderr) in &outputs {
@@ -294,7 +320,9 @@ fn listeners_in_four_languages_see_the_same_poses_and_outlive_an_estimator_resta
                 .get(key)
                 .unwrap_or_else(|| panic!("{lang}: pose {key:?} not seen by the Rust subscriber"));
             for (k, bits) in expected(p) {
-                let got = v[k].as_f64().unwrap_or_else(|| panic!("{lang}: {k} in {v}"));
+                let got = v[k]
+                    .as_f64()
+                    .unwrap_or_else(|| panic!("{lang}: {k} in {v}"));
                 assert_eq!(got.to_bits(), bits, "{lang}: {k} of pose {key:?}: {v}");
             }
             assert_eq!(v["mode"], PoseMode::from_u8(p.mode).name(), "{lang}");
@@ -361,6 +389,26 @@ fn listeners_in_four_languages_see_the_same_poses_and_outlive_an_estimator_resta
 }
 
 #[test]
+fn python_mirrors_match_the_library() {
+    let examples = examples();
+    let o = Command::new(examples.join("venv/bin/python"))
+        .args(["-m", "unittest", "discover", "-v", "-s"])
+        .arg(repo().join("python/tests"))
+        .env(
+            "TROLLEY_LIBRARY",
+            repo().join("target/sdk/usr/local/lib/libtrolley.so"),
+        )
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    assert!(
+        err.contains("Ran 5 tests") && !err.contains("skipped"),
+        "{err}"
+    );
+}
+
+#[test]
 fn listeners_keep_the_exit_codes_of_the_contract() {
     let domain = BusConfig::isolated();
     for l in LANGUAGES {
@@ -368,7 +416,11 @@ fn listeners_keep_the_exit_codes_of_the_contract() {
         let silent = example(&name, &["--timeout", "0.3"], &domain)
             .output()
             .unwrap();
-        assert_eq!(silent.status.code(), Some(3), "{name} on a silent bus: {silent:?}");
+        assert_eq!(
+            silent.status.code(),
+            Some(3),
+            "{name} on a silent bus: {silent:?}"
+        );
         for bad in [&["--count", "x"][..], &["--bogus"][..], &["--timeout"][..]] {
             let o = example(&name, bad, &domain).output().unwrap();
             assert_eq!(o.status.code(), Some(2), "{name} {bad:?}: {o:?}");

@@ -6,6 +6,14 @@ use trolley_bus::{Bus, BusConfig, BusError, Topic};
 use trolley_msgs::{Message, Pose};
 
 /// What went wrong while joining the bus or reading from it.
+///
+/// ```no_run
+/// match trolley_client::Client::join("controller") {
+///     Ok(_) => {}
+///     Err(e) if e.is_permission_denied() => eprintln!("run as the services' user: {e}"),
+///     Err(e) => eprintln!("{e}"),
+/// }
+/// ```
 #[derive(Debug, Clone)]
 pub struct Error {
     inner: BusError,
@@ -14,6 +22,12 @@ pub struct Error {
 impl Error {
     /// True when the bus belongs to another user: iceoryx2's files are owner-only, so a
     /// consumer must run as the user that runs the services (`trolley` on the vehicle).
+    ///
+    /// ```no_run
+    /// if let Err(e) = trolley_client::Client::join("controller") {
+    ///     std::process::exit(if e.is_permission_denied() { 77 } else { 1 });
+    /// }
+    /// ```
     pub fn is_permission_denied(&self) -> bool {
         self.inner.is_permission_denied()
     }

@@ -17,6 +17,11 @@ pub fn age(header: &Header) -> Duration {
 }
 
 /// Why a pose must not be acted on.
+///
+/// ```
+/// let why = trolley_client::Unusable::Stale { age_s: 0.12 };
+/// assert_eq!(why.to_string(), "stale: 120.0 ms old");
+/// ```
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Unusable {
     /// Older than [`PoseCheck::max_age`]: the estimator is late, stopped or gone.

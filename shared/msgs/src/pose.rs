@@ -105,7 +105,8 @@ pub struct Pose {
     pub pose_covariance: [[f64; 6]; 6],
     /// Twist covariance, row-major 6×6 over (v_east, v_north, v_up, ω_x, ω_y, ω_z).
     pub velocity_covariance: [[f64; 6]; 6],
-    /// Host CLOCK_MONOTONIC ns of the newest sample of each input included ([`pose_inputs`]).
+    /// Host receive time (CLOCK_MONOTONIC ns: the input's `header.host_mono_ns`) of the newest
+    /// sample of each input included ([`pose_inputs`]).
     pub input_host_mono_ns: [u64; 4],
     /// Header `seq` of the newest sample of each input included.
     pub input_seq: [u64; 4],

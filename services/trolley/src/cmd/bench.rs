@@ -39,6 +39,94 @@ pub struct PipelineArgs {
     /// Print one JSON object instead of the table.
     #[arg(long)]
     pub json: bool,
+    /// Who consumes the pose: `rust` (this process, through trolley-bus) or a pose listener of
+    /// `examples/` in its own process (`c`, `cpp`, `python`: built by `examples/build.sh`).
+    #[arg(long, value_enum, default_value_t = Consumer::Rust)]
+    pub consumer: Consumer,
+}
+
+/// The pose consumer of the benchmark.
+#[derive(clap::ValueEnum, Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Consumer {
+    /// This process, a trolley-bus subscriber.
+    #[default]
+    Rust,
+    /// `target/examples/pose_listener_c` (libtrolley).
+    C,
+    /// `target/examples/pose_listener_cpp` (trolley.hpp over libtrolley).
+    Cpp,
+    /// `target/examples/pose_listener_py` (the Python package over libtrolley).
+    Python,
+}
+
+impl Consumer {
+    /// The listener of `examples/`, beside this binary's target directory.
+    fn listener(self) -> anyhow::Result<Option<PathBuf>> {
+        let name = match self {
+            Consumer::Rust => return Ok(None),
+            Consumer::C => "pose_listener_c",
+            Consumer::Cpp => "pose_listener_cpp",
+            Consumer::Python => "pose_listener_py",
+        };
+        let exe = std::env::current_exe()?;
+        let path = exe
+            .parent()
+            .and_then(|d| d.parent())
+            .map(|t| t.join("examples").join(name))
+            .filter(|p| p.exists())
+            .ok_or_else(|| {
+                trolley_bus::process::usage(anyhow::anyhow!(
+                    "--consumer: {name} not built (run examples/build.sh)"
+                ))
+            })?;
+        Ok(Some(path))
+    }
+}
+
+/// A pose listener in its own process: what it printed, as (`seq`, `age_s`) when it read it.
+struct ExternalConsumer {
+    child: std::process::Child,
+    reads: std::sync::mpsc::Receiver<(u64, f64)>,
+}
+
+impl ExternalConsumer {
+    fn spawn(path: &Path, domain: &BusConfig) -> anyhow::Result<Self> {
+        use std::io::BufRead;
+        let mut cmd = std::process::Command::new(path);
+        cmd.args(["--count", "1000000000", "--timeout", "60", "--stale", "60"])
+            .stdout(std::process::Stdio::piped())
+            .stderr(std::process::Stdio::null());
+        domain.apply_to(&mut cmd);
+        let mut child = cmd
+            .spawn()
+            .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+        let stdout = child.stdout.take().expect("piped");
+        let (tx, reads) = std::sync::mpsc::channel();
+        std::thread::spawn(move || {
+            for line in std::io::BufReader::new(stdout)
+                .lines()
+                .map_while(Result::ok)
+            {
+                let Ok(v) = serde_json::from_str::<serde_json::Value>(&line) else {
+                    continue;
+                };
+                if let (Some(seq), Some(age)) = (v["seq"].as_u64(), v["age_s"].as_f64())
+                    && tx.send((seq, age)).is_err()
+                {
+                    break;
+                }
+            }
+        });
+        Ok(ExternalConsumer { child, reads })
+    }
+}
+
+impl Drop for ExternalConsumer {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
 }
 
 /// Arguments of the hidden single-hop publisher.
@@ -148,6 +236,8 @@ pub struct PipelineReport {
     pub imu_p50_over_two_hops: f64,
     /// Processes.
     pub processes: Vec<ProcessCost>,
+    /// Who consumed the pose.
+    pub consumer: Consumer,
 }
 
 /// Writes the sensors' wire formats until `stop`: IMU at `rate`, the rest at their own rates.
@@ -301,9 +391,19 @@ pub fn run_pipeline(args: &PipelineArgs) -> anyhow::Result<PipelineReport> {
         })
     };
 
+    let external = match args.consumer.listener()? {
+        Some(path) => Some(ExternalConsumer::spawn(&path, &domain)?),
+        None => None,
+    };
     // Warm-up: the estimator initialises; then measure.
     std::thread::sleep(Duration::from_secs(3));
     let _ = poses.drain(|_| {});
+    if let Some(x) = &external {
+        while x.reads.try_recv().is_ok() {}
+    }
+    // With an external consumer this process still sees every pose (its inputs' stamps); the
+    // consumer's read instant is the pose's publish stamp plus the age it printed.
+    let mut published: std::collections::VecDeque<Pose> = Default::default();
     hops.lock().unwrap().clear();
     let cpu0: Vec<f64> = procs.iter().map(|p| cpu_seconds(p.child.id())).collect();
     let started = Instant::now();
@@ -319,19 +419,37 @@ pub fn run_pipeline(args: &PipelineArgs) -> anyhow::Result<PipelineReport> {
         &shutdown,
         |wake| {
             if let Wake::Data(_) = wake {
-                let _ = poses.drain(|pz| {
-                    let now = now_monotonic_ns();
+                let mut account = |pz: &Pose, read_ns: u64| {
                     for (k, samples) in per_input.iter_mut().enumerate() {
                         if pz.input_seq[k] != seen[k] && pz.input_host_mono_ns[k] != 0 {
                             if seen[k] != u64::MAX {
                                 samples.push(
-                                    now.saturating_sub(pz.input_host_mono_ns[k]) as f64 * 1e-3,
+                                    read_ns.saturating_sub(pz.input_host_mono_ns[k]) as f64 * 1e-3,
                                 );
                             }
                             seen[k] = pz.input_seq[k];
                         }
                     }
-                });
+                };
+                match &external {
+                    None => {
+                        let _ = poses.drain(|pz| account(pz, now_monotonic_ns()));
+                    }
+                    Some(x) => {
+                        let _ = poses.drain(|pz| {
+                            published.push_back(*pz);
+                            if published.len() > 4096 {
+                                published.pop_front();
+                            }
+                        });
+                        while let Ok((seq, age_s)) = x.reads.try_recv() {
+                            if let Some(pz) = published.iter().find(|p| p.header.seq == seq) {
+                                let read_ns = pz.header.host_mono_ns + (age_s * 1e9) as u64;
+                                account(pz, read_ns);
+                            }
+                        }
+                    }
+                }
             }
             let n: usize = per_input.iter().map(Vec::len).sum();
             if n >= args.samples || started.elapsed() >= max {
@@ -358,6 +476,7 @@ pub fn run_pipeline(args: &PipelineArgs) -> anyhow::Result<PipelineReport> {
     for pr in procs.iter_mut().rev() {
         stop(pr);
     }
+    drop(external);
     drop((poses, bus, procs, run));
 
     let names = ["imu", "gnss", "ins", "vehicle"];
@@ -378,14 +497,15 @@ pub fn run_pipeline(args: &PipelineArgs) -> anyhow::Result<PipelineReport> {
         per_input_us: per,
         single_hop_us: single_hop,
         processes,
+        consumer: args.consumer,
     })
 }
 
 /// Prints the report.
 pub fn print(r: &PipelineReport) {
     println!(
-        "trolley bench pipeline: IMU {} Hz, {:.1} s, {} samples",
-        r.imu_rate_hz, r.seconds, r.end_to_end_us.n
+        "trolley bench pipeline: IMU {} Hz, {:.1} s, {} samples, consumer {:?}",
+        r.imu_rate_hz, r.seconds, r.end_to_end_us.n, r.consumer
     );
     println!(
         " {:<22} {:>8} {:>9} {:>9} {:>9} {:>9}",

@@ -467,7 +467,7 @@ typedef struct trolley_Pose {
     double pose_covariance[6][6];
     /** Twist covariance, row-major 6×6 over (v_east, v_north, v_up, ω_x, ω_y, ω_z). */
     double velocity_covariance[6][6];
-    /** Host CLOCK_MONOTONIC ns of the newest sample of each input included (`pose_inputs`). */
+    /** Host receive time (CLOCK_MONOTONIC ns: the input's `header.host_mono_ns`) of the newest sample of each input included (`pose_inputs`). */
     uint64_t input_host_mono_ns[4];
     /** Header `seq` of the newest sample of each input included. */
     uint64_t input_seq[4];

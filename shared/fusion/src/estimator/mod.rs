@@ -56,6 +56,10 @@ struct Core {
     last_input: [Option<u64>; 4],
     last_seq: [u64; 4],
     last_host: [u64; 4],
+    /// (`seq`, receipt `host_mono_ns`) of the newest input accepted per source, before the
+    /// sensor clock placed it: what the pose reports as `input_host_mono_ns` (latency probes
+    /// measure from the receipt, not from the sensor instant).
+    last_receipt: [(u64, u64); 4],
     last_ins_fused: Option<u64>,
     /// The INS's white noise as its innovations show it, a multiple of `ins_white_sigma_m`.
     ins_noise: NoiseScale,
@@ -228,6 +232,7 @@ impl Estimator {
     /// Applies one input. Returns false when it was refused (invalid, too old or a stamp far
     /// ahead).
     pub fn push(&mut self, input: &Input) -> bool {
+        let receipt = (input.header().seq, input.header().host_mono_ns);
         let input = &self.clock.place(self.engine.cfg.sensor_clock, input);
         let src = input.source();
         self.engine.core.stats.received[src] += 1;
@@ -235,13 +240,17 @@ impl Estimator {
             self.engine.core.stats.invalid[src] += 1;
             return false;
         }
-        match self.split(input) {
+        let accepted = match self.split(input) {
             (whole, None) => self.push_valid(&whole),
             (speed, Some(steering)) => {
                 let a = self.push_valid(&speed);
                 self.push_valid(&steering) || a
             }
+        };
+        if accepted {
+            self.engine.core.last_receipt[src] = receipt;
         }
+        accepted
     }
 
     /// The pose predicted to `t` ns (the newest input's time when `t` is older), at the
@@ -386,6 +395,7 @@ impl Engine {
                 last_input: [None; 4],
                 last_seq: [0; 4],
                 last_host: [0; 4],
+                last_receipt: [(u64::MAX, 0); 4],
                 last_ins_fused: None,
                 ins_usable_at: None,
                 gnss_usable_at: None,

@@ -53,7 +53,14 @@ impl Engine {
         }
         pose.flags = flags;
         for i in 0..4 {
-            pose.input_host_mono_ns[i] = self.core.last_host[i];
+            // The receipt stamp of the newest input fused (its placed instant only when the
+            // newest fused is not the newest received: a late one replayed in order).
+            let (seq, receipt) = self.core.last_receipt[i];
+            pose.input_host_mono_ns[i] = if seq == self.core.last_seq[i] {
+                receipt
+            } else {
+                self.core.last_host[i]
+            };
             pose.input_seq[i] = self.core.last_seq[i];
         }
     }
