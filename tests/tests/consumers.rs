@@ -142,7 +142,7 @@ fn sim_drive(dir: &Path, seconds: f64) {
 
 #[test]
 fn listeners_in_four_languages_see_the_same_poses_and_outlive_an_estimator_restart() {
-    let examples = examples();
+    examples(); // built before the drive starts
     let dir = std::env::temp_dir().join(format!("trolley-consumers-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
