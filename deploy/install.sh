@@ -54,7 +54,7 @@ if [ "$sdk_only" = 1 ]; then
   echo "client SDK installed into ${prefix%/}/usr/local (pkg-config trolley, find_package(trolley))"
   exit 0
 fi
-for b in trolley trolley-vn300 trolley-pacmod trolley-estimator; do
+for b in trolley trolley-vn300 trolley-pacmod trolley-estimator trolley-foxglove; do
   [ -x "$bindir/$b" ] || { echo "install.sh: $bindir/$b missing (cargo build --release --workspace)" >&2; exit 2; }
   put 0755 "$bindir/$b" "/usr/local/bin/$b"
 done
@@ -67,7 +67,7 @@ if [ "$prefix" = / ]; then
   run systemd-sysusers /usr/lib/sysusers.d/trolley.conf
   run systemctl daemon-reload
   run udevadm control --reload
-  run systemctl enable trolley.target trolley-vn300.service trolley-pacmod.service trolley-estimator.service
+  run systemctl enable trolley.target trolley-vn300.service trolley-pacmod.service trolley-estimator.service trolley-foxglove.service
   echo "installed; start with: systemctl start trolley.target"
 else
   echo "installed into $prefix"

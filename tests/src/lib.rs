@@ -2,6 +2,7 @@
 //! bus domain, read their output with deadlines, send signals.
 
 pub mod fake_vn300;
+pub mod live;
 pub use trolley::pty;
 
 use std::io::{BufRead, BufReader};

@@ -13,12 +13,11 @@ use std::collections::HashMap;
 use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
-use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex, OnceLock};
 use std::time::{Duration, Instant};
 use trolley_bus::{Bus, BusConfig, Topic};
 use trolley_msgs::{Pose, PoseMode};
-use trolley_tests::{Proc, workspace_bin};
+use trolley_tests::live::LiveDrive;
 
 const LANGUAGES: [&str; 4] = ["rs", "c", "cpp", "py"];
 
@@ -131,68 +130,16 @@ fn expected(p: &Pose) -> Vec<(&'static str, u64)> {
     ]
 }
 
-fn sim_drive(dir: &Path, seconds: f64) {
-    let st = Command::new(workspace_bin("trolley"))
-        .args(["sim", "--fast", "--seconds", &seconds.to_string(), "--out"])
-        .arg(dir)
-        .status()
-        .unwrap();
-    assert!(st.success());
-}
-
 #[test]
 fn listeners_in_four_languages_see_the_same_poses_and_outlive_an_estimator_restart() {
     examples(); // built before the drive starts
-    let dir = std::env::temp_dir().join(format!("trolley-consumers-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    sim_drive(&dir, 30.0);
-    let cfg = dir.join("estimator.toml");
     // Fixed timing: one pose every 10 ms, so that "three periods" is 30 ms.
-    let toml = format!(
-        "{}\n[output]\nrate_hz = 100.0\ntiming = \"fixed\"\n",
-        trolley::cmd::demo::estimator_toml_for_sim("auto")
+    let mut live = LiveDrive::start(
+        "consumers",
+        30.0,
+        "[output]\nrate_hz = 100.0\ntiming = \"fixed\"",
     );
-    std::fs::write(&cfg, toml).unwrap();
-    let domain = BusConfig::isolated();
-
-    // The reference: a Rust subscriber of this test, recording every pose.
-    let record = Arc::new(Mutex::new(Vec::<Pose>::new()));
-    let stop = Arc::new(AtomicBool::new(false));
-    let recorder = {
-        let (record, stop, domain) = (record.clone(), stop.clone(), domain.clone());
-        std::thread::spawn(move || {
-            let bus = Bus::open("reference", &domain).unwrap();
-            let poses = bus.subscriber::<Pose>(Topic::Pose).unwrap();
-            while !stop.load(Ordering::Relaxed) {
-                poses.drain(|p| record.lock().unwrap().push(*p)).unwrap();
-                std::thread::sleep(Duration::from_millis(1));
-            }
-            poses.drain(|p| record.lock().unwrap().push(*p)).unwrap();
-        })
-    };
-    let est_args = ["--config", cfg.to_str().unwrap()];
-    let mut estimator = Proc::spawn(&workspace_bin("trolley-estimator"), &est_args, &domain);
-    let mut replay = Command::new(workspace_bin("trolley"));
-    replay.args(["--config", cfg.to_str().unwrap(), "replay", "--realtime"]);
-    replay.arg("--vn300").arg(dir.join("vn300.cap"));
-    replay.arg("--can").arg(dir.join("pacmod.log"));
-    replay.arg("--out").arg(dir.join("poses.csv"));
-    replay.stdout(Stdio::null());
-    domain.apply_to(&mut replay);
-    let mut replay = replay.spawn().unwrap();
-
-    // Wait for the first usable pose, then attach the consumers.
-    let t0 = Instant::now();
-    while !record
-        .lock()
-        .unwrap()
-        .iter()
-        .any(|p| p.mode == PoseMode::Ins as u8)
-    {
-        assert!(t0.elapsed() < Duration::from_secs(20), "no fused pose");
-        std::thread::sleep(Duration::from_millis(50));
-    }
+    let (domain, dir) = (live.domain.clone(), live.dir.clone());
     let args = ["--count", "1000000", "--timeout", "20", "--stale", "0.03"];
     let listeners: Vec<(&str, Collected)> = LANGUAGES
         .iter()
@@ -232,11 +179,10 @@ fn listeners_in_four_languages_see_the_same_poses_and_outlive_an_estimator_resta
     }
 
     // SIGKILL the estimator; each listener notices, then resumes when it is back.
-    estimator.signal(libc::SIGKILL);
-    let _ = estimator.wait_exit(Duration::from_secs(5));
+    live.kill_estimator();
     std::thread::sleep(Duration::from_millis(700));
     let stale_follower = follower.lines().len();
-    estimator = Proc::spawn(&workspace_bin("trolley-estimator"), &est_args, &domain);
+    live.start_estimator();
     let t2 = Instant::now();
     loop {
         let resumed = listeners.iter().all(|(_, c)| {
@@ -272,14 +218,9 @@ fn listeners_in_four_languages_see_the_same_poses_and_outlive_an_estimator_resta
             (l, o, e)
         })
         .collect();
-    stop.store(true, Ordering::Relaxed);
-    recorder.join().unwrap();
-    let _ = replay.kill();
-    let _ = replay.wait();
-    drop(estimator);
+    let record = live.finish_record();
 
     // Same poses, bit for bit.
-    let record = record.lock().unwrap().clone();
     // Fixed timing: one pose per 10 ms period on the grid, none in between (event timing adds
     // one per input batch: ≈ 130 Hz). A late tick (a busy machine) is followed by the next one
     // on the grid, so the count over the run, not the shortest period, tells.
@@ -385,7 +326,6 @@ fn listeners_in_four_languages_see_the_same_poses_and_outlive_an_estimator_resta
     );
     let n: usize = summary.split_whitespace().next().unwrap().parse().unwrap();
     assert!(n > 100, "pose_logger logged {n} poses in 3 s");
-    let _ = std::fs::remove_dir_all(&dir);
 }
 
 #[test]

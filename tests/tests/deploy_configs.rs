@@ -32,6 +32,10 @@ fn per_process_files_are_exactly_the_defaults_of_their_sections() {
             "trolley-estimator.toml",
             &["bus", "estimator", "output"][..],
         ),
+        (
+            "trolley-foxglove.toml",
+            &["bus", "estimator", "foxglove"][..],
+        ),
     ] {
         let text = file(name);
         let c: TrolleyConfig = parse(&text).unwrap_or_else(|e| panic!("{name}: {e}"));

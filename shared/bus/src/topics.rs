@@ -20,16 +20,19 @@ pub enum ProcessName {
     Sim,
     /// `trolley demo`, the supervisor.
     Demo,
+    /// `trolley-foxglove`, the live view.
+    Foxglove,
 }
 
 impl ProcessName {
     /// Every process, in table order.
-    pub const ALL: [ProcessName; 5] = [
+    pub const ALL: [ProcessName; 6] = [
         ProcessName::Vn300,
         ProcessName::Pacmod,
         ProcessName::Estimator,
         ProcessName::Sim,
         ProcessName::Demo,
+        ProcessName::Foxglove,
     ];
 
     /// The short name used in service names and node names.
@@ -40,6 +43,7 @@ impl ProcessName {
             ProcessName::Estimator => "estimator",
             ProcessName::Sim => "sim",
             ProcessName::Demo => "demo",
+            ProcessName::Foxglove => "foxglove",
         }
     }
 }

@@ -25,8 +25,8 @@ mod sections;
 pub use error::ConfigError;
 pub use load::{load, parse};
 pub use sections::{
-    BAUD_RATES, CanSection, HealthSection, OutputSection, OutputTiming, PacmodSection,
-    ProtocolSetting, SensorSection, SerialSection, SteeringMapKind, VehicleSection,
+    BAUD_RATES, CanSection, FoxgloveSection, HealthSection, OutputSection, OutputTiming,
+    PacmodSection, ProtocolSetting, SensorSection, SerialSection, SteeringMapKind, VehicleSection,
 };
 pub use trolley_bus::BusSection;
 pub use trolley_fusion::FusionConfig;
@@ -57,6 +57,8 @@ pub struct TrolleyConfig {
     pub output: OutputSection,
     /// `[bus]`: the iceoryx2 domain (every process).
     pub bus: BusSection,
+    /// `[foxglove]`: the live view's WebSocket server (trolley-foxglove).
+    pub foxglove: FoxgloveSection,
 }
 
 impl TrolleyConfig {

@@ -422,3 +422,57 @@ impl OutputSection {
         self.timing == OutputTiming::Event && self.publish_on_input
     }
 }
+
+/// `[foxglove]` of `trolley-foxglove`: where the WebSocket server listens.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct FoxgloveSection {
+    /// `ADDR:PORT` (default `127.0.0.1:8765`, Foxglove's default; loopback only).
+    pub listen: String,
+    /// Must be true to listen on anything but loopback: the server has no authentication, so
+    /// exposing it to a network is an explicit choice (see the threat model).
+    pub allow_remote: bool,
+    /// Messages queued per WebSocket client before the oldest are dropped (a slow client never
+    /// slows anything else).
+    pub client_backlog: usize,
+}
+
+impl Default for FoxgloveSection {
+    fn default() -> Self {
+        FoxgloveSection {
+            listen: "127.0.0.1:8765".into(),
+            allow_remote: false,
+            client_backlog: 1024,
+        }
+    }
+}
+
+impl FoxgloveSection {
+    /// The address to listen on; the error names the key.
+    pub fn address(&self) -> Result<std::net::SocketAddr, ConfigError> {
+        let addr: std::net::SocketAddr = self.listen.parse().map_err(|_| {
+            ConfigError::invalid(
+                "foxglove.listen",
+                format!("foxglove.listen = {:?}: not ADDR:PORT", self.listen),
+            )
+        })?;
+        if !addr.ip().is_loopback() && !self.allow_remote {
+            return Err(ConfigError::invalid(
+                "foxglove.allow_remote",
+                format!(
+                    "foxglove.listen = {addr} is not loopback: set foxglove.allow_remote = true to expose the unauthenticated server"
+                ),
+            ));
+        }
+        if !(16..=1_000_000).contains(&self.client_backlog) {
+            return Err(ConfigError::invalid(
+                "foxglove.client_backlog",
+                format!(
+                    "foxglove.client_backlog = {}: within 16 … 1000000",
+                    self.client_backlog
+                ),
+            ));
+        }
+        Ok(addr)
+    }
+}
