@@ -151,6 +151,25 @@ fn screaming(s: &str) -> String {
     out
 }
 
+/// A Rust primitive's C and ctypes names.
+fn primitive(rust: &str) -> Option<(&'static str, &'static str)> {
+    const TABLE: [(&str, &str, &str); 9] = [
+        ("f64", "double", "ctypes.c_double"),
+        ("f32", "float", "ctypes.c_float"),
+        ("u64", "uint64_t", "ctypes.c_uint64"),
+        ("u32", "uint32_t", "ctypes.c_uint32"),
+        ("u16", "uint16_t", "ctypes.c_uint16"),
+        ("u8", "uint8_t", "ctypes.c_uint8"),
+        ("i8", "int8_t", "ctypes.c_int8"),
+        ("i32", "int32_t", "ctypes.c_int32"),
+        ("i64", "int64_t", "ctypes.c_int64"),
+    ];
+    TABLE
+        .iter()
+        .find(|(r, _, _)| *r == rust)
+        .map(|(_, c, py)| (*c, *py))
+}
+
 /// A field's C declaration from its Rust type: `double name[6][6]`.
 fn c_decl(ty: &str, name: &str) -> String {
     fn walk(t: &Type, dims: &mut Vec<String>) -> String {
@@ -168,18 +187,7 @@ fn c_decl(ty: &str, name: &str) -> String {
             }
             Type::Path(p) => {
                 let id = p.path.segments.last().unwrap().ident.to_string();
-                match id.as_str() {
-                    "f64" => "double".into(),
-                    "f32" => "float".into(),
-                    "u64" => "uint64_t".into(),
-                    "u32" => "uint32_t".into(),
-                    "u16" => "uint16_t".into(),
-                    "u8" => "uint8_t".into(),
-                    "i8" => "int8_t".into(),
-                    "i32" => "int32_t".into(),
-                    "i64" => "int64_t".into(),
-                    other => format!("trolley_{other}"),
-                }
+                primitive(&id).map_or(format!("trolley_{id}"), |(c, _)| c.to_string())
             }
             other => panic!("field type {}", tokens(other)),
         }
@@ -301,18 +309,7 @@ fn py_type(ty: &str) -> String {
             }
             Type::Path(p) => {
                 let id = p.path.segments.last().unwrap().ident.to_string();
-                match id.as_str() {
-                    "f64" => "ctypes.c_double".into(),
-                    "f32" => "ctypes.c_float".into(),
-                    "u64" => "ctypes.c_uint64".into(),
-                    "u32" => "ctypes.c_uint32".into(),
-                    "u16" => "ctypes.c_uint16".into(),
-                    "u8" => "ctypes.c_uint8".into(),
-                    "i8" => "ctypes.c_int8".into(),
-                    "i32" => "ctypes.c_int32".into(),
-                    "i64" => "ctypes.c_int64".into(),
-                    other => other.to_string(),
-                }
+                primitive(&id).map_or(id, |(_, py)| py.to_string())
             }
             other => panic!("field type {}", tokens(other)),
         }

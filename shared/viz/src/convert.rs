@@ -83,14 +83,20 @@ pub fn heading_deg(yaw: f64) -> f64 {
     (90.0 - yaw.to_degrees()).rem_euclid(360.0)
 }
 
-/// A raw GNSS fix, diagonal covariance from its σ (ENU); `None` without a position.
-pub fn gnss_fix(g: &GnssFix) -> Option<LocationFix> {
-    if !g.header.has(gnss_valid::POSITION) {
-        return None;
-    }
-    let (cov, kind) = if g.header.has(gnss_valid::POSITION_STD) {
-        let s = g.position_std_enu;
-        (
+/// A sensor's fix: position (deg, deg, m) with a diagonal covariance from σ per axis (m) when
+/// known.
+struct SensorFix {
+    frame: String,
+    lla: [f64; 3],
+    sigma: Option<[f64; 3]>,
+    heading: Option<f64>,
+    velocity: Option<[f64; 3]>,
+    color: [f64; 3],
+}
+
+fn sensor_fix(h: &Header, f: SensorFix) -> LocationFix {
+    let (cov, kind) = match f.sigma {
+        Some(s) => (
             vec![
                 s[0] * s[0],
                 0.0,
@@ -103,70 +109,66 @@ pub fn gnss_fix(g: &GnssFix) -> Option<LocationFix> {
                 s[2] * s[2],
             ],
             COVARIANCE_DIAGONAL,
-        )
-    } else {
-        (vec![0.0; 9], COVARIANCE_UNKNOWN)
+        ),
+        None => (vec![0.0; 9], COVARIANCE_UNKNOWN),
     };
-    Some(LocationFix {
-        timestamp: Some(timestamp(&g.header)),
-        frame_id: format!("gnss_{}", if g.header.source == 2 { "b" } else { "a" }),
-        latitude: g.lat_deg,
-        longitude: g.lon_deg,
-        altitude: g.alt_m,
+    LocationFix {
+        timestamp: Some(timestamp(h)),
+        frame_id: f.frame,
+        latitude: f.lla[0],
+        longitude: f.lla[1],
+        altitude: f.lla[2],
         position_covariance: cov,
         position_covariance_type: kind,
-        heading: None,
-        velocity: g
-            .header
-            .has(gnss_valid::VELOCITY)
-            .then(|| v3(g.velocity_enu)),
+        heading: f.heading,
+        velocity: f.velocity.map(v3),
         color: Some(Color {
-            r: 1.0,
-            g: 0.6,
-            b: 0.0,
+            r: f.color[0],
+            g: f.color[1],
+            b: f.color[2],
             a: 1.0,
         }),
         metadata: Vec::new(),
+    }
+}
+
+/// A raw GNSS fix, diagonal covariance from its σ (ENU); `None` without a position.
+pub fn gnss_fix(g: &GnssFix) -> Option<LocationFix> {
+    let h = &g.header;
+    h.has(gnss_valid::POSITION).then(|| {
+        sensor_fix(
+            h,
+            SensorFix {
+                frame: format!("gnss_{}", if h.source == 2 { "b" } else { "a" }),
+                lla: [g.lat_deg, g.lon_deg, g.alt_m],
+                sigma: h
+                    .has(gnss_valid::POSITION_STD)
+                    .then_some(g.position_std_enu),
+                heading: None,
+                velocity: h.has(gnss_valid::VELOCITY).then_some(g.velocity_enu),
+                color: [1.0, 0.6, 0.0],
+            },
+        )
     })
 }
 
 /// The VN-300's INS solution, covariance from its position σ; `None` without a position.
 pub fn ins_fix(i: &InsSolution) -> Option<LocationFix> {
-    if !i.header.has(ins_valid::POSITION) {
-        return None;
-    }
-    let (cov, kind) = if i.header.has(ins_valid::POSITION_STD) {
-        let v = i.position_std * i.position_std;
-        (
-            vec![v, 0.0, 0.0, 0.0, v, 0.0, 0.0, 0.0, v],
-            COVARIANCE_DIAGONAL,
+    let h = &i.header;
+    h.has(ins_valid::POSITION).then(|| {
+        sensor_fix(
+            h,
+            SensorFix {
+                frame: "ins".into(),
+                lla: [i.lat_deg, i.lon_deg, i.alt_m],
+                sigma: h
+                    .has(ins_valid::POSITION_STD)
+                    .then_some([i.position_std; 3]),
+                heading: h.has(ins_valid::ATTITUDE).then(|| heading_deg(i.ypr[0])),
+                velocity: h.has(ins_valid::VELOCITY).then_some(i.velocity_enu),
+                color: [0.9, 0.1, 0.1],
+            },
         )
-    } else {
-        (vec![0.0; 9], COVARIANCE_UNKNOWN)
-    };
-    Some(LocationFix {
-        timestamp: Some(timestamp(&i.header)),
-        frame_id: "ins".into(),
-        latitude: i.lat_deg,
-        longitude: i.lon_deg,
-        altitude: i.alt_m,
-        position_covariance: cov,
-        position_covariance_type: kind,
-        heading: i
-            .header
-            .has(ins_valid::ATTITUDE)
-            .then(|| heading_deg(i.ypr[0])),
-        velocity: i
-            .header
-            .has(ins_valid::VELOCITY)
-            .then(|| v3(i.velocity_enu)),
-        color: Some(Color {
-            r: 0.9,
-            g: 0.1,
-            b: 0.1,
-            a: 1.0,
-        }),
-        metadata: Vec::new(),
     })
 }
 
