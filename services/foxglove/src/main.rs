@@ -173,7 +173,8 @@ fn run(args: &Args) -> anyhow::Result<()> {
     sd.ready();
     wait::run(&waits, Some(Duration::from_secs(1)), &shutdown, |_| {
         sd.watchdog();
-        let mut drained = [
+        // Every input is drained on every wake; losses are summed without allocating.
+        let drained = [
             poses.drain(|p| {
                 pose_rate.tick(now_monotonic_ns());
                 channels.pose(p);
@@ -181,13 +182,10 @@ fn run(args: &Args) -> anyhow::Result<()> {
             gnss.drain(|g| channels.gnss(g)),
             ins.drain(|i| channels.ins(i)),
             vehicle.drain(|v| channels.vehicle(v)),
-        ]
-        .to_vec();
+        ];
+        lost += drained.iter().flatten().map(|d| d.lost).sum::<u64>();
         for h in &healths {
-            drained.push(h.drain(|m| channels.health(m)));
-        }
-        for d in drained.iter().flatten() {
-            lost += d.lost;
+            lost += h.drain(|m| channels.health(m)).map_or(0, |d| d.lost);
         }
         if reporter.due() {
             let now = now_monotonic_ns();

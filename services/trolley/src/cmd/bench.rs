@@ -443,7 +443,8 @@ pub fn run_pipeline(args: &PipelineArgs) -> anyhow::Result<PipelineReport> {
                             }
                         });
                         while let Ok((seq, age_s)) = x.reads.try_recv() {
-                            if let Some(pz) = published.iter().find(|p| p.header.seq == seq) {
+                            // Newest first: the listener reads what was just published.
+                            if let Some(pz) = published.iter().rev().find(|p| p.header.seq == seq) {
                                 let read_ns = pz.header.host_mono_ns + (age_s * 1e9) as u64;
                                 account(pz, read_ns);
                             }
