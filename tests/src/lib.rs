@@ -27,6 +27,33 @@ pub fn workspace_bin(name: &str) -> PathBuf {
     path
 }
 
+/// The repository's root.
+pub fn repo() -> PathBuf {
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+/// The Python of a venv `target/test-venvs/<name>` with `packages` installed (made once, pip
+/// run once per test process: fast when everything is there already).
+pub fn python_venv(name: &str, packages: &[&str]) -> PathBuf {
+    let venv = repo().join("target/test-venvs").join(name);
+    let py = venv.join("bin/python");
+    if !py.exists() {
+        let st = Command::new("python3")
+            .args(["-m", "venv"])
+            .arg(&venv)
+            .status()
+            .expect("python3");
+        assert!(st.success(), "python3 -m venv {}", venv.display());
+    }
+    let st = Command::new(&py)
+        .args(["-m", "pip", "install", "-q", "--disable-pip-version-check"])
+        .args(packages)
+        .status()
+        .expect("pip");
+    assert!(st.success(), "pip install {packages:?}");
+    py
+}
+
 /// A child process whose stdout lines arrive on a channel; killed on drop.
 pub struct Proc {
     /// The child.

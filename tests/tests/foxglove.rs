@@ -10,34 +10,12 @@ use std::process::Command;
 use std::sync::OnceLock;
 use std::time::{Duration, Instant};
 use trolley_tests::live::LiveDrive;
-use trolley_tests::{Proc, workspace_bin};
-
-fn repo() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
-}
+use trolley_tests::{Proc, python_venv, repo, workspace_bin};
 
 /// A venv with the client's packages, made once under target/.
 fn python() -> &'static Path {
     static PY: OnceLock<PathBuf> = OnceLock::new();
-    PY.get_or_init(|| {
-        let venv = repo().join("target/test-venvs/foxglove");
-        let py = venv.join("bin/python");
-        if !py.exists() {
-            let st = Command::new("python3")
-                .args(["-m", "venv"])
-                .arg(&venv)
-                .status()
-                .unwrap();
-            assert!(st.success(), "python3 -m venv");
-        }
-        let st = Command::new(&py)
-            .args(["-m", "pip", "install", "-q", "--disable-pip-version-check"])
-            .args(["websockets>=12", "protobuf>=4"])
-            .status()
-            .unwrap();
-        assert!(st.success(), "pip install websockets protobuf");
-        py
-    })
+    PY.get_or_init(|| python_venv("foxglove", &["websockets>=12", "protobuf>=4"]))
 }
 
 fn free_port() -> u16 {

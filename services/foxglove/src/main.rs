@@ -17,10 +17,11 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Duration;
 use trolley_bus::health::{HealthReporter, RateMeter};
 use trolley_bus::process::{self, Shutdown, SystemdNotify, usage};
-use trolley_bus::wait::{self, Input as WaitInput};
-use trolley_bus::{Bus, Flow, ProcessName, Topic};
+use trolley_bus::wait;
+use trolley_bus::{Bus, Flow, ProcessName};
 use trolley_config::TrolleyConfig;
-use trolley_msgs::{GnssFix, Health, InsSolution, Pose, VehicleState, now_monotonic_ns};
+use trolley_msgs::{Pose, now_monotonic_ns};
+use trolley_viz::live::{Sink, Tap};
 use trolley_viz::{Channels, Mounts};
 
 /// Live view for Foxglove: a WebSocket server (foxglove.websocket.v1) over trolley's bus.
@@ -60,29 +61,28 @@ impl foxglove::websocket::ServerListener for ClientCounter {
     }
 }
 
-fn mounts(cfg: &TrolleyConfig) -> Mounts {
-    let e = &cfg.estimator;
-    Mounts {
-        frames: vec![
-            (
-                "gnss_a".into(),
-                [
-                    e.gnss_lever_arm_m[0],
-                    e.gnss_lever_arm_m[1],
-                    e.gnss_lever_arm_up_m,
-                ],
-            ),
-            (
-                "ins".into(),
-                [
-                    e.ins_lever_arm_m[0],
-                    e.ins_lever_arm_m[1],
-                    e.ins_lever_arm_up_m,
-                ],
-            ),
-            ("imu".into(), e.imu_lever_arm_m),
-        ],
-        ..Mounts::default()
+/// The channels, and the pose rate for the health topic.
+struct View {
+    channels: Channels,
+    pose_rate: RateMeter,
+}
+
+impl Sink for View {
+    fn pose(&mut self, p: &Pose) {
+        self.pose_rate.tick(now_monotonic_ns());
+        self.channels.pose(p);
+    }
+    fn gnss(&mut self, g: &trolley_msgs::GnssFix) {
+        self.channels.gnss(g);
+    }
+    fn ins(&mut self, i: &trolley_msgs::InsSolution) {
+        self.channels.ins(i);
+    }
+    fn vehicle(&mut self, v: &trolley_msgs::VehicleState) {
+        self.channels.vehicle(v);
+    }
+    fn health(&mut self, h: &trolley_msgs::Health) {
+        self.channels.health(h);
     }
 }
 
@@ -116,19 +116,10 @@ fn run(args: &Args) -> anyhow::Result<()> {
         })?;
     let shutdown = Shutdown::install().context("signal handlers")?;
     let bus = Bus::open("foxglove", &cfg.bus.domain())?;
-    let poses = bus.subscriber::<Pose>(Topic::Pose)?;
-    let gnss = bus.subscriber::<GnssFix>(Topic::Gnss)?;
-    let ins = bus.subscriber::<InsSolution>(Topic::Ins)?;
-    let vehicle = bus.subscriber::<VehicleState>(Topic::Vehicle)?;
-    let healths = ProcessName::ALL
-        .iter()
-        .filter(|p| **p != ProcessName::Foxglove)
-        .map(|p| bus.subscriber::<Health>(Topic::Health(*p)))
-        .collect::<Result<Vec<_>, _>>()?;
+    let tap = Tap::open(&bus, false, Some(ProcessName::Foxglove))?;
     let mut reporter = HealthReporter::new(&bus, ProcessName::Foxglove)?;
 
     let ctx = foxglove::Context::new();
-    let mut channels = Channels::new(&ctx, mounts(&cfg));
     let clients = Arc::new(ClientCounter::default());
     let server = foxglove::WebSocketServer::new()
         .name("trolley")
@@ -145,52 +136,21 @@ fn run(args: &Args) -> anyhow::Result<()> {
         compat::spawn(addr, inner).with_context(|| format!("listen on {addr}"))?;
     tracing::info!(url = %format!("ws://{bound}"), "serving");
 
-    let mut waits = vec![
-        WaitInput {
-            listener: poses.listener(),
-            deadline: None,
-        },
-        WaitInput {
-            listener: gnss.listener(),
-            deadline: None,
-        },
-        WaitInput {
-            listener: ins.listener(),
-            deadline: None,
-        },
-        WaitInput {
-            listener: vehicle.listener(),
-            deadline: None,
-        },
-    ];
-    waits.extend(healths.iter().map(|h| WaitInput {
-        listener: h.listener(),
-        deadline: None,
-    }));
-    let mut pose_rate = RateMeter::default();
-    let mut lost = 0u64;
+    let mut view = View {
+        channels: Channels::new(&ctx, Mounts::of(&cfg.estimator)),
+        pose_rate: RateMeter::default(),
+    };
     let mut sd = SystemdNotify::from_env();
     sd.ready();
+    let mut lost = 0u64;
+    let waits = tap.wait_inputs();
     wait::run(&waits, Some(Duration::from_secs(1)), &shutdown, |_| {
         sd.watchdog();
-        // Every input is drained on every wake; losses are summed without allocating.
-        let drained = [
-            poses.drain(|p| {
-                pose_rate.tick(now_monotonic_ns());
-                channels.pose(p);
-            }),
-            gnss.drain(|g| channels.gnss(g)),
-            ins.drain(|i| channels.ins(i)),
-            vehicle.drain(|v| channels.vehicle(v)),
-        ];
-        lost += drained.iter().flatten().map(|d| d.lost).sum::<u64>();
-        for h in &healths {
-            lost += h.drain(|m| channels.health(m)).map_or(0, |d| d.lost);
-        }
+        lost += tap.drain(&mut view);
         if reporter.due() {
             let now = now_monotonic_ns();
             let _ = reporter.publish(|h| {
-                h.set("pose_hz", pose_rate.rate_hz(now));
+                h.set("pose_hz", view.pose_rate.rate_hz(now));
                 h.set("clients", clients.connected.load(Ordering::Relaxed) as f64);
                 h.set(
                     "connections",
@@ -200,7 +160,7 @@ fn run(args: &Args) -> anyhow::Result<()> {
                     "subscriptions",
                     clients.subscriptions.load(Ordering::Relaxed) as f64,
                 );
-                h.set("messages_logged", channels.logged as f64);
+                h.set("messages_logged", view.channels.logged as f64);
                 h.set("lost_inputs", lost as f64);
                 h.set(
                     "bad_handshakes",

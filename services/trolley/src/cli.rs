@@ -1,8 +1,8 @@
 //! The `trolley` command line: the subcommands and their dispatch to `cmd/`.
 
 use crate::cmd::{
-    bench, calibrate, demo, echo, hz, pacmod_decode, plot, record, replay, sim, topics, tune,
-    vn300_decode,
+    bench, calibrate, demo, echo, export, hz, pacmod_decode, plot, record, replay, sim, topics,
+    tune, vn300_decode,
 };
 use clap::{Parser, Subcommand};
 use std::path::PathBuf;
@@ -43,6 +43,8 @@ enum Command {
     Calibrate(CalibrateCommand),
     /// Run the estimator over recorded captures (offline, deterministic).
     Replay(replay::ReplayArgs),
+    /// Write recorded captures as MCAP (Foxglove schemas and the raw inputs, or ROS 2 CDR).
+    Export(export::ExportArgs),
     /// Fit the estimator's noise parameters to a recorded drive (no truth needed).
     Tune(tune::TuneArgs),
     /// Run a trolley service (trolley-vn300, trolley-pacmod, trolley-estimator) in this process.
@@ -142,6 +144,7 @@ pub fn main(argv: Vec<String>) -> i32 {
             .map_err(anyhow::Error::from)
             .and_then(|s| sim::run(&a, &config.bus.domain(), &s)),
         Command::Replay(a) => replay(&config, &a),
+        Command::Export(a) => export(&config, &a),
         Command::Tune(a) => match tune(&config, &a) {
             Ok(code) => return code,
             Err(e) => Err(e),
@@ -161,7 +164,7 @@ pub fn main(argv: Vec<String>) -> i32 {
                 bench::print(&r);
             }
         }),
-        Command::Record(a) => record::run(&a, &config.bus.domain()),
+        Command::Record(a) => record::run(&a, &config),
         Command::Plot(a) => plot::run(&a),
         Command::BenchHop(a) => bench::hop_publisher(&a, &config.bus.domain()),
         Command::DemoConsumer(a) => demo::consume(&a, &config.bus.domain()),
@@ -180,6 +183,15 @@ fn replay(config: &TrolleyConfig, a: &replay::ReplayArgs) -> anyhow::Result<()> 
         .map_err(process::usage)?;
     config.vehicle.validate().map_err(process::usage)?;
     replay::run(a, fusion, config.vehicle_config(), &config.bus.domain())
+}
+
+fn export(config: &TrolleyConfig, a: &export::ExportArgs) -> anyhow::Result<()> {
+    let mut fusion = config.estimator.clone();
+    fusion
+        .apply_flags(a.mode.as_deref(), None)
+        .map_err(process::usage)?;
+    config.vehicle.validate().map_err(process::usage)?;
+    export::run(a, fusion, config.vehicle_config())
 }
 
 fn tune(config: &TrolleyConfig, a: &tune::TuneArgs) -> anyhow::Result<i32> {

@@ -526,6 +526,17 @@ impl FusionConfig {
 }
 
 impl FusionConfig {
+    /// The sensors' mounts as frames for a viewer: `(frame, [x, y, z])`, m FLU from the
+    /// reference point — `gnss_a` (primary antenna), `ins` (the INS output point), `imu`.
+    pub fn mounts(&self) -> [(&'static str, [f64; 3]); 3] {
+        let (g, i) = (self.gnss_lever_arm_m, self.ins_lever_arm_m);
+        [
+            ("gnss_a", [g[0], g[1], self.gnss_lever_arm_up_m]),
+            ("ins", [i[0], i[1], self.ins_lever_arm_up_m]),
+            ("imu", self.imu_lever_arm_m),
+        ]
+    }
+
     /// Applies the `--mode` and `--dimensions` flags of `trolley-estimator` and `trolley
     /// replay`, then validates; errors name the flag that set a bad value.
     pub fn apply_flags(

@@ -40,6 +40,20 @@ pub struct Mounts {
     pub footprint: [f64; 4],
 }
 
+impl Mounts {
+    /// The mounts of an estimator configuration's lever arms, with the default footprint.
+    pub fn of(cfg: &trolley_fusion::FusionConfig) -> Self {
+        Mounts {
+            frames: cfg
+                .mounts()
+                .iter()
+                .map(|(f, xyz)| (f.to_string(), *xyz))
+                .collect(),
+            ..Mounts::default()
+        }
+    }
+}
+
 impl Default for Mounts {
     /// A six-seat golf cart: 3.6 × 1.4 × 1.9 m, 0.6 m behind the rear axle.
     fn default() -> Self {

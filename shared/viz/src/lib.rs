@@ -4,7 +4,11 @@
 //!   `foxglove.LocationFix` with covariance, `foxglove.FrameTransforms`, `foxglove.SceneUpdate`),
 //!   pure, unit-tested;
 //! * [`Channels`]: the channel table of `interfaces.md` ("Foxglove") in one Foxglove context, so
-//!   that a live WebSocket server and an MCAP writer see exactly the same topics and schemas.
+//!   that a live WebSocket server and an MCAP writer see exactly the same topics and schemas;
+//! * [`raw`]: the raw inputs of a drive (serial chunks, CAN frames, record events) as MCAP
+//!   channels that a replay reads back;
+//! * [`ros2`]: the same data as ROS 2 messages in CDR, for `--profile ros2` files;
+//! * `live` (feature `bus`): the bus subscriptions that feed the channels.
 //!
 //! Frames: `map` is the estimator's ENU frame (x east, y north, z up, origin the datum);
 //! `base_link` the cart's reference point (rear-axle centre), FLU; the sensors' mounts are
@@ -12,5 +16,11 @@
 
 mod channels;
 pub mod convert;
+#[cfg(feature = "bus")]
+pub mod live;
+pub mod raw;
+pub mod ros2;
+mod sink;
 
 pub use channels::{Channels, Mounts, topics};
+pub use sink::Sink;

@@ -4,8 +4,7 @@
 //! `trolley replay`, `trolley calibrate` and the demo.
 
 use super::files::{check_strict, open_input, report_skipped};
-use std::fs::File;
-use std::io::{BufReader, Chain, Cursor};
+use std::io::{BufReader, Chain, Cursor, Read};
 use std::path::{Path, PathBuf};
 use trolley_bus::process::usage;
 use trolley_capture::serial::Format;
@@ -38,12 +37,13 @@ impl ReadArgs {
     }
 }
 
-type VnReader = BufReader<Chain<Cursor<Vec<u8>>, File>>;
+type Source = Box<dyn Read>;
+type VnReader = BufReader<Chain<Cursor<Vec<u8>>, Source>>;
 
-/// The drive's files, opened.
+/// The drive's files, opened: each stream with the flag and path that name it in messages.
 pub struct Captures {
-    vn300: Option<(PathBuf, Vn300Inputs<VnReader>)>,
-    can: Option<(PathBuf, CanInputs<BufReader<File>>)>,
+    vn300: Option<(&'static str, PathBuf, Vn300Inputs<VnReader>)>,
+    can: Option<(&'static str, PathBuf, CanInputs<BufReader<Source>>)>,
     strict: bool,
 }
 
@@ -78,37 +78,76 @@ impl Captures {
     ) -> anyhow::Result<Self> {
         let format = read.format()?;
         let vn300 = match vn300 {
-            Some(p) => {
-                let f = open_input("--vn300", p)?;
-                let s = Vn300Inputs::open(f, format, read.strict).map_err(|e| {
-                    usage(anyhow::Error::from(e).context(format!("--vn300 {}", p.display())))
-                })?;
-                Some((p.to_path_buf(), s))
-            }
+            Some(p) => Some(("--vn300", p, Box::new(open_input("--vn300", p)?) as Source)),
             None => None,
         };
         let can = match can {
-            Some(p) => {
-                let f = open_input("--can", p)?;
-                Some((
-                    p.to_path_buf(),
-                    CanInputs::new(BufReader::with_capacity(1 << 16, f), vehicle, read.strict),
-                ))
+            Some(p) => Some(("--can", p, Box::new(open_input("--can", p)?) as Source)),
+            None => None,
+        };
+        Self::of_sources(vn300, can, format, read.strict, vehicle)
+    }
+
+    /// Opens the capture lines of an MCAP recording written by `trolley export` (its raw
+    /// VN-300 and CAN topics): the same inputs as the capture files it was made from.
+    pub fn open_mcap(path: &Path, read: &ReadArgs, vehicle: VehicleConfig) -> anyhow::Result<Self> {
+        use super::mcap_in::{self, Contents};
+        let Contents::Captures { vn300, can } = mcap_in::contents("--mcap", path)? else {
+            return Err(usage(anyhow::anyhow!(
+                "--mcap {}: a record of the live bus, not captures",
+                path.display()
+            )));
+        };
+        let raw = vn300 && mcap_in::vn300_is_raw("--mcap", path)?;
+        let vn300: Option<Source> = match (vn300, raw) {
+            (false, _) => None,
+            (true, false) => Some(Box::new(mcap_in::vn300_text("--mcap", path)?)),
+            (true, true) => Some(Box::new(mcap_in::vn300_bytes("--mcap", path)?)),
+        };
+        let can: Option<Source> = match can {
+            true => Some(Box::new(mcap_in::can_text("--mcap", path)?)),
+            false => None,
+        };
+        let format = if raw { Format::Raw } else { Format::Capture };
+        Self::of_sources(
+            vn300.map(|s| ("--mcap", path, s)),
+            can.map(|s| ("--mcap", path, s)),
+            format,
+            read.strict,
+            vehicle,
+        )
+    }
+
+    fn of_sources(
+        vn300: Option<(&'static str, &Path, Source)>,
+        can: Option<(&'static str, &Path, Source)>,
+        format: Format,
+        strict: bool,
+        vehicle: VehicleConfig,
+    ) -> anyhow::Result<Self> {
+        let vn300 = match vn300 {
+            Some((flag, p, f)) => {
+                let s = Vn300Inputs::open(f, format, strict).map_err(|e| {
+                    usage(anyhow::Error::from(e).context(format!("{flag} {}", p.display())))
+                })?;
+                Some((flag, p.to_path_buf(), s))
             }
             None => None,
         };
-        Ok(Captures {
-            vn300,
-            can,
-            strict: read.strict,
-        })
+        let can = can.map(|(flag, p, f)| {
+            let inputs = CanInputs::new(BufReader::with_capacity(1 << 16, f), vehicle, strict);
+            (flag, p.to_path_buf(), inputs)
+        });
+        Ok(Captures { vn300, can, strict })
     }
 
     /// The input files' paths.
     pub fn paths(&self) -> Vec<&Path> {
-        let vn = self.vn300.as_ref().map(|v| v.0.as_path());
-        let can = self.can.as_ref().map(|c| c.0.as_path());
-        vn.into_iter().chain(can).collect()
+        let vn = self.vn300.as_ref().map(|v| v.1.as_path());
+        let can = self.can.as_ref().map(|c| c.1.as_path());
+        let mut paths: Vec<&Path> = vn.into_iter().chain(can).collect();
+        paths.dedup();
+        paths
     }
 
     /// The inputs of both files in `order`. Refuses (bad usage) two files whose clocks cannot
@@ -116,15 +155,15 @@ impl Captures {
     /// candump log (the host's clock), naming both.
     pub fn ordered<'a>(&'a mut self, order: Order<'a>) -> anyhow::Result<Ordered<'a>> {
         let mut streams: Vec<Stream<'a>> = Vec::new();
-        if let Some((p, s)) = self.vn300.as_mut() {
+        if let Some((flag, p, s)) = self.vn300.as_mut() {
             let clock = match s.format() {
                 Format::Raw => "the sensor's clock (raw binary)",
                 _ => "the host's clock",
             };
-            streams.push(Stream::new(s, "--vn300", p.clone(), clock));
+            streams.push(Stream::new(s, flag, p.clone(), clock));
         }
-        if let Some((p, s)) = self.can.as_mut() {
-            streams.push(Stream::new(s, "--can", p.clone(), "the host's clock"));
+        if let Some((flag, p, s)) = self.can.as_mut() {
+            streams.push(Stream::new(s, flag, p.clone(), "the host's clock"));
         }
         let mut o = Ordered {
             streams,
@@ -165,38 +204,52 @@ impl Captures {
     /// file could not be read to its end, when `--strict` meets a bad line, or when nothing
     /// valid was read at all.
     pub fn finish(&mut self) -> anyhow::Result<Summary> {
+        self.finish_reporting(true)
+    }
+
+    /// [`Captures::finish`] for a second read of the same files: the same errors, nothing
+    /// reported twice on stderr.
+    pub fn finish_quietly(&mut self) -> anyhow::Result<Summary> {
+        self.finish_reporting(false)
+    }
+
+    fn finish_reporting(&mut self, report: bool) -> anyhow::Result<Summary> {
         let mut summary = Summary::default();
-        if let Some((p, s)) = self.vn300.as_mut() {
+        if let Some((flag, p, s)) = self.vn300.as_mut() {
             if let Some(e) = s.take_io_error() {
-                return Err(anyhow::Error::from(e).context(format!("--vn300 {}", p.display())));
+                return Err(anyhow::Error::from(e).context(format!("{flag} {}", p.display())));
             }
-            report_skipped("--vn300", p, &s.stats.skipped);
-            if s.stats.packets_refused > 0 {
+            if report {
+                report_skipped(flag, p, &s.stats.skipped);
+            }
+            if report && s.stats.packets_refused > 0 {
                 eprintln!(
-                    "--vn300 {}: {} packets refused for their time stamps",
+                    "{flag} {}: {} packets refused for their time stamps",
                     p.display(),
                     s.stats.packets_refused
                 );
             }
             if self.strict {
-                check_strict("--vn300", p, &s.stats.skipped)?;
+                check_strict(flag, p, &s.stats.skipped)?;
             }
             summary.vn300 = Some(s.stats.clone());
         }
-        if let Some((p, s)) = self.can.as_mut() {
+        if let Some((flag, p, s)) = self.can.as_mut() {
             if let Some(e) = s.take_io_error() {
-                return Err(anyhow::Error::from(e).context(format!("--can {}", p.display())));
+                return Err(anyhow::Error::from(e).context(format!("{flag} {}", p.display())));
             }
-            report_skipped("--can", p, &s.stats.skipped);
-            if s.stats.backwards > 0 {
+            if report {
+                report_skipped(flag, p, &s.stats.skipped);
+            }
+            if report && s.stats.backwards > 0 {
                 eprintln!(
-                    "--can {}: warning: {} frames stamped earlier than the one before (kept, ordered by time)",
+                    "{flag} {}: warning: {} frames stamped earlier than the one before (kept, ordered by time)",
                     p.display(),
                     s.stats.backwards
                 );
             }
             if self.strict {
-                check_strict("--can", p, &s.stats.skipped)?;
+                check_strict(flag, p, &s.stats.skipped)?;
             }
             summary.can = Some(s.stats.clone());
         }

@@ -225,6 +225,24 @@ fn announce_domain(domain: &BusConfig, out: &Path) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// `DIR/demo.mcap`: the run's captures exported (raw inputs, sensors, the replay's poses with
+/// the demo's estimator configuration), to open in Foxglove.
+fn write_mcap(out: &Path, fusion: &FusionConfig) -> anyhow::Result<()> {
+    use super::mcap_out::{McapOut, Profile};
+    let (vn300, can) = (out.join("vn300.cap"), out.join("pacmod.log"));
+    let mcap = McapOut::create("--out", &out.join("demo.mcap"), &[], Profile::Foxglove)?;
+    super::export::export(
+        Some(&vn300),
+        Some(&can),
+        &super::captures::ReadArgs::default(),
+        Profile::Foxglove,
+        fusion.clone(),
+        VehicleConfig::default(),
+        &mcap,
+    )?;
+    mcap.finish()
+}
+
 /// Runs the demo.
 pub fn run(args: &DemoArgs) -> anyhow::Result<()> {
     super::checks::seconds("--seconds", args.seconds, super::checks::DAY_S)?;
@@ -418,5 +436,6 @@ pub fn run(args: &DemoArgs) -> anyhow::Result<()> {
         );
         std::fs::write(out.join(file), &raw)?;
     }
+    write_mcap(out, &fusion)?;
     crate::report::report(out, args.seconds, est_health.as_ref())
 }

@@ -46,6 +46,18 @@ fn same_file(a: &Path, b: &Path) -> bool {
     }
 }
 
+/// Refuses (bad usage) an output `path` of `flag` that is one of `inputs`.
+pub fn refuse_input(flag: &str, path: &Path, inputs: &[&Path]) -> anyhow::Result<()> {
+    match inputs.iter().find(|i| same_file(path, i)) {
+        Some(i) => Err(usage(anyhow::anyhow!(
+            "{flag} {}: is the input {} (it would be overwritten)",
+            path.display(),
+            i.display()
+        ))),
+        None => Ok(()),
+    }
+}
+
 /// A file a command writes: buffered, and its write errors say what had been written.
 pub struct Output {
     flag: &'static str,
@@ -59,13 +71,7 @@ impl Output {
     /// Creates the output of `flag` at `path`, refusing (bad usage) a path that is one of
     /// `inputs`.
     pub fn create(flag: &'static str, path: &Path, inputs: &[&Path]) -> anyhow::Result<Self> {
-        if let Some(i) = inputs.iter().find(|i| same_file(path, i)) {
-            return Err(usage(anyhow::anyhow!(
-                "{flag} {}: is the input {} (it would be overwritten)",
-                path.display(),
-                i.display()
-            )));
-        }
+        refuse_input(flag, path, inputs)?;
         let f = File::create(path)
             .with_context(|| format!("{flag} {}", path.display()))
             .map_err(usage)?;

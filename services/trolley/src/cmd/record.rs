@@ -1,25 +1,40 @@
-//! `trolley record --out FILE [--seconds S]`: a recording of the live bus — every IMU sample,
-//! GNSS fix, INS solution and vehicle state in the order this process received them, and the
-//! publication instant of every pose the live estimator published — in the estimator's record
-//! format (`trolley_ingest::record`). `trolley replay --record FILE` runs the estimator over
-//! it; its poses match the live ones closely but not bit for bit, because this process and
-//! the estimator see the inputs interleave differently (the estimator's own `--record` is the
-//! exact one).
+//! `trolley record --out FILE | --mcap FILE [--seconds S]`: a recording of the live bus.
+//!
+//! * `--out`: every IMU sample, GNSS fix, INS solution and vehicle state in the order this
+//!   process received them, and the publication instant of every pose the live estimator
+//!   published — in the estimator's record format (`trolley_ingest::record`).
+//! * `--mcap`: the same record events on `/trolley/record`, plus the live view's channels
+//!   (pose, fix, GNSS, INS, transforms, footprint, vehicle, every health topic) with
+//!   Foxglove's schemas.
+//!
+//! `trolley replay --record FILE` / `--mcap FILE` runs the estimator over either; its poses
+//! match the live ones closely but not bit for bit, because this process and the estimator see
+//! the inputs interleave differently (the estimator's own `--record` is the exact one).
 
+use super::files::Output;
+use super::mcap_out::{McapOut, Profile};
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
-use trolley_bus::process::Shutdown;
-use trolley_bus::wait::{self, Input as WaitInput};
-use trolley_bus::{Bus, BusConfig, Flow, Topic};
+use trolley_bus::process::{Shutdown, usage};
+use trolley_bus::wait;
+use trolley_bus::{Bus, Flow};
+use trolley_config::TrolleyConfig;
 use trolley_ingest::record::{Event, RECORD_MAGIC};
-use trolley_msgs::{GnssFix, ImuSample, InsSolution, Pose, VehicleState};
+use trolley_msgs::{GnssFix, Health, ImuSample, InsSolution, Pose, VehicleState};
+use trolley_viz::live::Tap;
+use trolley_viz::raw::RawChannels;
+use trolley_viz::{Channels, Mounts, Sink};
 
 /// Arguments of `trolley record`.
 #[derive(clap::Args, Debug, Clone)]
+#[command(group = clap::ArgGroup::new("to").required(true).multiple(true).args(["out", "mcap"]))]
 pub struct RecordArgs {
     /// Record file to write (JSON Lines).
     #[arg(long, value_name = "FILE")]
-    pub out: PathBuf,
+    pub out: Option<PathBuf>,
+    /// MCAP file to write (the record events and the live view's channels).
+    #[arg(long, value_name = "FILE")]
+    pub mcap: Option<PathBuf>,
     /// Stop after this many seconds (default: until Ctrl-C).
     #[arg(long)]
     pub seconds: Option<f64>,
@@ -37,67 +52,144 @@ fn publish_event(p: &Pose) -> Event {
     }
 }
 
+/// Where the recording goes: the record file, the MCAP file's channels, or both.
+struct Recorder {
+    out: Option<Output>,
+    mcap: Option<(Channels, RawChannels)>,
+    /// IMU, GNSS, INS, vehicle, poses recorded.
+    counts: [u64; 5],
+    failed: Option<anyhow::Error>,
+}
+
+impl Recorder {
+    /// Records `ev` (of kind `k`); in the MCAP file at the time it was recorded.
+    fn event(&mut self, k: usize, ev: Event) {
+        if self.failed.is_some() {
+            return;
+        }
+        self.counts[k] += 1;
+        let line = ev.to_line();
+        if let Some(out) = &mut self.out
+            && let Err(e) = out.line(&line)
+        {
+            self.failed = Some(e);
+        }
+        if let Some((_, raw)) = &mut self.mcap {
+            raw.record(&line, trolley_msgs::now_realtime_ns());
+        }
+    }
+
+    fn view(&mut self) -> Option<&mut Channels> {
+        self.mcap.as_mut().map(|(c, _)| c)
+    }
+}
+
+impl Sink for Recorder {
+    fn imu(&mut self, m: &ImuSample) {
+        self.event(0, Event::Imu(*m));
+    }
+    fn gnss(&mut self, g: &GnssFix) {
+        self.event(1, Event::Gnss(*g));
+        if let Some(v) = self.view() {
+            v.gnss(g);
+        }
+    }
+    fn ins(&mut self, i: &InsSolution) {
+        self.event(2, Event::Ins(*i));
+        if let Some(v) = self.view() {
+            v.ins(i);
+        }
+    }
+    fn vehicle(&mut self, m: &VehicleState) {
+        self.event(3, Event::Vehicle(*m));
+        if let Some(v) = self.view() {
+            v.vehicle(m);
+        }
+    }
+    fn pose(&mut self, p: &Pose) {
+        self.event(4, publish_event(p));
+        if let Some(v) = self.view() {
+            v.pose(p);
+        }
+    }
+    fn health(&mut self, h: &Health) {
+        if let Some(v) = self.view() {
+            v.health(h);
+        }
+    }
+}
+
 /// Records until `--seconds` or SIGINT/SIGTERM; prints what it wrote.
-pub fn run(args: &RecordArgs, bus_cfg: &BusConfig) -> anyhow::Result<()> {
+pub fn run(args: &RecordArgs, config: &TrolleyConfig) -> anyhow::Result<()> {
     let duration = args
         .seconds
         .map(|s| super::checks::seconds("--seconds", s, super::checks::YEAR_S))
         .transpose()?;
+    if args.out.is_some() && args.out == args.mcap {
+        return Err(usage(anyhow::anyhow!(
+            "--out and --mcap name the same file"
+        )));
+    }
     let shutdown = Shutdown::install()?;
-    let bus = Bus::open("recorder", bus_cfg)?;
-    let imu = bus.subscriber::<ImuSample>(Topic::Imu)?;
-    let gnss = bus.subscriber::<GnssFix>(Topic::Gnss)?;
-    let ins = bus.subscriber::<InsSolution>(Topic::Ins)?;
-    let vehicle = bus.subscriber::<VehicleState>(Topic::Vehicle)?;
-    let poses = bus.subscriber::<Pose>(Topic::Pose)?;
-    let mut w = super::files::Output::create("--out", &args.out, &[])?;
-    w.line(RECORD_MAGIC)?;
-    let inputs = [
-        imu.listener(),
-        gnss.listener(),
-        ins.listener(),
-        vehicle.listener(),
-        poses.listener(),
-    ]
-    .map(|listener| WaitInput {
-        listener,
-        deadline: None,
-    });
-    let end = duration.map(|d| Instant::now() + d);
-    let mut counts = [0u64; 5];
-    let failed: std::cell::RefCell<Option<anyhow::Error>> = Default::default();
-    let mut put = |w: &mut super::files::Output, k: usize, ev: Event| {
-        if failed.borrow().is_none() {
-            counts[k] += 1;
-            if let Err(e) = w.line(&ev.to_line()) {
-                *failed.borrow_mut() = Some(e);
-            }
+    let bus = Bus::open("recorder", &config.bus.domain())?;
+    let tap = Tap::open(&bus, true, None)?;
+    let out = match &args.out {
+        Some(p) => {
+            let mut w = Output::create("--out", p, &[])?;
+            w.line(RECORD_MAGIC)?;
+            Some(w)
         }
+        None => None,
     };
-    wait::run(&inputs, Some(Duration::from_millis(100)), &shutdown, |_| {
-        let _ = imu.drain(|m| put(&mut w, 0, Event::Imu(*m)));
-        let _ = vehicle.drain(|m| put(&mut w, 3, Event::Vehicle(*m)));
-        let _ = ins.drain(|m| put(&mut w, 2, Event::Ins(*m)));
-        let _ = gnss.drain(|m| put(&mut w, 1, Event::Gnss(*m)));
-        let _ = poses.drain(|p| put(&mut w, 4, publish_event(p)));
-        if failed.borrow().is_some() || end.is_some_and(|e| Instant::now() >= e) {
+    let mcap = match &args.mcap {
+        Some(p) => Some(McapOut::create("--mcap", p, &[], Profile::Foxglove)?),
+        None => None,
+    };
+    let mut rec = Recorder {
+        out,
+        mcap: mcap.as_ref().map(|m| {
+            (
+                Channels::new(&m.ctx, Mounts::of(&config.estimator)),
+                RawChannels::new(&m.ctx),
+            )
+        }),
+        counts: [0; 5],
+        failed: None,
+    };
+    let end = duration.map(|d| Instant::now() + d);
+    let waits = tap.wait_inputs();
+    wait::run(&waits, Some(Duration::from_millis(100)), &shutdown, |_| {
+        tap.drain(&mut rec);
+        if rec.failed.is_some() || end.is_some_and(|e| Instant::now() >= e) {
             Flow::Stop
         } else {
             Flow::Continue
         }
     })?;
-    if let Some(e) = failed.into_inner() {
+    if let Some(e) = rec.failed.take() {
         return Err(e);
     }
-    w.finish()?;
+    drop(rec.mcap.take());
+    if let Some(m) = mcap {
+        m.finish()?;
+    }
+    if let Some(w) = rec.out.take() {
+        w.finish()?;
+    }
+    let c = rec.counts;
+    let to: Vec<String> = [&args.out, &args.mcap]
+        .into_iter()
+        .flatten()
+        .map(|p| p.display().to_string())
+        .collect();
     eprintln!(
         "recorded {} IMU, {} GNSS, {} INS, {} vehicle, {} poses → {}",
-        counts[0],
-        counts[1],
-        counts[2],
-        counts[3],
-        counts[4],
-        args.out.display()
+        c[0],
+        c[1],
+        c[2],
+        c[3],
+        c[4],
+        to.join(" and ")
     );
     Ok(())
 }

@@ -74,6 +74,10 @@ pub struct ReplayArgs {
     /// filter took them and its publication instants; reproduces the live poses exactly.
     #[arg(long, value_name = "FILE", conflicts_with_all = ["vn300", "can"])]
     pub record: Option<PathBuf>,
+    /// An MCAP recording: from `trolley export` (its capture lines: the same poses as the
+    /// captures it was made from) or `trolley record --mcap` (the live bus's inputs).
+    #[arg(long, value_name = "FILE", conflicts_with_all = ["vn300", "can", "record"])]
+    pub mcap: Option<PathBuf>,
     /// After writing `--out`, also publish the captures' inputs on the drivers' topics at
     /// their recorded pace (restamped to this host's clocks), so that a live
     /// `trolley-estimator` and every other subscriber see the drive as if live. Ctrl-C stops.
@@ -99,8 +103,19 @@ pub fn replay_rows(
     cfg: FusionConfig,
     mut row: impl FnMut(&str) -> anyhow::Result<()>,
 ) -> anyhow::Result<u64> {
-    let mut est = Estimator::new(cfg);
     row(POSES_HEADER)?;
+    replay_poses(inputs, cfg, |t, p| row(&pose_row(t as f64 * 1e-9, p)))
+}
+
+/// Runs the estimator over `inputs` (in replay order) and hands `pose` each pose of the
+/// replay: one per 10 ms of data time (`t` ns, host time base of the captures) from the first
+/// input to the last, none through gaps of more than 10 s. Returns the inputs pushed.
+pub fn replay_poses(
+    inputs: impl Iterator<Item = Input>,
+    cfg: FusionConfig,
+    mut pose: impl FnMut(u64, &Pose) -> anyhow::Result<()>,
+) -> anyhow::Result<u64> {
+    let mut est = Estimator::new(cfg);
     let mut next: Option<u64> = None;
     let mut last: Option<u64> = None;
     let mut pushed = 0;
@@ -111,7 +126,7 @@ pub fn replay_rows(
         } else if let Some(mut n) = next {
             while n <= t {
                 if let Some(p) = est.pose_at(n) {
-                    row(&pose_row(n as f64 * 1e-9, &p))?;
+                    pose(n, &p)?;
                 }
                 n += STEP_NS;
             }
@@ -208,6 +223,52 @@ pub fn replay_record(text: &str, cfg: FusionConfig) -> anyhow::Result<String> {
     Ok(out)
 }
 
+/// The captures of `--mcap` or `--vn300`/`--can`.
+fn open_captures(args: &ReplayArgs, vehicle: VehicleConfig) -> anyhow::Result<Captures> {
+    match &args.mcap {
+        Some(path) => Captures::open_mcap(path, &args.read, vehicle),
+        None if args.vn300.is_none() && args.can.is_none() => Err(usage(anyhow::anyhow!(
+            "give --vn300 and/or --can, --record or --mcap"
+        ))),
+        None => Captures::open(
+            args.vn300.as_deref(),
+            args.can.as_deref(),
+            &args.read,
+            vehicle,
+        ),
+    }
+}
+
+/// Replays the record text `f` (of `flag path`) into `--out`.
+fn replay_record_file(
+    args: &ReplayArgs,
+    cfg: FusionConfig,
+    flag: &str,
+    path: &Path,
+    f: impl std::io::Read,
+) -> anyhow::Result<()> {
+    let mut out = Output::create("--out", &args.out, &[path])?;
+    let mut lines = LineReader::new(BufReader::with_capacity(1 << 16, f));
+    let mut skipped = Skipped::default();
+    let events = replay_record_rows(&mut lines, cfg, &mut skipped, |r| out.line(r))?;
+    if let Some(e) = lines.take_io_error() {
+        return Err(anyhow::Error::from(e).context(format!("{flag} {}", path.display())));
+    }
+    report_skipped(flag, path, &skipped);
+    if args.read.strict {
+        super::files::check_strict(flag, path, &skipped)?;
+    }
+    let rows = out.finish()?;
+    if events == 0 {
+        anyhow::bail!("{flag} {}: nothing valid was read", path.display());
+    }
+    eprintln!(
+        "replayed {events} record events, {} poses",
+        rows.saturating_sub(1)
+    );
+    Ok(())
+}
+
 /// Runs the command (`bus`: where `--realtime` publishes).
 pub fn run(
     args: &ReplayArgs,
@@ -217,38 +278,15 @@ pub fn run(
 ) -> anyhow::Result<()> {
     if let Some(path) = &args.record {
         let f = open_input("--record", path)?;
-        let mut out = Output::create("--out", &args.out, &[path])?;
-        let mut lines = LineReader::new(BufReader::with_capacity(1 << 16, f));
-        let mut skipped = Skipped::default();
-        let events = replay_record_rows(&mut lines, cfg, &mut skipped, |r| out.line(r))?;
-        if let Some(e) = lines.take_io_error() {
-            return Err(anyhow::Error::from(e).context(format!("--record {}", path.display())));
-        }
-        report_skipped("--record", path, &skipped);
-        if args.read.strict {
-            super::files::check_strict("--record", path, &skipped)?;
-        }
-        let rows = out.finish()?;
-        if events == 0 {
-            anyhow::bail!("--record {}: nothing valid was read", path.display());
-        }
-        eprintln!(
-            "replayed {events} record events, {} poses",
-            rows.saturating_sub(1)
-        );
-        return Ok(());
+        return replay_record_file(args, cfg, "--record", path, f);
     }
-    if args.vn300.is_none() && args.can.is_none() {
-        return Err(usage(anyhow::anyhow!(
-            "give --vn300 and/or --can, or --record"
-        )));
+    if let Some(path) = &args.mcap
+        && super::mcap_in::contents("--mcap", path)? == super::mcap_in::Contents::Record
+    {
+        let text = super::mcap_in::record_text("--mcap", path)?;
+        return replay_record_file(args, cfg, "--mcap", path, text);
     }
-    let mut caps = Captures::open(
-        args.vn300.as_deref(),
-        args.can.as_deref(),
-        &args.read,
-        vehicle.clone(),
-    )?;
+    let mut caps = open_captures(args, vehicle.clone())?;
     let mut out = Output::create("--out", &args.out, &caps.paths())?;
     let pulled = {
         let mut ordered = caps.ordered(Order::Replay(&cfg))?;
@@ -260,12 +298,7 @@ pub fn run(
     eprintln!("replayed {pulled} inputs, {} poses", rows.saturating_sub(1));
     if args.realtime {
         let shutdown = trolley_bus::process::Shutdown::install()?;
-        let mut caps = Captures::open(
-            args.vn300.as_deref(),
-            args.can.as_deref(),
-            &args.read,
-            vehicle,
-        )?;
+        let mut caps = open_captures(args, vehicle)?;
         let sent = publish_realtime(caps.ordered(Order::Arrival)?, bus, &shutdown)?;
         eprintln!("published {sent} inputs in real time");
     }
