@@ -2,7 +2,8 @@
 //! GNSS, stays put at rest while the INS wanders, no input is lost between the processes; a
 //! replay of the demo's captures is deterministic and reproduces the demo's offline raw-mode
 //! result byte for byte; the estimator's record of the live run replays to the live
-//! `poses.csv` byte for byte.
+//! `poses.csv` byte for byte, and so does its `demo.mcap` the raw-mode result; the figures
+//! have titles, axes and legends.
 
 use trolley_tests::workspace_bin;
 
@@ -197,6 +198,65 @@ fn demo_summary_and_replay() {
             replayed.lines().count(),
             consumed.lines().count()
         );
+    }
+    // demo.mcap carries the run's captures: replayed in raw mode it is the demo's raw pass.
+    let via_mcap = out.join("via_mcap.csv");
+    let st = std::process::Command::new(workspace_bin("trolley"))
+        .args([
+            "--config",
+            out.join("estimator.toml").to_str().unwrap(),
+            "replay",
+            "--mode",
+            "raw",
+            "--mcap",
+            out.join("demo.mcap").to_str().unwrap(),
+            "--out",
+            via_mcap.to_str().unwrap(),
+        ])
+        .status()
+        .unwrap();
+    assert!(st.success());
+    assert!(
+        std::fs::read(&via_mcap).unwrap() == a,
+        "replay of demo.mcap differs from the demo's raw pass"
+    );
+    // The figures people read: titles, axes with units, legends.
+    for (file, texts) in [
+        (
+            "trajectory.svg",
+            &[
+                "Trajectory",
+                "east [m]",
+                "north [m]",
+                "truth",
+                "GNSS fixes",
+                "VN-300 INS",
+            ][..],
+        ),
+        (
+            "error.svg",
+            &[
+                "Horizontal error",
+                "time since start [s]",
+                "horizontal error [m]",
+                "fused (live)",
+            ][..],
+        ),
+        (
+            "latency.svg",
+            &[
+                "End-to-end latency",
+                "latency [µs]",
+                "fraction of poses",
+                "IMU",
+                "vehicle",
+            ][..],
+        ),
+    ] {
+        let svg = std::fs::read_to_string(out.join(file)).unwrap();
+        for t in texts {
+            assert!(svg.contains(t), "{file}: no {t:?}");
+        }
     }
     let head = String::from_utf8_lossy(&a[..200]).to_string();
     assert!(head.starts_with("t,lat,lon,alt,east,north,up,yaw,pitch,roll,v_east,v_north,v_up,yaw_rate,std_east,std_north,std_yaw,mode,flags\n"));

@@ -1,8 +1,9 @@
 //! The `trolley` CLI: the user's front door. [`cmd`] holds one module per command (the
 //! configuration file is `trolley-config`'s, the same as every process's); [`report`] the demo's
-//! summary against the truth; [`pty`] the pseudo-terminal the simulator's VN-300 talks through.
+//! summary against the truth; [`figures`] its pictures (SVG with text, PNG); [`pty`] the pseudo-terminal the simulator's VN-300 talks through.
 
 pub mod cli;
 pub mod cmd;
+pub mod figures;
 pub mod pty;
 pub mod report;

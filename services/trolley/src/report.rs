@@ -1,6 +1,9 @@
 //! The demo's summary: errors against the truth for raw GNSS, the INS and each fused mode,
-//! motion at rest, end-to-end latency; `summary.json`, a table, and `trajectory.png`.
+//! motion at rest, end-to-end latency; `summary.json`, a table, and the figures
+//! (`trajectory.png`, and with titles, axes and legends `trajectory.svg`, `error.svg`,
+//! `latency.svg`).
 
+use crate::figures::{self, Series, colors};
 use anyhow::Context;
 use std::path::Path;
 use trolley_msgs::Health;
@@ -166,7 +169,7 @@ fn j(x: f64) -> serde_json::Value {
     }
 }
 
-/// Writes `summary.json` and `trajectory.png` in `out`, prints the table.
+/// Writes `summary.json` and the figures in `out`, prints the table.
 pub fn report(out: &Path, seconds: f64, est_health: Option<&Health>) -> anyhow::Result<()> {
     let truth = load_truth(&out.join("truth.csv"))?;
     let t_start = truth.first().map_or(0.0, |r| r.t) + 3.0;
@@ -180,31 +183,38 @@ pub fn report(out: &Path, seconds: f64, est_health: Option<&Health>) -> anyhow::
         col(&sh, "north"),
         col(&sh, "error"),
     );
-    let sensor = |name: &str| -> (Vec<f64>, Track) {
+    let sensor = |name: &str| -> (Vec<(f64, f64)>, Track) {
         let sel: Vec<&Vec<String>> = srows
             .iter()
             .filter(|r| r.get(ssrc).is_some_and(|s| s == name) && num(r, st) >= t_start)
             .collect();
         (
-            sel.iter().map(|r| num(r, serr)).collect(),
+            sel.iter().map(|r| (num(r, st), num(r, serr))).collect(),
             sel.iter()
                 .map(|r| (num(r, st), num(r, se), num(r, sn)))
                 .collect(),
         )
     };
-    let (gnss_err, gnss_track) = sensor("gnss");
-    let (ins_err, ins_track) = sensor("ins");
+    let (gnss_err_t, gnss_track) = sensor("gnss");
+    let (ins_err_t, ins_track) = sensor("ins");
+    let values = |v: &[(f64, f64)]| -> Vec<f64> { v.iter().map(|p| p.1).collect() };
+    let (gnss_err, ins_err) = (values(&gnss_err_t), values(&ins_err_t));
     let fused = poses(&out.join("poses.csv"))?;
     let fused_raw = poses(&out.join("poses_raw.csv"))?;
     let fused_raw_3d = poses(&out.join("poses_raw_3d.csv"))?;
-    let errors = |track: &Track| -> Vec<f64> {
+    let errors_t = |track: &Track| -> Vec<(f64, f64)> {
         track
             .iter()
             .filter(|p| p.0 >= t_start)
-            .filter_map(|p| truth_at(&truth, p.0).map(|(e, n)| (p.1 - e).hypot(p.2 - n)))
+            .filter_map(|p| truth_at(&truth, p.0).map(|(e, n)| (p.0, (p.1 - e).hypot(p.2 - n))))
             .collect()
     };
-    let (fe, fre, f3e) = (errors(&fused), errors(&fused_raw), errors(&fused_raw_3d));
+    let (fe_t, fre_t) = (errors_t(&fused), errors_t(&fused_raw));
+    let (fe, fre, f3e) = (
+        values(&fe_t),
+        values(&fre_t),
+        values(&errors_t(&fused_raw_3d)),
+    );
     let ((g_rms, g_max), (i_rms, i_max), (f_rms, f_max), (r_rms, r_max), (r3_rms, r3_max)) = (
         stats(&gnss_err),
         stats(&ins_err),
@@ -289,73 +299,76 @@ pub fn report(out: &Path, seconds: f64, est_health: Option<&Health>) -> anyhow::
     );
     println!(" inputs lost between processes: {lost}; poses received: {received}");
     println!(
-        " wrote {}/{{poses.csv, poses_raw.csv, poses_raw_3d.csv, truth.csv, sensors.csv, vn300.cap, pacmod.log, summary.json, trajectory.png}}",
+        " wrote {}/{{poses.csv, poses_raw.csv, poses_raw_3d.csv, truth.csv, sensors.csv, vn300.cap, pacmod.log, demo.mcap, summary.json, trajectory.png, trajectory.svg, error.svg, latency.svg}}",
         out.display()
     );
-    plot(
-        &out.join("trajectory.png"),
-        &truth,
-        &gnss_track,
-        &ins_track,
-        &fused,
-        &fe,
+    let t0 = truth.first().map_or(0.0, |r| r.t);
+    let since =
+        |v: &[(f64, f64)]| -> Vec<(f64, f64)> { v.iter().map(|(t, e)| (t - t0, *e)).collect() };
+    let error_series = [
+        Series::dots("GNSS fixes", colors::GNSS, since(&gnss_err_t)),
+        Series::line("VN-300 INS", colors::INS, 1, since(&ins_err_t)),
+        Series::line("fused (raw mode, replay)", colors::OTHER, 1, since(&fre_t)),
+        Series::line("fused (live)", colors::FUSED, 2, since(&fe_t)),
+    ];
+    let map = map_series(&truth, &gnss_track, &ins_track, &fused);
+    for name in ["trajectory.png", "trajectory.svg"] {
+        figures::trajectory(&out.join(name), &map, &error_series[2..])
+            .map_err(|e| anyhow::anyhow!("{name}: {e}"))?;
+    }
+    figures::lines_svg(
+        &out.join("error.svg"),
+        &figures::Labels {
+            title: "Horizontal error against the truth",
+            x: "time since start [s]",
+            y: "horizontal error [m]",
+        },
+        &error_series,
+        true,
+        false,
     )
-    .map_err(|e| anyhow::anyhow!("trajectory.png: {e}"))?;
+    .map_err(|e| anyhow::anyhow!("error.svg: {e}"))?;
+    let latency_series: Vec<Series> = ["IMU", "GNSS", "INS", "vehicle"]
+        .iter()
+        .zip([colors::OTHER, colors::GNSS, colors::INS, colors::FUSED])
+        .enumerate()
+        .map(|(k, (name, color))| {
+            let v: Vec<f64> = samples.iter().filter(|s| s.0 == k).map(|s| s.1).collect();
+            Series::line(name, color, 2, figures::cdf(&v))
+        })
+        .filter(|s| !s.points.is_empty())
+        .collect();
+    figures::lines_svg(
+        &out.join("latency.svg"),
+        &figures::Labels {
+            title: "End-to-end latency: driver receipt → consumer holds the pose",
+            x: "latency [µs] (log)",
+            y: "fraction of poses",
+        },
+        &latency_series,
+        true,
+        true,
+    )
+    .map_err(|e| anyhow::anyhow!("latency.svg: {e}"))?;
     Ok(())
 }
 
-fn plot(
-    path: &Path,
-    truth: &[TruthRow],
-    gnss: &Track,
-    ins: &Track,
-    fused: &Track,
-    fused_err: &[f64],
-) -> Result<(), Box<dyn std::error::Error>> {
-    use plotters::prelude::*;
-    let root = BitMapBackend::new(path, (1000, 1100)).into_drawing_area();
-    root.fill(&WHITE)?;
-    let (map, err) = root.split_vertically(800);
-    let all = truth
-        .iter()
-        .map(|r| (r.e, r.n))
-        .chain(gnss.iter().map(|p| (p.1, p.2)));
-    let (mut x0, mut x1, mut y0, mut y1) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
-    for (x, y) in all {
-        (x0, x1, y0, y1) = (x0.min(x), x1.max(x), y0.min(y), y1.max(y));
+/// The map's series: the truth, the GNSS fixes, the INS, the fused track.
+fn map_series(truth: &[TruthRow], gnss: &Track, ins: &Track, fused: &Track) -> Vec<Series> {
+    let en = |t: &Track| -> Vec<(f64, f64)> { t.iter().map(|p| (p.1, p.2)).collect() };
+    let mut v = Vec::new();
+    if !truth.is_empty() {
+        let points = truth.iter().map(|r| (r.e, r.n)).collect();
+        v.push(Series::line("truth", colors::TRUTH, 3, points));
     }
-    let span = (x1 - x0).max(y1 - y0).max(10.0) * 0.55;
-    let (cx, cy) = ((x0 + x1) / 2.0, (y0 + y1) / 2.0);
-    let mut chart = ChartBuilder::on(&map)
-        .margin(20)
-        .build_cartesian_2d(cx - span..cx + span, cy - span * 0.8..cy + span * 0.8)?;
-    chart.draw_series(
-        gnss.iter()
-            .map(|p| Circle::new((p.1, p.2), 2, RED.filled())),
-    )?;
-    chart.draw_series(LineSeries::new(
-        ins.iter().map(|p| (p.1, p.2)),
-        BLUE.mix(0.6),
-    ))?;
-    chart.draw_series(LineSeries::new(
-        truth.iter().map(|r| (r.e, r.n)),
-        BLACK.stroke_width(3),
-    ))?;
-    chart.draw_series(LineSeries::new(
-        fused.iter().map(|p| (p.1, p.2)),
-        GREEN.stroke_width(2),
-    ))?;
-    let n = fused_err.len().max(1) as f64;
-    let ymax = fused_err.iter().copied().fold(1.0, f64::max);
-    let mut ec = ChartBuilder::on(&err)
-        .margin(20)
-        .build_cartesian_2d(0.0..n, 0.0..ymax)?;
-    ec.draw_series(LineSeries::new(
-        fused_err.iter().enumerate().map(|(i, e)| (i as f64, *e)),
-        GREEN.stroke_width(2),
-    ))?;
-    root.present()?;
-    Ok(())
+    if !gnss.is_empty() {
+        v.push(Series::dots("GNSS fixes", colors::GNSS, en(gnss)));
+    }
+    if !ins.is_empty() {
+        v.push(Series::line("VN-300 INS", colors::INS, 1, en(ins)));
+    }
+    v.push(Series::line("fused", colors::FUSED, 2, en(fused)));
+    v
 }
 
 /// `trolley plot`: the map-like plot of the demo for any `poses.csv` (fused green), with the
@@ -392,10 +405,12 @@ pub fn plot_files(
             }
         }
     }
-    let err: Vec<f64> = fused
+    let t0 = fused.first().map_or(0.0, |p| p.0);
+    let err: Vec<(f64, f64)> = fused
         .iter()
-        .filter_map(|p| truth_at(&truth, p.0).map(|(e, n)| (p.1 - e).hypot(p.2 - n)))
+        .filter_map(|p| truth_at(&truth, p.0).map(|(e, n)| (p.0 - t0, (p.1 - e).hypot(p.2 - n))))
         .collect();
-    plot(out, &truth, &gnss, &ins, &fused, &err)
+    let errors = [Series::line("fused", colors::FUSED, 2, err)];
+    figures::trajectory(out, &map_series(&truth, &gnss, &ins, &fused), &errors)
         .map_err(|e| anyhow::anyhow!("--out {}: {e}", out.display()))
 }

@@ -1,5 +1,6 @@
-//! `trolley plot --poses CSV [--truth CSV] [--sensors CSV] --out PNG`: the demo's map and error
-//! plot for any `poses.csv`.
+//! `trolley plot --poses CSV [--truth CSV] [--sensors CSV] --out FILE.svg|FILE.png`: the demo's
+//! map and error plot for any `poses.csv` — SVG with title, axes and legend, or PNG without
+//! text.
 
 /// Arguments of `trolley plot`.
 #[derive(clap::Args, Debug, Clone)]
@@ -13,8 +14,8 @@ pub struct PlotArgs {
     /// What GNSS and the INS said (`sensors.csv` of the simulator): red dots, blue line.
     #[arg(long, value_name = "CSV")]
     pub sensors: Option<std::path::PathBuf>,
-    /// The PNG to write.
-    #[arg(long, value_name = "FILE.png")]
+    /// The figure to write: `.svg` (title, axes with units, legend) or `.png` (no text).
+    #[arg(long, value_name = "FILE.svg|FILE.png")]
     pub out: std::path::PathBuf,
 }
 
