@@ -365,6 +365,33 @@ fn a_recording_of_the_live_bus_validates_and_replays() {
     assert!(count(&report, "/trolley/health/estimator") >= 2);
     assert_eq!(count(&report, "/tf"), 4 * poses);
 
+    // The shipped Foxglove layout shows only topics a recording (or the live view) has, and
+    // every panel it places is configured.
+    let layout: Value = serde_json::from_str(
+        &std::fs::read_to_string(repo().join("deploy/foxglove/trolley.layout.json")).unwrap(),
+    )
+    .unwrap();
+    let mut referenced = Vec::new();
+    layout_topics(&layout["configById"], &mut referenced);
+    assert!(referenced.len() >= 8, "{referenced:?}");
+    for t in &referenced {
+        assert!(
+            count(&report, t) > 0,
+            "the layout shows {t}, which has no messages"
+        );
+    }
+    let mut panels = Vec::new();
+    layout_leaves(&layout["layout"], &mut panels);
+    for p in &panels {
+        assert!(
+            layout["configById"].get(p).is_some(),
+            "panel {p} not configured"
+        );
+    }
+    assert!(
+        panels.iter().any(|p| p.starts_with("map!")) && panels.iter().any(|p| p.starts_with("3D!"))
+    );
+
     let out = live.dir.join("replayed.csv");
     ok(
         trolley(&["replay", "--mcap", s(&mcap), "--out", s(&out)]),
@@ -376,4 +403,41 @@ fn a_recording_of_the_live_bus_validates_and_replays() {
         rows + 100 >= poses && rows <= poses,
         "{rows} rows, {poses} poses"
     );
+}
+
+/// The topics a layout's panels read: message paths (`/topic.field`), topic paths, followed
+/// topics, per-topic settings.
+fn layout_topics(v: &Value, out: &mut Vec<String>) {
+    match v {
+        Value::Object(m) => {
+            for (k, x) in m {
+                if k.starts_with('/') {
+                    out.push(k.clone());
+                }
+                match (k.as_str(), x) {
+                    ("value" | "topicPath" | "followTopic", Value::String(p)) => {
+                        out.push(p.split('.').next().unwrap().to_string())
+                    }
+                    _ => layout_topics(x, out),
+                }
+            }
+        }
+        Value::Array(a) => a.iter().for_each(|x| layout_topics(x, out)),
+        _ => {}
+    }
+}
+
+/// The panel ids placed in a layout tree.
+fn layout_leaves(v: &Value, out: &mut Vec<String>) {
+    match v {
+        Value::String(id) => out.push(id.clone()),
+        Value::Object(m) => {
+            for k in ["first", "second"] {
+                if let Some(x) = m.get(k) {
+                    layout_leaves(x, out);
+                }
+            }
+        }
+        _ => {}
+    }
 }

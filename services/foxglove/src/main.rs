@@ -8,6 +8,7 @@
 //! the oldest messages are dropped when the client is slow or gone.
 
 mod compat;
+mod throttle;
 
 use anyhow::Context as _;
 use clap::Parser;
@@ -61,25 +62,42 @@ impl foxglove::websocket::ServerListener for ClientCounter {
     }
 }
 
-/// The channels, and the pose rate for the health topic.
+/// How often the bus is drained.
+const DRAIN_PERIOD: Duration = Duration::from_millis(20);
+
+/// The channels, the pose rate for the health topic, and the limits of what is sent (poses,
+/// INS solutions, vehicle states).
 struct View {
     channels: Channels,
     pose_rate: RateMeter,
+    limits: [throttle::Throttle; 3],
+}
+
+impl View {
+    fn held_back(&self) -> u64 {
+        self.limits.iter().map(|t| t.skipped).sum()
+    }
 }
 
 impl Sink for View {
     fn pose(&mut self, p: &Pose) {
         self.pose_rate.tick(now_monotonic_ns());
-        self.channels.pose(p);
+        if self.limits[0].admit(p.header.host_mono_ns) {
+            self.channels.pose(p);
+        }
     }
     fn gnss(&mut self, g: &trolley_msgs::GnssFix) {
         self.channels.gnss(g);
     }
     fn ins(&mut self, i: &trolley_msgs::InsSolution) {
-        self.channels.ins(i);
+        if self.limits[1].admit(i.header.host_mono_ns) {
+            self.channels.ins(i);
+        }
     }
     fn vehicle(&mut self, v: &trolley_msgs::VehicleState) {
-        self.channels.vehicle(v);
+        if self.limits[2].admit(v.header.host_mono_ns) {
+            self.channels.vehicle(v);
+        }
     }
     fn health(&mut self, h: &trolley_msgs::Health) {
         self.channels.health(h);
@@ -139,12 +157,15 @@ fn run(args: &Args) -> anyhow::Result<()> {
     let mut view = View {
         channels: Channels::new(&ctx, Mounts::of(&cfg.estimator)),
         pose_rate: RateMeter::default(),
+        limits: std::array::from_fn(|_| throttle::Throttle::new(cfg.foxglove.rate_hz)),
     };
     let mut sd = SystemdNotify::from_env();
     sd.ready();
     let mut lost = 0u64;
-    let waits = tap.wait_inputs();
-    wait::run(&waits, Some(Duration::from_secs(1)), &shutdown, |_| {
+    // Drained on a 20 ms tick, not woken per sample: a viewer needs no less, and the bus's
+    // queues hold more than 20 ms of every topic (woken per sample, the idle server cost
+    // 1.7 % of a core at the cart's rates; see docs/foxglove.md).
+    wait::run(&[], Some(DRAIN_PERIOD), &shutdown, |_| {
         sd.watchdog();
         lost += tap.drain(&mut view);
         if reporter.due() {
@@ -161,6 +182,7 @@ fn run(args: &Args) -> anyhow::Result<()> {
                     clients.subscriptions.load(Ordering::Relaxed) as f64,
                 );
                 h.set("messages_logged", view.channels.logged as f64);
+                h.set("held_back", view.held_back() as f64);
                 h.set("lost_inputs", lost as f64);
                 h.set(
                     "bad_handshakes",

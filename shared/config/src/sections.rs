@@ -435,6 +435,11 @@ pub struct FoxgloveSection {
     /// Messages queued per WebSocket client before the oldest are dropped (a slow client never
     /// slows anything else).
     pub client_backlog: usize,
+    /// The most messages a second the live view sends per source — poses (with their fix,
+    /// transforms and motion), INS solutions, vehicle states — Hz; 0 sends every one. A viewer
+    /// draws at ≈ 30 frames a second, and every message sent costs the server CPU per client.
+    /// GNSS fixes and health always go out whole; MCAP recordings keep everything.
+    pub rate_hz: f64,
 }
 
 impl Default for FoxgloveSection {
@@ -443,6 +448,7 @@ impl Default for FoxgloveSection {
             listen: "127.0.0.1:8765".into(),
             allow_remote: false,
             client_backlog: 1024,
+            rate_hz: 30.0,
         }
     }
 }
@@ -470,6 +476,15 @@ impl FoxgloveSection {
                 format!(
                     "foxglove.client_backlog = {}: within 16 … 1000000",
                     self.client_backlog
+                ),
+            ));
+        }
+        if !(0.0..=1000.0).contains(&self.rate_hz) {
+            return Err(ConfigError::invalid(
+                "foxglove.rate_hz",
+                format!(
+                    "foxglove.rate_hz = {}: within 0 (every message) … 1000",
+                    self.rate_hz
                 ),
             ));
         }

@@ -24,6 +24,8 @@ pub mod topics {
     pub const FOOTPRINT: &str = "/trolley/footprint";
     /// JSON: the PacMOD vehicle state.
     pub const VEHICLE: &str = "/trolley/vehicle";
+    /// JSON: the fused pose's speed, yaw rate, 1-σ and mode, for plots.
+    pub const MOTION: &str = "/trolley/motion";
     /// JSON: `/trolley/health/<process>`.
     pub fn health(process: &str) -> String {
         format!("/trolley/health/{process}")
@@ -85,6 +87,7 @@ pub struct Channels {
     tf: Channel<FrameTransform>,
     footprint: Channel<SceneUpdate>,
     vehicle: Arc<RawChannel>,
+    motion: Arc<RawChannel>,
     health: HashMap<String, Arc<RawChannel>>,
     last_footprint_ns: Option<u64>,
     /// Messages logged, per call (`pose` counts once).
@@ -119,6 +122,7 @@ impl Channels {
             tf: typed(topics::TF).build(),
             footprint: typed(topics::FOOTPRINT).build(),
             vehicle: json(topics::VEHICLE, "trolley.VehicleState"),
+            motion: json(topics::MOTION, "trolley.Motion"),
             health: HashMap::new(),
             last_footprint_ns: None,
             logged: 0,
@@ -127,17 +131,29 @@ impl Channels {
 
     /// The fused pose: `/trolley/pose`, `/trolley/fix`, `/tf`, and the footprint once a second
     /// (it is frame-locked to `base_link`).
+    /// A message is built only for a channel that has a sink (a subscribed client, a file).
     pub fn pose(&mut self, p: &Pose) {
         let m = || meta(p.header.host_real_ns);
-        self.pose.log_with_meta(&convert::pose_in_frame(p), m());
-        self.fix.log_with_meta(&convert::pose_fix(p), m());
-        for t in convert::transforms(p, &self.mounts.frames).transforms {
-            self.tf.log_with_meta(&t, m());
+        if self.pose.has_sinks() {
+            self.pose.log_with_meta(&convert::pose_in_frame(p), m());
+        }
+        if self.fix.has_sinks() {
+            self.fix.log_with_meta(&convert::pose_fix(p), m());
+        }
+        if self.tf.has_sinks() {
+            for t in convert::transforms(p, &self.mounts.frames).transforms {
+                self.tf.log_with_meta(&t, m());
+            }
+        }
+        if self.motion.has_sinks()
+            && let Ok(bytes) = serde_json::to_vec(&convert::motion(p))
+        {
+            self.motion.log_with_meta(&bytes, m());
         }
         let due = self
             .last_footprint_ns
             .is_none_or(|t| p.header.host_real_ns.saturating_sub(t) >= 1_000_000_000);
-        if due {
+        if due && self.footprint.has_sinks() {
             let [l, w, h, rear] = self.mounts.footprint;
             self.footprint
                 .log_with_meta(&convert::footprint(p, l, w, h, rear), m());
@@ -148,6 +164,9 @@ impl Channels {
 
     /// A raw GNSS fix (skipped without a position).
     pub fn gnss(&mut self, g: &GnssFix) {
+        if !self.gnss.has_sinks() {
+            return;
+        }
         if let Some(f) = convert::gnss_fix(g) {
             self.gnss.log_with_meta(&f, meta(g.header.host_real_ns));
             self.logged += 1;
@@ -156,6 +175,9 @@ impl Channels {
 
     /// An INS solution (skipped without a position).
     pub fn ins(&mut self, i: &InsSolution) {
+        if !self.ins.has_sinks() {
+            return;
+        }
         if let Some(f) = convert::ins_fix(i) {
             self.ins.log_with_meta(&f, meta(i.header.host_real_ns));
             self.logged += 1;
@@ -164,6 +186,9 @@ impl Channels {
 
     /// A vehicle state, as JSON.
     pub fn vehicle(&mut self, v: &VehicleState) {
+        if !self.vehicle.has_sinks() {
+            return;
+        }
         if let Ok(bytes) = serde_json::to_vec(v) {
             self.vehicle
                 .log_with_meta(&bytes, meta(v.header.host_real_ns));

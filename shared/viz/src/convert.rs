@@ -53,6 +53,21 @@ pub fn pose_in_frame(p: &Pose) -> PoseInFrame {
     }
 }
 
+/// The fused pose's motion and uncertainty as JSON, for plots: horizontal speed (m/s), yaw
+/// rate (rad/s, CCW), 1-σ east/north (m) and yaw (rad) from the covariance, the mode's name.
+pub fn motion(p: &Pose) -> serde_json::Value {
+    let c = &p.pose_covariance;
+    serde_json::json!({
+        "speed_mps": p.velocity_enu[0].hypot(p.velocity_enu[1]),
+        "yaw_rate_rps": p.angular_rate_body[2],
+        "std_east_m": c[0][0].max(0.0).sqrt(),
+        "std_north_m": c[1][1].max(0.0).sqrt(),
+        "std_yaw_rad": c[5][5].max(0.0).sqrt(),
+        "mode": trolley_msgs::PoseMode::from_u8(p.mode).name(),
+        "flags": p.flags,
+    })
+}
+
 /// The fused position as a fix, with the pose's position covariance (ENU, m², row-major: the
 /// order `LocationFix` wants) and the heading (deg, clockwise from north).
 pub fn pose_fix(p: &Pose) -> LocationFix {
