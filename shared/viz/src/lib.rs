@@ -7,6 +7,8 @@
 //!   that a live WebSocket server and an MCAP writer see exactly the same topics and schemas;
 //! * [`raw`]: the raw inputs of a drive (serial chunks, CAN frames, record events) as MCAP
 //!   channels that a replay reads back;
+//! * [`read`]: MCAP files read back, topic by topic, chunk-damage isolated, the raw topics as
+//!   capture text;
 //! * [`ros2`]: the same data as ROS 2 messages in CDR, for `--profile ros2` files;
 //! * `live` (feature `bus`): the bus subscriptions that feed the channels.
 //!
@@ -19,6 +21,7 @@ pub mod convert;
 #[cfg(feature = "bus")]
 pub mod live;
 pub mod raw;
+pub mod read;
 pub mod ros2;
 mod sink;
 
