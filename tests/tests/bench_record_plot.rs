@@ -45,12 +45,65 @@ fn bench_pipeline_reports_every_figure() {
             .iter()
             .all(|p| p["peak_rss_mib"].as_f64().unwrap() > 1.0)
     );
+    assert_eq!(
+        (r["sched"].as_str(), r["load"].as_u64()),
+        (Some("other"), Some(0))
+    );
     let bad = Command::new(workspace_bin("trolley"))
         .args(["bench", "pipeline", "--rate", "0"])
         .output()
         .unwrap();
     assert!(!bad.status.success());
     assert!(String::from_utf8_lossy(&bad.stderr).contains("--rate"));
+}
+
+/// `--sched fifo --load N`: every process of the run is SCHED_FIFO (seen in the report and in
+/// `/proc` while it runs), with N busy threads beside them.
+#[test]
+fn bench_pipeline_runs_under_sched_fifo_with_load() {
+    // SAFETY: geteuid(2) cannot fail.
+    if unsafe { libc::geteuid() } != 0 {
+        eprintln!("not root: SCHED_FIFO cannot be granted here");
+        return;
+    }
+    let out = Command::new(workspace_bin("trolley"))
+        .args([
+            "bench",
+            "pipeline",
+            "--samples",
+            "300",
+            "--sched",
+            "fifo",
+            "--load",
+            "1",
+        ])
+        .args(["--json"])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let r: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(
+        (r["sched"].as_str(), r["load"].as_u64()),
+        (Some("fifo"), Some(1))
+    );
+    assert!(r["per_input_us"][0][1]["n"].as_u64().unwrap() > 0);
+    // Refused clearly without the privilege.
+    let o = Command::new("setpriv")
+        .args(["--reuid=65534", "--regid=65534", "--clear-groups"])
+        .arg(workspace_bin("trolley"))
+        .args(["bench", "pipeline", "--samples", "300", "--sched", "fifo"])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("--sched fifo") && err.contains("CAP_SYS_NICE"),
+        "{err}"
+    );
 }
 
 #[test]
@@ -145,6 +198,18 @@ fn plot_draws_a_png_of_poses_truth_and_sensors() {
         "--out",
         poses.to_str().unwrap(),
     ]);
+    let svg = dir.join("map.svg");
+    run(&[
+        "plot",
+        "--poses",
+        poses.to_str().unwrap(),
+        "--truth",
+        dir.join("truth.csv").to_str().unwrap(),
+        "--out",
+        svg.to_str().unwrap(),
+    ]);
+    let text = std::fs::read_to_string(&svg).unwrap();
+    assert!(text.contains("east [m]") && text.contains("truth") && text.contains("fused"));
     let png = dir.join("map.png");
     run(&[
         "plot",

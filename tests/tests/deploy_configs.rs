@@ -22,19 +22,19 @@ fn per_process_files_are_exactly_the_defaults_of_their_sections() {
     for (name, want) in [
         (
             "trolley-vn300.toml",
-            &["bus", "health", "sensor", "serial"][..],
+            &["bus", "health", "process", "sensor", "serial"][..],
         ),
         (
             "trolley-pacmod.toml",
-            &["bus", "can", "pacmod", "vehicle"][..],
+            &["bus", "can", "pacmod", "process", "vehicle"][..],
         ),
         (
             "trolley-estimator.toml",
-            &["bus", "estimator", "output"][..],
+            &["bus", "estimator", "output", "process"][..],
         ),
         (
             "trolley-foxglove.toml",
-            &["bus", "estimator", "foxglove"][..],
+            &["bus", "estimator", "foxglove", "process"][..],
         ),
     ] {
         let text = file(name);

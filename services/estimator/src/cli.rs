@@ -71,6 +71,7 @@ fn load(args: &Args) -> anyhow::Result<TrolleyConfig> {
         .apply_flags(args.mode.as_deref(), args.dimensions)
         .map_err(usage)?;
     cfg.validate_estimator().map_err(usage)?;
+    cfg.process.apply("estimator").map_err(usage)?;
     Ok(cfg)
 }
 

@@ -132,6 +132,7 @@ fn run(args: &Args) -> anyhow::Result<()> {
                 "--config"
             }
         })?;
+    cfg.process.apply("foxglove").map_err(usage)?;
     let shutdown = Shutdown::install().context("signal handlers")?;
     let bus = Bus::open("foxglove", &cfg.bus.domain())?;
     let tap = Tap::open(&bus, false, Some(ProcessName::Foxglove))?;

@@ -47,6 +47,7 @@ fn load(args: &Args) -> anyhow::Result<(TrolleyConfig, SourceSpec)> {
             ProtocolSetting::parse(p).map_err(|e| usage(anyhow::anyhow!("--protocol {e}")))?;
     }
     cfg.validate_pacmod().map_err(usage)?;
+    cfg.process.apply("pacmod").map_err(usage)?;
     let spec = SourceSpec::parse(&cfg.can.source).map_err(|e| {
         usage(if args.can.is_some() {
             anyhow::anyhow!("--can {e}")

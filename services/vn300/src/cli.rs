@@ -59,6 +59,7 @@ fn load(args: &Args) -> anyhow::Result<TrolleyConfig> {
         )),
         other => other.map_err(usage),
     }?;
+    cfg.process.apply("vn300").map_err(usage)?;
     Ok(cfg)
 }
 

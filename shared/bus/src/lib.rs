@@ -15,6 +15,7 @@ pub mod health;
 mod node;
 pub mod process;
 mod publisher;
+pub mod realtime;
 mod subscriber;
 pub mod timer;
 pub mod topics;

@@ -79,7 +79,7 @@ pub struct Usage(pub anyhow::Error);
 #[cfg(feature = "process")]
 impl std::fmt::Display for Usage {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(f, "{:#}", self.0)
+        f.write_str(&failure_line(&self.0))
     }
 }
 
@@ -106,11 +106,29 @@ pub fn exit_code(e: &anyhow::Error) -> i32 {
 #[cfg(feature = "process")]
 /// The one error path of every binary: prints `<program>: <error>: <cause>: …` on one line to
 /// stderr (where the logs go too: once, not again as a log line) and returns the exit code
-/// ([`exit_code`]).
+/// ([`exit_code`]). A cause whose text the line already holds (an error that shows its source
+/// in its own message) is not repeated.
 pub fn report_failure(program: &str, e: &anyhow::Error) -> i32 {
     let code = exit_code(e);
-    eprintln!("{program}: {}", format!("{e:#}").replace('\n', " "));
+    eprintln!("{program}: {}", failure_line(e));
     code
+}
+
+#[cfg(feature = "process")]
+/// The causes of `e` joined by `: `, each once, on one line.
+pub fn failure_line(e: &anyhow::Error) -> String {
+    let mut line = String::new();
+    for cause in e.chain() {
+        let text = cause.to_string().replace('\n', " ");
+        if text.is_empty() || line.contains(&text) {
+            continue;
+        }
+        if !line.is_empty() {
+            line.push_str(": ");
+        }
+        line.push_str(&text);
+    }
+    line
 }
 
 /// systemd notifications (`sd_notify(3)` protocol, without libsystemd): `READY=1` once the
@@ -263,5 +281,26 @@ mod tests {
         assert!(!c.requested());
         s.request();
         assert!(c.requested());
+    }
+
+    #[cfg(feature = "process")]
+    #[test]
+    fn a_cause_already_in_the_message_is_not_repeated() {
+        #[derive(Debug)]
+        struct Shows(std::io::Error);
+        impl std::fmt::Display for Shows {
+            fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+                write!(f, "x.toml: {}", self.0)
+            }
+        }
+        impl std::error::Error for Shows {
+            fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+                Some(&self.0)
+            }
+        }
+        let e = anyhow::Error::new(Shows(std::io::Error::other("gone"))).context("--config");
+        assert_eq!(failure_line(&e), "--config: x.toml: gone");
+        let e = anyhow::anyhow!("inner").context("outer");
+        assert_eq!(failure_line(&e), "outer: inner");
     }
 }

@@ -26,7 +26,8 @@ pub use error::ConfigError;
 pub use load::{load, parse};
 pub use sections::{
     BAUD_RATES, CanSection, FoxgloveSection, HealthSection, OutputSection, OutputTiming,
-    PacmodSection, ProtocolSetting, SensorSection, SerialSection, SteeringMapKind, VehicleSection,
+    PacmodSection, ProcessSection, ProtocolSetting, SensorSection, SerialSection, SteeringMapKind,
+    VehicleSection,
 };
 pub use trolley_bus::BusSection;
 pub use trolley_fusion::FusionConfig;
@@ -59,6 +60,8 @@ pub struct TrolleyConfig {
     pub bus: BusSection,
     /// `[foxglove]`: the live view's WebSocket server (trolley-foxglove).
     pub foxglove: FoxgloveSection,
+    /// `[process.<name>]`: each service's scheduling, CPUs and locked memory.
+    pub process: ProcessSection,
 }
 
 impl TrolleyConfig {

@@ -491,3 +491,43 @@ impl FoxgloveSection {
         Ok(addr)
     }
 }
+
+/// `[process.<name>]`: each service's scheduling — policy, real-time priority, CPU affinity,
+/// locked memory (`trolley_bus::realtime::Realtime`; every key optional, the defaults change
+/// nothing). Applied by the service at start, before it opens the bus.
+#[derive(Debug, Clone, Default, PartialEq, Eq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ProcessSection {
+    /// trolley-vn300.
+    pub vn300: trolley_bus::realtime::Realtime,
+    /// trolley-pacmod.
+    pub pacmod: trolley_bus::realtime::Realtime,
+    /// trolley-estimator.
+    pub estimator: trolley_bus::realtime::Realtime,
+    /// trolley-foxglove.
+    pub foxglove: trolley_bus::realtime::Realtime,
+}
+
+impl ProcessSection {
+    /// The settings of `name` (`vn300`, `pacmod`, `estimator`, `foxglove`).
+    pub fn of(&self, name: &str) -> Option<&trolley_bus::realtime::Realtime> {
+        match name {
+            "vn300" => Some(&self.vn300),
+            "pacmod" => Some(&self.pacmod),
+            "estimator" => Some(&self.estimator),
+            "foxglove" => Some(&self.foxglove),
+            _ => None,
+        }
+    }
+
+    /// Applies the settings of `name` to this process; the error (bad configuration) names
+    /// the key and what to change.
+    pub fn apply(&self, name: &str) -> Result<(), ConfigError> {
+        let Some(r) = self.of(name) else {
+            return Ok(());
+        };
+        r.apply(&format!("process.{name}"))
+            .map_err(|e| ConfigError::invalid(e.key.clone(), e.to_string()))?;
+        Ok(())
+    }
+}

@@ -43,6 +43,52 @@ pub struct PipelineArgs {
     /// `examples/` in its own process (`c`, `cpp`, `python`: built by `examples/build.sh`).
     #[arg(long, value_enum, default_value_t = Consumer::Rust)]
     pub consumer: Consumer,
+    /// Scheduling of every process of the run: `other` (default) or `fifo` (SCHED_FIFO at
+    /// priority 50, inherited by the drivers, the estimator, the consumer and the hop, as
+    /// `chrt -f 50` would; needs root or CAP_SYS_NICE).
+    #[arg(long, value_enum, default_value_t = Sched::Other)]
+    pub sched: Sched,
+    /// Busy threads (SCHED_OTHER) loading the CPUs while the bench runs, to measure the tail
+    /// on a busy computer.
+    #[arg(long, default_value_t = 0)]
+    pub load: usize,
+}
+
+/// `--sched`.
+#[derive(clap::ValueEnum, Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Sched {
+    /// The default time-sharing scheduler.
+    #[default]
+    Other,
+    /// SCHED_FIFO, priority 50.
+    Fifo,
+}
+
+/// The real-time priority of `--sched fifo`.
+const FIFO_PRIORITY: u8 = 50;
+
+/// `n` busy threads at SCHED_OTHER until `stop`.
+fn cpu_hogs(n: usize, stop: &Arc<AtomicBool>) -> Vec<std::thread::JoinHandle<()>> {
+    (0..n)
+        .map(|_| {
+            let stop = stop.clone();
+            std::thread::spawn(move || {
+                // Time-sharing whatever the bench itself runs with.
+                let param = libc::sched_param { sched_priority: 0 };
+                // SAFETY: plain system call on this thread.
+                unsafe { libc::sched_setscheduler(0, libc::SCHED_OTHER, &param) };
+                let mut x = 0u64;
+                while !stop.load(Ordering::Relaxed) {
+                    for _ in 0..10_000 {
+                        x = std::hint::black_box(
+                            x.wrapping_mul(6364136223846793005).wrapping_add(1),
+                        );
+                    }
+                }
+            })
+        })
+        .collect()
 }
 
 /// The pose consumer of the benchmark.
@@ -238,6 +284,10 @@ pub struct PipelineReport {
     pub processes: Vec<ProcessCost>,
     /// Who consumed the pose.
     pub consumer: Consumer,
+    /// The scheduling of every process.
+    pub sched: Sched,
+    /// Busy threads loading the CPUs.
+    pub load: usize,
 }
 
 /// Writes the sensors' wire formats until `stop`: IMU at `rate`, the rest at their own rates.
@@ -305,6 +355,21 @@ pub fn run_pipeline(args: &PipelineArgs) -> anyhow::Result<PipelineReport> {
     super::checks::within("--rate", args.rate, 10.0, 5000.0, "Hz")?;
     super::checks::count("--samples", args.samples as u64, 100, 100_000_000)?;
     let max = super::checks::seconds("--max-seconds", args.max_seconds, super::checks::DAY_S)?;
+    super::checks::count("--load", args.load as u64, 0, 256)?;
+    // The load first (its threads stay SCHED_OTHER), then this thread's policy, which every
+    // thread and process started from here inherits.
+    let stop_load = Arc::new(AtomicBool::new(false));
+    let _stop_load = StopOnDrop(vec![stop_load.clone()]);
+    let _hogs = cpu_hogs(args.load, &stop_load);
+    if args.sched == Sched::Fifo {
+        trolley_bus::realtime::Realtime {
+            scheduling: trolley_bus::realtime::Policy::Fifo,
+            priority: FIFO_PRIORITY,
+            ..Default::default()
+        }
+        .apply("--sched fifo")
+        .map_err(trolley_bus::process::usage)?;
+    }
     let shutdown = Shutdown::install()?;
     let pid = std::process::id();
     let run = RunDir::create(PathBuf::from(format!("/tmp/tbench{pid}")))?;
@@ -499,14 +564,16 @@ pub fn run_pipeline(args: &PipelineArgs) -> anyhow::Result<PipelineReport> {
         single_hop_us: single_hop,
         processes,
         consumer: args.consumer,
+        sched: args.sched,
+        load: args.load,
     })
 }
 
 /// Prints the report.
 pub fn print(r: &PipelineReport) {
     println!(
-        "trolley bench pipeline: IMU {} Hz, {:.1} s, {} samples, consumer {:?}",
-        r.imu_rate_hz, r.seconds, r.end_to_end_us.n, r.consumer
+        "trolley bench pipeline: IMU {} Hz, {:.1} s, {} samples, consumer {:?}, scheduling {:?}, load {}",
+        r.imu_rate_hz, r.seconds, r.end_to_end_us.n, r.consumer, r.sched, r.load
     );
     println!(
         " {:<22} {:>8} {:>9} {:>9} {:>9} {:>9}",
