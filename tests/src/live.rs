@@ -128,6 +128,10 @@ impl Drop for LiveDrive {
         let _ = self.replay.kill();
         let _ = self.replay.wait();
         self.estimator = None;
+        if let Some(r) = self.recorder.take() {
+            let _ = r.join();
+        }
+        self.domain.remove_files();
         let _ = std::fs::remove_dir_all(&self.dir);
     }
 }

@@ -19,10 +19,21 @@ fn tmp(name: &str) -> std::path::PathBuf {
 
 #[test]
 fn bench_pipeline_reports_every_figure() {
-    let out = Command::new(workspace_bin("trolley"))
+    let child = Command::new(workspace_bin("trolley"))
         .args(["bench", "pipeline", "--samples", "400", "--json"])
-        .output()
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
         .unwrap();
+    let pid = child.id();
+    let out = child.wait_with_output().unwrap();
+    // Its private domains leave nothing in /dev/shm, not even iceoryx2's management segment.
+    let left: Vec<String> = std::fs::read_dir("/dev/shm")
+        .unwrap()
+        .filter_map(|e| e.ok().map(|e| e.file_name().to_string_lossy().to_string()))
+        .filter(|n| n.starts_with(&format!("bench{pid}_")) || n.starts_with(&format!("hop{pid}_")))
+        .collect();
+    assert!(left.is_empty(), "left in /dev/shm: {left:?}");
     assert!(
         out.status.success(),
         "{}",

@@ -124,5 +124,8 @@ fn sigterm_and_sigint_end_a_waiting_process_cleanly() {
             .filter(|p| !p.to_string_lossy().contains("global_mgmt"))
             .collect();
         assert!(left.is_empty(), "left behind: {left:?}");
+        // The last one out of a private domain removes the management segment too.
+        domain.remove_files();
+        assert!(domain.resource_files().is_empty());
     }
 }

@@ -144,6 +144,17 @@ impl BusConfig {
         }
     }
 
+    /// Removes every file of this domain left under /dev/shm and the root path — iceoryx2's
+    /// node-name management segment (`…global_mgmt`) stays after every process ended cleanly —
+    /// and returns how many. Only for a private domain (demo, bench, tests), by its last
+    /// process, once every other has ended.
+    pub fn remove_files(&self) -> usize {
+        self.resource_files()
+            .iter()
+            .filter(|p| std::fs::remove_file(p).is_ok())
+            .count()
+    }
+
     /// The files of this domain under /dev/shm and the root path (for leak checks in tests).
     pub fn resource_files(&self) -> Vec<std::path::PathBuf> {
         let mut out = Vec::new();

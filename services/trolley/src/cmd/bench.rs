@@ -372,18 +372,11 @@ pub fn run_pipeline(args: &PipelineArgs) -> anyhow::Result<PipelineReport> {
     }
     let shutdown = Shutdown::install()?;
     let pid = std::process::id();
-    let run = RunDir::create(PathBuf::from(format!("/tmp/tbench{pid}")))?;
+    let mut run = RunDir::create(PathBuf::from(format!("/tmp/tbench{pid}")))?;
+    let (domain, hop_domain) = (run.domain("bench"), run.domain("hop"));
     let run_dir = &run.0;
     let logs = run_dir.join("logs");
     std::fs::create_dir_all(&logs)?;
-    let domain = BusConfig {
-        prefix: format!("bench{pid}_"),
-        root: Some(format!("{}/", run_dir.display())),
-    };
-    let hop_domain = BusConfig {
-        prefix: format!("hop{pid}_"),
-        root: Some(format!("{}/", run_dir.display())),
-    };
     let (link, sock) = (run_dir.join("vectornav"), run_dir.join("can.sock"));
     let est_cfg = run_dir.join("estimator.toml");
     std::fs::write(&est_cfg, estimator_toml_for_sim("auto"))?;

@@ -112,20 +112,34 @@ impl Drop for Proc {
     }
 }
 
-/// The private run directory of the demo or the benchmark (bus root, pty, sockets), removed
-/// when dropped — after the children, which are declared after it.
-pub(crate) struct RunDir(pub(crate) PathBuf);
+/// The private run directory of the demo or the benchmark (bus root, pty, sockets) and its
+/// private bus domains, removed when dropped — after the children, which are declared after
+/// it: the directory, and what the domains leave in /dev/shm.
+pub(crate) struct RunDir(pub(crate) PathBuf, Vec<BusConfig>);
 
 impl RunDir {
     /// Creates `path`.
     pub(crate) fn create(path: PathBuf) -> anyhow::Result<Self> {
         std::fs::create_dir_all(&path).with_context(|| path.display().to_string())?;
-        Ok(RunDir(path))
+        Ok(RunDir(path, Vec::new()))
+    }
+
+    /// A private domain rooted here, prefix `<name><pid>_`, removed with the directory.
+    pub(crate) fn domain(&mut self, name: &str) -> BusConfig {
+        let d = BusConfig {
+            prefix: format!("{name}{}_", std::process::id()),
+            root: Some(format!("{}/", self.0.display())),
+        };
+        self.1.push(d.clone());
+        d
     }
 }
 
 impl Drop for RunDir {
     fn drop(&mut self) {
+        for d in &self.1 {
+            d.remove_files();
+        }
         let _ = std::fs::remove_dir_all(&self.0);
     }
 }
@@ -251,12 +265,9 @@ pub fn run(args: &DemoArgs) -> anyhow::Result<()> {
     let logs = out.join("logs");
     std::fs::create_dir_all(&logs).with_context(|| format!("--out {}", out.display()))?;
     let pid = std::process::id();
-    let run = RunDir::create(PathBuf::from(format!("/tmp/tdemo{pid}")))?;
+    let mut run = RunDir::create(PathBuf::from(format!("/tmp/tdemo{pid}")))?;
+    let domain = run.domain("demo");
     let run_dir = &run.0;
-    let domain = BusConfig {
-        prefix: format!("demo{pid}_"),
-        root: Some(format!("{}/", run_dir.display())),
-    };
     announce_domain(&domain, out)?;
     let (link, sock) = (run_dir.join("vectornav"), run_dir.join("can.sock"));
 
