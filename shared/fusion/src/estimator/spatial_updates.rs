@@ -155,7 +155,7 @@ pub(super) fn ins_error_at_rest(
     for j in (0..hm.ncols()).filter(|j| !eps.contains(j)) {
         hm.column_mut(j).fill(0.0);
     }
-    let free: Vec<usize> = eps.collect();
+    let free: [usize; 3] = std::array::from_fn(|i| sd::INS_ERR + i);
     k.with_only(&free, |k| position_update(k, ctx, z, sigma, (h, hm)))
 }
 

@@ -29,12 +29,18 @@ struct Entry<S, I> {
     before: Option<Box<S>>,
 }
 
-/// Inputs ordered by (time ns, rank), with sparse snapshots.
+/// Inputs ordered by (time ns, rank), with sparse snapshots. Steady state allocates nothing:
+/// snapshot boxes of forgotten entries are kept for the next snapshots, and a roll-back's
+/// entries pass through a buffer that keeps its capacity.
 #[derive(Debug, Clone)]
 pub(crate) struct Timeline<S, I> {
     entries: VecDeque<Entry<S, I>>,
     since_snapshot: usize,
     every: usize,
+    /// Boxes of snapshots no longer needed, reused.
+    spare: Vec<Box<S>>,
+    /// The entries a roll-back re-applies (kept for its capacity).
+    redo: Vec<Entry<S, I>>,
 }
 
 impl<S, I: Clone> Timeline<S, I> {
@@ -45,12 +51,15 @@ impl<S, I: Clone> Timeline<S, I> {
             entries: VecDeque::new(),
             since_snapshot: 0,
             every,
+            spare: Vec::new(),
+            redo: Vec::new(),
         }
     }
 
     /// Forgets every input (after a jump of the time base).
     pub fn clear(&mut self) {
-        self.entries.clear();
+        let spare = &mut self.spare;
+        spare.extend(self.entries.drain(..).filter_map(|e| e.before));
     }
 
     /// Inputs remembered.
@@ -82,24 +91,32 @@ impl<S, I: Clone> Timeline<S, I> {
             .rev()
             .find(|&k| self.entries[k].before.is_some())
             .unwrap_or(0);
-        let mut redo: Vec<Entry<S, I>> = self.entries.drain(j..).collect();
+        let mut redo = std::mem::take(&mut self.redo);
+        redo.extend(self.entries.drain(j..));
         let snapshot = redo.first_mut().and_then(|e| e.before.take());
         debug_assert!(snapshot.is_some(), "the oldest entry keeps its snapshot");
-        if let Some(snap) = snapshot {
-            state.restore(*snap);
+        if let Some(mut snap) = snapshot {
+            // The box keeps the state being dropped and goes back to the spares.
+            let old = std::mem::replace(&mut *snap, state.snapshot());
+            state.restore(old);
+            self.spare.push(snap);
         }
         // The first re-applied input takes a fresh snapshot.
         self.since_snapshot = self.every;
         let late_at = idx - j;
         let mut late = Some(input);
-        for (k, e) in redo.into_iter().enumerate() {
+        for (k, mut e) in redo.drain(..).enumerate() {
             if k == late_at
                 && let Some(li) = late.take()
             {
                 self.apply_and_record(state, t, rank, li);
             }
+            if let Some(b) = e.before.take() {
+                self.spare.push(b);
+            }
             self.apply_and_record(state, e.t, e.rank, e.input);
         }
+        self.redo = redo;
         if let Some(li) = late {
             self.apply_and_record(state, t, rank, li);
         }
@@ -117,7 +134,8 @@ impl<S, I: Clone> Timeline<S, I> {
             .map(|k| k + 1)
         {
             if self.entries[k].t + window < newest {
-                self.entries.drain(..k);
+                let spare = &mut self.spare;
+                spare.extend(self.entries.drain(..k).filter_map(|e| e.before));
             } else {
                 break;
             }
@@ -130,7 +148,13 @@ impl<S, I: Clone> Timeline<S, I> {
     {
         let before = if self.entries.is_empty() || self.since_snapshot >= self.every {
             self.since_snapshot = 0;
-            Some(Box::new(state.snapshot()))
+            Some(match self.spare.pop() {
+                Some(mut b) => {
+                    *b = state.snapshot();
+                    b
+                }
+                None => Box::new(state.snapshot()),
+            })
         } else {
             self.since_snapshot += 1;
             None

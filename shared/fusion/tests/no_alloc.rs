@@ -1,0 +1,139 @@
+//! No allocation in the estimator's steady state: after a warm-up drive, every input pushed and
+//! every pose published for another minute of the campus loop — both filters, every mode the
+//! cart runs — allocates nothing (a counting global allocator; the hot path of
+//! `trolley-estimator` is exactly `push` and `publication`). `ALLOC_TRACE=1 cargo test -p
+//! trolley-fusion --test no_alloc -- --nocapture` prints a backtrace of every 997th allocation
+//! to find one.
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use trolley_fusion::{Dimensions, Estimator, FusionConfig, Input, ModeSetting};
+use trolley_msgs::Header;
+use trolley_sim::sensors::{Event, SensorConfig, Sensors, TICK_S};
+use trolley_sim::{Scenario, World, WorldConfig};
+
+struct Counting;
+
+static COUNTING: AtomicBool = AtomicBool::new(false);
+static ALLOCS: AtomicU64 = AtomicU64::new(0);
+static TRACE: AtomicBool = AtomicBool::new(false);
+
+// SAFETY: forwards to the system allocator; only counts.
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        if COUNTING.load(Ordering::Relaxed) {
+            let n = ALLOCS.fetch_add(1, Ordering::Relaxed);
+            if TRACE.load(Ordering::Relaxed) && n % 997 == 3 {
+                COUNTING.store(false, Ordering::Relaxed);
+                eprintln!(
+                    "ALLOC {} bytes:\n{}",
+                    layout.size(),
+                    std::backtrace::Backtrace::force_capture()
+                );
+                COUNTING.store(true, Ordering::Relaxed);
+            }
+        }
+        // SAFETY: the caller's contract is the system allocator's.
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        // SAFETY: as above.
+        unsafe { System.dealloc(ptr, layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        if COUNTING.load(Ordering::Relaxed) {
+            ALLOCS.fetch_add(1, Ordering::Relaxed);
+        }
+        // SAFETY: as above.
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+fn stamp(h: &mut Header, t: f64) {
+    let ns = (t * 1e9) as u64 + 1_000_000_000;
+    h.host_mono_ns = ns;
+    h.host_real_ns = ns;
+}
+
+/// The simulator's inputs for `seconds` of the campus loop (allocates; done before counting).
+fn drive(seconds: f64) -> Vec<Input> {
+    let wcfg = WorldConfig::default();
+    let mut world = World::new(wcfg, Scenario::campus_loop());
+    let mut s = Sensors::new(SensorConfig::realistic(), wcfg, 7);
+    let mut out = Vec::new();
+    for _ in 0..(seconds / TICK_S) as usize {
+        world.step(TICK_S);
+        let truth = world.truth();
+        for ev in s.step(&truth) {
+            out.push(match ev {
+                Event::Imu(mut m) => {
+                    stamp(&mut m.header, truth.t);
+                    Input::Imu(m)
+                }
+                Event::Ins(mut m) => {
+                    stamp(&mut m.header, truth.t);
+                    Input::Ins(m)
+                }
+                Event::Gnss(mut m) => {
+                    stamp(&mut m.header, truth.t);
+                    Input::Gnss(m)
+                }
+                Event::Pacmod(p) => {
+                    let mut v = p.vehicle_state(21.5);
+                    stamp(&mut v.header, truth.t);
+                    Input::Vehicle(v)
+                }
+            });
+        }
+    }
+    out
+}
+
+#[test]
+fn the_steady_state_allocates_nothing() {
+    TRACE.store(std::env::var_os("ALLOC_TRACE").is_some(), Ordering::Relaxed);
+    let inputs = drive(120.0);
+    let half = inputs.len() / 2;
+    let wcfg = WorldConfig::default();
+    for (mode, dimensions) in [
+        (ModeSetting::Auto, Dimensions::Planar),
+        (ModeSetting::Ins, Dimensions::Planar),
+        (ModeSetting::Raw, Dimensions::Planar),
+        (ModeSetting::Auto, Dimensions::Spatial),
+        (ModeSetting::Raw, Dimensions::Spatial),
+    ] {
+        let mut est = Estimator::new(FusionConfig {
+            mode,
+            dimensions,
+            datum_lat_deg: Some(wcfg.datum[0]),
+            datum_lon_deg: Some(wcfg.datum[1]),
+            datum_alt_m: Some(wcfg.datum[2]),
+            ..FusionConfig::default()
+        });
+        let publish = |est: &Estimator, i: &Input| {
+            let t = i.header().host_mono_ns;
+            std::hint::black_box(est.publication(t, t));
+        };
+        for i in &inputs[..half] {
+            est.push(i);
+            publish(&est, i);
+        }
+        ALLOCS.store(0, Ordering::Relaxed);
+        COUNTING.store(true, Ordering::Relaxed);
+        for i in &inputs[half..] {
+            est.push(i);
+            publish(&est, i);
+        }
+        COUNTING.store(false, Ordering::Relaxed);
+        let n = ALLOCS.load(Ordering::Relaxed);
+        assert_eq!(
+            n,
+            0,
+            "{mode:?} {dimensions:?}: {n} allocations over {} inputs",
+            inputs.len() - half
+        );
+    }
+}
