@@ -209,30 +209,22 @@ fn plot_draws_a_png_of_poses_truth_and_sensors() {
         "--out",
         poses.to_str().unwrap(),
     ]);
-    let svg = dir.join("map.svg");
-    run(&[
-        "plot",
-        "--poses",
-        poses.to_str().unwrap(),
-        "--truth",
-        dir.join("truth.csv").to_str().unwrap(),
-        "--out",
-        svg.to_str().unwrap(),
-    ]);
+    let (svg, png) = (dir.join("map.svg"), dir.join("map.png"));
+    for out in [&svg, &png] {
+        run(&[
+            "plot",
+            "--poses",
+            poses.to_str().unwrap(),
+            "--truth",
+            dir.join("truth.csv").to_str().unwrap(),
+            "--sensors",
+            dir.join("sensors.csv").to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+    }
     let text = std::fs::read_to_string(&svg).unwrap();
     assert!(text.contains("east [m]") && text.contains("truth") && text.contains("fused"));
-    let png = dir.join("map.png");
-    run(&[
-        "plot",
-        "--poses",
-        poses.to_str().unwrap(),
-        "--truth",
-        dir.join("truth.csv").to_str().unwrap(),
-        "--sensors",
-        dir.join("sensors.csv").to_str().unwrap(),
-        "--out",
-        png.to_str().unwrap(),
-    ]);
     let bytes = std::fs::read(&png).unwrap();
     assert!(bytes.len() > 10_000 && bytes.starts_with(b"\x89PNG"));
     let bad = Command::new(workspace_bin("trolley"))

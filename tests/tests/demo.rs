@@ -169,22 +169,26 @@ fn demo_summary_and_replay() {
     );
     // The live run itself: the estimator's record replays to the consumer's poses.csv, byte
     // for byte (same inputs in the same order, poses at the same instants).
-    let live = out.join("replayed_live.csv");
-    let st = std::process::Command::new(workspace_bin("trolley"))
-        .args([
-            "--config",
-            out.join("estimator.toml").to_str().unwrap(),
-            "replay",
-            "--record",
-            out.join("estimator.rec").to_str().unwrap(),
-            "--out",
-            live.to_str().unwrap(),
-        ])
-        .status()
-        .unwrap();
-    assert!(st.success());
+    // `trolley --config estimator.toml replay ARGS --out DEST`: DEST's bytes.
+    let replay_with = |args: &[&str], dest: &str| {
+        let dest = out.join(dest);
+        let st = std::process::Command::new(workspace_bin("trolley"))
+            .args([
+                "--config",
+                out.join("estimator.toml").to_str().unwrap(),
+                "replay",
+            ])
+            .args(args)
+            .args(["--out", dest.to_str().unwrap()])
+            .status()
+            .unwrap();
+        assert!(st.success(), "replay {args:?}");
+        std::fs::read(dest).unwrap()
+    };
+    let record = out.join("estimator.rec");
+    let replayed = replay_with(&["--record", record.to_str().unwrap()], "replayed_live.csv");
     let (replayed, consumed) = (
-        std::fs::read_to_string(&live).unwrap(),
+        String::from_utf8(replayed).unwrap(),
         std::fs::read_to_string(out.join("poses.csv")).unwrap(),
     );
     assert!(consumed.lines().count() > 2000, "live poses");
@@ -200,24 +204,13 @@ fn demo_summary_and_replay() {
         );
     }
     // demo.mcap carries the run's captures: replayed in raw mode it is the demo's raw pass.
-    let via_mcap = out.join("via_mcap.csv");
-    let st = std::process::Command::new(workspace_bin("trolley"))
-        .args([
-            "--config",
-            out.join("estimator.toml").to_str().unwrap(),
-            "replay",
-            "--mode",
-            "raw",
-            "--mcap",
-            out.join("demo.mcap").to_str().unwrap(),
-            "--out",
-            via_mcap.to_str().unwrap(),
-        ])
-        .status()
-        .unwrap();
-    assert!(st.success());
+    let mcap = out.join("demo.mcap");
+    let via_mcap = replay_with(
+        &["--mode", "raw", "--mcap", mcap.to_str().unwrap()],
+        "via_mcap.csv",
+    );
     assert!(
-        std::fs::read(&via_mcap).unwrap() == a,
+        via_mcap == a,
         "replay of demo.mcap differs from the demo's raw pass"
     );
     // The figures people read: titles, axes with units, legends.
