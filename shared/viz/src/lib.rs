@@ -12,18 +12,27 @@
 //! * [`ros2`]: the same data as ROS 2 messages in CDR, for `--profile ros2` files;
 //! * `live` (feature `bus`): the bus subscriptions that feed the channels.
 //!
+//! Without the default feature `foxglove`, only the raw-input formats and the reader remain
+//! (for the fuzz target: no Foxglove SDK to build).
+//!
 //! Frames: `map` is the estimator's ENU frame (x east, y north, z up, origin the datum);
 //! `base_link` the cart's reference point (rear-axle centre), FLU; the sensors' mounts are
 //! children of `base_link` at their lever arms.
 
+#[cfg(feature = "foxglove")]
 mod channels;
+#[cfg(feature = "foxglove")]
 pub mod convert;
 #[cfg(feature = "bus")]
 pub mod live;
 pub mod raw;
 pub mod read;
+#[cfg(feature = "foxglove")]
 pub mod ros2;
+#[cfg(feature = "foxglove")]
 mod sink;
 
+#[cfg(feature = "foxglove")]
 pub use channels::{Channels, Mounts, topics};
+#[cfg(feature = "foxglove")]
 pub use sink::Sink;

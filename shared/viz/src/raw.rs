@@ -8,8 +8,10 @@
 //! ([`SerialChunk::capture_line`], [`CanFrame::candump_line`]) and a replay of the recording
 //! reads the same lines as a replay of the capture files.
 
+#[cfg(feature = "foxglove")]
 use foxglove::{ChannelBuilder, Context, PartialMetadata, RawChannel, Schema};
 use serde::{Deserialize, Serialize};
+#[cfg(feature = "foxglove")]
 use std::sync::Arc;
 use trolley_capture::Micros;
 use trolley_capture::candump::{self, CanFrame as WireFrame};
@@ -123,164 +125,173 @@ mod base64_bytes {
     }
 }
 
-fn schema(title: &str, schema: serde_json::Value) -> Schema {
-    Schema::new(
-        title,
-        "jsonschema",
-        serde_json::to_vec(&schema).unwrap_or_default(),
-    )
-}
+#[cfg(feature = "foxglove")]
+mod channels {
+    //! The raw-input channels (needs the Foxglove SDK).
+    use super::*;
 
-fn time_us() -> serde_json::Value {
-    serde_json::json!({"type": "integer", "description": "host receive time, µs since the Unix epoch"})
-}
+    fn schema(title: &str, schema: serde_json::Value) -> Schema {
+        Schema::new(
+            title,
+            "jsonschema",
+            serde_json::to_vec(&schema).unwrap_or_default(),
+        )
+    }
 
-fn time_us_or_null() -> serde_json::Value {
-    serde_json::json!({"type": ["integer", "null"], "description": "host receive time, µs since the Unix epoch; null for raw binary"})
-}
+    fn time_us() -> serde_json::Value {
+        serde_json::json!({"type": "integer", "description": "host receive time, µs since the Unix epoch"})
+    }
 
-fn bytes() -> serde_json::Value {
-    serde_json::json!({"type": "string", "contentEncoding": "base64"})
-}
+    fn time_us_or_null() -> serde_json::Value {
+        serde_json::json!({"type": ["integer", "null"], "description": "host receive time, µs since the Unix epoch; null for raw binary"})
+    }
 
-/// The JSON Schema of [`SerialChunk`].
-pub fn serial_chunk_schema() -> Schema {
-    schema(
-        "trolley.SerialChunk",
-        serde_json::json!({
-            "title": "trolley.SerialChunk",
-            "type": "object",
-            "properties": {
-                "receive_time_us": time_us_or_null(),
-                "port": {"type": "string"},
-                "data": bytes(),
-            },
-            "required": ["receive_time_us", "port", "data"],
-        }),
-    )
-}
+    fn bytes() -> serde_json::Value {
+        serde_json::json!({"type": "string", "contentEncoding": "base64"})
+    }
 
-/// The JSON Schema of [`CanFrame`].
-pub fn can_frame_schema() -> Schema {
-    schema(
-        "trolley.CanFrame",
-        serde_json::json!({
-            "title": "trolley.CanFrame",
-            "type": "object",
-            "properties": {
-                "receive_time_us": time_us(),
-                "interface": {"type": "string"},
-                "id": {"type": "integer", "minimum": 0, "maximum": 536870911u32},
-                "extended": {"type": "boolean"},
-                "remote": {"type": "boolean"},
-                "error": {"type": "boolean"},
-                "data": bytes(),
-            },
-            "required": ["receive_time_us", "interface", "id", "extended", "remote", "error", "data"],
-        }),
-    )
-}
-
-/// The JSON Schema of a record event: one key (`imu`, `gnss`, `ins`, `vehicle`, `publish`)
-/// whose value is the message.
-pub fn record_event_schema() -> Schema {
-    let message = serde_json::json!({"type": "object"});
-    let one_of: Vec<serde_json::Value> = ["imu", "gnss", "ins", "vehicle", "publish"]
-        .iter()
-        .map(|k| {
+    /// The JSON Schema of [`SerialChunk`].
+    pub fn serial_chunk_schema() -> Schema {
+        schema(
+            "trolley.SerialChunk",
             serde_json::json!({
+                "title": "trolley.SerialChunk",
                 "type": "object",
-                "properties": {*k: message.clone()},
-                "required": [k],
-                "additionalProperties": false,
+                "properties": {
+                    "receive_time_us": time_us_or_null(),
+                    "port": {"type": "string"},
+                    "data": bytes(),
+                },
+                "required": ["receive_time_us", "port", "data"],
+            }),
+        )
+    }
+
+    /// The JSON Schema of [`CanFrame`].
+    pub fn can_frame_schema() -> Schema {
+        schema(
+            "trolley.CanFrame",
+            serde_json::json!({
+                "title": "trolley.CanFrame",
+                "type": "object",
+                "properties": {
+                    "receive_time_us": time_us(),
+                    "interface": {"type": "string"},
+                    "id": {"type": "integer", "minimum": 0, "maximum": 536870911u32},
+                    "extended": {"type": "boolean"},
+                    "remote": {"type": "boolean"},
+                    "error": {"type": "boolean"},
+                    "data": bytes(),
+                },
+                "required": ["receive_time_us", "interface", "id", "extended", "remote", "error", "data"],
+            }),
+        )
+    }
+
+    /// The JSON Schema of a record event: one key (`imu`, `gnss`, `ins`, `vehicle`, `publish`)
+    /// whose value is the message.
+    pub fn record_event_schema() -> Schema {
+        let message = serde_json::json!({"type": "object"});
+        let one_of: Vec<serde_json::Value> = ["imu", "gnss", "ins", "vehicle", "publish"]
+            .iter()
+            .map(|k| {
+                serde_json::json!({
+                    "type": "object",
+                    "properties": {*k: message.clone()},
+                    "required": [k],
+                    "additionalProperties": false,
+                })
             })
-        })
-        .collect();
-    schema(
-        "trolley.RecordEvent",
-        serde_json::json!({"title": "trolley.RecordEvent", "oneOf": one_of}),
-    )
-}
-
-/// The raw-input channels in one Foxglove context; each is made when first logged to, so a
-/// file holds only the channels it has messages on.
-pub struct RawChannels {
-    ctx: Arc<Context>,
-    vn300: Option<Arc<RawChannel>>,
-    can: Option<Arc<RawChannel>>,
-    record: Option<Arc<RawChannel>>,
-    /// Messages logged.
-    pub logged: u64,
-}
-
-fn channel(ctx: &Arc<Context>, topic: &str, schema: Schema) -> Arc<RawChannel> {
-    ChannelBuilder::new(topic)
-        .context(ctx)
-        .message_encoding("json")
-        .schema(schema)
-        .build_raw()
-        .expect("a JSON channel with a schema")
-}
-
-/// The MCAP log time of a receive time in µs (clamped at the epoch).
-fn log_time_us(t_us: i64) -> PartialMetadata {
-    PartialMetadata {
-        log_time: Some(u64::try_from(t_us).unwrap_or(0).saturating_mul(1000)),
+            .collect();
+        schema(
+            "trolley.RecordEvent",
+            serde_json::json!({"title": "trolley.RecordEvent", "oneOf": one_of}),
+        )
     }
-}
 
-impl RawChannels {
-    /// No channel yet, in `ctx`.
-    pub fn new(ctx: &Arc<Context>) -> Self {
-        RawChannels {
-            ctx: ctx.clone(),
-            vn300: None,
-            can: None,
-            record: None,
-            logged: 0,
+    /// The raw-input channels in one Foxglove context; each is made when first logged to, so a
+    /// file holds only the channels it has messages on.
+    pub struct RawChannels {
+        ctx: Arc<Context>,
+        vn300: Option<Arc<RawChannel>>,
+        can: Option<Arc<RawChannel>>,
+        record: Option<Arc<RawChannel>>,
+        /// Messages logged.
+        pub logged: u64,
+    }
+
+    fn channel(ctx: &Arc<Context>, topic: &str, schema: Schema) -> Arc<RawChannel> {
+        ChannelBuilder::new(topic)
+            .context(ctx)
+            .message_encoding("json")
+            .schema(schema)
+            .build_raw()
+            .expect("a JSON channel with a schema")
+    }
+
+    /// The MCAP log time of a receive time in µs (clamped at the epoch).
+    fn log_time_us(t_us: i64) -> PartialMetadata {
+        PartialMetadata {
+            log_time: Some(u64::try_from(t_us).unwrap_or(0).saturating_mul(1000)),
         }
     }
 
-    /// A serial chunk on [`topics::VN300`], logged at its receive time (a raw block at 0).
-    pub fn serial(&mut self, c: &SerialChunk) {
-        let ctx = &self.ctx;
-        let ch = self
-            .vn300
-            .get_or_insert_with(|| channel(ctx, topics::VN300, serial_chunk_schema()));
-        if let Ok(bytes) = serde_json::to_vec(c) {
-            ch.log_with_meta(&bytes, log_time_us(c.receive_time_us.unwrap_or(0)));
+    impl RawChannels {
+        /// No channel yet, in `ctx`.
+        pub fn new(ctx: &Arc<Context>) -> Self {
+            RawChannels {
+                ctx: ctx.clone(),
+                vn300: None,
+                can: None,
+                record: None,
+                logged: 0,
+            }
+        }
+
+        /// A serial chunk on [`topics::VN300`], logged at its receive time (a raw block at 0).
+        pub fn serial(&mut self, c: &SerialChunk) {
+            let ctx = &self.ctx;
+            let ch = self
+                .vn300
+                .get_or_insert_with(|| channel(ctx, topics::VN300, serial_chunk_schema()));
+            if let Ok(bytes) = serde_json::to_vec(c) {
+                ch.log_with_meta(&bytes, log_time_us(c.receive_time_us.unwrap_or(0)));
+                self.logged += 1;
+            }
+        }
+
+        /// A CAN frame on [`topics::CAN`], logged at its receive time.
+        pub fn can(&mut self, f: &CanFrame) {
+            let ctx = &self.ctx;
+            let ch = self
+                .can
+                .get_or_insert_with(|| channel(ctx, topics::CAN, can_frame_schema()));
+            if let Ok(bytes) = serde_json::to_vec(f) {
+                ch.log_with_meta(&bytes, log_time_us(f.receive_time_us));
+                self.logged += 1;
+            }
+        }
+
+        /// A record line (`trolley_ingest::record::Event::to_line`) on [`topics::RECORD`], logged
+        /// at `log_time_ns` (CLOCK_REALTIME).
+        pub fn record(&mut self, line: &str, log_time_ns: u64) {
+            let ctx = &self.ctx;
+            let ch = self
+                .record
+                .get_or_insert_with(|| channel(ctx, topics::RECORD, record_event_schema()));
+            ch.log_with_meta(
+                line.as_bytes(),
+                PartialMetadata {
+                    log_time: Some(log_time_ns),
+                },
+            );
             self.logged += 1;
         }
     }
-
-    /// A CAN frame on [`topics::CAN`], logged at its receive time.
-    pub fn can(&mut self, f: &CanFrame) {
-        let ctx = &self.ctx;
-        let ch = self
-            .can
-            .get_or_insert_with(|| channel(ctx, topics::CAN, can_frame_schema()));
-        if let Ok(bytes) = serde_json::to_vec(f) {
-            ch.log_with_meta(&bytes, log_time_us(f.receive_time_us));
-            self.logged += 1;
-        }
-    }
-
-    /// A record line (`trolley_ingest::record::Event::to_line`) on [`topics::RECORD`], logged
-    /// at `log_time_ns` (CLOCK_REALTIME).
-    pub fn record(&mut self, line: &str, log_time_ns: u64) {
-        let ctx = &self.ctx;
-        let ch = self
-            .record
-            .get_or_insert_with(|| channel(ctx, topics::RECORD, record_event_schema()));
-        ch.log_with_meta(
-            line.as_bytes(),
-            PartialMetadata {
-                log_time: Some(log_time_ns),
-            },
-        );
-        self.logged += 1;
-    }
 }
+
+#[cfg(feature = "foxglove")]
+pub use channels::{RawChannels, can_frame_schema, record_event_schema, serial_chunk_schema};
 
 #[cfg(test)]
 mod tests {

@@ -312,7 +312,7 @@ pub fn read_summary<F: Read + Seek>(file: &mut F) -> std::io::Result<Option<mcap
     Ok(reader.finish())
 }
 
-#[cfg(test)]
+#[cfg(all(test, feature = "foxglove"))]
 mod tests {
     use super::*;
     use crate::raw::RawChannels;
