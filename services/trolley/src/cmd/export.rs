@@ -49,6 +49,13 @@ pub fn run(args: &ExportArgs, cfg: FusionConfig, vehicle: VehicleConfig) -> anyh
     if vn300.is_none() && can.is_none() {
         return Err(usage(anyhow::anyhow!("give --vn300 and/or --can")));
     }
+    // The inputs are checked before the output is created: a bad flag leaves no file behind.
+    args.read.format()?;
+    for (flag, path) in [("--vn300", vn300), ("--can", can)] {
+        if let Some(p) = path {
+            super::files::open_input(flag, p)?;
+        }
+    }
     let inputs: Vec<&Path> = vn300.into_iter().chain(can).collect();
     let out = McapOut::create("--mcap", &args.mcap, &inputs, args.profile)?;
     export(vn300, can, &args.read, args.profile, cfg, vehicle, &out)?;
