@@ -1,9 +1,10 @@
-//! trolley's MCAP reader on arbitrary bytes (seeded with real exported files): every raw topic
-//! read to its end without a panic or a runaway allocation, the summary too, and the rebuilt
-//! capture text never longer than what a bounded file could hold.
+//! trolley's defensive MCAP reader on arbitrary bytes (seeded with real exported files): every
+//! raw topic read to its end, and rebuilt as capture text, without a panic or a runaway
+//! allocation. (Its first run found a header record whose string length claimed 2.7 GB: the
+//! reader now parses only the records it needs, after checking their length fields.)
 #![no_main]
 use libfuzzer_sys::fuzz_target;
-use std::io::{Cursor, Read};
+use std::io::Read;
 use trolley_viz::read::{self, TopicMessages, topics};
 
 fuzz_target!(|data: &[u8]| {
@@ -15,5 +16,4 @@ fuzz_target!(|data: &[u8]| {
     let _ = read::vn300_text(TopicMessages::new(data, topics::VN300, |_| {})).read_to_end(&mut text);
     let _ = read::can_text(TopicMessages::new(data, topics::CAN, |_| {})).read_to_end(&mut text);
     let _ = read::record_text(TopicMessages::new(data, topics::RECORD, |_| {})).read_to_end(&mut text);
-    let _ = read::read_summary(&mut Cursor::new(data));
 });

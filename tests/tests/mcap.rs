@@ -338,7 +338,13 @@ fn a_cut_or_corrupt_recording_replays_what_is_readable() {
 
     // An export whose input is missing fails naming it, and writes nothing.
     let nothing = dir.join("nothing.mcap");
-    let o = trolley(&["export", "--vn300", "/nonexistent.cap", "--mcap", s(&nothing)]);
+    let o = trolley(&[
+        "export",
+        "--vn300",
+        "/nonexistent.cap",
+        "--mcap",
+        s(&nothing),
+    ]);
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("--vn300"));
     assert!(!nothing.exists(), "an output was created");

@@ -80,8 +80,10 @@ impl<R: Read> TopicMessages<R> {
             Record::Chunk { header, data } => match chunk_content(&header, &data) {
                 Ok(content) => {
                     for r in ChunkRecords(&content) {
-                        match r {
-                            Ok(r @ (Record::Channel(_) | Record::Message { .. })) => self.take(r),
+                        match r.and_then(|(op, body)| needed(op, body)) {
+                            Ok(Some(r @ (Record::Channel(_) | Record::Message { .. }))) => {
+                                self.take(r)
+                            }
                             Ok(_) => {}
                             Err(e) => return self.damaged(e),
                         }
@@ -139,12 +141,12 @@ fn chunk_content(h: &ChunkHeader, data: &[u8]) -> Result<Vec<u8>, String> {
     Ok(content)
 }
 
-/// The records of a chunk's content: opcode, u64 length, body; a length beyond the content is
-/// an error (and the end).
+/// The records of a chunk's content: (opcode, body); a length beyond the content is an error
+/// (and the end).
 struct ChunkRecords<'a>(&'a [u8]);
 
 impl<'a> Iterator for ChunkRecords<'a> {
-    type Item = mcap::McapResult<Record<'a>>;
+    type Item = Result<(u8, &'a [u8]), String>;
 
     fn next(&mut self) -> Option<Self::Item> {
         let b = self.0;
@@ -158,12 +160,60 @@ impl<'a> Iterator for ChunkRecords<'a> {
             .filter(|l| *l <= b.len() - 9.min(b.len()));
         let Some(len) = len else {
             self.0 = &[];
-            return Some(Err(mcap::McapError::UnexpectedEoc));
+            return Some(Err("a record runs past the end of its chunk".into()));
         };
         let (op, body) = (b[0], &b[9..9 + len]);
         self.0 = &b[9 + len..];
-        Some(mcap::parse_record(op, body))
+        Some(Ok((op, body)))
     }
+}
+
+/// The end of a length-prefixed (u32) field of `b` at `at`, when it fits in `b`.
+fn field_end(b: &[u8], at: usize) -> Option<usize> {
+    let len = u32::from_le_bytes(b.get(at..at + 4)?.try_into().ok()?) as usize;
+    let end = at.checked_add(4)?.checked_add(len)?;
+    (end <= b.len()).then_some(end)
+}
+
+/// Whether every length field of a record the reader parses fits in its body: the mcap crate
+/// reserves a string's claimed length before reading it, so a damaged length of 2.7 GB inside a
+/// small record would be an allocation of 2.7 GB (found by the fuzz target).
+fn lengths_fit(op: u8, b: &[u8]) -> bool {
+    match op {
+        mcap::records::op::CHANNEL => (|| {
+            // id u16, schema id u16, topic, message encoding, metadata (u32 bytes of pairs).
+            let after_encoding = field_end(b, field_end(b, 4)?)?;
+            let map_end = field_end(b, after_encoding)?;
+            let mut at = after_encoding + 4;
+            while at < map_end {
+                at = field_end(&b[..map_end], field_end(&b[..map_end], at)?)?;
+            }
+            Some(at == map_end)
+        })()
+        .unwrap_or(false),
+        // start, end, uncompressed size, crc, compression, compressed size, records.
+        mcap::records::op::CHUNK => field_end(b, 28).is_some_and(|end| end + 8 <= b.len()),
+        // channel id, sequence, log time, publish time, data (the rest).
+        mcap::records::op::MESSAGE => b.len() >= 22,
+        _ => false,
+    }
+}
+
+/// The record of `op` when the reader needs it (a channel, a message, a chunk), parsed once its
+/// length fields are known to fit; `Ok(None)` for every other record (not parsed at all).
+fn needed(op: u8, body: &[u8]) -> Result<Option<Record<'_>>, String> {
+    use mcap::records::op;
+    if !matches!(op, op::CHANNEL | op::MESSAGE | op::CHUNK) {
+        return Ok(None);
+    }
+    if !lengths_fit(op, body) {
+        return Err(format!(
+            "a record (opcode {op:#04x}) with lengths beyond its end"
+        ));
+    }
+    mcap::parse_record(op, body)
+        .map(Some)
+        .map_err(|e| e.to_string())
 }
 
 impl<R: Read> Iterator for TopicMessages<R> {
@@ -186,15 +236,14 @@ impl<R: Read> Iterator for TopicMessages<R> {
                         Err(e) => self.stop(e),
                     }
                 }
-                Some(Ok(LinearReadEvent::Record { opcode, data })) => {
-                    match mcap::parse_record(opcode, data) {
-                        Ok(r) => {
-                            let r = r.into_owned();
-                            self.take(r);
-                        }
-                        Err(e) => self.stop(e),
+                Some(Ok(LinearReadEvent::Record { opcode, data })) => match needed(opcode, data) {
+                    Ok(Some(r)) => {
+                        let r = r.into_owned();
+                        self.take(r);
                     }
-                }
+                    Ok(None) => {}
+                    Err(e) => self.stop(e),
+                },
             }
         }
     }
@@ -291,7 +340,9 @@ impl<I: Iterator<Item = Vec<u8>>> Read for LinesRead<I> {
     }
 }
 
-/// The summary section of an MCAP file (`None` when it has none: cut, or not MCAP).
+/// The summary section of an MCAP file (`None` when it has none: cut, or not MCAP). Through the
+/// mcap crate's own summary reader, which reserves whatever a length field claims: for files
+/// this process wrote, not for untrusted ones ([`TopicMessages`] is the defensive reader).
 pub fn read_summary<F: Read + Seek>(file: &mut F) -> std::io::Result<Option<mcap::Summary>> {
     let mut reader = SummaryReader::new_with_options(
         SummaryReaderOptions::default().with_record_length_limit(RECORD_LIMIT),
@@ -422,7 +473,6 @@ mod tests {
             for topic in [topics::VN300, topics::CAN, topics::RECORD] {
                 let _ = read_all(&f[..keep], topic);
             }
-            let _ = read_summary(&mut Cursor::new(&f[..keep]));
         }
 
         #[test]

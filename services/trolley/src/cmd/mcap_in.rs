@@ -25,21 +25,17 @@ pub enum Contents {
     Record,
 }
 
-/// The topics of the file's channels: from its summary, or (a file cut short, without one)
-/// from reading it through.
+/// The topics of the file's channels, from reading it through with the defensive reader (its
+/// summary is not trusted: the mcap crate's summary reader reserves whatever a damaged length
+/// claims).
 pub fn topics(flag: &str, path: &Path) -> anyhow::Result<BTreeSet<String>> {
-    let mut file = open_input(flag, path)?;
-    let what = || format!("{flag} {}", path.display());
-    if let Some(summary) = mcap_read::read_summary(&mut file).with_context(what)? {
-        return Ok(summary.channels.values().map(|c| c.topic.clone()).collect());
-    }
-    // A cut file: what can be read is what it has.
     let mut scan = messages(flag, path, "")?;
     scan.by_ref().for_each(drop);
     Ok(scan.topics)
 }
 
-/// Messages per topic, from the file's summary statistics (an error when it has none).
+/// Messages per topic, from the summary statistics of a file this process wrote (an error when
+/// it has none; not for untrusted files, see [`topics`]).
 pub fn summary(flag: &str, path: &Path) -> anyhow::Result<BTreeMap<String, u64>> {
     let what = || format!("{flag} {}", path.display());
     let summary = mcap_read::read_summary(&mut open_input(flag, path)?)
