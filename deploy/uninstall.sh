@@ -14,9 +14,10 @@ while [ $# -gt 0 ]; do
 done
 run() { if [ "$dry" = 1 ]; then echo "+ $*"; else "$@"; fi; }
 if [ "$prefix" = / ]; then
-  run systemctl disable --now trolley.target trolley-vn300.service trolley-pacmod.service trolley-estimator.service trolley-foxglove.service || true
+  run systemctl disable --now trolley.target trolley-vn300.service trolley-pacmod.service trolley-estimator.service trolley-foxglove.service trolley-link.service || true
 fi
 files=(/usr/local/bin/trolley /usr/local/bin/trolley-vn300 /usr/local/bin/trolley-pacmod /usr/local/bin/trolley-estimator /usr/local/bin/trolley-foxglove
+       /usr/local/bin/iox2-link-tunnel-zenoh
        /etc/udev/rules.d/99-trolley-vectornav.rules /etc/systemd/network/80-trolley-can0.network /usr/lib/sysusers.d/trolley.conf
        /usr/local/lib/libtrolley.so /usr/local/lib/libtrolley.so.0 /usr/local/lib/libtrolley.a
        /usr/local/lib/pkgconfig/trolley.pc /usr/local/lib/cmake/trolley/trolleyConfig.cmake

@@ -2,7 +2,9 @@
 //! bus domain, read their output with deadlines, send signals.
 
 pub mod fake_vn300;
+pub mod link;
 pub mod live;
+pub mod netns;
 pub use trolley::pty;
 
 use std::io::{BufRead, BufReader};

@@ -30,11 +30,24 @@ impl LiveDrive {
     /// the estimator (its `[estimator]` for the simulator plus `extra_toml`) and the realtime
     /// replay, and waits for the first fused pose.
     pub fn start(name: &str, seconds: f64, extra_toml: &str) -> LiveDrive {
+        LiveDrive::start_in(name, seconds, extra_toml, BusConfig::isolated(), 1)
+    }
+
+    /// [`LiveDrive::start`] in a given domain (e.g. with a vehicle namespace), the drive
+    /// simulated with `seed`.
+    pub fn start_in(
+        name: &str,
+        seconds: f64,
+        extra_toml: &str,
+        domain: BusConfig,
+        seed: u64,
+    ) -> LiveDrive {
         let dir = std::env::temp_dir().join(format!("trolley-{name}-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&dir);
         std::fs::create_dir_all(&dir).unwrap();
         let st = Command::new(workspace_bin("trolley"))
-            .args(["sim", "--fast", "--seconds", &seconds.to_string(), "--out"])
+            .args(["sim", "--fast", "--seconds", &seconds.to_string()])
+            .args(["--seed", &seed.to_string(), "--out"])
             .arg(&dir)
             .status()
             .unwrap();
@@ -45,7 +58,6 @@ impl LiveDrive {
             trolley::cmd::demo::estimator_toml_for_sim("auto")
         );
         std::fs::write(&cfg, toml).unwrap();
-        let domain = BusConfig::isolated();
         let record = Arc::new(Mutex::new(Vec::<Pose>::new()));
         let stop = Arc::new(AtomicBool::new(false));
         let recorder = {

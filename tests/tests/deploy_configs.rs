@@ -50,6 +50,27 @@ fn per_process_files_are_exactly_the_defaults_of_their_sections() {
     }
 }
 
+/// `trolley-link.toml` lists the `[link]` defaults, and the one key without a default (the
+/// Zenoh configuration) points at a file install.sh --with-link installs.
+#[test]
+fn the_link_file_is_the_defaults_and_names_an_installed_zenoh_configuration() {
+    let text = file("trolley-link.toml");
+    let mut c: TrolleyConfig = parse(&text).unwrap();
+    c.link.validate().unwrap();
+    let zenoh = std::mem::take(&mut c.link.zenoh_config);
+    assert_eq!(c, TrolleyConfig::default());
+    let name = zenoh
+        .strip_prefix("/etc/trolley/zenoh/")
+        .expect("installed path");
+    let shipped = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("../deploy/link")
+        .join(name);
+    assert!(shipped.is_file(), "{} is not shipped", shipped.display());
+    let mut got = sections(&text);
+    got.sort();
+    assert_eq!(got, ["bus", "link"]);
+}
+
 /// `gem-e6.toml` is one file for every process: each validates its own sections and takes the
 /// GEM's values; the file has every key of the three per-process files.
 #[test]

@@ -1,8 +1,8 @@
 //! The `trolley` command line: the subcommands and their dispatch to `cmd/`.
 
 use crate::cmd::{
-    bench, calibrate, demo, echo, export, hz, pacmod_decode, plot, record, replay, sim, topics,
-    tune, vn300_decode,
+    bench, calibrate, demo, echo, export, hz, link, pacmod_decode, plot, record, replay, sim,
+    topics, tune, vn300_decode,
 };
 use clap::{Parser, Subcommand};
 use std::path::PathBuf;
@@ -66,6 +66,9 @@ enum Command {
     /// Benchmarks across the real processes.
     #[command(subcommand)]
     Bench(BenchCommand),
+    /// The bus across hosts: iceoryx2's Zenoh link set up for this domain.
+    #[command(subcommand)]
+    Link(LinkCommand),
     /// The single-hop publisher of `trolley bench pipeline`.
     #[command(hide = true, name = "bench-hop")]
     BenchHop(bench::HopArgs),
@@ -75,6 +78,14 @@ enum Command {
 enum BenchCommand {
     /// End-to-end latency driver → estimator → consumer, the iceoryx2 single hop, CPU and RSS.
     Pipeline(bench::PipelineArgs),
+}
+
+#[derive(Subcommand, Debug)]
+enum LinkCommand {
+    /// Print (or --out) the link's iceoryx2 configuration for this domain.
+    Config(link::ConfigArgs),
+    /// Start the link for this domain (exec): allow list, wake sources, iceoryx2 configuration.
+    Run(link::RunArgs),
 }
 
 #[derive(Subcommand, Debug)]
@@ -137,6 +148,8 @@ pub fn main(argv: Vec<String>) -> i32 {
         Command::Echo(a) => echo::run(&config, a),
         Command::Hz(a) => hz::run(&config, a),
         Command::Topics(a) => topics::run(&config, a),
+        Command::Link(LinkCommand::Config(a)) => link::config(&config, &a),
+        Command::Link(LinkCommand::Run(a)) => link::run(&config, &a),
         Command::Vn300(Vn300Command::Decode(a)) => vn300_decode::run(a),
         Command::Pacmod(PacmodCommand::Decode(a)) => pacmod_decode::run(a),
         Command::Demo(a) => demo::run(&a),

@@ -1,6 +1,6 @@
 //! Which iceoryx2 "domain" the processes meet in: file prefix and root path.
 
-use crate::BusError;
+use crate::{BusError, Topic};
 use iceoryx2::config::Config;
 use iceoryx2::prelude::{FileName, Path, SemanticString};
 use std::sync::atomic::{AtomicU32, Ordering};
@@ -10,6 +10,9 @@ pub const ENV_PREFIX: &str = "TROLLEY_BUS_PREFIX";
 /// Environment variable that overrides the iceoryx2 root path (default: iceoryx2's own,
 /// `/tmp/iceoryx2/`). Keep it short: listener socket paths must fit in 108 bytes.
 pub const ENV_ROOT: &str = "TROLLEY_BUS_ROOT";
+
+/// Environment variable that sets the vehicle namespace of every service name (default: none).
+pub const ENV_NAMESPACE: &str = "TROLLEY_BUS_NAMESPACE";
 
 /// iceoryx2's compiled-in root path.
 pub const DEFAULT_ROOT: &str = "/tmp/iceoryx2/";
@@ -21,6 +24,10 @@ pub struct BusConfig {
     pub prefix: String,
     /// Root path for node, service and socket files; `None` = iceoryx2's default.
     pub root: Option<String>,
+    /// Vehicle namespace put before every service name (`cart1` → `cart1/trolley/estimator/pose`),
+    /// so that several vehicles bridged into one domain over the Zenoh link never collide;
+    /// `None` = the plain names of the contract.
+    pub namespace: Option<String>,
 }
 
 impl Default for BusConfig {
@@ -28,12 +35,14 @@ impl Default for BusConfig {
         BusConfig {
             prefix: "trolley_".into(),
             root: None,
+            namespace: None,
         }
     }
 }
 
 impl BusConfig {
-    /// The default domain, overridden by `TROLLEY_BUS_PREFIX` / `TROLLEY_BUS_ROOT`.
+    /// The default domain, overridden by `TROLLEY_BUS_PREFIX` / `TROLLEY_BUS_ROOT` /
+    /// `TROLLEY_BUS_NAMESPACE`.
     pub fn from_env() -> Self {
         BusConfig::default().with_env_overrides()
     }
@@ -51,6 +60,11 @@ impl BusConfig {
         {
             self.root = Some(r);
         }
+        if let Ok(n) = std::env::var(ENV_NAMESPACE)
+            && !n.is_empty()
+        {
+            self.namespace = Some(n);
+        }
         self
     }
 
@@ -62,6 +76,7 @@ impl BusConfig {
         BusConfig {
             prefix: format!("tt{}_{}_", std::process::id(), n),
             root: Some("/tmp/trolley-t/".into()),
+            namespace: None,
         }
     }
 
@@ -72,11 +87,39 @@ impl BusConfig {
             Some(r) => cmd.env(ENV_ROOT, r),
             None => cmd.env_remove(ENV_ROOT),
         };
+        match &self.namespace {
+            Some(n) => cmd.env(ENV_NAMESPACE, n),
+            None => cmd.env_remove(ENV_NAMESPACE),
+        };
+    }
+
+    /// The iceoryx2 service name of `topic` in this domain: the contract's name
+    /// (`trolley/estimator/pose`), after the vehicle namespace when there is one.
+    pub fn service_name(&self, topic: Topic) -> String {
+        match &self.namespace {
+            Some(ns) => format!("{ns}/{}", topic.service_name()),
+            None => topic.service_name(),
+        }
+    }
+
+    /// The topic a service name of this domain stands for (the inverse of
+    /// [`BusConfig::service_name`]); `None` for foreign services and other vehicles' topics.
+    pub fn topic_of(&self, service_name: &str) -> Option<Topic> {
+        let name = match &self.namespace {
+            Some(ns) => service_name.strip_prefix(ns.as_str())?.strip_prefix('/')?,
+            None => service_name,
+        };
+        name.starts_with("trolley/")
+            .then(|| name.parse().ok())
+            .flatten()
     }
 
     /// The iceoryx2 configuration of this domain (built-in defaults plus prefix and root; no
     /// config file is read, so the working directory never changes behaviour).
     pub fn iceoryx2(&self) -> Result<Config, BusError> {
+        if let Some(ns) = &self.namespace {
+            check_namespace(ns).map_err(|why| BusError::refused("bus namespace", why))?;
+        }
         let mut c = Config::default();
         c.global.prefix = FileName::new(self.prefix.as_bytes())
             .map_err(|e| BusError::new(format!("bus prefix {:?}", self.prefix), e))?;
@@ -166,6 +209,25 @@ impl BusConfig {
     }
 }
 
+/// Checks a vehicle namespace: 1 to 32 ASCII letters, digits, `_` or `-` (one segment of a
+/// service name, and a word an allow list can match), and not `trolley` itself.
+pub fn check_namespace(namespace: &str) -> Result<(), String> {
+    let segment = !namespace.is_empty()
+        && namespace.len() <= 32
+        && namespace
+            .bytes()
+            .all(|b| b.is_ascii_alphanumeric() || b == b'_' || b == b'-');
+    if !segment {
+        Err(format!(
+            "{namespace:?} is not a namespace: 1 to 32 letters, digits, '_' or '-'"
+        ))
+    } else if namespace == "trolley" {
+        Err("\"trolley\" is the topics' own first segment: choose the vehicle's name".into())
+    } else {
+        Ok(())
+    }
+}
+
 fn collect_prefixed(dir: &std::path::Path, prefix: &str, out: &mut Vec<std::path::PathBuf>) {
     let Ok(entries) = std::fs::read_dir(dir) else {
         return;
@@ -192,6 +254,7 @@ mod tests {
         let cfg = |p: &std::path::Path| BusConfig {
             prefix: "x_".into(),
             root: Some(p.display().to_string()),
+            namespace: None,
         };
         let fresh = base.join("fresh");
         cfg(&fresh).secure_root().unwrap();
@@ -226,10 +289,49 @@ mod tests {
     fn bad_prefix_is_an_error_naming_it() {
         let cfg = BusConfig {
             prefix: "has/slash".into(),
-            root: None,
+            ..BusConfig::default()
         };
         let e = cfg.iceoryx2().unwrap_err();
         assert!(e.context.contains("has/slash"), "{e}");
+    }
+
+    #[test]
+    fn a_namespace_prefixes_every_name_and_parses_back() {
+        let plain = BusConfig::default();
+        let cart = BusConfig {
+            namespace: Some("cart1".into()),
+            ..BusConfig::default()
+        };
+        for t in Topic::all() {
+            assert_eq!(plain.service_name(t), t.service_name());
+            let name = cart.service_name(t);
+            assert_eq!(name, format!("cart1/{}", t.service_name()));
+            assert_eq!(cart.topic_of(&name), Some(t));
+            assert_eq!(plain.topic_of(&name), None, "{name} is another vehicle's");
+            assert_eq!(cart.topic_of(&t.service_name()), None);
+        }
+        assert_eq!(cart.topic_of("cart10/trolley/estimator/pose"), None);
+        assert_eq!(
+            plain.topic_of("estimator/pose"),
+            None,
+            "short forms are not services"
+        );
+    }
+
+    #[test]
+    fn bad_namespaces_are_refused_naming_why() {
+        for bad in ["", "a/b", "trolley", "has space", &"x".repeat(33), "*"] {
+            assert!(check_namespace(bad).is_err(), "{bad:?}");
+            let cfg = BusConfig {
+                namespace: Some(bad.into()),
+                ..BusConfig::default()
+            };
+            let e = cfg.iceoryx2().unwrap_err().to_string();
+            assert!(e.contains("namespace"), "{e}");
+        }
+        for good in ["cart1", "gem-e6_02", "A"] {
+            check_namespace(good).unwrap();
+        }
     }
 }
 
@@ -242,6 +344,15 @@ pub struct BusSection {
     pub prefix: Option<String>,
     /// iceoryx2 root path (default: iceoryx2's own). Keep it short (socket paths ≤ 108 bytes).
     pub root: Option<String>,
+    /// Vehicle namespace of every service name (default: none); see [`BusConfig::namespace`].
+    #[serde(deserialize_with = "namespace_key")]
+    pub namespace: Option<String>,
+}
+
+fn namespace_key<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Option<String>, D::Error> {
+    let namespace = <String as serde::Deserialize>::deserialize(d)?;
+    check_namespace(&namespace).map_err(serde::de::Error::custom)?;
+    Ok(Some(namespace))
 }
 
 impl BusSection {
@@ -254,6 +365,7 @@ impl BusSection {
         if let Some(r) = &self.root {
             b.root = Some(r.clone());
         }
+        b.namespace.clone_from(&self.namespace);
         b.with_env_overrides()
     }
 }

@@ -7,11 +7,14 @@
 //! * [`wait`]: a WaitSet loop with per-input deadlines and a periodic tick on a fixed grid
 //!   ([`timer`]), no busy polling;
 //! * [`process`]: logging setup and our own SIGINT/SIGTERM handling;
-//! * [`BusConfig`]: the iceoryx2 domain (prefix, root path), with per-test isolation.
+//! * [`BusConfig`]: the iceoryx2 domain (prefix, root path, vehicle namespace), with per-test
+//!   isolation;
+//! * [`link`]: what iceoryx2's Zenoh link needs to carry a domain's topics to other hosts.
 
 mod config;
 mod error;
 pub mod health;
+pub mod link;
 mod node;
 pub mod process;
 mod publisher;
@@ -21,10 +24,10 @@ pub mod timer;
 pub mod topics;
 pub mod wait;
 
-pub use config::{BusConfig, BusSection, ENV_PREFIX, ENV_ROOT};
+pub use config::{BusConfig, BusSection, ENV_NAMESPACE, ENV_PREFIX, ENV_ROOT, check_namespace};
 pub use error::BusError;
 pub use node::Bus;
 pub use publisher::Publisher;
 pub use subscriber::{Drained, Subscriber};
-pub use topics::{ProcessName, ServiceSettings, Topic, TopicVisitor};
+pub use topics::{EventSettings, ProcessName, ServiceSettings, Topic, TopicVisitor};
 pub use wait::{Flow, Wake};

@@ -114,7 +114,7 @@ impl Bus {
         impl TopicVisitor for Counts<'_> {
             type Output = Option<(usize, usize)>;
             fn visit<T: Message>(self, topic: Topic) -> Self::Output {
-                let name = ServiceName::new(&topic.service_name()).ok()?;
+                let name = ServiceName::new(&self.0.config.service_name(topic)).ok()?;
                 let svc = self
                     .0
                     .node
@@ -134,7 +134,10 @@ impl Bus {
         let mut out = Vec::new();
         ipc::Service::list(&self.iox_config, |details| {
             let s = &details.static_details;
-            out.push((s.name().to_string(), format!("{:?}", s.messaging_pattern())));
+            // The pattern's name without its settings ("Event", "PublishSubscribe", …).
+            let pattern = format!("{:?}", s.messaging_pattern());
+            let pattern = pattern.split('(').next().unwrap_or_default().to_string();
+            out.push((s.name().to_string(), pattern));
             CallbackProgression::Continue
         })
         .map_err(|e| BusError::new("list services", e))?;
@@ -155,7 +158,7 @@ impl Bus {
         BusError,
     > {
         let s = topic.settings();
-        let name = ServiceName::new(&topic.service_name())
+        let name = ServiceName::new(&self.config.service_name(topic))
             .map_err(|e| BusError::new(format!("service name {topic}"), e))?;
         let data = self.retry(&format!("open service {topic}"), || {
             self.node
@@ -174,9 +177,9 @@ impl Bus {
             self.node
                 .service_builder(&name)
                 .event()
-                .max_notifiers(s.max_publishers + 2)
-                .max_listeners(s.max_subscribers + 2)
-                .max_nodes(s.max_nodes + 4)
+                .max_notifiers(s.events().max_notifiers)
+                .max_listeners(s.events().max_listeners)
+                .max_nodes(s.events().max_nodes)
                 .event_id_max_value(EVENT_ID_MAX)
                 .notifier_created_event(EventId::new(EVENT_PUBLISHER_CREATED))
                 .notifier_dropped_event(EventId::new(EVENT_PUBLISHER_DROPPED))

@@ -74,7 +74,8 @@ pub struct ServiceSettings {
     pub buffer: usize,
     /// Samples a subscriber may hold at once (we copy payloads out, so 2 is plenty).
     pub borrowed: usize,
-    /// Publisher ports (2: a restarted driver may overlap its dead predecessor until cleanup).
+    /// Publisher ports (4: the publisher and the Zenoh link, which publishes on every service
+    /// it bridges, each perhaps beside its dead predecessor until cleanup after a restart).
     pub max_publishers: usize,
     /// Subscriber ports.
     pub max_subscribers: usize,
@@ -88,9 +89,31 @@ impl ServiceSettings {
             history: 1,
             buffer,
             borrowed: 2,
-            max_publishers: 2,
+            max_publishers: 4,
             max_subscribers,
             max_nodes: max_subscribers + 4,
+        }
+    }
+}
+
+/// The limits of a topic's event service (the "new data" wake-ups beside its samples).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct EventSettings {
+    /// Notifier ports: one per publisher, two spare for a restart's overlap.
+    pub max_notifiers: usize,
+    /// Listener ports: one per subscriber, two spare (the Zenoh link's wake listener).
+    pub max_listeners: usize,
+    /// Nodes that may open the event service.
+    pub max_nodes: usize,
+}
+
+impl ServiceSettings {
+    /// The limits of the event service that goes with this publish-subscribe service.
+    pub const fn events(&self) -> EventSettings {
+        EventSettings {
+            max_notifiers: self.max_publishers + 2,
+            max_listeners: self.max_subscribers + 2,
+            max_nodes: self.max_nodes + 4,
         }
     }
 }

@@ -70,7 +70,11 @@ impl Client {
     ///
     /// ```no_run
     /// use trolley_client::{BusConfig, Client};
-    /// let domain = BusConfig { prefix: "bench_".into(), root: Some("/tmp/trolley-bench/".into()) };
+    /// let domain = BusConfig {
+    ///     prefix: "bench_".into(),
+    ///     root: Some("/tmp/trolley-bench/".into()),
+    ///     ..BusConfig::default()
+    /// };
     /// let client = Client::join_domain("probe", &domain)?;
     /// # Ok::<(), trolley_client::Error>(())
     /// ```

@@ -1,7 +1,8 @@
 //! The one typed vehicle configuration of trolley ([`TrolleyConfig`]): a TOML file with a
 //! section per concern — `[serial]`, `[sensor]`, `[health]` (trolley-vn300), `[can]`,
 //! `[pacmod]`, `[vehicle]` (trolley-pacmod, `trolley replay`), `[estimator]`, `[output]`
-//! (trolley-estimator), `[bus]` (every process). One file serves every process: each parses all
+//! (trolley-estimator), `[bus]` (every process), `[foxglove]`, `[process.*]`, `[link]`
+//! (`trolley link run`). One file serves every process: each parses all
 //! of it (so a typo anywhere is found) and validates the sections it uses.
 //!
 //! Every key is optional; the defaults are what `deploy/config/*.toml` list (a test checks it).
@@ -25,9 +26,9 @@ mod sections;
 pub use error::ConfigError;
 pub use load::{load, parse};
 pub use sections::{
-    BAUD_RATES, CanSection, FoxgloveSection, HealthSection, OutputSection, OutputTiming,
-    PacmodSection, ProcessSection, ProtocolSetting, SensorSection, SerialSection, SteeringMapKind,
-    VehicleSection,
+    BAUD_RATES, CanSection, FoxgloveSection, HealthSection, LinkSection, OutputSection,
+    OutputTiming, PacmodSection, ProcessSection, ProtocolSetting, SensorSection, SerialSection,
+    SteeringMapKind, VehicleSection,
 };
 pub use trolley_bus::BusSection;
 pub use trolley_fusion::FusionConfig;
@@ -62,6 +63,8 @@ pub struct TrolleyConfig {
     pub foxglove: FoxgloveSection,
     /// `[process.<name>]`: each service's scheduling, CPUs and locked memory.
     pub process: ProcessSection,
+    /// `[link]`: the Zenoh link to other hosts (`trolley link run`).
+    pub link: LinkSection,
 }
 
 impl TrolleyConfig {

@@ -531,3 +531,48 @@ impl ProcessSection {
         Ok(())
     }
 }
+
+/// `[link]` of `trolley link run`: iceoryx2's Zenoh link to other hosts.
+#[derive(Debug, Clone, PartialEq, Eq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LinkSection {
+    /// Zenoh configuration (JSON5; deploy/link/zenoh-*.json5). Empty: give `--zenoh-config`
+    /// (Zenoh's built-in default scouts every interface by multicast, so there is none).
+    pub zenoh_config: String,
+    /// Also carry the raw inputs (IMU, GNSS, INS, vehicle state), not only pose and health.
+    pub raw: bool,
+    /// The link binary; empty: beside `trolley`, then `$PATH`.
+    pub bin: String,
+    /// How often the link polls, ms: discovery of services and peers, and what sends this
+    /// host's samples (10 ms: ≈ 5 ms added on average).
+    pub poll_ms: u64,
+    /// Also wake the link on every sample published here (`--listener` on the carried
+    /// streams' event services): a little lower latency for much more CPU, because the 0.10
+    /// link re-reads every service's configuration on each wake-up (docs/deploy.md).
+    pub wake_on_publish: bool,
+}
+
+impl Default for LinkSection {
+    fn default() -> Self {
+        LinkSection {
+            zenoh_config: String::new(),
+            raw: false,
+            bin: String::new(),
+            poll_ms: 10,
+            wake_on_publish: false,
+        }
+    }
+}
+
+impl LinkSection {
+    /// Checks the values; the error names the key.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        if !(1..=1000).contains(&self.poll_ms) {
+            return Err(ConfigError::invalid(
+                "link.poll_ms",
+                format!("link.poll_ms = {}: not in 1 … 1000", self.poll_ms),
+            ));
+        }
+        Ok(())
+    }
+}

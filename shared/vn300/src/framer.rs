@@ -74,6 +74,10 @@ pub struct Framer {
     buf: Vec<u8>,
     /// Stream offset of `buf[0]`.
     base: u64,
+    /// The buffer length below which scanning again cannot decide the candidate at `buf[0]`
+    /// (a packet whose length is known and not all here): pushes shorter than that only append,
+    /// so a packet arriving a byte at a time costs linear, not quadratic, time.
+    need: usize,
     stats: FramerStats,
 }
 
@@ -84,8 +88,8 @@ enum Step {
     SkipValid(usize),
     /// Not a frame here: skip one byte, counting why.
     Reject(Why),
-    /// Cannot decide until more bytes arrive.
-    NeedMore,
+    /// Cannot decide until the candidate has this many bytes (at least one more than now).
+    NeedMore(usize),
 }
 
 /// Why a candidate at the scan position was rejected; each but `NoFrame` has a counter.
@@ -121,7 +125,9 @@ impl Framer {
     pub fn push(&mut self, data: &[u8], on_frame: impl FnMut(Frame<'_>)) {
         self.stats.bytes += data.len() as u64;
         self.buf.extend_from_slice(data);
-        self.scan(false, on_frame);
+        if self.buf.len() >= self.need {
+            self.scan(false, on_frame);
+        }
     }
 
     /// Gives up on the incomplete candidate frame that is buffered: its first byte is skipped
@@ -137,6 +143,7 @@ impl Framer {
     /// of waited for.
     fn scan(&mut self, at_end: bool, mut on_frame: impl FnMut(Frame<'_>)) {
         let mut pos = 0usize;
+        let mut need = 0usize;
         let buf = &self.buf[..];
         let stats = &mut self.stats;
         while pos < buf.len() {
@@ -157,7 +164,7 @@ impl Framer {
                 }
             }
             let step = match examine(&buf[pos..]) {
-                Step::NeedMore if at_end => Step::Reject(Why::NoFrame),
+                Step::NeedMore(_) if at_end => Step::Reject(Why::NoFrame),
                 s => s,
             };
             match step {
@@ -191,11 +198,15 @@ impl Framer {
                     stats.bytes_skipped += 1;
                     pos += 1;
                 }
-                Step::NeedMore => break,
+                Step::NeedMore(n) => {
+                    need = n;
+                    break;
+                }
             }
         }
         self.buf.drain(..pos);
         self.base += pos as u64;
+        self.need = need;
     }
 }
 
@@ -219,14 +230,14 @@ fn examine(b: &[u8]) -> Step {
 fn examine_binary(b: &[u8]) -> Step {
     let header = match parse_header(b) {
         Parse::Done(h) => h,
-        Parse::NeedMore => return Step::NeedMore,
+        Parse::NeedMore => return Step::NeedMore(b.len() + 1),
         Parse::Invalid(_) => {
             return Step::Reject(Why::BadHeader);
         }
     };
     let payload = match payload_len(&header, &b[header.len..]) {
         Parse::Done(n) => n,
-        Parse::NeedMore => return Step::NeedMore,
+        Parse::NeedMore => return Step::NeedMore(b.len() + 1),
         Parse::Invalid(_) => {
             return Step::Reject(Why::BadHeader);
         }
@@ -236,7 +247,7 @@ fn examine_binary(b: &[u8]) -> Step {
         return Step::Reject(Why::BadHeader);
     }
     if b.len() < total {
-        return Step::NeedMore;
+        return Step::NeedMore(total);
     }
     if crc16(&b[1..total]) == 0 {
         Step::Frame(FrameKind::Binary, total)
@@ -248,7 +259,7 @@ fn examine_binary(b: &[u8]) -> Step {
 fn examine_split(b: &[u8]) -> Step {
     // sync, messageType, messageId, packetCount, payloadLength (u16 LE), payload, CRC (BE)
     if b.len() < 6 {
-        return Step::NeedMore;
+        return Step::NeedMore(6);
     }
     let message_type = b[1];
     let count = b[3];
@@ -261,7 +272,7 @@ fn examine_split(b: &[u8]) -> Step {
         return Step::Reject(Why::BadHeader);
     }
     if b.len() < len {
-        return Step::NeedMore;
+        return Step::NeedMore(len);
     }
     if crc16(&b[1..len]) == 0 {
         Step::SkipValid(len)
@@ -299,6 +310,6 @@ fn examine_ascii(b: &[u8]) -> Step {
     if b.len() > MAX_ASCII_LEN + 1 {
         Step::Reject(Why::NoFrame)
     } else {
-        Step::NeedMore
+        Step::NeedMore(b.len() + 1)
     }
 }

@@ -129,6 +129,7 @@ impl RunDir {
         let d = BusConfig {
             prefix: format!("{name}{}_", std::process::id()),
             root: Some(format!("{}/", self.0.display())),
+            namespace: None,
         };
         self.1.push(d.clone());
         d

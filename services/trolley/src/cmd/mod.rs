@@ -13,6 +13,7 @@ pub mod echo;
 pub mod export;
 pub mod files;
 pub mod hz;
+pub mod link;
 pub mod mcap_in;
 pub mod mcap_out;
 pub mod pacmod_decode;

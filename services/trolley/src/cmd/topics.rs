@@ -16,7 +16,8 @@ pub struct Args {
 
 /// Runs the command.
 pub fn run(config: &TrolleyConfig, args: Args) -> anyhow::Result<()> {
-    let bus = Bus::open("trolley_topics", &config.bus.domain())?;
+    let domain = config.bus.domain();
+    let bus = Bus::open("trolley_topics", &domain)?;
     let existing = bus.list_services()?;
     let exists = |name: &str| existing.iter().any(|(n, _)| n == name);
     if !args.json {
@@ -26,7 +27,7 @@ pub fn run(config: &TrolleyConfig, args: Args) -> anyhow::Result<()> {
         );
     }
     for topic in Topic::all() {
-        let name = topic.service_name();
+        let name = domain.service_name(topic);
         if !exists(&name) && !args.all {
             continue;
         }
@@ -46,7 +47,7 @@ pub fn run(config: &TrolleyConfig, args: Args) -> anyhow::Result<()> {
     }
     // Services that are not in our table (other tools in the same domain).
     for (name, pattern) in &existing {
-        if name.parse::<Topic>().is_err() {
+        if domain.topic_of(name).is_none() {
             if args.json {
                 println!(
                     "{}",
