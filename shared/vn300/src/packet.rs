@@ -137,11 +137,14 @@ pub(crate) fn payload_len(header: &Header, payload: &[u8]) -> Parse<usize> {
             let field = m.trailing_zeros() as u8;
             m &= m - 1;
             let size = field_size(group, field).expect("checked by parse_header");
-            let need = len + size.prefix_len();
-            if need > payload.len() {
-                return Parse::NeedMore;
-            }
-            len += size.len(&payload[len..]);
+            // A fixed-size field's length needs none of its bytes; a variable one needs its
+            // count. (Waiting for every byte before the count made a packet arriving a byte at
+            // a time cost a header parse per byte: quadratic.)
+            len += match size {
+                FieldSize::Fixed(n) => n,
+                _ if len + size.prefix_len() > payload.len() => return Parse::NeedMore,
+                _ => size.len(&payload[len..]),
+            };
             if len > crate::MAX_PACKET_LEN {
                 return Parse::Invalid(DecodeError::TooLong);
             }
