@@ -128,3 +128,99 @@ fn startup_errors_exit_2_naming_the_flag_or_key() {
     assert_eq!(out.status.code(), Some(2), "{}", stderr(&out));
     assert!(stderr(&out).contains("bus.namespace"), "{}", stderr(&out));
 }
+
+/// `trolley link run` is the link's health probe under systemd: READY=1 once the link's node is
+/// on the bus, WATCHDOG=1 and STATUS= while it stays, STOPPING=1 and both gone on SIGTERM; a
+/// SIGKILLed probe takes the link with it (no orphan bridging without supervision).
+#[test]
+fn the_probe_speaks_sd_notify_and_the_link_lives_and_dies_with_it() {
+    use std::os::unix::net::UnixDatagram;
+    use std::time::{Duration, Instant};
+    let dir = std::env::temp_dir().join(format!("trolley-link-sd-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let sock = dir.join("notify");
+    let rx = UnixDatagram::bind(&sock).unwrap();
+    rx.set_read_timeout(Some(Duration::from_millis(200)))
+        .unwrap();
+    // Loopback only, a port of its own, nobody to connect to.
+    let port = 20_000 + std::process::id() % 20_000;
+    let zenoh = dir.join("zenoh.json5");
+    std::fs::write(
+        &zenoh,
+        format!(
+            "{{ mode: \"peer\", listen: {{ endpoints: [\"tcp/127.0.0.1:{port}\"] }}, \
+             scouting: {{ multicast: {{ enabled: false }}, gossip: {{ enabled: false }} }} }}"
+        ),
+    )
+    .unwrap();
+    let domain = BusConfig::isolated();
+    let start = |sock: &std::path::Path| {
+        let mut cmd = Command::new(workspace_bin("trolley"));
+        cmd.args(["link", "run", "--zenoh-config", zenoh.to_str().unwrap()])
+            .args(["--bin", trolley_tests::link::link_bin().to_str().unwrap()])
+            .args(["--workdir", dir.join("work").to_str().unwrap()])
+            .env("NOTIFY_SOCKET", sock)
+            .env("WATCHDOG_USEC", "2000000")
+            .stdout(std::process::Stdio::null());
+        domain.apply_to(&mut cmd);
+        cmd.spawn().unwrap()
+    };
+    let links = || {
+        let out = Command::new("pgrep")
+            .args(["-f", "iox2-link-tunnel-zenoh"])
+            .output()
+            .unwrap();
+        String::from_utf8_lossy(&out.stdout)
+            .lines()
+            .filter(|pid| {
+                std::fs::read_link(format!("/proc/{pid}/cwd"))
+                    .is_ok_and(|cwd| cwd == dir.join("work"))
+            })
+            .count()
+    };
+    let mut probe = start(&sock);
+    let mut got = Vec::new();
+    let mut buf = [0u8; 512];
+    let end = Instant::now() + Duration::from_secs(20);
+    while Instant::now() < end && !got.iter().any(|m: &String| m == "WATCHDOG=1") {
+        if let Ok(n) = rx.recv(&mut buf) {
+            got.push(String::from_utf8_lossy(&buf[..n]).to_string());
+        }
+    }
+    assert!(got.iter().any(|m| m == "READY=1"), "{got:?}");
+    assert!(
+        got.iter().any(|m| m.contains("on the bus")),
+        "a STATUS= saying the link is on the bus: {got:?}"
+    );
+    assert_eq!(links(), 1, "the link runs as the probe's child");
+    // SIGTERM: both end, STOPPING=1 said.
+    // SAFETY: kill(2) on our own child's pid.
+    unsafe { libc::kill(probe.id() as i32, libc::SIGTERM) };
+    assert!(probe.wait().unwrap().success());
+    while let Ok(n) = rx.recv(&mut buf) {
+        got.push(String::from_utf8_lossy(&buf[..n]).to_string());
+    }
+    assert_eq!(
+        got.last().map(String::as_str),
+        Some("STOPPING=1"),
+        "{got:?}"
+    );
+    assert_eq!(links(), 0, "the link stopped with the probe");
+    // SIGKILL of the probe: the link dies with it.
+    let mut probe = start(std::path::Path::new("/nonexistent"));
+    let end = Instant::now() + Duration::from_secs(20);
+    while links() == 0 && Instant::now() < end {
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    assert_eq!(links(), 1);
+    probe.kill().unwrap();
+    probe.wait().unwrap();
+    let end = Instant::now() + Duration::from_secs(5);
+    while links() > 0 && Instant::now() < end {
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    assert_eq!(links(), 0, "an orphaned link would bridge unsupervised");
+    domain.remove_files();
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -82,6 +82,23 @@ impl Bus {
         census
     }
 
+    /// How many nodes of the domain are alive and belong to a process of this executable name
+    /// (e.g. `iox2-link-tunnel-zenoh`: is the link attached to this domain?).
+    pub fn alive_nodes_of(&self, executable: &str) -> usize {
+        use iceoryx2::node::NodeView;
+        let mut n = 0;
+        let _ = Node::<ipc::Service>::list(&self.iox_config, |state| {
+            if let NodeState::Alive(view) = state
+                && let Some(details) = view.details()
+                && details.executable().as_bytes() == executable.as_bytes()
+            {
+                n += 1;
+            }
+            CallbackProgression::Continue
+        });
+        n
+    }
+
     /// A typed publisher on `topic`; the payload type must be the topic's.
     pub fn publisher<T: Message>(&self, topic: Topic) -> Result<Publisher<T>, BusError> {
         check_type::<T>(topic)?;

@@ -2,9 +2,11 @@
 //!
 //! `trolley link config` prints the iceoryx2 configuration the link needs (the domain's prefix
 //! and root, service defaults every trolley process accepts); `trolley link run` writes it into
-//! a working directory and replaces itself with the link (exec), with the allow list and the
-//! wake sources of [`trolley_bus::link`], so that a supervisor (systemd) supervises the link
-//! itself and its signals reach it directly.
+//! a working directory and runs the link with the allow list and the wake sources of
+//! [`trolley_bus::link`], as its child, watching it: the link has no health protocol of its
+//! own, so `trolley link run` is its health probe — `READY=1` once the link's node is on the
+//! bus, `WATCHDOG=1` only while it stays there, `STATUS=` with the pose service's ports — and
+//! ends with the link (SIGTERM is passed on; the link dies with it, `PR_SET_PDEATHSIG`).
 //!
 //! Wake sources: `--reactive` (samples from peers are published here at once) and a poll every
 //! `[link] poll_ms` (discovery, and this host's samples out); `[link] wake_on_publish` adds
@@ -13,9 +15,13 @@
 
 use anyhow::Context;
 use std::path::{Path, PathBuf};
+use std::process::Child;
+use std::time::{Duration, Instant};
 use trolley_bus::BusConfig;
 use trolley_bus::link::{LinkTopics, link_iceoryx2_toml, wake_services};
 use trolley_bus::process::usage;
+use trolley_bus::process::{Shutdown, SystemdNotify};
+use trolley_bus::{Bus, Topic};
 use trolley_config::TrolleyConfig;
 
 /// The upstream binary's name (crate `iceoryx2-integrations-zenoh-link-tunnel-cli` 0.10.0).
@@ -72,7 +78,7 @@ pub fn config(config: &TrolleyConfig, args: &ConfigArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Runs `trolley link run`: returns only on an error (or after `--dry-run`).
+/// Runs `trolley link run`: until the link ends or SIGINT/SIGTERM (or after `--dry-run`).
 pub fn run(config: &TrolleyConfig, args: &RunArgs) -> anyhow::Result<()> {
     let domain = config.bus.domain();
     let mut section = config.link.clone();
@@ -133,11 +139,89 @@ pub fn run(config: &TrolleyConfig, args: &RunArgs) -> anyhow::Result<()> {
         .with_context(|| format!("create {}", workdir.display()))?;
     std::fs::write(&file, link_iceoryx2_toml(&domain)?)
         .with_context(|| format!("write {}", file.display()))?;
-    domain.secure_root()?;
+    let shutdown = Shutdown::install()?;
+    let bus = Bus::open("link_probe", &domain)?;
     tracing::info!(bin = %bin.display(), workdir = %workdir.display(), ?topics, "starting the Zenoh link");
-    use std::os::unix::process::CommandExt;
-    let e = cmd.exec();
-    Err(anyhow::Error::from(e).context(format!("exec {}", bin.display())))
+    // SAFETY: prctl(2) in the child between fork and exec only sets a flag of the calling
+    // process (no allocation, no lock): the link gets SIGKILL if this process dies.
+    unsafe {
+        use std::os::unix::process::CommandExt;
+        cmd.pre_exec(|| {
+            libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGKILL);
+            Ok(())
+        });
+    }
+    let child = cmd
+        .spawn()
+        .with_context(|| format!("start {}", bin.display()))?;
+    watch(child, &bus, &shutdown)
+}
+
+/// How often the link is looked at.
+const PROBE_PERIOD: Duration = Duration::from_millis(200);
+/// How long the link may take to stop after SIGTERM before it is killed.
+const STOP_GRACE: Duration = Duration::from_secs(5);
+
+/// Watches the link until it ends (its failure is ours) or we are asked to stop (then the link
+/// is asked too). Feeds systemd only while the link's node is alive on the bus.
+fn watch(mut child: Child, bus: &Bus, shutdown: &Shutdown) -> anyhow::Result<()> {
+    let mut notify = SystemdNotify::from_env();
+    let started = Instant::now();
+    let mut last_status = None::<Instant>;
+    loop {
+        if let Some(status) = child.try_wait()? {
+            notify.stopping();
+            return match status.success() {
+                true => Ok(()),
+                false => Err(anyhow::anyhow!("the link ended: {status}")),
+            };
+        }
+        if shutdown.requested() {
+            notify.stopping();
+            return stop(child);
+        }
+        if last_status.is_none_or(|t| t.elapsed() >= Duration::from_secs(1)) {
+            last_status = Some(Instant::now());
+            let attached = bus.alive_nodes_of(LINK_BIN) > 0;
+            let pose = bus
+                .port_counts(Topic::Pose)
+                .map_or("none here yet".into(), |(p, s)| {
+                    format!("{p} publishers, {s} subscribers")
+                });
+            if attached {
+                notify.ready();
+                notify.watchdog();
+            }
+            notify.status(&format!(
+                "link pid {} {} for {:.0} s; pose service: {pose}",
+                child.id(),
+                if attached {
+                    "on the bus"
+                } else {
+                    "not on the bus yet"
+                },
+                started.elapsed().as_secs_f64()
+            ));
+        }
+        std::thread::sleep(PROBE_PERIOD);
+    }
+}
+
+/// SIGTERM to the link, SIGKILL after [`STOP_GRACE`].
+fn stop(mut child: Child) -> anyhow::Result<()> {
+    // SAFETY: kill(2) on our own child's pid; no memory is involved.
+    unsafe { libc::kill(child.id() as i32, libc::SIGTERM) };
+    let end = Instant::now() + STOP_GRACE;
+    while Instant::now() < end {
+        if child.try_wait()?.is_some() {
+            return Ok(());
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    tracing::warn!("the link did not stop within {STOP_GRACE:?}: killed");
+    child.kill()?;
+    child.wait()?;
+    Ok(())
 }
 
 /// systemd's `$RUNTIME_DIRECTORY` (its last entry when the unit has several), else a
