@@ -23,6 +23,7 @@ use trolley_tests::{PATIENCE, Proc, Rng, workspace_bin};
 #[derive(Default)]
 struct Seen {
     poses: Vec<(Instant, u64, u32)>,
+    seqs: Vec<u64>,
     /// First IMU sample and first vehicle state after each mark (driver back on the bus).
     first_imu_after: Vec<Option<Instant>>,
     first_vehicle_after: Vec<Option<Instant>>,
@@ -126,11 +127,13 @@ fn drivers_killed_hung_and_restarted_the_pose_keeps_flowing() {
             let poses = bus.subscriber::<Pose>(Topic::Pose).unwrap();
             let imu = bus.subscriber::<ImuSample>(Topic::Imu).unwrap();
             let veh = bus.subscriber::<VehicleState>(Topic::Vehicle).unwrap();
-            let mut last_cleanup = Instant::now();
             while !stop.load(Ordering::Relaxed) {
                 let now = Instant::now();
                 let mut s = seen.lock().unwrap();
-                let _ = poses.drain(|x| s.poses.push((now, x.header.host_mono_ns, x.flags)));
+                let _ = poses.drain(|x| {
+                    s.poses.push((now, x.header.host_mono_ns, x.flags));
+                    s.seqs.push(x.header.seq);
+                });
                 let got_imu = imu.drain(|_| {}).map(|d| d.samples).unwrap_or(0) > 0;
                 let got_veh = veh.drain(|_| {}).map(|d| d.samples).unwrap_or(0) > 0;
                 if got_imu && let Some(slot @ None) = s.first_imu_after.last_mut() {
@@ -140,10 +143,6 @@ fn drivers_killed_hung_and_restarted_the_pose_keeps_flowing() {
                     *slot = Some(now);
                 }
                 drop(s);
-                if last_cleanup.elapsed() > Duration::from_millis(100) {
-                    bus.cleanup_dead_nodes();
-                    last_cleanup = Instant::now();
-                }
                 std::thread::sleep(Duration::from_millis(1));
             }
         })
@@ -168,10 +167,20 @@ fn drivers_killed_hung_and_restarted_the_pose_keeps_flowing() {
     let mut rng = Rng(std::process::id() as u64 ^ 0x5eed);
     let (mut flagged, mut resume_ms, mut restart_ms) = (0usize, Vec::new(), Vec::new());
     let faults_from = Instant::now();
+    // What happened when, to place each publication gap.
+    let mut events: Vec<(Instant, &str)> = Vec::new();
     for cycle in 0..2 * cycles {
         let is_vn = cycle % 2 == 0;
         std::thread::sleep(Duration::from_secs_f64(rng.uniform(0.15, 0.5)));
         let killed_at = Instant::now();
+        events.push((
+            killed_at,
+            if is_vn {
+                "vn300 killed"
+            } else {
+                "pacmod killed"
+            },
+        ));
         if is_vn {
             vn300.signal(libc::SIGKILL);
             let _ = vn300.wait_exit(PATIENCE);
@@ -198,6 +207,14 @@ fn drivers_killed_hung_and_restarted_the_pose_keeps_flowing() {
             std::thread::sleep(Duration::from_millis(20));
         }
         let spawned = Instant::now();
+        events.push((
+            spawned,
+            if is_vn {
+                "vn300 spawned"
+            } else {
+                "pacmod spawned"
+            },
+        ));
         if is_vn {
             vn300 = p.vn300();
         } else {
@@ -234,6 +251,7 @@ fn drivers_killed_hung_and_restarted_the_pose_keeps_flowing() {
                 std::thread::sleep(Duration::from_millis(2));
             }
         };
+        events.push((back, "driver back"));
         resume_ms.push((fused_at - back).as_secs_f64() * 1e3);
         restart_ms.push((back - spawned).as_secs_f64() * 1e3);
     }
@@ -249,6 +267,27 @@ fn drivers_killed_hung_and_restarted_the_pose_keeps_flowing() {
     let max_gap = gaps.iter().copied().fold(0.0, f64::max);
     let p999_gap = percentile(&mut gaps, 0.999);
     let over_two_periods = gaps.iter().filter(|g| **g > 20.0).count();
+    // Each long gap, placed after the last fault event before the pose that ended it.
+    let fault_poses = poses_since(faults_from);
+    // Poses the estimator sent that this consumer missed (its seqs jump): none, or the gaps
+    // above would be the consumer's, not the estimator's.
+    let missed: u64 = {
+        let s = seen.lock().unwrap();
+        s.seqs
+            .windows(2)
+            .map(|w| w[1].saturating_sub(w[0] + 1))
+            .sum()
+    };
+    for w in fault_poses.windows(2) {
+        let gap_ms = w[1].1.saturating_sub(w[0].1) as f64 * 1e-6;
+        if gap_ms > 20.0 {
+            let last = events.iter().rev().find(|e| e.0 <= w[1].0);
+            let place = last.map_or("before any fault".to_string(), |(t, what)| {
+                format!("{:.0} ms after {what}", (w[1].0 - *t).as_secs_f64() * 1e3)
+            });
+            eprintln!("publication gap {gap_ms:.1} ms, ending {place}");
+        }
+    }
 
     // SIGSTOP the VN-300 driver: gone; SIGCONT: back.
     let stopped_at = Instant::now();
@@ -281,7 +320,15 @@ fn drivers_killed_hung_and_restarted_the_pose_keeps_flowing() {
             .any(|x| fused_clean(x, vn_mask | veh_mask))
     });
     let est_back = restarted.elapsed();
-    let resources_after = p.domain.resource_files().len();
+    // Dead nodes are removed by the restarted estimator's janitor, once a second.
+    let end = Instant::now() + Duration::from_secs(3);
+    let resources_after = loop {
+        let n = p.domain.resource_files().len();
+        if n <= resources_before || Instant::now() > end {
+            break n;
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    };
 
     stop.store(true, Ordering::Relaxed);
     consumer.join().unwrap();
@@ -293,7 +340,7 @@ fn drivers_killed_hung_and_restarted_the_pose_keeps_flowing() {
         "{} SIGKILL/restart cycles ({cycles} per driver) in {:.1} s: missing input flagged in {flagged}; \
          driver back on the bus p50 {s50:.0} ms after spawn; fusion resumed after the driver's \
          first sample p50 {r50:.1} ms, max {rmax:.1} ms; {poses_in_faults} poses, publication gap \
-         p99.9 {p999_gap:.1} ms, max {max_gap:.1} ms, {over_two_periods} gaps > 20 ms; \
+         p99.9 {p999_gap:.1} ms, max {max_gap:.1} ms, {over_two_periods} gaps > 20 ms, {missed} missed; \
          SIGSTOP flagged {hung_flagged}, fused again {hang_resume:?} after SIGCONT; estimator \
          killed: {during} poses, pose age {age_ms:.0} ms, fresh poses {est_back:?} after restart; \
          iceoryx2 files {resources_before} → {resources_after}",
@@ -302,11 +349,14 @@ fn drivers_killed_hung_and_restarted_the_pose_keeps_flowing() {
     );
     assert_eq!(flagged, 2 * cycles, "every dead driver is flagged");
     assert!(rmax < 200.0, "fusion resumed after {rmax:.1} ms");
-    // A gross-stall bound only (one run in about ten showed a single 254 ms gap while a
-    // restarted driver created its node — see the README); the figures above are the result.
-    assert!(
-        max_gap < 1000.0,
-        "the estimator stopped publishing for {max_gap:.1} ms"
+    // The poses keep coming while a driver is dead or restarting: never two output periods
+    // without one (#17). The long gaps once seen here were this consumer's: it removed dead
+    // nodes on its reading thread, which takes up to a few hundred ms, while its 16-sample
+    // queue overflowed. Dead nodes are the estimator's janitor's job, on its own thread.
+    assert_eq!(missed, 0, "the consumer missed poses the estimator sent");
+    assert_eq!(
+        over_two_periods, 0,
+        "publication gaps above 20 ms (max {max_gap:.1} ms)"
     );
     assert!(hung_flagged, "a SIGSTOPped driver counts as gone");
     assert_eq!(during, 0, "no poses while the estimator is dead");

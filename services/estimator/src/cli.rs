@@ -209,11 +209,13 @@ fn run(cfg: &TrolleyConfig, mut rec: Recorder) -> anyhow::Result<()> {
             Wake::Tick | Wake::Idle => {
                 // A restarted driver is picked up here even before its first notification.
                 inputs.drain_all(&mut est, &mut rates, &mut rec);
-                // Fixed timing publishes on the grid's ticks only; event timing also catches up
-                // on an idle wake when a tick was missed.
+                // Fixed timing publishes on the grid's ticks only. Event timing publishes on a
+                // tick too unless an input's pose went out less than ¾ of a period ago: with an
+                // input missing (a driver restarting) the poses keep coming at least every 1.75
+                // periods, under two with a late tick's jitter.
                 let due = match cfg.output.timing {
                     OutputTiming::Fixed => wake == Wake::Tick,
-                    OutputTiming::Event => last_publish.elapsed() >= period.mul_f64(0.9),
+                    OutputTiming::Event => last_publish.elapsed() >= period.mul_f64(0.75),
                 };
                 if due && publish(&est, &mut publisher, &mut pose_rate, &mut rec) {
                     last_publish = Instant::now();

@@ -120,8 +120,10 @@ impl Client {
         Reader::new(self.bus.subscriber::<T>(topic)?)
     }
 
-    /// Removes what crashed processes left in the domain (a reader that waits long for a dead
-    /// publisher may call it about once a second; a restarted service does it too).
+    /// Removes what crashed processes left in the domain (a restarted service does it too,
+    /// and the estimator once a second). It can take a few hundred milliseconds: call it from
+    /// a thread of its own (with its own `Client`), never from the loop that reads poses — a
+    /// reader blocked in it loses samples when its queue overflows.
     ///
     /// ```no_run
     /// # let client = trolley_client::Client::join("x")?;

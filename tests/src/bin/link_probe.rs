@@ -34,7 +34,6 @@ fn main() {
     let stale_after = Duration::from_millis(args.stale_ms);
     let mut last_pose: Option<Instant> = None;
     let mut stale = false;
-    let mut last_cleanup = Instant::now();
     while !shutdown.requested() {
         let mut next = poses.wait(Duration::from_millis(5)).expect("read poses");
         while let Some(pose) = next {
@@ -61,10 +60,6 @@ fn main() {
             });
             println!("{v}");
             stale = true;
-        }
-        if last_cleanup.elapsed() > Duration::from_secs(1) {
-            client.cleanup_dead_nodes();
-            last_cleanup = Instant::now();
         }
     }
 }
