@@ -57,8 +57,8 @@ pub struct RunArgs {
     /// How often the link polls, ms (default: `[link] poll_ms`, 10).
     #[arg(long, value_name = "MS")]
     poll_ms: Option<u64>,
-    /// Where the link's `config/iceoryx2.toml` is written (default: $RUNTIME_DIRECTORY, else
-    /// /tmp/trolley-link-<prefix>).
+    /// Where the link's `config/iceoryx2.toml` is written (default: `$RUNTIME_DIRECTORY`, else
+    /// `/tmp/trolley-link-<prefix>`).
     #[arg(long, value_name = "DIR")]
     workdir: Option<PathBuf>,
     /// Print the command line instead of running it.
