@@ -26,7 +26,12 @@ const RECOVERY: Duration = Duration::from_secs(20);
 
 fn hosts_or_skip(test: &str) -> bool {
     match namespaces_permitted() {
-        Ok(()) => true,
+        Ok(()) => {
+            // Installed (once, minutes on a clean clone) before any pipeline starts: a drive
+            // that ran out while the link was being built would leave nothing to carry.
+            trolley_tests::link::link_bin();
+            true
+        }
         Err(why) => {
             eprintln!("SKIP {test}: network namespaces are not permitted here ({why})");
             false
