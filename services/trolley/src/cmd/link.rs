@@ -243,17 +243,21 @@ fn link_binary(given: Option<(&Path, &str)>) -> anyhow::Result<PathBuf> {
              cargo install --locked iceoryx2-integrations-zenoh-link-tunnel-cli@=0.10.0)"
         ))
     };
-    if let Some((path, key)) = given {
-        return match path.is_file() {
-            true => Ok(path.to_path_buf()),
-            false => Err(missing(format!("{key} {}", path.display()))),
-        };
-    }
-    if let Some(path) = std::env::var_os(ENV_LINK_BIN).filter(|p| !p.is_empty()) {
-        let path = PathBuf::from(path);
+    // A binary that was named (flag, key or environment) must be there: no fallback.
+    let named = match given {
+        Some((path, key)) => Some((path.to_path_buf(), format!("{key} {}", path.display()))),
+        None => std::env::var_os(ENV_LINK_BIN)
+            .filter(|p| !p.is_empty())
+            .map(PathBuf::from)
+            .map(|p| {
+                let shown = format!("{ENV_LINK_BIN}={}", p.display());
+                (p, shown)
+            }),
+    };
+    if let Some((path, shown)) = named {
         return match path.is_file() {
             true => Ok(path),
-            false => Err(missing(format!("{ENV_LINK_BIN}={}", path.display()))),
+            false => Err(missing(shown)),
         };
     }
     let beside = std::env::current_exe()
