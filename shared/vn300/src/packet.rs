@@ -85,6 +85,12 @@ pub(crate) fn parse_header(b: &[u8]) -> Parse<Header> {
         pos += 1;
         group_bits |= ((byte & 0x7F) as u32) << (8 * k);
         if byte & 0x80 == 0 {
+            // An extension byte announcing no group is not how a sensor writes a header (nor
+            // how `encode` does): refused, so that every packet that decodes encodes back to
+            // its own bytes.
+            if k > 0 && byte == 0 {
+                return Parse::Invalid(DecodeError::BadHeader);
+            }
             break;
         }
         if k == MAX_GROUP_BYTES - 1 {
@@ -112,6 +118,10 @@ pub(crate) fn parse_header(b: &[u8]) -> Parse<Header> {
             }
             mask |= ((word & 0x7FFF) as u32) << (16 * k);
             if word & 0x8000 == 0 {
+                // The same for an extension word announcing no field.
+                if k > 0 && word == 0 {
+                    return Parse::Invalid(DecodeError::BadHeader);
+                }
                 break;
             }
         }

@@ -206,3 +206,49 @@ proptest! {
         }
     }
 }
+
+/// A packet's bytes with its CRC recomputed (sync, then `body`, then the big-endian CRC16).
+fn with_crc(body: &[u8]) -> Vec<u8> {
+    let mut out = vec![0xFA];
+    out.extend_from_slice(body);
+    out.extend_from_slice(&crc::crc16(body).to_be_bytes());
+    out
+}
+
+/// Found by the `vn300_stream` fuzz target's hour-long run (2026-12-18): a header whose group
+/// byte announced an extension byte that was 0 decoded, but encoded back without it, so the
+/// bytes did not round-trip. Such headers (and an extension field word of 0) are refused.
+#[test]
+fn empty_extension_group_bytes_and_field_words_are_refused() {
+    // Group Time (bit 1) with TimeStartup (field 0) and an empty extension group byte.
+    let canonical = with_crc(&[0x02, 0x01, 0x00, 1, 2, 3, 4, 5, 6, 7, 8]);
+    let p = Packet::decode(&canonical).unwrap();
+    assert_eq!(p.encode(), canonical);
+    let empty_group_byte = with_crc(&[0x82, 0x00, 0x01, 0x00, 1, 2, 3, 4, 5, 6, 7, 8]);
+    assert_eq!(
+        Packet::decode(&empty_group_byte),
+        Err(DecodeError::BadHeader)
+    );
+    let empty_field_word = with_crc(&[0x02, 0x01, 0x80, 0x00, 0x00, 1, 2, 3, 4, 5, 6, 7, 8]);
+    assert_eq!(
+        Packet::decode(&empty_field_word),
+        Err(DecodeError::BadHeader)
+    );
+    // The fuzzer's input itself: framed, nothing it delivers fails the round trip.
+    let crash = std::fs::read(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../fuzz/corpus/vn300_stream/regression-empty-extension-group-byte"
+    ))
+    .unwrap();
+    let mut framer = Framer::new();
+    let mut binary = 0;
+    framer.push(&crash[1..], |f| {
+        if f.kind == FrameKind::Binary {
+            binary += 1;
+            if let Ok(p) = PacketView::parse(f.bytes).unwrap().decode() {
+                assert_eq!(p.encode(), f.bytes);
+            }
+        }
+    });
+    assert!(framer.stats().bad_headers > 0 || binary > 0);
+}
