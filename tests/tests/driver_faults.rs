@@ -248,3 +248,85 @@ fn pacmod_driver_counts_a_10k_frames_per_second_burst_of_mixed_frames() {
     assert!(driver.wait_exit(PATIENCE).unwrap().success());
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// An IMU packet with the sensor time `sensor_ns` (TimeStartup).
+fn imu_at(sensor_ns: u64) -> Vec<u8> {
+    let mut m = ImuSample {
+        accel: [0.0, 0.0, 9.8],
+        ..ImuSample::default()
+    };
+    m.header.sensor_time_ns = sensor_ns;
+    trolley_sim::wire::imu_packet(&m)
+}
+
+#[test]
+fn vn300_health_reports_the_sensor_clock_its_jitter_and_a_reboot() {
+    let dir = std::env::temp_dir().join(format!("trolley-serial-clock-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let link = dir.join("vectornav");
+    let domain = BusConfig::isolated();
+    let bus = Bus::open("serial_clock", &domain).unwrap();
+    let health = bus
+        .subscriber::<Health>(Topic::Health(ProcessName::Vn300))
+        .unwrap();
+    let mut pty = Pty::open(&link);
+    let mut driver = Proc::spawn(
+        &workspace_bin("trolley-vn300"),
+        &["--port", link.to_str().unwrap()],
+        &domain,
+    );
+    // 100 Hz for 2 s on time, then a 40 ms stall delivered in one burst (a USB adapter).
+    let period = Duration::from_millis(10);
+    let (start, boot) = (Instant::now(), 5_000_000_000u64);
+    let mut k = 0u64;
+    let send = |pty: &mut Pty, k: u64, base: u64| {
+        let _ = pty.master.write_all(&imu_at(base + k * 10_000_000));
+    };
+    while start.elapsed() < Duration::from_secs(2) {
+        send(&mut pty, k, boot);
+        k += 1;
+        std::thread::sleep(period);
+    }
+    std::thread::sleep(Duration::from_millis(40));
+    for _ in 0..5 {
+        send(&mut pty, k, boot);
+        k += 1;
+    }
+    let h = latest_health(&health, |h| h.get("clock_jitter_ms").unwrap_or(0.0) > 20.0);
+    assert_eq!(h.get("clock_relocks"), Some(0.0));
+    let offset = h
+        .get("clock_offset_s")
+        .expect("the offset once packets came");
+    // The sensor booted `boot` before its first packet; host − sensor is the host's monotonic
+    // time of that boot (within the transport's least delay).
+    let first_host_s =
+        (trolley_msgs::now_monotonic_ns() as f64 * 1e-9) - start.elapsed().as_secs_f64();
+    assert!(
+        (offset - (first_host_s - boot as f64 * 1e-9)).abs() < 0.05,
+        "offset {offset} s"
+    );
+    // The sensor reboots: its time starts again near 0.
+    let reboot = Instant::now();
+    let mut j = 0u64;
+    while reboot.elapsed() < Duration::from_millis(1500) {
+        send(&mut pty, j, 100_000_000);
+        j += 1;
+        std::thread::sleep(period);
+    }
+    let h = latest_health(&health, |h| h.get("clock_relocks").unwrap_or(0.0) >= 1.0);
+    eprintln!(
+        "vn300 clock: offset {:?} s, jitter {:?} ms, relocks {:?}, outliers {:?}",
+        h.get("clock_offset_s"),
+        h.get("clock_jitter_ms"),
+        h.get("clock_relocks"),
+        h.get("clock_outliers")
+    );
+    assert_eq!(
+        h.get("clock_relocks"),
+        Some(1.0),
+        "one re-lock for one reboot"
+    );
+    driver.signal(libc::SIGTERM);
+    assert!(driver.wait_exit(PATIENCE).unwrap().success());
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -11,10 +11,12 @@ use std::path::PathBuf;
 use std::time::{Duration, Instant};
 use trolley_bus::health::{HealthReporter, RateMeter};
 use trolley_bus::process::{self, Shutdown, SystemdNotify, usage};
+use trolley_bus::trace::StageTrace;
 use trolley_bus::{Bus, ProcessName, Publisher, Topic};
 use trolley_capture::{Micros, serial};
+use trolley_clock::SensorClock;
 use trolley_config::TrolleyConfig;
-use trolley_ingest::vn300::{HostTime, convert};
+use trolley_ingest::vn300::{Converted, HostTime, convert};
 use trolley_msgs::{
     GnssFix, HealthState, ImuSample, InsSolution, now_monotonic_ns, now_realtime_ns,
 };
@@ -63,6 +65,10 @@ fn load(args: &Args) -> anyhow::Result<TrolleyConfig> {
     Ok(cfg)
 }
 
+/// The IMU trace's columns: the sample's seq, its read instant (`header.host_mono_ns`), the
+/// publish call, the return from publish (sent and notified); CLOCK_MONOTONIC ns.
+pub const IMU_TRACE_COLUMNS: &str = "imu_seq,read_ns,publish_ns,sent_ns";
+
 /// Publishers and counters of the running driver.
 struct Outputs {
     imu: Publisher<ImuSample>,
@@ -72,6 +78,13 @@ struct Outputs {
     undecodable: u64,
     publish_errors: u64,
     vn_errors: u64,
+    /// IMU samples' instants for `trolley bench pipeline` (empty unless `TROLLEY_STAGE_TRACE`).
+    imu_trace: StageTrace,
+    /// The sensor's clock as the estimator maps it (the same code over the same stamps), for
+    /// health: offset, jitter, re-locks.
+    clock: SensorClock,
+    /// The largest jitter since the last health report, ns.
+    clock_jitter_max_ns: u64,
 }
 
 #[derive(Default)]
@@ -101,15 +114,25 @@ impl Outputs {
                 };
                 self.rates.packets.tick(t.mono_ns);
                 let msgs = convert(&packet, t);
+                self.follow_clock(&msgs);
                 if let Some(imu) = msgs.imu {
                     self.rates.imu.tick(t.mono_ns);
-                    self.publish_errors += self.imu.publish(&imu).is_err() as u64;
+                    let (seq, publish_ns) = (self.imu.published(), self.imu_trace.now());
+                    match self.imu.publish(&imu) {
+                        Ok(_) => self.imu_trace.record([
+                            seq,
+                            t.mono_ns,
+                            publish_ns,
+                            self.imu_trace.now(),
+                        ]),
+                        Err(_) => self.publish_errors += 1,
+                    }
                 }
                 if let Some(ins) = msgs.ins {
                     self.rates.ins.tick(t.mono_ns);
                     self.publish_errors += self.ins.publish(&ins).is_err() as u64;
                 }
-                for fix in msgs.gnss {
+                for fix in msgs.gnss.into_iter().flatten() {
                     match fix.header.source {
                         1 => self.rates.gnss1.tick(t.mono_ns),
                         _ => self.rates.gnss2.tick(t.mono_ns),
@@ -117,6 +140,22 @@ impl Outputs {
                     self.publish_errors += self.gnss.publish(&fix).is_err() as u64;
                 }
             }
+        }
+    }
+}
+
+impl Outputs {
+    /// Runs the packet's sensor time through the clock (once per packet: its messages share
+    /// the stamps).
+    fn follow_clock(&mut self, msgs: &Converted) {
+        let header = msgs
+            .imu
+            .map(|m| m.header)
+            .or(msgs.ins.map(|m| m.header))
+            .or(msgs.gnss.iter().flatten().next().map(|m| m.header));
+        if let Some(h) = header.filter(|h| h.sensor_time_ns != 0) {
+            self.clock.map(h.sensor_time_ns, h.host_mono_ns);
+            self.clock_jitter_max_ns = self.clock_jitter_max_ns.max(self.clock.jitter_ns);
         }
     }
 }
@@ -182,6 +221,9 @@ fn run(cfg: &TrolleyConfig, mut capture: Option<BufWriter<File>>) -> anyhow::Res
         undecodable: 0,
         publish_errors: 0,
         vn_errors: 0,
+        imu_trace: StageTrace::from_env("vn300-imu", IMU_TRACE_COLUMNS),
+        clock: SensorClock::default(),
+        clock_jitter_max_ns: 0,
     };
     let mut health = HealthReporter::new(&bus, ProcessName::Vn300)?;
     let mut framer = Framer::new();
@@ -318,6 +360,9 @@ fn run(cfg: &TrolleyConfig, mut capture: Option<BufWriter<File>>) -> anyhow::Res
     {
         c.flush().context("--capture")?;
     }
+    if let Err(e) = out.imu_trace.finish() {
+        tracing::warn!(error = %e, "stage trace not written");
+    }
     sd.stopping();
     tracing::info!("stopped");
     Ok(())
@@ -369,11 +414,24 @@ fn publish_health(
         ("sensor_errors", out.vn_errors as f64),
         ("publish_errors", out.publish_errors as f64),
         ("connects", reconnects as f64),
+        // The sensor's clock: the largest delay beyond the envelope since the last report,
+        // re-locks, far-off receipts (and below, once known, host − sensor time: the clocks'
+        // offset plus the transport's least delay).
+        (
+            "clock_jitter_ms",
+            std::mem::take(&mut out.clock_jitter_max_ns) as f64 * 1e-6,
+        ),
+        ("clock_relocks", out.clock.relocks as f64),
+        ("clock_outliers", out.clock.outliers as f64),
     ];
+    let offset = out.clock.offset_ns();
     let _ = health.publish(|h| {
         h.state = state as u32;
         for (k, v) in metrics {
             h.set(k, v);
+        }
+        if let Some(o) = offset {
+            h.set("clock_offset_s", o as f64 * 1e-9);
         }
     });
 }

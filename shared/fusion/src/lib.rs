@@ -18,6 +18,6 @@ pub mod strapdown;
 pub mod tune;
 
 pub use config::{Dimensions, FusionConfig, InvalidSetting, ModeSetting};
-pub use estimator::clock::SensorClock;
 pub use estimator::{Estimator, Stats, UpdateStats};
+pub use trolley_clock::SensorClock;
 pub use trolley_msgs::Input;

@@ -16,7 +16,6 @@
 //! * `stats`: the counters.
 
 mod adapt;
-pub(crate) mod clock;
 mod filter;
 mod output;
 mod planar_updates;
@@ -32,11 +31,11 @@ use crate::ekf::{Cov, Ekf, Limits, ProcessNoise, UpdateOutcome};
 use crate::stationary::{Stationary, StationaryConfig};
 use crate::strapdown::{ImuNoise, Strapdown};
 use adapt::{InsErrorBound, NoiseScale};
-use clock::SensorClock;
 use filter::{Ctx, Filter, Fix, Kind, Noise, Start};
 use nalgebra::Vector3;
 use stats::record;
 use timeline::{Replay, Timeline};
+use trolley_clock::SensorClock;
 use trolley_geo::Datum;
 use trolley_msgs::{
     GnssFix, GnssFixType, ImuSample, Input, InsMode, InsSolution, Pose, PoseMode, VehicleState,
@@ -319,11 +318,14 @@ impl Replay<Input> for Engine {
     }
 
     /// Update statistics come from the snapshot (the re-applied inputs count again); arrival
-    /// counters are kept, and the roll-back is counted.
+    /// counters and receipts are kept, and the roll-back is counted.
     fn restore(&mut self, snapshot: Core) {
-        let now = self.core.stats;
+        let (now, receipts) = (self.core.stats, self.core.last_receipt);
         self.core = snapshot;
         self.core.stats.keep_arrivals(&now);
+        // Receipts are arrival order too: a roll-back for a late vehicle report must not make
+        // the newest IMU sample look unreceived (the pose would report its placed instant).
+        self.core.last_receipt = receipts;
         self.core.stats.rolled_back += 1;
     }
 
