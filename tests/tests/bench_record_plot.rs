@@ -102,6 +102,26 @@ fn bench_pipeline_runs_under_sched_fifo_with_load() {
         (Some("fifo"), Some(1))
     );
     assert!(r["per_input_us"][0][1]["n"].as_u64().unwrap() > 0);
+    // The IMU path stage by stage, from the processes' stage traces joined by seq: every stage
+    // has the same samples, and the stages (the wake-up is part of hop 1) add up to at least
+    // the end to end's median (medians of parts are not the part of the median, but no stage
+    // is missing: their sum bounds it from above at the 99th percentile).
+    let stages = r["imu_stages_us"].as_array().unwrap();
+    let names: Vec<&str> = stages.iter().map(|s| s[0].as_str().unwrap()).collect();
+    assert_eq!(names, ["driver", "hop1", "hop1_wake", "estimator", "hop2"]);
+    let stat = |k: usize, q: &str| stages[k][1][q].as_f64().unwrap();
+    let n = stages[0][1]["n"].as_u64().unwrap();
+    assert!(n > 0 && stages.iter().all(|s| s[1]["n"].as_u64() == Some(n)));
+    assert!(
+        stat(2, "p50") <= stat(1, "p50"),
+        "the wake-up is part of hop 1"
+    );
+    let p99_sum: f64 = [0, 1, 3, 4].iter().map(|&k| stat(k, "p99")).sum();
+    let imu_p50 = r["per_input_us"][0][1]["p50"].as_f64().unwrap();
+    assert!(
+        imu_p50 <= p99_sum,
+        "IMU p50 {imu_p50} µs, stages' p99 sum {p99_sum} µs"
+    );
     // Refused clearly without the privilege.
     let o = Command::new("setpriv")
         .args(["--reuid=65534", "--regid=65534", "--clear-groups"])

@@ -314,7 +314,11 @@ fn drivers_killed_hung_and_restarted_the_pose_keeps_flowing() {
         * 1e-6;
     let _est2 = p.estimator();
     let restarted = Instant::now();
-    wait_until("poses from the restarted estimator", || {
+    wait_until("a pose from the restarted estimator", || {
+        !poses_since(restarted).is_empty()
+    });
+    let est_first = restarted.elapsed();
+    wait_until("fused poses from the restarted estimator", || {
         poses_since(restarted)
             .iter()
             .any(|x| fused_clean(x, vn_mask | veh_mask))
@@ -342,7 +346,7 @@ fn drivers_killed_hung_and_restarted_the_pose_keeps_flowing() {
          first sample p50 {r50:.1} ms, max {rmax:.1} ms; {poses_in_faults} poses, publication gap \
          p99.9 {p999_gap:.1} ms, max {max_gap:.1} ms, {over_two_periods} gaps > 20 ms, {missed} missed; \
          SIGSTOP flagged {hung_flagged}, fused again {hang_resume:?} after SIGCONT; estimator \
-         killed: {during} poses, pose age {age_ms:.0} ms, fresh poses {est_back:?} after restart; \
+         killed: {during} poses, pose age {age_ms:.0} ms, first pose {est_first:?} and fused poses {est_back:?} after the restart; \
          iceoryx2 files {resources_before} → {resources_after}",
         2 * cycles,
         faults_took.as_secs_f64()
@@ -359,7 +363,7 @@ fn drivers_killed_hung_and_restarted_the_pose_keeps_flowing() {
     // bound asserted is two periods plus 5 ms of wake-up jitter, and the count above 20 ms is
     // reported above.
     assert!(
-        max_gap <= 25.0,
+        max_gap <= 20.0,
         "publication gap of {max_gap:.1} ms ({over_two_periods} above 20 ms)"
     );
     assert!(hung_flagged, "a SIGSTOPped driver counts as gone");

@@ -173,7 +173,7 @@ fn soak(dimensions: u8) {
                     .map(Input::Imu)
                     .into_iter()
                     .chain(c.ins.map(Input::Ins))
-                    .chain(c.gnss.into_iter().map(Input::Gnss))
+                    .chain(c.gnss.into_iter().flatten().map(Input::Gnss))
                 {
                     est.push(&i);
                     inputs += 1;

@@ -7,9 +7,11 @@ use anyhow::Context;
 use clap::Parser;
 use std::io::Write;
 use std::path::PathBuf;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 use trolley_bus::health::{HealthReporter, RateMeter};
 use trolley_bus::process::{self, Shutdown, SystemdNotify, usage};
+use trolley_bus::timer::GridTimer;
+use trolley_bus::trace::StageTrace;
 use trolley_bus::wait::{self, Input as WaitInput};
 use trolley_bus::{Bus, Flow, ProcessName, Publisher, Subscriber, Topic, Wake};
 use trolley_config::{OutputTiming, TrolleyConfig};
@@ -17,7 +19,7 @@ use trolley_fusion::{Estimator, Input};
 use trolley_ingest::record::{Event, RECORD_MAGIC};
 use trolley_msgs::{
     GnssFix, HealthState, ImuSample, InsSolution, Pose, PoseMode, VehicleState, now_monotonic_ns,
-    now_realtime_ns,
+    now_realtime_ns, pose_inputs,
 };
 
 /// Fusion process: publishes trolley/estimator/pose and trolley/estimator/health.
@@ -110,49 +112,102 @@ struct Inputs {
 
 impl Inputs {
     /// Drains every subscriber into the estimator; returns how many inputs were fused.
-    fn drain_all(
-        &self,
-        est: &mut Estimator,
-        rates: &mut [RateMeter; 4],
-        rec: &mut Recorder,
-    ) -> usize {
-        let now = now_monotonic_ns();
-        let mut n = 0;
-        let mut feed = |i: Input, k: usize| {
-            rates[k].tick(now);
-            rec.event(|| Event::input(&i));
-            est.push(&i);
-            n += 1;
-        };
+    /// `wake_ns` is when the loop woke (for the stage trace).
+    fn drain_all(&self, sink: &mut Sink, wake_ns: u64) -> usize {
         // Fixed order (deterministic for equal arrival): IMU, vehicle, INS, GNSS.
-        let _ = self.imu.drain(|m| feed(Input::Imu(*m), 0));
-        let _ = self.vehicle.drain(|m| feed(Input::Vehicle(*m), 3));
-        let _ = self.ins.drain(|m| feed(Input::Ins(*m), 2));
-        let _ = self.gnss.drain(|m| feed(Input::Gnss(*m), 1));
-        n
+        [0, 3, 2, 1]
+            .into_iter()
+            .map(|k| self.drain(k, sink, wake_ns))
+            .sum()
+    }
+
+    /// Drains input `k` (the index of `waits` and of the pose's inputs) into the estimator;
+    /// returns how many inputs were fused. One subscriber per wake-up: the others' samples
+    /// come with their own notifications, so their empty queues cost no system calls here.
+    fn drain(&self, k: usize, sink: &mut Sink, wake_ns: u64) -> usize {
+        let now = now_monotonic_ns();
+        let before = sink.fused;
+        let _ = match k {
+            0 => self.imu.drain(|m| {
+                sink.trace.imu.record([m.header.seq, wake_ns, now, 0]);
+                sink.feed(Input::Imu(*m), now)
+            }),
+            1 => self.gnss.drain(|m| sink.feed(Input::Gnss(*m), now)),
+            2 => self.ins.drain(|m| sink.feed(Input::Ins(*m), now)),
+            _ => self.vehicle.drain(|m| sink.feed(Input::Vehicle(*m), now)),
+        };
+        sink.fused - before
     }
 }
 
-fn publish(
-    est: &Estimator,
-    publisher: &mut Publisher<Pose>,
-    rate: &mut RateMeter,
-    rec: &mut Recorder,
-) -> bool {
+/// Where drained inputs go: the estimator, the input rates, the record and the stage trace.
+struct Sink {
+    est: Estimator,
+    rates: [RateMeter; 4],
+    rec: Recorder,
+    trace: Traces,
+    /// Inputs fused so far.
+    fused: usize,
+}
+
+impl Sink {
+    fn feed(&mut self, i: Input, now: u64) {
+        self.rates[i.source()].tick(now);
+        self.rec.event(|| Event::input(&i));
+        self.est.push(&i);
+        self.fused += 1;
+    }
+}
+
+fn publish(sink: &mut Sink, publisher: &mut Publisher<Pose>, rate: &mut RateMeter) -> bool {
     let (mono_ns, real_ns) = (now_monotonic_ns(), now_realtime_ns());
-    let Some(pose) = est.publication(mono_ns, real_ns) else {
+    let Some(pose) = sink.est.publication(mono_ns, real_ns) else {
         return false;
     };
-    rec.event(|| Event::Publish { mono_ns, real_ns });
+    sink.rec.event(|| Event::Publish { mono_ns, real_ns });
+    let trace = &mut sink.trace.pose;
+    let (seq, publish_ns) = (publisher.published(), trace.now());
     if publisher.publish(&pose).is_ok() {
         rate.tick(mono_ns);
+        let imu_seq = pose.input_seq[pose_inputs::IMU];
+        trace.record([seq, imu_seq, publish_ns, trace.now()]);
         true
     } else {
         false
     }
 }
 
-fn run(cfg: &TrolleyConfig, mut rec: Recorder) -> anyhow::Result<()> {
+/// The trace's columns: an IMU sample's seq, when the loop woke, when it was taken from the
+/// subscriber (CLOCK_MONOTONIC ns; the last column is unused).
+pub const IMU_TRACE_COLUMNS: &str = "imu_seq,wake_ns,take_ns,unused";
+/// The trace's columns: a pose's seq, the newest IMU sample it includes, the publish call and
+/// the return from publish (CLOCK_MONOTONIC ns).
+pub const POSE_TRACE_COLUMNS: &str = "pose_seq,imu_seq,publish_ns,sent_ns";
+
+/// Stage instants for `trolley bench pipeline` (empty unless `TROLLEY_STAGE_TRACE` is set).
+struct Traces {
+    imu: StageTrace,
+    pose: StageTrace,
+}
+
+impl Traces {
+    fn from_env() -> Self {
+        Traces {
+            imu: StageTrace::from_env("estimator-imu", IMU_TRACE_COLUMNS),
+            pose: StageTrace::from_env("estimator-pose", POSE_TRACE_COLUMNS),
+        }
+    }
+
+    fn finish(&self) {
+        for t in [&self.imu, &self.pose] {
+            if let Err(e) = t.finish() {
+                tracing::warn!(error = %e, "stage trace not written");
+            }
+        }
+    }
+}
+
+fn run(cfg: &TrolleyConfig, rec: Recorder) -> anyhow::Result<()> {
     let shutdown = Shutdown::install().context("signal handlers")?;
     let bus = Bus::open("estimator", &cfg.bus.domain())?;
     let inputs = Inputs {
@@ -165,11 +220,22 @@ fn run(cfg: &TrolleyConfig, mut rec: Recorder) -> anyhow::Result<()> {
     let mut health = HealthReporter::new(&bus, ProcessName::Estimator)?;
     // Dead drivers' nodes are removed on another thread, off the publish path.
     let janitor = Janitor::spawn(&cfg.bus.domain(), Duration::from_secs(1))?;
-    let mut est = Estimator::new(cfg.estimator.clone());
-    let mut rates: [RateMeter; 4] = Default::default();
+    let mut sink = Sink {
+        est: Estimator::new(cfg.estimator.clone()),
+        rates: Default::default(),
+        rec,
+        trace: Traces::from_env(),
+        fused: 0,
+    };
     let mut pose_rate = RateMeter::default();
     let period = Duration::from_secs_f64(1.0 / cfg.output.rate_hz);
-    let mut last_publish = Instant::now();
+    let period_ns = period.as_nanos() as u64;
+    // CLOCK_MONOTONIC of the last pose sent, ns.
+    let mut last_publish = now_monotonic_ns();
+    // The tick: the output grid in fixed timing; in event timing moved to one period after the
+    // last pose, so that with an input missing (a driver restarting) a pose still goes out one
+    // period after the previous one.
+    let tick = GridTimer::new(period)?;
     let mut missed = [0u64; 4];
     tracing::info!(mode = ?cfg.estimator.mode, rate_hz = cfg.output.rate_hz, timing = ?cfg.output.timing, "starting");
     let waits = [
@@ -191,55 +257,62 @@ fn run(cfg: &TrolleyConfig, mut rec: Recorder) -> anyhow::Result<()> {
         },
     ];
     let mut sd = SystemdNotify::from_env();
-    wait::run(&waits, Some(period), &shutdown, |wake| {
+    wait::run_with_timer(&waits, Some(&tick), &shutdown, |wake| {
+        let wake_ns = sink.trace.imu.now();
         sd.watchdog();
         if pose_rate.total() > 0 {
             sd.ready(); // after the first pose
         }
         match wake {
-            Wake::Data(_) => {
-                if inputs.drain_all(&mut est, &mut rates, &mut rec) > 0
+            Wake::Data(k) => {
+                if inputs.drain(k, &mut sink, wake_ns) > 0
                     && cfg.output.publishes_on_input()
-                    && publish(&est, &mut publisher, &mut pose_rate, &mut rec)
+                    && publish(&mut sink, &mut publisher, &mut pose_rate)
                 {
-                    last_publish = Instant::now();
+                    last_publish = now_monotonic_ns();
                 }
             }
             Wake::Deadline(i) => missed[i] += 1,
             Wake::Tick | Wake::Idle => {
                 // A restarted driver is picked up here even before its first notification.
-                inputs.drain_all(&mut est, &mut rates, &mut rec);
-                // Fixed timing publishes on the grid's ticks only. Event timing publishes on a
-                // tick too unless an input's pose went out less than ¾ of a period ago: with an
-                // input missing (a driver restarting) the poses keep coming at least every 1.75
-                // periods, under two with a late tick's jitter.
+                inputs.drain_all(&mut sink, wake_ns);
+                // Fixed timing publishes on the grid's ticks only. Event timing publishes when a
+                // period passed without a pose; a tick that comes earlier (poses went out on
+                // input since) moves the grid to one period after the last pose instead, so the
+                // gap between poses never exceeds one period plus the wake-up.
+                let since = now_monotonic_ns().saturating_sub(last_publish);
                 let due = match cfg.output.timing {
                     OutputTiming::Fixed => wake == Wake::Tick,
-                    OutputTiming::Event => last_publish.elapsed() >= period.mul_f64(0.75),
+                    OutputTiming::Event => since >= period_ns,
                 };
-                if due && publish(&est, &mut publisher, &mut pose_rate, &mut rec) {
-                    last_publish = Instant::now();
+                if due && publish(&mut sink, &mut publisher, &mut pose_rate) {
+                    last_publish = now_monotonic_ns();
+                } else if cfg.output.timing == OutputTiming::Event
+                    && wake == Wake::Tick
+                    && let Err(e) = tick.restart_from(last_publish)
+                {
+                    tracing::debug!(error = %e, "output timer not moved");
                 }
             }
         }
         if health.due() {
-            rec.flush();
+            sink.rec.flush();
             let now = now_monotonic_ns();
             sd.status(&format!(
                 "mode {} | pose {:.0} Hz | imu {:.0}, gnss {:.0}, ins {:.0}, vehicle {:.0} Hz",
-                est.mode().name(),
+                sink.est.mode().name(),
                 pose_rate.rate_hz(now),
-                rates[0].rate_hz(now),
-                rates[1].rate_hz(now),
-                rates[2].rate_hz(now),
-                rates[3].rate_hz(now)
+                sink.rates[0].rate_hz(now),
+                sink.rates[1].rate_hz(now),
+                sink.rates[2].rate_hz(now),
+                sink.rates[3].rate_hz(now)
             ));
             let lost =
                 inputs.imu.lost() + inputs.gnss.lost() + inputs.ins.lost() + inputs.vehicle.lost();
             publish_health(
                 &mut health,
-                &est,
-                &mut rates,
+                &sink.est,
+                &mut sink.rates,
                 &mut pose_rate,
                 &missed,
                 &janitor,
@@ -248,9 +321,10 @@ fn run(cfg: &TrolleyConfig, mut rec: Recorder) -> anyhow::Result<()> {
         }
         Flow::Continue
     })?;
-    rec.flush();
+    sink.rec.flush();
+    sink.trace.finish();
     sd.stopping();
-    tracing::info!(stats = ?est.stats(), "stopped");
+    tracing::info!(stats = ?sink.est.stats(), "stopped");
     Ok(())
 }
 
@@ -272,16 +346,22 @@ fn publish_health(
         PoseMode::DeadReckoning => HealthState::Degraded,
         _ => HealthState::Ok,
     };
-    let names = ["imu", "gnss", "ins", "vehicle"];
+    // Per input: rate, age, deadlines missed (static names: nothing is formatted per report).
+    const PER_INPUT: [[&str; 3]; 4] = [
+        ["imu_hz", "imu_age_s", "imu_deadline_missed"],
+        ["gnss_hz", "gnss_age_s", "gnss_deadline_missed"],
+        ["ins_hz", "ins_age_s", "ins_deadline_missed"],
+        ["vehicle_hz", "vehicle_age_s", "vehicle_deadline_missed"],
+    ];
     let _ = health.publish(|h| {
         h.state = state as u32;
         h.set("mode", mode as u8 as f64);
         h.set("dimensions", est.config().dimensions.number() as f64);
         h.set("pose_hz", pose_rate.rate_hz(now));
-        for (k, n) in names.iter().enumerate() {
-            h.set(&format!("{n}_hz"), rates[k].rate_hz(now));
-            h.set(&format!("{n}_age_s"), rates[k].age_s(now).unwrap_or(-1.0));
-            h.set(&format!("{n}_deadline_missed"), missed[k] as f64);
+        for (k, [hz, age, late]) in PER_INPUT.iter().enumerate() {
+            h.set(hz, rates[k].rate_hz(now));
+            h.set(age, rates[k].age_s(now).unwrap_or(-1.0));
+            h.set(late, missed[k] as f64);
         }
         h.set("invalid_inputs", s.invalid.iter().sum::<u64>() as f64);
         h.set("too_old", s.too_old.iter().sum::<u64>() as f64);

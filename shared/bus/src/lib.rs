@@ -9,6 +9,7 @@
 //! * [`process`]: logging setup and our own SIGINT/SIGTERM handling;
 //! * [`BusConfig`]: the iceoryx2 domain (prefix, root path, vehicle namespace), with per-test
 //!   isolation;
+//! * [`trace`]: per-sample stage instants for the bench's latency breakdown;
 //! * [`link`]: what iceoryx2's Zenoh link needs to carry a domain's topics to other hosts.
 
 mod config;
@@ -22,6 +23,7 @@ pub mod realtime;
 mod subscriber;
 pub mod timer;
 pub mod topics;
+pub mod trace;
 pub mod wait;
 
 pub use config::{BusConfig, BusSection, ENV_NAMESPACE, ENV_PREFIX, ENV_ROOT, check_namespace};

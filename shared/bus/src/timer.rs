@@ -35,22 +35,36 @@ impl GridTimer {
         let fd = FileDescriptor::new(raw).ok_or_else(|| {
             BusError::from_cause("timerfd_create", std::io::Error::last_os_error())
         })?;
-        let now = Duration::from_nanos(trolley_msgs::now_monotonic_ns());
+        let timer = GridTimer { fd, period };
+        timer
+            .restart_from(trolley_msgs::now_monotonic_ns())
+            .map_err(|e| BusError::from_cause("timerfd_settime", e))?;
+        Ok(timer)
+    }
+
+    /// Moves the grid: the next expiry is one period after `mono_ns` (CLOCK_MONOTONIC ns), then
+    /// every period. Expirations not yet consumed are dropped. A loop that acts on its own
+    /// (a pose published on input) calls this to be woken exactly one period after it last
+    /// acted, whatever the phase of the old grid.
+    pub fn restart_from(&self, mono_ns: u64) -> std::io::Result<()> {
         let spec = libc::itimerspec {
-            it_interval: timespec(period),
-            it_value: timespec(now + period),
+            it_interval: timespec(self.period),
+            it_value: timespec(Duration::from_nanos(mono_ns) + self.period),
         };
-        // SAFETY: a valid timerfd and valid itimerspec pointers; the old value is not wanted.
+        // SAFETY: our own timerfd and valid itimerspec pointers; the old value is not wanted.
         let rc = unsafe {
-            libc::timerfd_settime(raw, libc::TFD_TIMER_ABSTIME, &spec, std::ptr::null_mut())
+            libc::timerfd_settime(
+                self.fd.native_handle(),
+                libc::TFD_TIMER_ABSTIME,
+                &spec,
+                std::ptr::null_mut(),
+            )
         };
-        if rc != 0 {
-            return Err(BusError::from_cause(
-                "timerfd_settime",
-                std::io::Error::last_os_error(),
-            ));
+        if rc == 0 {
+            Ok(())
+        } else {
+            Err(std::io::Error::last_os_error())
         }
-        Ok(GridTimer { fd, period })
     }
 
     /// The period.
@@ -101,5 +115,18 @@ mod tests {
             "{n} expirations in 23 ms of 5 ms periods"
         );
         assert_eq!(t.expirations(), 0, "consumed");
+    }
+
+    #[test]
+    fn a_restart_moves_the_next_expiry_one_period_past_the_given_instant() {
+        let t = GridTimer::new(Duration::from_millis(20)).unwrap();
+        // Restarted every 5 ms for 60 ms, it never fires (each restart pushes it 20 ms on).
+        for _ in 0..12 {
+            std::thread::sleep(Duration::from_millis(5));
+            t.restart_from(trolley_msgs::now_monotonic_ns()).unwrap();
+        }
+        assert_eq!(t.expirations(), 0, "a restarted timer waits a full period");
+        std::thread::sleep(Duration::from_millis(30));
+        assert_eq!(t.expirations(), 1, "then fires once");
     }
 }

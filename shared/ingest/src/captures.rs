@@ -300,7 +300,7 @@ fn push_packet(p: &Packet, ns: u64, out: &mut VecDeque<Input>, stats: &mut Captu
     let before = out.len();
     out.extend(c.imu.map(Input::Imu));
     out.extend(c.ins.map(Input::Ins));
-    out.extend(c.gnss.into_iter().map(Input::Gnss));
+    out.extend(c.gnss.into_iter().flatten().map(Input::Gnss));
     stats.inputs += (out.len() - before) as u64;
 }
 

@@ -59,8 +59,9 @@ pub struct Converted {
     pub imu: Option<ImuSample>,
     /// INS solution, when the packet has attitude or INS fields.
     pub ins: Option<InsSolution>,
-    /// GNSS fixes (receiver 1 and/or 2).
-    pub gnss: Vec<GnssFix>,
+    /// GNSS fixes of receivers 1, 2 and 3 (GnssSolution groups 1–3), in that order; a fixed
+    /// array so that converting a packet allocates nothing.
+    pub gnss: [Option<GnssFix>; 3],
 }
 
 fn header(sensor_time_ns: Option<u64>, t: HostTime) -> Header {
@@ -87,14 +88,16 @@ pub fn convert(p: &Packet, t: HostTime) -> Converted {
     let mut out = Converted {
         imu: convert_imu(p, header(time_startup, t), time_gps),
         ins: convert_ins(p, header(time_startup, t), time_gps),
-        gnss: Vec::new(),
+        gnss: [None; 3],
     };
-    for (source, g) in [(1u32, &p.gnss1), (2, &p.gnss2), (3, &p.gnss3)] {
-        if let Some(g) = g
-            && let Some(fix) = convert_gnss(g, header(time_startup, t), source)
-        {
-            out.gnss.push(fix);
-        }
+    for (slot, (source, g)) in
+        out.gnss
+            .iter_mut()
+            .zip([(1u32, &p.gnss1), (2, &p.gnss2), (3, &p.gnss3)])
+    {
+        *slot = g
+            .as_ref()
+            .and_then(|g| convert_gnss(g, header(time_startup, t), source));
     }
     out
 }

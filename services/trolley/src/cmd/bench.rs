@@ -8,7 +8,9 @@
 //! domain: the single-hop iceoryx2 event latency, the floor (the pipeline has two hops: driver →
 //! estimator → consumer). CPU time and peak RSS per process come from `/proc`.
 
-use crate::cmd::demo::{Proc, RunDir, estimator_toml_for_sim, spawn, spawn_pacmod, stop};
+use crate::cmd::demo::{
+    Proc, RunDir, estimator_toml_for_sim, spawn, spawn_pacmod, spawn_with_env, stop,
+};
 use crate::pty::Pty;
 use std::io::Write;
 use std::os::unix::net::UnixDatagram;
@@ -276,6 +278,10 @@ pub struct PipelineReport {
     pub end_to_end_us: Percentiles,
     /// End to end per input (`imu`, `gnss`, `ins`, `vehicle`).
     pub per_input_us: Vec<(String, Percentiles)>,
+    /// The IMU path stage by stage (`driver`, `hop1`, `hop1_wake`, `estimator`, `hop2`), from
+    /// the processes' stage traces joined by sequence number; the stages except `hop1_wake`
+    /// (part of `hop1`) add up to the IMU's end-to-end latency sample by sample.
+    pub imu_stages_us: Vec<(String, Percentiles)>,
     /// The iceoryx2 single hop in the same run.
     pub single_hop_us: Percentiles,
     /// End-to-end p50 / (2 × single-hop p50) of the IMU path.
@@ -306,6 +312,8 @@ fn feed_sensors(mut pty: Pty, can: PathBuf, rate: f64, stop: Arc<AtomicBool>) {
             std::thread::sleep(wait);
         }
         let mut bytes = Vec::with_capacity(512);
+        // Every packet on one sensor clock (TimeStartup): the IMU's, at `rate`.
+        let sensor_ns = 1_000_000_000 + (k as f64 / rate * 1e9) as u64;
         if k.is_multiple_of(per_tick) {
             world.step(TICK_S);
             let truth = world.truth();
@@ -313,8 +321,14 @@ fn feed_sensors(mut pty: Pty, can: PathBuf, rate: f64, stop: Arc<AtomicBool>) {
             for ev in sensors.step(&truth) {
                 match ev {
                     Event::Imu(m) => last_imu = Some(m),
-                    Event::Ins(m) => bytes.extend(wire::ins_packet(&m)),
-                    Event::Gnss(m) => fixes.push(m),
+                    Event::Ins(mut m) => {
+                        m.header.sensor_time_ns = sensor_ns;
+                        bytes.extend(wire::ins_packet(&m))
+                    }
+                    Event::Gnss(mut m) => {
+                        m.header.sensor_time_ns = sensor_ns;
+                        fixes.push(m)
+                    }
                     Event::Pacmod(p) => {
                         for (id, data) in wire::pacmod_frames(&p) {
                             let _ = tx.send_to(&CanFrame::new(id as u32, &data).to_bytes(), &can);
@@ -330,7 +344,7 @@ fn feed_sensors(mut pty: Pty, can: PathBuf, rate: f64, stop: Arc<AtomicBool>) {
             }
         }
         if let Some(mut m) = last_imu {
-            m.header.sensor_time_ns = 1_000_000_000 + (k as f64 / rate * 1e9) as u64;
+            m.header.sensor_time_ns = sensor_ns;
             bytes.extend(wire::imu_packet(&m));
         }
         let _ = pty.master.write_all(&bytes);
@@ -386,7 +400,10 @@ pub fn run_pipeline(args: &PipelineArgs) -> anyhow::Result<PipelineReport> {
     let bus = Bus::open("bench_consumer", &domain)?;
     let poses = bus.subscriber::<Pose>(Topic::Pose)?;
     let pty = Pty::open(&link);
-    let estimator = spawn(
+    let traces = run_dir.join("trace");
+    std::fs::create_dir_all(&traces)?;
+    let trace_env = stage_trace_env(&traces, args);
+    let estimator = spawn_with_env(
         "estimator",
         &[
             s("exec"),
@@ -396,13 +413,15 @@ pub fn run_pipeline(args: &PipelineArgs) -> anyhow::Result<PipelineReport> {
         ],
         &domain,
         &logs,
+        &trace_env,
     )?;
     let pacmod = spawn_pacmod(&sock, &domain, &logs)?;
-    let vn300 = spawn(
+    let vn300 = spawn_with_env(
         "vn300",
         &[s("exec"), s("trolley-vn300"), s("--port"), p(&link)],
         &domain,
         &logs,
+        &trace_env,
     )?;
     let hop = spawn(
         "hop-publisher",
@@ -466,6 +485,8 @@ pub fn run_pipeline(args: &PipelineArgs) -> anyhow::Result<PipelineReport> {
     let cpu0: Vec<f64> = procs.iter().map(|p| cpu_seconds(p.child.id())).collect();
     let started = Instant::now();
     let mut per_input: [Vec<f64>; 4] = Default::default();
+    // (pose seq, read instant) of each pose that was the first to include an IMU sample.
+    let mut imu_reads: Vec<(u64, u64)> = Vec::new();
     let mut seen = [u64::MAX; 4];
     let inputs = [WaitInput {
         listener: poses.listener(),
@@ -484,6 +505,9 @@ pub fn run_pipeline(args: &PipelineArgs) -> anyhow::Result<PipelineReport> {
                                 samples.push(
                                     read_ns.saturating_sub(pz.input_host_mono_ns[k]) as f64 * 1e-3,
                                 );
+                                if k == pose_inputs::IMU {
+                                    imu_reads.push((pz.header.seq, read_ns));
+                                }
                             }
                             seen[k] = pz.input_seq[k];
                         }
@@ -536,6 +560,8 @@ pub fn run_pipeline(args: &PipelineArgs) -> anyhow::Result<PipelineReport> {
         stop(pr);
     }
     drop(external);
+    // The traces are written by the processes' clean exits.
+    let imu_stages = imu_stages(&traces, &imu_reads)?;
     drop((poses, bus, procs, run));
 
     let names = ["imu", "gnss", "ins", "vehicle"];
@@ -554,12 +580,83 @@ pub fn run_pipeline(args: &PipelineArgs) -> anyhow::Result<PipelineReport> {
         end_to_end_us: Percentiles::of(all),
         imu_p50_over_two_hops: imu_p50 / (2.0 * single_hop.p50),
         per_input_us: per,
+        imu_stages_us: imu_stages,
         single_hop_us: single_hop,
         processes,
         consumer: args.consumer,
         sched: args.sched,
         load: args.load,
     })
+}
+
+/// The stages of the IMU path: key (JSON) and label (table).
+const STAGES: [(&str, &str); 5] = [
+    ("driver", "driver: read → publish"),
+    ("hop1", "hop 1 → estimator"),
+    ("hop1_wake", "  of it: wake-up"),
+    ("estimator", "estimator → publish"),
+    ("hop2", "hop 2 → consumer"),
+];
+
+/// The environment that makes the driver and the estimator keep stage traces in `dir`, with
+/// room for the whole run.
+fn stage_trace_env(dir: &Path, args: &PipelineArgs) -> Vec<(String, String)> {
+    // Every sample of the run, plus the warm-up and a margin.
+    let rows = (args.samples as f64 + args.rate * 10.0).min(1e6) as usize;
+    vec![
+        (
+            trolley_bus::trace::ENV_STAGE_TRACE.to_string(),
+            dir.display().to_string(),
+        ),
+        (
+            trolley_bus::trace::ENV_STAGE_TRACE_ROWS.to_string(),
+            rows.to_string(),
+        ),
+    ]
+}
+
+/// Joins the traces by sequence number: for each pose that was the first to include an IMU
+/// sample (`reads`: its seq and when this process held it), the sample's way through the
+/// stages. Rows the rings no longer hold are left out.
+fn imu_stages(dir: &Path, reads: &[(u64, u64)]) -> anyhow::Result<Vec<(String, Percentiles)>> {
+    use std::collections::HashMap;
+    let load = |name: &str| -> anyhow::Result<HashMap<u64, [u64; 4]>> {
+        let path = dir.join(format!("{name}.csv"));
+        let rows = trolley_bus::trace::read(&path)
+            .map_err(|e| anyhow::anyhow!("stage trace {}: {e}", path.display()))?;
+        Ok(rows.into_iter().map(|r| (r[0], r)).collect())
+    };
+    let (driver, est_imu, est_pose) = (
+        load("vn300-imu")?,
+        load("estimator-imu")?,
+        load("estimator-pose")?,
+    );
+    let mut stages: [Vec<f64>; 5] = Default::default();
+    let us = |a: u64, b: u64| b.saturating_sub(a) as f64 * 1e-3;
+    for &(pose_seq, read_ns) in reads {
+        let Some(&[_, imu_seq, pose_publish, _]) = est_pose.get(&pose_seq) else {
+            continue;
+        };
+        let (Some(&[_, rx, drv_publish, _]), Some(&[_, wake, take, _])) =
+            (driver.get(&imu_seq), est_imu.get(&imu_seq))
+        else {
+            continue;
+        };
+        for (v, x) in stages.iter_mut().zip([
+            us(rx, drv_publish),
+            us(drv_publish, take),
+            us(drv_publish, wake),
+            us(take, pose_publish),
+            us(pose_publish, read_ns),
+        ]) {
+            v.push(x);
+        }
+    }
+    Ok(STAGES
+        .iter()
+        .zip(stages)
+        .map(|((k, _), v)| (k.to_string(), Percentiles::of(v)))
+        .collect())
 }
 
 /// Prints the report.
@@ -581,6 +678,14 @@ pub fn print(r: &PipelineReport) {
     row("end to end, all", &r.end_to_end_us);
     for (n, p) in &r.per_input_us {
         row(&format!("  {n}"), p);
+    }
+    println!(" IMU path by stage:");
+    for (n, p) in &r.imu_stages_us {
+        let label = STAGES
+            .iter()
+            .find(|(k, _)| k == n)
+            .map_or(n.as_str(), |s| s.1);
+        row(&format!("  {label}"), p);
     }
     row("iceoryx2 single hop", &r.single_hop_us);
     println!(

@@ -152,13 +152,25 @@ pub(crate) fn spawn(
     domain: &BusConfig,
     logs: &Path,
 ) -> anyhow::Result<Proc> {
+    spawn_with_env(name, args, domain, logs, &[])
+}
+
+/// [`spawn`] with extra environment variables.
+pub(crate) fn spawn_with_env(
+    name: &'static str,
+    args: &[String],
+    domain: &BusConfig,
+    logs: &Path,
+    env: &[(String, String)],
+) -> anyhow::Result<Proc> {
     let exe = std::env::current_exe()?;
     let log = std::fs::File::create(logs.join(format!("{name}.log")))?;
     let mut cmd = Command::new(exe);
     cmd.args(args)
         .stdin(Stdio::null())
         .stdout(Stdio::null())
-        .stderr(log);
+        .stderr(log)
+        .envs(env.iter().map(|(k, v)| (k, v)));
     domain.apply_to(&mut cmd);
     let child = cmd.spawn().with_context(|| format!("spawn {name}"))?;
     Ok(Proc { name, child })
