@@ -285,12 +285,17 @@ fn run(cfg: &TrolleyConfig, rec: Recorder) -> anyhow::Result<()> {
                     OutputTiming::Fixed => wake == Wake::Tick,
                     OutputTiming::Event => since >= period_ns,
                 };
-                if due && publish(&mut sink, &mut publisher, &mut pose_rate) {
-                    last_publish = now_monotonic_ns();
+                if due {
+                    // Nothing to publish yet (initialising) keeps the grid as it is.
+                    if publish(&mut sink, &mut publisher, &mut pose_rate) {
+                        last_publish = now_monotonic_ns();
+                    }
                 } else if cfg.output.timing == OutputTiming::Event
                     && wake == Wake::Tick
                     && let Err(e) = tick.restart_from(last_publish)
                 {
+                    // Not due: the last pose is less than a period old, so the new expiry is
+                    // ahead (an expiry in the past would fire at once, again and again).
                     tracing::debug!(error = %e, "output timer not moved");
                 }
             }
