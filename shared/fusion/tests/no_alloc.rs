@@ -5,52 +5,13 @@
 //! trolley-fusion --test no_alloc -- --nocapture` prints a backtrace of every 997th allocation
 //! to find one.
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use trolley_fusion::{Dimensions, Estimator, FusionConfig, Input, ModeSetting};
 use trolley_msgs::Header;
 use trolley_sim::sensors::{Event, SensorConfig, Sensors, TICK_S};
 use trolley_sim::{Scenario, World, WorldConfig};
 
-struct Counting;
-
-static COUNTING: AtomicBool = AtomicBool::new(false);
-static ALLOCS: AtomicU64 = AtomicU64::new(0);
-static TRACE: AtomicBool = AtomicBool::new(false);
-
-// SAFETY: forwards to the system allocator; only counts.
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        if COUNTING.load(Ordering::Relaxed) {
-            let n = ALLOCS.fetch_add(1, Ordering::Relaxed);
-            if TRACE.load(Ordering::Relaxed) && n % 997 == 3 {
-                COUNTING.store(false, Ordering::Relaxed);
-                eprintln!(
-                    "ALLOC {} bytes:\n{}",
-                    layout.size(),
-                    std::backtrace::Backtrace::force_capture()
-                );
-                COUNTING.store(true, Ordering::Relaxed);
-            }
-        }
-        // SAFETY: the caller's contract is the system allocator's.
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        // SAFETY: as above.
-        unsafe { System.dealloc(ptr, layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        if COUNTING.load(Ordering::Relaxed) {
-            ALLOCS.fetch_add(1, Ordering::Relaxed);
-        }
-        // SAFETY: as above.
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
-
 #[global_allocator]
-static GLOBAL: Counting = Counting;
+static GLOBAL: trolley_alloc_count::Counting = trolley_alloc_count::Counting;
 
 fn stamp(h: &mut Header, t: f64) {
     let ns = (t * 1e9) as u64 + 1_000_000_000;
@@ -94,7 +55,6 @@ fn drive(seconds: f64) -> Vec<Input> {
 
 #[test]
 fn the_steady_state_allocates_nothing() {
-    TRACE.store(std::env::var_os("ALLOC_TRACE").is_some(), Ordering::Relaxed);
     let inputs = drive(120.0);
     let half = inputs.len() / 2;
     let wcfg = WorldConfig::default();
@@ -121,14 +81,12 @@ fn the_steady_state_allocates_nothing() {
             est.push(i);
             publish(&est, i);
         }
-        ALLOCS.store(0, Ordering::Relaxed);
-        COUNTING.store(true, Ordering::Relaxed);
-        for i in &inputs[half..] {
-            est.push(i);
-            publish(&est, i);
-        }
-        COUNTING.store(false, Ordering::Relaxed);
-        let n = ALLOCS.load(Ordering::Relaxed);
+        let n = trolley_alloc_count::allocations(|| {
+            for i in &inputs[half..] {
+                est.push(i);
+                publish(&est, i);
+            }
+        });
         assert_eq!(
             n,
             0,
