@@ -114,28 +114,39 @@ impl Inputs {
     /// Drains every subscriber into the estimator; returns how many inputs were fused.
     /// `wake_ns` is when the loop woke (for the stage trace).
     fn drain_all(&self, sink: &mut Sink, wake_ns: u64) -> usize {
-        // Fixed order (deterministic for equal arrival): IMU, vehicle, INS, GNSS.
-        [0, 3, 2, 1]
-            .into_iter()
-            .map(|k| self.drain(k, sink, wake_ns))
-            .sum()
+        for k in 0..4 {
+            self.consume_notifications(k);
+        }
+        self.drain_samples(sink, wake_ns)
     }
 
-    /// Drains input `k` (the index of `waits` and of the pose's inputs) into the estimator;
-    /// returns how many inputs were fused. One subscriber per wake-up: the others' samples
-    /// come with their own notifications, so their empty queues cost no system calls here.
-    fn drain(&self, k: usize, sink: &mut Sink, wake_ns: u64) -> usize {
+    /// Consumes input `k`'s notifications (the index of `waits` and of the pose's inputs): the
+    /// one system call a wake-up costs per input that woke the loop.
+    fn consume_notifications(&self, k: usize) {
+        let _ = match k {
+            0 => self.imu.consume_notifications(),
+            1 => self.gnss.consume_notifications(),
+            2 => self.ins.consume_notifications(),
+            _ => self.vehicle.consume_notifications(),
+        };
+    }
+
+    /// Takes every waiting sample of every input (shared memory only) into the estimator;
+    /// returns how many were fused. Inputs that arrived together are fused together and give
+    /// one pose; their notifications, still pending, wake the loop again with nothing to take.
+    fn drain_samples(&self, sink: &mut Sink, wake_ns: u64) -> usize {
         let now = now_monotonic_ns();
         let before = sink.fused;
-        let _ = match k {
-            0 => self.imu.drain(|m| {
-                sink.trace.imu.record([m.header.seq, wake_ns, now, 0]);
-                sink.feed(Input::Imu(*m), now)
-            }),
-            1 => self.gnss.drain(|m| sink.feed(Input::Gnss(*m), now)),
-            2 => self.ins.drain(|m| sink.feed(Input::Ins(*m), now)),
-            _ => self.vehicle.drain(|m| sink.feed(Input::Vehicle(*m), now)),
-        };
+        // Fixed order (deterministic for equal arrival): IMU, vehicle, INS, GNSS.
+        let _ = self.imu.drain_samples(|m| {
+            sink.trace.imu.record([m.header.seq, wake_ns, now, 0]);
+            sink.feed(Input::Imu(*m), now)
+        });
+        let _ = self
+            .vehicle
+            .drain_samples(|m| sink.feed(Input::Vehicle(*m), now));
+        let _ = self.ins.drain_samples(|m| sink.feed(Input::Ins(*m), now));
+        let _ = self.gnss.drain_samples(|m| sink.feed(Input::Gnss(*m), now));
         sink.fused - before
     }
 }
@@ -265,7 +276,8 @@ fn run(cfg: &TrolleyConfig, rec: Recorder) -> anyhow::Result<()> {
         }
         match wake {
             Wake::Data(k) => {
-                if inputs.drain(k, &mut sink, wake_ns) > 0
+                inputs.consume_notifications(k);
+                if inputs.drain_samples(&mut sink, wake_ns) > 0
                     && cfg.output.publishes_on_input()
                     && publish(&mut sink, &mut publisher, &mut pose_rate)
                 {

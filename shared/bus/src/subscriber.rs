@@ -69,7 +69,19 @@ impl<T: Message> Subscriber<T> {
 
     /// Consumes pending notifications and hands every waiting sample, oldest first, to `f`.
     /// Never blocks.
-    pub fn drain(&self, mut f: impl FnMut(&T)) -> Result<Drained, BusError> {
+    pub fn drain(&self, f: impl FnMut(&T)) -> Result<Drained, BusError> {
+        let events = self.consume_notifications();
+        let samples = self.drain_samples(f)?;
+        Ok(Drained {
+            publisher_created: events.publisher_created,
+            publisher_gone: events.publisher_gone,
+            ..samples
+        })
+    }
+
+    /// Consumes the pending notifications only (one system call), reporting publishers that
+    /// came or went.
+    pub fn consume_notifications(&self) -> Drained {
         let mut out = Drained::default();
         let _ = self.listener.try_wait(|ev| match ev.id.as_value() {
             crate::topics::EVENT_PUBLISHER_CREATED => out.publisher_created = true,
@@ -82,6 +94,13 @@ impl<T: Message> Subscriber<T> {
             // A new publisher numbers from 0 again: do not count that as loss.
             self.last_seq.set(None);
         }
+        out
+    }
+
+    /// Hands every waiting sample, oldest first, to `f`, leaving the notifications pending
+    /// (shared memory only, no system call). Never blocks.
+    pub fn drain_samples(&self, mut f: impl FnMut(&T)) -> Result<Drained, BusError> {
+        let mut out = Drained::default();
         loop {
             let sample = self
                 .port
