@@ -111,15 +111,6 @@ struct Inputs {
 }
 
 impl Inputs {
-    /// Drains every subscriber into the estimator; returns how many inputs were fused.
-    /// `wake_ns` is when the loop woke (for the stage trace).
-    fn drain_all(&self, sink: &mut Sink, wake_ns: u64) -> usize {
-        for k in 0..4 {
-            self.consume_notifications(k);
-        }
-        self.drain_samples(sink, wake_ns)
-    }
-
     /// Consumes input `k`'s notifications (the index of `waits` and of the pose's inputs): the
     /// one system call a wake-up costs per input that woke the loop.
     fn consume_notifications(&self, k: usize) {
@@ -132,8 +123,9 @@ impl Inputs {
     }
 
     /// Takes every waiting sample of every input (shared memory only) into the estimator;
-    /// returns how many were fused. Inputs that arrived together are fused together and give
-    /// one pose; their notifications, still pending, wake the loop again with nothing to take.
+    /// returns how many were fused; `wake_ns` is when the loop woke (for the stage trace).
+    /// Inputs that arrived together are fused together and give one pose; their notifications,
+    /// still pending, wake the loop again with nothing to take.
     fn drain_samples(&self, sink: &mut Sink, wake_ns: u64) -> usize {
         let now = now_monotonic_ns();
         let before = sink.fused;
@@ -286,8 +278,10 @@ fn run(cfg: &TrolleyConfig, rec: Recorder) -> anyhow::Result<()> {
             }
             Wake::Deadline(i) => missed[i] += 1,
             Wake::Tick | Wake::Idle => {
-                // A restarted driver is picked up here even before its first notification.
-                inputs.drain_all(&mut sink, wake_ns);
+                // A restarted driver is picked up here even before its first notification
+                // (the history a new subscriber gets comes without one). Pending notifications
+                // are left to their own wake-up, which is already due.
+                inputs.drain_samples(&mut sink, wake_ns);
                 // Fixed timing publishes on the grid's ticks only. Event timing publishes when a
                 // period passed without a pose; a tick that comes earlier (poses went out on
                 // input since) moves the grid to one period after the last pose instead, so the

@@ -142,9 +142,7 @@ impl Outputs {
             }
         }
     }
-}
 
-impl Outputs {
     /// Runs the packet's sensor time through the clock (once per packet: its messages share
     /// the stamps).
     fn follow_clock(&mut self, msgs: &Converted) {

@@ -18,10 +18,11 @@ pub enum Wake {
     Data(usize),
     /// Input `i` produced nothing for longer than its deadline.
     Deadline(usize),
-    /// The periodic tick (on a fixed grid of CLOCK_MONOTONIC; one per wake even when the loop
-    /// was late and periods passed).
+    /// The periodic tick (on a grid of CLOCK_MONOTONIC, which the callback may move with
+    /// [`GridTimer::restart_from`]; one per wake even when the loop was late and periods
+    /// passed).
     Tick,
-    /// Nothing happened for [`SHUTDOWN_POLL`] (lets callers do housekeeping).
+    /// Every [`SHUTDOWN_POLL`], whatever else happened (lets callers do housekeeping).
     Idle,
 }
 
