@@ -136,6 +136,19 @@ impl Drop for Proc {
     }
 }
 
+/// Whether this machine lets a process take `SCHED_FIFO` (root or CAP_SYS_NICE, and a
+/// real-time budget where the kernel throttles): tried on a throwaway thread, which takes the
+/// change with it.
+pub fn fifo_permitted() -> bool {
+    std::thread::spawn(|| {
+        let param = libc::sched_param { sched_priority: 1 };
+        // SAFETY: plain system call on this (throwaway) thread with a valid parameter.
+        unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) == 0 }
+    })
+    .join()
+    .unwrap_or(false)
+}
+
 /// Parses a JSON line.
 pub fn json(line: &str) -> serde_json::Value {
     serde_json::from_str(line).unwrap_or_else(|e| panic!("not JSON ({e}): {line}"))

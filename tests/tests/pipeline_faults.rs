@@ -9,7 +9,12 @@
 //! * the iceoryx2 resources of the domain are back to their count before the faults.
 //!
 //! Times are reported, not asserted against wall-clock targets, except for generous bounds
-//! that only a real defect exceeds (machines are shared and noisy).
+//! that only a real defect exceeds (machines are shared and noisy) and the pose-gap bound of
+//! two output periods (20 ms), which is the estimator's own contract (#17).
+//!
+//! `TROLLEY_FAULT_CYCLES=N` kills per driver; `TROLLEY_FAULT_SCHED=fifo` runs the estimator at
+//! SCHED_FIFO 40 and `TROLLEY_FAULT_LOAD=N` adds N busy threads during the faults, to report the
+//! same figures under those conditions (`docs/faults.md`).
 
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -17,7 +22,7 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 use trolley_bus::{Bus, BusConfig, Topic};
 use trolley_msgs::{ImuSample, Pose, VehicleState, now_monotonic_ns, pose_flags};
-use trolley_tests::{PATIENCE, Proc, Rng, workspace_bin};
+use trolley_tests::{PATIENCE, Proc, Rng, fifo_permitted, workspace_bin};
 
 /// What the consumer saw: each pose's arrival, publication stamp and flags.
 #[derive(Default)]
@@ -87,7 +92,23 @@ fn drivers_killed_hung_and_restarted_the_pose_keeps_flowing() {
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
     let cfg = dir.join("estimator.toml");
-    let toml = trolley::cmd::demo::estimator_toml_for_sim("auto") + "input_timeout_s = 0.2\n";
+    let mut toml = trolley::cmd::demo::estimator_toml_for_sim("auto") + "input_timeout_s = 0.2\n";
+    // Default scheduling unless TROLLEY_FAULT_SCHED=fifo (the estimator at SCHED_FIFO 40, as
+    // on a busy vehicle computer: docs/deploy.md#real-time); TROLLEY_FAULT_LOAD=N adds N busy
+    // threads during the faults. Both only to report the same figures under those conditions.
+    let fifo = std::env::var("TROLLEY_FAULT_SCHED").is_ok_and(|v| v == "fifo");
+    if fifo {
+        assert!(
+            fifo_permitted(),
+            "TROLLEY_FAULT_SCHED=fifo: SCHED_FIFO is not permitted here"
+        );
+        toml += "[process.estimator]\nscheduling = \"fifo\"\npriority = 40\n";
+    }
+    let load: usize = std::env::var("TROLLEY_FAULT_LOAD")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(0);
+    let scheduling = format!("{}, load {load}", if fifo { "fifo 40" } else { "other" });
     std::fs::write(&cfg, toml).unwrap();
     let p = Pipeline {
         domain: BusConfig::isolated(),
@@ -164,6 +185,17 @@ fn drivers_killed_hung_and_restarted_the_pose_keeps_flowing() {
     std::thread::sleep(Duration::from_millis(500));
     let resources_before = p.domain.resource_files().len();
 
+    let hog_stop = Arc::new(AtomicBool::new(false));
+    let hogs: Vec<_> = (0..load)
+        .map(|_| {
+            let stop = hog_stop.clone();
+            std::thread::spawn(move || {
+                while !stop.load(Ordering::Relaxed) {
+                    std::hint::spin_loop();
+                }
+            })
+        })
+        .collect();
     let mut rng = Rng(std::process::id() as u64 ^ 0x5eed);
     let (mut flagged, mut resume_ms, mut restart_ms) = (0usize, Vec::new(), Vec::new());
     let faults_from = Instant::now();
@@ -256,6 +288,10 @@ fn drivers_killed_hung_and_restarted_the_pose_keeps_flowing() {
         restart_ms.push((back - spawned).as_secs_f64() * 1e3);
     }
     let faults_took = faults_from.elapsed();
+    hog_stop.store(true, Ordering::Relaxed);
+    for h in hogs {
+        h.join().unwrap();
+    }
 
     // Publication gaps over the whole fault phase (the estimator's own stamps).
     let stamps: Vec<u64> = poses_since(faults_from).iter().map(|x| x.1).collect();
@@ -341,7 +377,7 @@ fn drivers_killed_hung_and_restarted_the_pose_keeps_flowing() {
     let rmax = resume_ms.iter().copied().fold(0.0, f64::max);
     let s50 = percentile(&mut restart_ms.clone(), 0.5);
     eprintln!(
-        "{} SIGKILL/restart cycles ({cycles} per driver) in {:.1} s: missing input flagged in {flagged}; \
+        "{} SIGKILL/restart cycles ({cycles} per driver) in {:.1} s, estimator at {scheduling}: missing input flagged in {flagged}; \
          driver back on the bus p50 {s50:.0} ms after spawn; fusion resumed after the driver's \
          first sample p50 {r50:.1} ms, max {rmax:.1} ms; {poses_in_faults} poses, publication gap \
          p99.9 {p999_gap:.1} ms, max {max_gap:.1} ms, {over_two_periods} gaps > 20 ms, {missed} missed; \
@@ -358,13 +394,14 @@ fn drivers_killed_hung_and_restarted_the_pose_keeps_flowing() {
     // nodes on its reading thread, which takes up to a few hundred ms, while its 16-sample
     // queue overflowed. Dead nodes are the estimator's janitor's job, on its own thread.
     assert_eq!(missed, 0, "the consumer missed poses the estimator sent");
-    // Two periods (20 ms) is the target; a grid tick woken a few ms late on a loaded 2-core
-    // machine can pass it (CI: 4 of 9,557 gaps at 20.0–21.2 ms, right after a kill), so the
-    // bound asserted is two periods plus 5 ms of wake-up jitter, and the count above 20 ms is
-    // reported above.
+    // Two periods (20 ms) is the bound (#17). The gaps above it once seen here were the
+    // estimator's janitor: a dead-node pass is 0.15–0.3 s of CPU in a debug build, and at the
+    // loop's scheduling it delayed the loop's tick by up to 28 ms (CI: 29 ms); it now runs in
+    // the background (SCHED_BATCH, nice 19). A/B, same machine: 38.0 and 36.6 ms max (11 and 3
+    // gaps above 20 ms) before, 15.3 and 13.9 ms (none) after.
     assert!(
         max_gap <= 20.0,
-        "publication gap of {max_gap:.1} ms ({over_two_periods} above 20 ms)"
+        "publication gap of {max_gap:.1} ms ({over_two_periods} above 20 ms), estimator at {scheduling}"
     );
     assert!(hung_flagged, "a SIGSTOPped driver counts as gone");
     assert_eq!(during, 0, "no poses while the estimator is dead");

@@ -1,5 +1,5 @@
 //! Scheduling as configuration (`[process.<name>]`): a permitted policy is visible in
-//! `/proc/<pid>/sched` on every thread of the service, with its CPU affinity and locked memory;
+//! `/proc/<pid>/sched` on every thread of the service (the janitor, housekeeping, in the background: `SCHED_BATCH`, nice 19), with its CPU affinity and locked memory;
 //! an unpermitted one is refused at start with exit 2, naming the key and what to change.
 
 use std::path::PathBuf;
@@ -31,7 +31,7 @@ fn sched_field(path: &std::path::Path, key: &str) -> Option<i64> {
 }
 
 #[test]
-fn a_permitted_policy_is_applied_to_every_thread() {
+fn a_permitted_policy_is_applied_to_every_thread_but_housekeeping() {
     if !is_root() {
         eprintln!("not root: SCHED_FIFO cannot be granted here; the refusal test covers the rest");
         return;
@@ -58,8 +58,33 @@ fn a_permitted_policy_is_applied_to_every_thread() {
         }
         std::thread::sleep(Duration::from_millis(50));
     };
+    let mut janitor_seen = false;
     for task in &tasks {
         let sched = task.join("sched");
+        let comm = std::fs::read_to_string(task.join("comm")).unwrap_or_default();
+        if comm.trim() == "janitor" {
+            // Housekeeping leaves the inherited policy for SCHED_BATCH (3) at nice 19 (the
+            // kernel's prio 139) once its node exists, so that it never delays the loop.
+            let t0 = Instant::now();
+            while sched_field(&sched, "policy") != Some(3) && t0.elapsed() < Duration::from_secs(5)
+            {
+                std::thread::sleep(Duration::from_millis(20));
+            }
+            assert_eq!(
+                sched_field(&sched, "policy"),
+                Some(3),
+                "{}: the janitor at SCHED_BATCH",
+                sched.display()
+            );
+            assert_eq!(
+                sched_field(&sched, "prio"),
+                Some(139),
+                "{}",
+                sched.display()
+            );
+            janitor_seen = true;
+            continue;
+        }
         assert_eq!(
             sched_field(&sched, "policy"),
             Some(1),
@@ -69,6 +94,7 @@ fn a_permitted_policy_is_applied_to_every_thread() {
         // The kernel's prio of a real-time task is 99 − its priority.
         assert_eq!(sched_field(&sched, "prio"), Some(89), "{}", sched.display());
     }
+    assert!(janitor_seen, "the janitor thread was checked");
     let status = std::fs::read_to_string(format!("/proc/{pid}/status")).unwrap();
     let field = |k: &str| {
         status

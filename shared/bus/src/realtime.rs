@@ -4,7 +4,8 @@
 //!
 //! The policy and priority are per thread on Linux: [`Realtime::apply`] sets them on the
 //! calling (main) thread, and every thread it starts afterwards inherits them; affinity and
-//! `mlockall` are the whole process's.
+//! `mlockall` are the whole process's. A housekeeping thread that must never delay the main
+//! loop leaves the inherited policy with [`run_in_background`].
 
 use serde::Deserialize;
 
@@ -214,6 +215,42 @@ fn rt_budget_note() -> String {
     }
 }
 
+/// The nice value of a background thread ([`run_in_background`]): the lowest weight.
+pub const BACKGROUND_NICE: i32 = 19;
+
+/// Moves the calling thread to `SCHED_BATCH` at nice [`BACKGROUND_NICE`]: it never preempts
+/// another thread on waking and gets ≈ 1.5 % of a core against a busy nice-0 one, so
+/// housekeeping (the estimator's dead-node cleanup, ≈ 0.15 s of a core per dead node in a debug
+/// build) no longer delays the main loop's wake-up, whatever policy the process runs with (a
+/// thread inherits its creator's, `SCHED_FIFO` included). Unlike `SCHED_IDLE` it is not starved
+/// outright on a saturated machine, where an idle-class thread held up its process's exit by
+/// over a second. Lowering a thread's policy and priority needs no privilege.
+pub fn run_in_background() -> std::io::Result<()> {
+    let param = libc::sched_param { sched_priority: 0 };
+    // SAFETY: plain system calls on this thread with valid parameters; on Linux the nice value
+    // of PRIO_PROCESS with a thread id is that thread's.
+    unsafe {
+        if libc::sched_setscheduler(0, libc::SCHED_BATCH, &param) != 0 {
+            return Err(std::io::Error::last_os_error());
+        }
+        let tid = libc::gettid() as libc::id_t;
+        if libc::setpriority(libc::PRIO_PROCESS, tid, BACKGROUND_NICE) != 0 {
+            return Err(std::io::Error::last_os_error());
+        }
+    }
+    Ok(())
+}
+
+/// Whether the calling thread runs as [`run_in_background`] left it.
+pub fn in_background() -> bool {
+    // SAFETY: plain system calls on this thread.
+    unsafe {
+        let tid = libc::gettid() as libc::id_t;
+        libc::sched_getscheduler(0) == libc::SCHED_BATCH
+            && libc::getpriority(libc::PRIO_PROCESS, tid) == BACKGROUND_NICE
+    }
+}
+
 /// What the calling thread runs with: (policy, real-time priority).
 pub fn current() -> (Policy, u8) {
     // SAFETY: plain system calls on this thread.
@@ -234,6 +271,22 @@ pub fn current() -> (Policy, u8) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_background_thread_leaves_the_inherited_policy() {
+        let main_policy = current();
+        let (before, after) = std::thread::spawn(|| {
+            let before = in_background();
+            run_in_background().expect("lowering a thread's policy is always permitted");
+            (before, in_background())
+        })
+        .join()
+        .unwrap();
+        assert!(!before && after);
+        // Per thread: the spawning thread keeps its own.
+        assert!(!in_background());
+        assert_eq!(current(), main_policy);
+    }
 
     #[test]
     fn the_defaults_change_nothing() {
