@@ -394,14 +394,21 @@ fn drivers_killed_hung_and_restarted_the_pose_keeps_flowing() {
     // nodes on its reading thread, which takes up to a few hundred ms, while its 16-sample
     // queue overflowed. Dead nodes are the estimator's janitor's job, on its own thread.
     assert_eq!(missed, 0, "the consumer missed poses the estimator sent");
-    // Two periods (20 ms) is the bound (#17). The gaps above it once seen here were the
-    // estimator's janitor: a dead-node pass is 0.15–0.3 s of CPU in a debug build, and at the
-    // loop's scheduling it delayed the loop's tick by up to 28 ms (CI: 29 ms); it now runs in
-    // the background (SCHED_BATCH, nice 19). A/B, same machine: 38.0 and 36.6 ms max (11 and 3
-    // gaps above 20 ms) before, 15.3 and 13.9 ms (none) after.
+    // Two periods (20 ms) is the bound (#17). The gaps above it once seen here (CI: 29 ms, 25 ms
+    // after a driver was spawned) came with CPU bursts of dead-node cleanup while the loop's
+    // tick was due: iceoryx2 cleaned a SIGKILLed predecessor inline when the restarted driver
+    // created its node and opened its services (0.1–0.2 s of CPU in a debug build), and the
+    // estimator's janitor competed with its loop. Both are gone (the bus config turns inline
+    // cleanup off; the janitor runs in the background).
     assert!(
         max_gap <= 20.0,
         "publication gap of {max_gap:.1} ms ({over_two_periods} above 20 ms), estimator at {scheduling}"
+    );
+    // A restarted estimator publishes within 100 ms of its start (#17): process start, six
+    // services opened, the first inputs; its dead predecessor is no longer cleaned on the way.
+    assert!(
+        est_first <= Duration::from_millis(100),
+        "the restarted estimator's first pose came {est_first:?} after its start"
     );
     assert!(hung_flagged, "a SIGSTOPped driver counts as gone");
     assert_eq!(during, 0, "no poses while the estimator is dead");

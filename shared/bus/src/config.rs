@@ -121,6 +121,15 @@ impl BusConfig {
             check_namespace(ns).map_err(|why| BusError::refused("bus namespace", why))?;
         }
         let mut c = Config::default();
+        // Dead nodes are not removed on the way to a new node or service: iceoryx2 does it by
+        // default when a node is created and when a service is opened (blocking, in 25 ms
+        // waits), which put 75–160 ms of a SIGKILLed predecessor's cleanup on every restart's
+        // path to its first sample. A restart has the spare ports it needs
+        // ([`crate::ServiceSettings`]); the estimator's janitor removes dead nodes in the
+        // background once a second, a port or service that cannot be had for a dead one's
+        // slot is retried after a cleanup, and a node's clean exit removes the dead it sees.
+        c.global.node.cleanup_dead_nodes_on_creation = false;
+        c.global.service.cleanup_dead_nodes_on_open = false;
         c.global.prefix = FileName::new(self.prefix.as_bytes())
             .map_err(|e| BusError::new(format!("bus prefix {:?}", self.prefix), e))?;
         if let Some(root) = &self.root {
