@@ -57,3 +57,29 @@ fn sigkill_restart_cycles_leak_nothing() {
         "after {cycles} SIGKILL cycles: {left:?}"
     );
 }
+
+/// A restart does not pay for its dead predecessor: neither creating a node nor opening the
+/// predecessor's services removes the dead node (iceoryx2 does both by default, blocking in
+/// 25 ms waits); the explicit pass that the estimator's janitor runs in the background does.
+#[test]
+fn a_restart_leaves_the_dead_predecessor_to_the_janitor() {
+    let domain = BusConfig::isolated();
+    let publisher = Path::new(env!("CARGO_BIN_EXE_trolley-test-publisher"));
+    let p = Proc::spawn(publisher, &["--rate", "500"], &domain);
+    assert_eq!(p.line(PATIENCE).as_deref(), Some("ready"));
+    p.signal(libc::SIGKILL);
+    drop(p); // reaped: its node is dead, its ports still registered
+    {
+        // The restart: a node of its own, the dead one's service opened, a port on it.
+        let bus = Bus::open("restarted", &domain).unwrap();
+        let _sub = bus.subscriber::<Pose>(Topic::Pose).unwrap();
+        let census = bus.cleanup_dead_nodes();
+        assert_eq!(
+            census.dead, 1,
+            "the dead node is still there for the janitor"
+        );
+        assert_eq!(census.cleaned, 1, "the janitor's pass removes it");
+        assert_eq!(bus.cleanup_dead_nodes().dead, 0);
+    }
+    domain.remove_files();
+}
