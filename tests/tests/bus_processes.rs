@@ -127,5 +127,9 @@ fn sigterm_and_sigint_end_a_waiting_process_cleanly() {
         // The last one out of a private domain removes the management segment too.
         domain.remove_files();
         assert!(domain.resource_files().is_empty());
+        assert!(
+            !Path::new(&domain.root_path()).exists(),
+            "the isolated domain's root directory is removed with its files"
+        );
     }
 }

@@ -227,10 +227,40 @@ fn a_second_host_gets_every_pose_bit_identical_and_survives_link_estimator_and_c
     local.read_for(Duration::from_millis(100));
     let clean = remote.poses(clean_from);
     assert!(clean.len() > 800, "{} poses in 10 s", clean.len());
+    // A pose lost here: say on which side of the link (the local probe reads host A's bus).
+    let missing: Vec<u64> = clean
+        .windows(2)
+        .filter(|w| w[1].2 > w[0].2 + 1)
+        .flat_map(|w| w[0].2 + 1..w[1].2)
+        .collect();
+    let on_a: Vec<u64> = {
+        let record = live.record.lock().unwrap();
+        missing
+            .iter()
+            .copied()
+            .filter(|s| record.iter().any(|p| p.header.seq == *s))
+            .collect()
+    };
+    // Latencies (ms) of the poses around each gap: a burst after a stall upstream, or not.
+    let around: Vec<String> = clean
+        .windows(2)
+        .enumerate()
+        .filter(|(_, w)| w[1].2 > w[0].2 + 1)
+        .map(|(i, _)| {
+            let lo = i.saturating_sub(3);
+            let hi = (i + 5).min(clean.len());
+            let lat: Vec<String> = clean[lo..hi]
+                .iter()
+                .map(|p| format!("{}:{:.0}", p.2, p.1 / 1e3))
+                .collect();
+            lat.join(" ")
+        })
+        .collect();
     assert_eq!(
         gaps(clean.iter().map(|p| p.2)),
         0,
-        "no pose lost in the clean phase"
+        "no pose lost in the clean phase: seqs {missing:?} missing on host B, {on_a:?} of them \
+         received on host A; seq:latency ms around: {around:?}"
     );
     let health = remote
         .lines

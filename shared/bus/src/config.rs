@@ -16,6 +16,8 @@ pub const ENV_NAMESPACE: &str = "TROLLEY_BUS_NAMESPACE";
 
 /// iceoryx2's compiled-in root path.
 pub const DEFAULT_ROOT: &str = "/tmp/iceoryx2/";
+/// Where [`BusConfig::isolated`] domains keep their root paths, one directory each.
+const ISOLATED_ROOTS: &str = "/tmp/trolley-t/";
 
 /// The iceoryx2 domain: processes with the same prefix and root see each other, others do not.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -68,14 +70,19 @@ impl BusConfig {
         self
     }
 
-    /// A fresh domain for one test: a unique prefix (pid + counter) and a short root path, so
-    /// tests run in parallel (threads or processes) without seeing each other.
+    /// A fresh domain for one test: a unique prefix (pid + counter) and a short root path of
+    /// its own (`/tmp/trolley-t/<prefix>/`), so tests run in parallel (threads or processes)
+    /// without seeing each other. Its own directory because iceoryx2 lists a root's service and
+    /// node files for every discovery (the Zenoh link does it every poll, stat-ing each file):
+    /// in one shared root, the files of earlier domains (2,209 services and 3,349 nodes after a
+    /// day of tests here) took the link to 80 % of a core each and it fell behind.
     pub fn isolated() -> Self {
         static COUNTER: AtomicU32 = AtomicU32::new(0);
         let n = COUNTER.fetch_add(1, Ordering::Relaxed);
+        let prefix = format!("tt{}_{}_", std::process::id(), n);
         BusConfig {
-            prefix: format!("tt{}_{}_", std::process::id(), n),
-            root: Some("/tmp/trolley-t/".into()),
+            root: Some(format!("{ISOLATED_ROOTS}{prefix}/")),
+            prefix,
             namespace: None,
         }
     }
@@ -201,10 +208,16 @@ impl BusConfig {
     /// and returns how many. Only for a private domain (demo, bench, tests), by its last
     /// process, once every other has ended.
     pub fn remove_files(&self) -> usize {
-        self.resource_files()
+        let removed = self
+            .resource_files()
             .iter()
             .filter(|p| std::fs::remove_file(p).is_ok())
-            .count()
+            .count();
+        // An isolated domain's own root goes too, once nothing is left in it.
+        if self.root_path() == format!("{ISOLATED_ROOTS}{}/", self.prefix) {
+            remove_empty_dirs(std::path::Path::new(&self.root_path()));
+        }
+        removed
     }
 
     /// The files of this domain under /dev/shm and the root path (for leak checks in tests).
@@ -235,6 +248,19 @@ pub fn check_namespace(namespace: &str) -> Result<(), String> {
     } else {
         Ok(())
     }
+}
+
+/// Removes `dir` and the directories under it that hold no file (bottom up; a directory with
+/// a file in it, and its parents, stay).
+fn remove_empty_dirs(dir: &std::path::Path) {
+    if let Ok(entries) = std::fs::read_dir(dir) {
+        for e in entries.flatten() {
+            if e.path().is_dir() {
+                remove_empty_dirs(&e.path());
+            }
+        }
+    }
+    let _ = std::fs::remove_dir(dir);
 }
 
 fn collect_prefixed(dir: &std::path::Path, prefix: &str, out: &mut Vec<std::path::PathBuf>) {
@@ -290,6 +316,8 @@ mod tests {
         let a = BusConfig::isolated();
         let b = BusConfig::isolated();
         assert_ne!(a.prefix, b.prefix);
+        assert_ne!(a.root_path(), b.root_path(), "a root of its own each");
+        assert!(a.root_path().ends_with(&format!("/{}/", a.prefix)));
         let c = a.iceoryx2().unwrap();
         assert_eq!(c.global.prefix.as_bytes(), a.prefix.as_bytes());
     }
