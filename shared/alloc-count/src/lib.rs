@@ -10,6 +10,7 @@
 //! ```
 //!
 //! Counting is per thread (tests run on several), so other tests' allocations never count.
+//! [`largest_allocation`] gives the largest block asked for instead (runaway reservations).
 //! `ALLOC_TRACE=1` prints a backtrace of every 997th counted allocation, to find one.
 
 use std::alloc::{GlobalAlloc, Layout, System};
@@ -25,13 +26,16 @@ static TRACE: AtomicBool = AtomicBool::new(false);
 thread_local! {
     /// Set while this thread's allocations are counted.
     static COUNTING: Cell<bool> = const { Cell::new(false) };
+    /// The largest block this thread asked for while counting, bytes.
+    static LARGEST: Cell<usize> = const { Cell::new(0) };
 }
 
 fn counting() -> bool {
     COUNTING.try_with(Cell::get).unwrap_or(false)
 }
 
-fn count(layout: Layout) {
+fn count(layout: Layout, size: usize) {
+    let _ = LARGEST.try_with(|l| l.set(l.get().max(size)));
     let n = ALLOCS.fetch_add(1, Ordering::Relaxed);
     if TRACE.load(Ordering::Relaxed) && n % 997 == 3 {
         // Not counted: printing allocates.
@@ -53,7 +57,7 @@ fn set_counting(on: bool) {
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
         if counting() {
-            count(layout);
+            count(layout, layout.size());
         }
         // SAFETY: the caller's contract is the system allocator's.
         unsafe { System.alloc(layout) }
@@ -64,7 +68,7 @@ unsafe impl GlobalAlloc for Counting {
     }
     unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
         if counting() {
-            count(layout);
+            count(layout, new_size);
         }
         // SAFETY: as above.
         unsafe { System.realloc(ptr, layout, new_size) }
@@ -91,4 +95,14 @@ pub fn allocations(f: impl FnOnce()) -> u64 {
     let from = start();
     f();
     stop(from)
+}
+
+/// The largest single block (allocation or reallocation's new size) `f` asks for on this
+/// thread, bytes: a reader that reserves what a damaged length field claims shows here.
+pub fn largest_allocation(f: impl FnOnce()) -> usize {
+    let _ = LARGEST.try_with(|l| l.set(0));
+    let from = start();
+    f();
+    stop(from);
+    LARGEST.try_with(Cell::get).unwrap_or(0)
 }

@@ -113,18 +113,26 @@ fn chunk_content(h: &ChunkHeader, data: &[u8]) -> Result<Vec<u8>, String> {
         .ok()
         .filter(|n| *n <= RECORD_LIMIT)
         .ok_or_else(|| format!("a chunk of {} bytes", h.uncompressed_size))?;
-    let content = match h.compression.as_str() {
-        "" => data.to_vec(),
-        "zstd" => zstd::bulk::decompress(data, size).map_err(|e| e.to_string())?,
-        "lz4" => {
-            let mut out = Vec::with_capacity(size);
-            lz4::Decoder::new(data)
-                .and_then(|d| d.take(size as u64 + 1).read_to_end(&mut out))
+    // Decompressed as a stream into a buffer that grows with what actually comes out (at most
+    // one byte past the claim, to see a chunk longer than it says): reserving the claimed size
+    // up front let a 4 KB chunk claiming 256 MiB cost 540 MB of memory and 1.5 s (the
+    // `mcap_read` fuzz target's hour, 2026-12-18).
+    let mut content = Vec::with_capacity(size.min(data.len().saturating_mul(4)));
+    let limit = size as u64 + 1;
+    match h.compression.as_str() {
+        "" => content.extend_from_slice(data),
+        "zstd" => {
+            zstd::stream::read::Decoder::with_buffer(data)
+                .and_then(|d| d.take(limit).read_to_end(&mut content))
                 .map_err(|e| e.to_string())?;
-            out
+        }
+        "lz4" => {
+            lz4::Decoder::new(data)
+                .and_then(|d| d.take(limit).read_to_end(&mut content))
+                .map_err(|e| e.to_string())?;
         }
         other => return Err(format!("compression {other:?} not supported")),
-    };
+    }
     if content.len() != size {
         return Err(format!(
             "{} bytes where the chunk says {size}",
