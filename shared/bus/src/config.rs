@@ -178,6 +178,27 @@ impl BusConfig {
                 .mode(0o750)
                 .create(dir)
                 .map_err(|e| refuse(format!("cannot create it: {e}"))),
+            Err(e) if e.kind() == std::io::ErrorKind::PermissionDenied => {
+                // A directory on the way is closed to this user: name whose it is.
+                // SAFETY: geteuid(2) has no arguments and cannot fail.
+                let me = unsafe { libc::geteuid() };
+                let parent = std::path::Path::new(dir)
+                    .ancestors()
+                    .skip(1)
+                    .find_map(|a| std::fs::symlink_metadata(a).ok().map(|m| (a, m)));
+                Err(match parent {
+                    Some((a, m)) => BusError::permission(
+                        format!("bus root {root}"),
+                        format!(
+                            "{} on the way is owned by uid {}, mode {:o}, and closed to this process's uid {me}: another user controls it (run as that user, or set another root)",
+                            a.display(),
+                            m.uid(),
+                            m.permissions().mode() & 0o7777
+                        ),
+                    ),
+                    None => refuse(e.to_string()),
+                })
+            }
             Err(e) => Err(refuse(e.to_string())),
             Ok(m) if !m.is_dir() => Err(refuse("not a directory (a symlink or a file)".into())),
             Ok(m) => {
