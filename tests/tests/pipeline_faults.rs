@@ -13,7 +13,7 @@
 //! two output periods (20 ms), which is the estimator's own contract (#17).
 //!
 //! `TROLLEY_FAULT_CYCLES=N` kills per driver; `TROLLEY_FAULT_SCHED=fifo` runs the estimator at
-//! SCHED_FIFO 40 and `TROLLEY_FAULT_LOAD=N` adds N busy threads during the faults, to report the
+//! SCHED_FIFO 40 (and this consumer at 30) and `TROLLEY_FAULT_LOAD=N` adds N busy threads during the faults, to report the
 //! same figures under those conditions (`docs/faults.md`).
 
 use std::path::{Path, PathBuf};
@@ -94,7 +94,8 @@ fn drivers_killed_hung_and_restarted_the_pose_keeps_flowing() {
     let cfg = dir.join("estimator.toml");
     let mut toml = trolley::cmd::demo::estimator_toml_for_sim("auto") + "input_timeout_s = 0.2\n";
     // Default scheduling unless TROLLEY_FAULT_SCHED=fifo (the estimator at SCHED_FIFO 40, as
-    // on a busy vehicle computer: docs/deploy.md#real-time); TROLLEY_FAULT_LOAD=N adds N busy
+    // on a busy vehicle computer: docs/deploy.md#real-time, and this test's consumer thread at
+    // SCHED_FIFO 30); TROLLEY_FAULT_LOAD=N adds N busy
     // threads during the faults. Both only to report the same figures under those conditions.
     let fifo = std::env::var("TROLLEY_FAULT_SCHED").is_ok_and(|v| v == "fifo");
     if fifo {
@@ -144,6 +145,15 @@ fn drivers_killed_hung_and_restarted_the_pose_keeps_flowing() {
     let consumer = {
         let (seen, stop, domain) = (seen.clone(), stop.clone(), p.domain.clone());
         std::thread::spawn(move || {
+            if fifo {
+                // The consumer as a controller would run beside a FIFO estimator: under load a
+                // time-shared reader falls behind its 16-pose queue and its losses would read
+                // as publication gaps.
+                let param = libc::sched_param { sched_priority: 30 };
+                // SAFETY: plain system call on this thread with a valid parameter.
+                let rc = unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) };
+                assert_eq!(rc, 0, "the consumer at SCHED_FIFO 30");
+            }
             let bus = Bus::open("fault_consumer", &domain).unwrap();
             let poses = bus.subscriber::<Pose>(Topic::Pose).unwrap();
             let imu = bus.subscriber::<ImuSample>(Topic::Imu).unwrap();
