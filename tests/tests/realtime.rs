@@ -1,5 +1,5 @@
 //! Scheduling as configuration (`[process.<name>]`): a permitted policy is visible in
-//! `/proc/<pid>/sched` on every thread of the service (the janitor, housekeeping, in the background: `SCHED_BATCH`, nice 19), with its CPU affinity and locked memory;
+//! `/proc/<pid>/sched` on every thread of the service (the janitor, housekeeping, below it: `SCHED_FIFO` 1), with its CPU affinity and locked memory;
 //! an unpermitted one is refused at start with exit 2, naming the key and what to change.
 
 use std::path::PathBuf;
@@ -63,25 +63,19 @@ fn a_permitted_policy_is_applied_to_every_thread_but_housekeeping() {
         let sched = task.join("sched");
         let comm = std::fs::read_to_string(task.join("comm")).unwrap_or_default();
         if comm.trim() == "janitor" {
-            // Housekeeping leaves the inherited policy for SCHED_BATCH (3) at nice 19 (the
-            // kernel's prio 139) once its node exists, so that it never delays the loop.
+            // Housekeeping in a real-time process drops to SCHED_FIFO priority 1 (the
+            // kernel's prio 98) once its node exists: below the loop, above time-shared load.
             let t0 = Instant::now();
-            while sched_field(&sched, "policy") != Some(3) && t0.elapsed() < Duration::from_secs(5)
-            {
+            while sched_field(&sched, "prio") != Some(98) && t0.elapsed() < Duration::from_secs(5) {
                 std::thread::sleep(Duration::from_millis(20));
             }
             assert_eq!(
                 sched_field(&sched, "policy"),
-                Some(3),
-                "{}: the janitor at SCHED_BATCH",
+                Some(1),
+                "{}: the janitor at SCHED_FIFO",
                 sched.display()
             );
-            assert_eq!(
-                sched_field(&sched, "prio"),
-                Some(139),
-                "{}",
-                sched.display()
-            );
+            assert_eq!(sched_field(&sched, "prio"), Some(98), "{}", sched.display());
             janitor_seen = true;
             continue;
         }

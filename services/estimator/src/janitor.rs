@@ -5,8 +5,9 @@
 //! the CPU: a pass is CPU work (≈ 0.15 s of a core per dead node in a debug build, 2 s of CPU
 //! in 30 s of `pipeline_faults` against the loop's 0.8 s), and at the loop's own scheduling it
 //! held a core while a restarting driver held the other, so the loop's tick woke late (CI: a
-//! 29 ms pose gap on a 2-core machine). The thread therefore runs in the background
-//! (`SCHED_BATCH`, nice 19: [`trolley_bus::realtime::run_in_background`]) once its node exists.
+//! 29 ms pose gap on a 2-core machine). The thread therefore runs in the background once its
+//! node exists ([`trolley_bus::realtime::run_in_background`]: `SCHED_BATCH` at nice 19, or
+//! `SCHED_FIFO` 1 when the estimator runs real-time).
 
 use anyhow::Context;
 use std::sync::Arc;

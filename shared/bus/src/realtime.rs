@@ -218,18 +218,29 @@ fn rt_budget_note() -> String {
 /// The nice value of a background thread ([`run_in_background`]): the lowest weight.
 pub const BACKGROUND_NICE: i32 = 19;
 
-/// Moves the calling thread to `SCHED_BATCH` at nice [`BACKGROUND_NICE`]: it never preempts
-/// another thread on waking and gets ≈ 1.5 % of a core against a busy nice-0 one, so
-/// housekeeping (the estimator's dead-node cleanup, ≈ 0.15 s of a core per dead node in a debug
-/// build) no longer delays the main loop's wake-up, whatever policy the process runs with (a
-/// thread inherits its creator's, `SCHED_FIFO` included). Unlike `SCHED_IDLE` it is not starved
-/// outright on a saturated machine, where an idle-class thread held up its process's exit by
-/// over a second. Lowering a thread's policy and priority needs no privilege.
+/// Moves the calling thread to the background of its process. In a time-shared process:
+/// `SCHED_BATCH` at nice [`BACKGROUND_NICE`], which never preempts another thread on waking and
+/// gets ≈ 1.5 % of a core against a busy nice-0 one, so housekeeping (the estimator's dead-node
+/// cleanup, ≈ 0.15 s of a core per dead node in a debug build) no longer delays the main loop's
+/// wake-up. In a real-time process (`fifo`, `rr`): `SCHED_FIFO` at priority 1, below every
+/// configured thread but above all time-shared load — at nice 19 a busy machine starved it
+/// while it held what the loop needed next (with the estimator at FIFO 40 and two busy
+/// threads: pose gaps up to 90 ms, 8 above 20 ms in 100 kills). Unlike `SCHED_IDLE` it is
+/// never starved outright, which held up the process's exit by over a second. Lowering a
+/// thread's policy and priority needs no privilege.
 pub fn run_in_background() -> std::io::Result<()> {
-    let param = libc::sched_param { sched_priority: 0 };
     // SAFETY: plain system calls on this thread with valid parameters; on Linux the nice value
     // of PRIO_PROCESS with a thread id is that thread's.
     unsafe {
+        let policy = libc::sched_getscheduler(0);
+        if policy == libc::SCHED_FIFO || policy == libc::SCHED_RR {
+            let param = libc::sched_param { sched_priority: 1 };
+            if libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) != 0 {
+                return Err(std::io::Error::last_os_error());
+            }
+            return Ok(());
+        }
+        let param = libc::sched_param { sched_priority: 0 };
         if libc::sched_setscheduler(0, libc::SCHED_BATCH, &param) != 0 {
             return Err(std::io::Error::last_os_error());
         }
@@ -246,8 +257,13 @@ pub fn in_background() -> bool {
     // SAFETY: plain system calls on this thread.
     unsafe {
         let tid = libc::gettid() as libc::id_t;
-        libc::sched_getscheduler(0) == libc::SCHED_BATCH
-            && libc::getpriority(libc::PRIO_PROCESS, tid) == BACKGROUND_NICE
+        let mut param = libc::sched_param { sched_priority: 0 };
+        libc::sched_getparam(0, &mut param);
+        match libc::sched_getscheduler(0) {
+            libc::SCHED_FIFO => param.sched_priority == 1,
+            libc::SCHED_BATCH => libc::getpriority(libc::PRIO_PROCESS, tid) == BACKGROUND_NICE,
+            _ => false,
+        }
     }
 }
 
