@@ -13,8 +13,8 @@
 //! two output periods (20 ms), which is the estimator's own contract (#17).
 //!
 //! `TROLLEY_FAULT_CYCLES=N` kills per driver; `TROLLEY_FAULT_SCHED=fifo` runs the estimator at
-//! SCHED_FIFO 40 (and this consumer at 30) and `TROLLEY_FAULT_LOAD=N` adds N busy threads during the faults, to report the
-//! same figures under those conditions (`docs/faults.md`).
+//! SCHED_FIFO 40 (and this consumer at 30) and `TROLLEY_FAULT_LOAD=N` adds N busy threads
+//! during the faults, to report the same figures under those conditions (`docs/faults.md`).
 
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -196,16 +196,7 @@ fn drivers_killed_hung_and_restarted_the_pose_keeps_flowing() {
     let resources_before = p.domain.resource_files().len();
 
     let hog_stop = Arc::new(AtomicBool::new(false));
-    let hogs: Vec<_> = (0..load)
-        .map(|_| {
-            let stop = hog_stop.clone();
-            std::thread::spawn(move || {
-                while !stop.load(Ordering::Relaxed) {
-                    std::hint::spin_loop();
-                }
-            })
-        })
-        .collect();
+    let hogs = trolley::cmd::bench::cpu_hogs(load, &hog_stop);
     let mut rng = Rng(std::process::id() as u64 ^ 0x5eed);
     let (mut flagged, mut resume_ms, mut restart_ms) = (0usize, Vec::new(), Vec::new());
     let faults_from = Instant::now();

@@ -1,6 +1,6 @@
 //! Scheduling as configuration (`[process.<name>]`): a permitted policy is visible in
-//! `/proc/<pid>/sched` on every thread of the service (the janitor, housekeeping, below it: `SCHED_FIFO` 1), with its CPU affinity and locked memory;
-//! an unpermitted one is refused at start with exit 2, naming the key and what to change.
+//! `/proc/<pid>/sched` on every thread of the service (the janitor, housekeeping, below it:
+//! `SCHED_FIFO` 1), with its CPU affinity and locked memory; an unpermitted one is refused at start with exit 2, naming the key and what to change.
 
 use std::path::PathBuf;
 use std::process::{Command, Stdio};
@@ -62,31 +62,31 @@ fn a_permitted_policy_is_applied_to_every_thread_but_housekeeping() {
     for task in &tasks {
         let sched = task.join("sched");
         let comm = std::fs::read_to_string(task.join("comm")).unwrap_or_default();
-        if comm.trim() == "janitor" {
-            // Housekeeping in a real-time process drops to SCHED_FIFO priority 1 (the
-            // kernel's prio 98) once its node exists: below the loop, above time-shared load.
-            let t0 = Instant::now();
-            while sched_field(&sched, "prio") != Some(98) && t0.elapsed() < Duration::from_secs(5) {
-                std::thread::sleep(Duration::from_millis(20));
-            }
-            assert_eq!(
-                sched_field(&sched, "policy"),
-                Some(1),
-                "{}: the janitor at SCHED_FIFO",
-                sched.display()
-            );
-            assert_eq!(sched_field(&sched, "prio"), Some(98), "{}", sched.display());
-            janitor_seen = true;
-            continue;
+        // The kernel's prio of a real-time task is 99 − its priority: 89 for the configured 10;
+        // housekeeping drops to SCHED_FIFO 1 (98) once its node exists: below the loop, above
+        // time-shared load.
+        let janitor = comm.trim() == "janitor";
+        let prio = if janitor { 98 } else { 89 };
+        let t0 = Instant::now();
+        while janitor
+            && sched_field(&sched, "prio") != Some(prio)
+            && t0.elapsed() < Duration::from_secs(5)
+        {
+            std::thread::sleep(Duration::from_millis(20));
         }
+        janitor_seen |= janitor;
         assert_eq!(
             sched_field(&sched, "policy"),
             Some(1),
             "{}: SCHED_FIFO",
             sched.display()
         );
-        // The kernel's prio of a real-time task is 99 − its priority.
-        assert_eq!(sched_field(&sched, "prio"), Some(89), "{}", sched.display());
+        assert_eq!(
+            sched_field(&sched, "prio"),
+            Some(prio),
+            "{}",
+            sched.display()
+        );
     }
     assert!(janitor_seen, "the janitor thread was checked");
     let status = std::fs::read_to_string(format!("/proc/{pid}/status")).unwrap();

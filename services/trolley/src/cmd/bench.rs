@@ -70,8 +70,8 @@ pub enum Sched {
 /// The real-time priority of `--sched fifo`.
 const FIFO_PRIORITY: u8 = 50;
 
-/// `n` busy threads at SCHED_OTHER until `stop`.
-fn cpu_hogs(n: usize, stop: &Arc<AtomicBool>) -> Vec<std::thread::JoinHandle<()>> {
+/// `n` busy threads at SCHED_OTHER until `stop` (also the fault test's `TROLLEY_FAULT_LOAD`).
+pub fn cpu_hogs(n: usize, stop: &Arc<AtomicBool>) -> Vec<std::thread::JoinHandle<()>> {
     (0..n)
         .map(|_| {
             let stop = stop.clone();
