@@ -1,6 +1,7 @@
 //! `trolley tune` on simulated captures of both sensor profiles (`trolley sim --fast`): it
-//! recovers the simulator's INS white noise within a factor 3, the tuned filter is no worse than the
-//! defaults against the truth, and a drive without enough motion is refused (exit 3).
+//! recovers the simulator's INS white noise within a factor 3 and its steering lag within 20 ms
+//! from a configuration that has none, the tuned filter is no worse than the defaults against the
+//! truth, and a drive without enough motion is refused (exit 3).
 
 use std::path::{Path, PathBuf};
 use trolley::cmd::replay::{load_inputs, replay};
@@ -61,8 +62,10 @@ fn tune_recovers_the_ins_noise_and_is_no_worse_than_the_defaults() {
         .unwrap();
         // The simulator's datum, so that the poses and `truth.csv` share the ENU origin.
         let datum = WorldConfig::default().datum;
+        // No steering latency configured: the simulator's is 60 ms.
         let base = FusionConfig {
             mode: ModeSetting::Ins,
+            steering_latency_s: 0.0,
             datum_lat_deg: Some(datum[0]),
             datum_lon_deg: Some(datum[1]),
             datum_alt_m: Some(datum[2]),
@@ -86,6 +89,16 @@ fn tune_recovers_the_ins_noise_and_is_no_worse_than_the_defaults() {
             "{profile}: slow error σ {s:.3} m at τ {} s (the simulator's {slow:.3} m)",
             base.ins_error_tau_s
         );
+        let lag = key("steering_latency_s").expect("the steering lag is identified");
+        let lag_truth = profile.config().steering_lag_s;
+        assert!(
+            (lag - lag_truth).abs() <= 0.02,
+            "{profile}: steering latency {lag} s vs {lag_truth} s"
+        );
+        // The wheel speed has no lag in the simulator.
+        if let Some(speed_lag) = key("speed_latency_s") {
+            assert!(speed_lag <= 0.02, "{profile}: speed latency {speed_lag} s");
+        }
         assert!(t.after.log_likelihood > t.before.log_likelihood);
         let (before, after) = (error(&dir, &base), error(&dir, &t.config));
         eprintln!("{profile}: horizontal RMS {before:.3} m with the defaults, {after:.3} m tuned");
@@ -95,6 +108,39 @@ fn tune_recovers_the_ins_noise_and_is_no_worse_than_the_defaults() {
         );
         let _ = std::fs::remove_dir_all(&dir);
     }
+}
+
+#[test]
+fn a_short_drive_is_tuned_only_as_far_as_it_can_tell() {
+    // As long as the team's real drive: 4 s standing, 14 s of driving.
+    let dir = simulate("18s", 18.0, SensorProfile::Realistic);
+    let inputs = load_inputs(
+        Some(&dir.join("vn300.cap")),
+        Some(&dir.join("pacmod.log")),
+        VehicleConfig::default(),
+    )
+    .unwrap();
+    let datum = WorldConfig::default().datum;
+    let base = FusionConfig {
+        mode: ModeSetting::Ins,
+        datum_lat_deg: Some(datum[0]),
+        datum_lon_deg: Some(datum[1]),
+        datum_alt_m: Some(datum[2]),
+        ..FusionConfig::default()
+    };
+    match tune(&inputs, &base) {
+        Ok(t) => {
+            eprintln!("18 s:\n{}", t.toml());
+            let (before, after) = (error(&dir, &base), error(&dir, &t.config));
+            eprintln!("18 s: horizontal RMS {before:.3} m with the defaults, {after:.3} m tuned");
+            assert!(after <= before * 1.05, "18 s: {before:.3} → {after:.3} m");
+        }
+        Err(refused) => {
+            eprintln!("18 s: refused: {refused}");
+            assert!(refused.0.contains("cannot identify"), "{refused}");
+        }
+    }
+    let _ = std::fs::remove_dir_all(&dir);
 }
 
 #[test]

@@ -1,66 +1,189 @@
 //! `trolley tune`: the filter's noise parameters from a recorded drive, without truth.
 //!
-//! The estimator replays the drive (the same [`Estimator`] as `trolley replay`) and its
-//! innovations' log-likelihood ([`crate::ekf::Likelihood`]) is maximised over a few `[estimator]`
-//! keys by a coordinate search in log space (factors 2, √2, ⁴√2, within 1/20…20 of the
-//! configured value). A key is identified when halving or doubling it from the optimum costs
-//! more than [`IDENTIFIED_NATS`] of log-likelihood (a likelihood-ratio test at ≈ 95 %); keys
-//! the drive cannot tell are left as configured and listed. The drive is refused when it has
-//! too little motion or no absolute measurements, or when no key is identified.
+//! The estimator replays the drive (the same [`Estimator`] as `trolley replay`, the replay order
+//! recomputed for every candidate's latencies) and a coordinate search fits a few `[estimator]`
+//! keys: the noise keys in log space (factors 2, √2, ⁴√2, within 1/20…20 of the configured
+//! value) by the sensors' innovations' log-likelihood ([`crate::ekf::Likelihood`], without the
+//! zero-motion pseudo-measurements, whose count follows the input rate), the latencies (steps of
+//! 40, 20, 10 ms) each by the least squares of its own signal's normalised innovations. A key is
+//! identified when a factor 2 (a latency: 20 ms) either way from the optimum costs more than
+//! [`IDENTIFIED_NATS`] (a likelihood-ratio test at ≈ 95 %); keys the drive cannot tell are left
+//! as configured and listed. The drive is refused when it has too little motion or no absolute
+//! measurements, or when no key is identified.
 
-use crate::{Estimator, FusionConfig, Input, ModeSetting, UpdateStats};
+use crate::config::chi2_quantile;
+use crate::{Estimator, FusionConfig, Input, ModeSetting, Stats, UpdateStats};
 
 /// Log-likelihood a factor 2 must cost for a key to count as identified, nats (½·χ²₁ at 95 %).
 pub const IDENTIFIED_NATS: f64 = 1.92;
 
-/// Least driving (speed above 0.5 m/s) a drive must have, s.
-pub const MIN_DRIVING_S: f64 = 20.0;
+/// Least driving (speed above 0.5 m/s) a drive must have, s; above it the identification test
+/// decides what a drive can tell (the team's one real drive has 14 s).
+pub const MIN_DRIVING_S: f64 = 10.0;
 
-/// One tunable key: its name in `[estimator]` and where it lives in the configuration.
+/// How a key's value is searched.
+#[derive(Clone, Copy)]
+enum Scale {
+    /// A positive scale: factors 2, √2, ⁴√2, within 1/20 … 20 of the configured value; identified
+    /// when halving and doubling it from the optimum each cost more than [`IDENTIFIED_NATS`].
+    Log,
+    /// A latency, s: steps of 40, 20, 10 ms within 0 … [`MAX_LATENCY_S`]; identified when
+    /// [`LATENCY_RESOLUTION_S`] either way (within the range) costs more than
+    /// [`IDENTIFIED_NATS`].
+    Latency,
+}
+
+/// What a key is fitted by.
+#[derive(Clone, Copy)]
+enum Fit {
+    /// The sensors' innovations' log-likelihood ([`Eval::sensor_log_likelihood`]).
+    Likelihood,
+    /// The least squares of these update types' normalised innovations (a latency moves its
+    /// signal against the rest; the whole likelihood also moves with how the inputs' instants
+    /// happen to interleave, by more than the signal's own residuals tell).
+    Residuals(&'static [&'static str]),
+}
+
+/// Longest latency searched, s.
+pub const MAX_LATENCY_S: f64 = 0.3;
+
+/// A latency is identified when moving it this far from the optimum either way is rejected, s.
+pub const LATENCY_RESOLUTION_S: f64 = 0.02;
+
+/// One tunable key: its name in `[estimator]`, where it lives in the configuration, how it is
+/// searched and what it is fitted by.
 struct Key {
     name: &'static str,
     field: fn(&mut FusionConfig) -> &mut f64,
+    scale: Scale,
+    fit: Fit,
+}
+
+impl Key {
+    const fn log(name: &'static str, field: fn(&mut FusionConfig) -> &mut f64) -> Key {
+        Key {
+            name,
+            field,
+            scale: Scale::Log,
+            fit: Fit::Likelihood,
+        }
+    }
+
+    /// A latency fitted by the residuals of the update types `own`.
+    const fn latency(
+        name: &'static str,
+        field: fn(&mut FusionConfig) -> &mut f64,
+        own: &'static [&'static str],
+    ) -> Key {
+        Key {
+            name,
+            field,
+            scale: Scale::Latency,
+            fit: Fit::Residuals(own),
+        }
+    }
+
+    /// How much better `a` fits the key than `b`, nats (> 0: `a` is better).
+    fn gain(&self, a: &Eval, b: &Eval) -> f64 {
+        match self.fit {
+            Fit::Likelihood => a.sensor_log_likelihood - b.sensor_log_likelihood,
+            Fit::Residuals(own) => {
+                // A least-squares fit with its variance unknown: 2·Δ log-likelihood = n·ln(RSS
+                // ratio).
+                let (ra, n) = a.residuals(own);
+                let (rb, _) = b.residuals(own);
+                if ra > 0.0 && rb > 0.0 {
+                    0.5 * n as f64 * (rb / ra).ln()
+                } else {
+                    0.0
+                }
+            }
+        }
+    }
+
+    fn get(&self, c: &FusionConfig) -> f64 {
+        *(self.field)(&mut c.clone())
+    }
+
+    /// `c` with the key at `v`.
+    fn with(&self, c: &FusionConfig, v: f64) -> FusionConfig {
+        let mut c = c.clone();
+        *(self.field)(&mut c) = v;
+        c
+    }
+
+    /// The candidate values one search step away from `v` (`stage` 0, 1, 2: coarse to fine),
+    /// within the key's range around `configured`.
+    fn steps(&self, v: f64, configured: f64, stage: usize) -> Vec<f64> {
+        match self.scale {
+            Scale::Log => {
+                let f = 2f64.powf(1.0 / (1 << stage) as f64);
+                [v * f, v / f]
+                    .into_iter()
+                    .filter(|x| (configured / 20.0..=configured * 20.0).contains(x))
+                    .collect()
+            }
+            Scale::Latency => {
+                let d = 0.04 / (1 << stage) as f64;
+                [v + d, v - d]
+                    .into_iter()
+                    .filter(|x| (0.0..=MAX_LATENCY_S).contains(x))
+                    .collect()
+            }
+        }
+    }
+
+    /// The values whose rejection identifies the key at the optimum `v`.
+    fn probes(&self, v: f64) -> Vec<f64> {
+        match self.scale {
+            Scale::Log => vec![v * 2.0, v / 2.0],
+            Scale::Latency => [v + LATENCY_RESOLUTION_S, v - LATENCY_RESOLUTION_S]
+                .into_iter()
+                .filter(|x| (0.0..=MAX_LATENCY_S).contains(x))
+                .collect(),
+        }
+    }
 }
 
 /// The process noise of the motion model, tuned in every mode.
-const Q_ACCEL: Key = Key {
-    name: "q_accel",
-    field: |c| &mut c.q_accel,
-};
-const Q_YAW_ACCEL: Key = Key {
-    name: "q_yaw_accel",
-    field: |c| &mut c.q_yaw_accel,
-};
+const Q_ACCEL: Key = Key::log("q_accel", |c| &mut c.q_accel);
+const Q_YAW_ACCEL: Key = Key::log("q_yaw_accel", |c| &mut c.q_yaw_accel);
+/// The vehicle reports' latencies behind the IMU, tuned in every mode: the steering's by the
+/// bicycle model's yaw-rate updates, the wheel speed's by its own.
+const STEERING_LATENCY: Key = Key::latency(
+    "steering_latency_s",
+    |c| &mut c.steering_latency_s,
+    &["bicycle"],
+);
+const SPEED_LATENCY: Key = Key::latency("speed_latency_s", |c| &mut c.speed_latency_s, &["speed"]);
 
 /// Mode `ins`. Not `ins_error_tau_s`: the innovations see the INS error's density σ·√(2/τ)
-/// far more than σ and τ apart, so σ is fitted at the configured τ. Fitted together on the
-/// harsh profile, τ ran to 134 s (an error that looks like a bias while driving, which cannot
-/// follow the INS at a stop) and the pose came out 2.7× worse against the truth.
-const INS_KEYS: [Key; 4] = [
-    Key {
-        name: "ins_white_sigma_m",
-        field: |c| &mut c.ins_white_sigma_m,
-    },
-    Key {
-        name: "ins_error_sigma_m",
-        field: |c| &mut c.ins_error_sigma_m,
-    },
+/// far more than σ and τ apart, so σ is fitted at the configured τ. Fitted as a free key, and
+/// also at a constant density (σ moving with it), τ ran to 134 s on the harsh profile (whose INS
+/// walks at rest: an error that looks like a bias while driving, which cannot follow the INS at
+/// a stop) and the pose came out 1.6–2.7× worse against the truth.
+const INS_KEYS: [Key; 6] = [
+    Key::log("ins_white_sigma_m", |c| &mut c.ins_white_sigma_m),
+    Key::log("ins_error_sigma_m", |c| &mut c.ins_error_sigma_m),
     Q_ACCEL,
     Q_YAW_ACCEL,
+    STEERING_LATENCY,
+    SPEED_LATENCY,
 ];
 
 /// Mode `raw`.
-const RAW_KEYS: [Key; 4] = [
-    Key {
-        name: "gnss_pos_sigma_floor",
-        field: |c| &mut c.gnss_pos_sigma_floor,
-    },
+const RAW_KEYS: [Key; 7] = [
+    Key::log("gnss_pos_sigma_floor", |c| &mut c.gnss_pos_sigma_floor),
     Q_ACCEL,
     Q_YAW_ACCEL,
-    Key {
-        name: "gyro_sigma",
-        field: |c| &mut c.gyro_sigma,
-    },
+    Key::log("gyro_sigma", |c| &mut c.gyro_sigma),
+    Key::latency(
+        "gnss_latency_s",
+        |c| &mut c.gnss_latency_s,
+        &["gnss_pos", "gnss_vel"],
+    ),
+    STEERING_LATENCY,
+    SPEED_LATENCY,
 ];
 
 /// What one replay gave: the log-likelihood and the NIS per dimension of each update type.
@@ -103,18 +226,53 @@ impl std::fmt::Display for Refused {
 
 impl std::error::Error for Refused {}
 
-/// Replays `order` (in replay order) with `cfg`; the estimator at the end.
-fn replay(order: &[Input], cfg: &FusionConfig) -> Estimator {
-    let mut est = Estimator::new(cfg.clone());
-    for input in order {
-        est.push(input);
-    }
-    est
+/// One replay of the drive: what the search compares.
+struct Eval {
+    /// The innovations' log-likelihood without the zero-motion (ZUPT/ZARU) and non-holonomic
+    /// pseudo-measurements, nats: they are applied with every input while standing, so their
+    /// share follows the input rate (a vehicle report split into its speed and steering parts
+    /// doubles it), not the noise model.
+    sensor_log_likelihood: f64,
+    stats: Stats,
+    /// The χ² gates by dimension (a gated-out innovation counts at its gate).
+    gates: [f64; 4],
 }
 
-fn score(est: &Estimator) -> Score {
-    let st = est.stats();
-    let types: [(&'static str, &UpdateStats); 7] = [
+impl Eval {
+    /// The drive `inputs` replayed with `cfg`, in the replay order `cfg`'s latencies give.
+    fn replay(inputs: &[Input], cfg: &FusionConfig) -> Eval {
+        let mut est = Estimator::new(cfg.clone());
+        for input in &est.replay_order(inputs) {
+            est.push(input);
+        }
+        let stats = *est.stats();
+        Eval {
+            sensor_log_likelihood: est.likelihood().log_sum
+                - stats.zupt.log_likelihood
+                - stats.nhc.log_likelihood,
+            stats,
+            gates: std::array::from_fn(|d| chi2_quantile(d.max(1), cfg.gate_p)),
+        }
+    }
+
+    /// The sum of squared normalised innovations of the update types `own` (gated-out ones at
+    /// their gate) and how many there were.
+    fn residuals(&self, own: &[&str]) -> (f64, u64) {
+        update_types(&self.stats)
+            .iter()
+            .filter(|(name, _)| own.contains(name))
+            .fold((0.0, 0), |(sum, n), (_, u)| {
+                (
+                    sum + u.nis_sum + u.rejected as f64 * self.gates[u.dim.min(3)],
+                    n + u.applied + u.rejected,
+                )
+            })
+    }
+}
+
+/// The sensor updates by name, as `Score::nis` and [`Fit::Residuals`] name them.
+fn update_types(st: &Stats) -> [(&'static str, &UpdateStats); 7] {
+    [
         ("ins", &st.ins),
         ("ins_vel", &st.ins_vel),
         ("gnss_pos", &st.gnss_pos),
@@ -122,10 +280,13 @@ fn score(est: &Estimator) -> Score {
         ("gyro", &st.gyro),
         ("speed", &st.speed),
         ("bicycle", &st.bicycle),
-    ];
+    ]
+}
+
+fn score(eval: &Eval) -> Score {
     Score {
-        log_likelihood: est.likelihood().log_sum,
-        nis: types
+        log_likelihood: eval.sensor_log_likelihood,
+        nis: update_types(&eval.stats)
             .iter()
             .filter(|(_, u)| u.applied > 0 && u.dim > 0)
             .map(|(n, u)| (*n, u.nis_mean() / u.dim as f64))
@@ -166,9 +327,9 @@ pub fn tune(inputs: &[Input], base: &FusionConfig) -> Result<Tuned, Refused> {
             "too little motion: {driving:.0} s of driving above 0.5 m/s, need ≥ {MIN_DRIVING_S:.0} s"
         )));
     }
-    let first = replay(&order, base);
+    let first = Eval::replay(inputs, base);
     let mode = match base.mode {
-        ModeSetting::Auto if first.stats().ins.applied >= 100 => ModeSetting::Ins,
+        ModeSetting::Auto if first.stats.ins.applied >= 100 => ModeSetting::Ins,
         ModeSetting::Auto => ModeSetting::Raw,
         ModeSetting::DeadReckoning => {
             return Err(Refused(
@@ -187,15 +348,15 @@ pub fn tune(inputs: &[Input], base: &FusionConfig) -> Result<Tuned, Refused> {
         ..base.clone()
     };
     // The configured run is the first one unless `auto` had to be resolved.
-    let before_est = if start.mode == base.mode {
+    let before = if start.mode == base.mode {
         first
     } else {
-        replay(&order, &start)
+        Eval::replay(inputs, &start)
     };
     let absolute = if mode == ModeSetting::Ins {
-        before_est.stats().ins.applied
+        before.stats.ins.applied
     } else {
-        before_est.stats().gnss_pos.applied
+        before.stats.gnss_pos.applied
     };
     if absolute < 50 {
         return Err(Refused(format!(
@@ -203,33 +364,21 @@ pub fn tune(inputs: &[Input], base: &FusionConfig) -> Result<Tuned, Refused> {
             mode.name()
         )));
     }
-    let before = score(&before_est);
-    let ll = |c: &FusionConfig| replay(&order, c).likelihood().log_sum;
-    let value = |c: &FusionConfig, k: &Key| *(k.field)(&mut c.clone());
-    let with = |c: &FusionConfig, k: &Key, v: f64| {
-        let mut c = c.clone();
-        *(k.field)(&mut c) = v;
-        c
-    };
+    let eval = |c: &FusionConfig| Eval::replay(inputs, c);
     let mut cfg = start.clone();
-    let mut best = before.log_likelihood;
-    for factor in [2.0f64, std::f64::consts::SQRT_2, 2f64.powf(0.25)] {
+    let mut best = eval(&cfg);
+    for stage in 0..3 {
         for _round in 0..6 {
             let mut improved = false;
             for k in keys {
-                let configured = value(&start, k);
-                for f in [factor, 1.0 / factor] {
-                    let v = value(&cfg, k) * f;
-                    if !(configured / 20.0..=configured * 20.0).contains(&v) {
-                        continue;
-                    }
-                    let candidate = with(&cfg, k, v);
+                for v in k.steps(k.get(&cfg), k.get(&start), stage) {
+                    let candidate = k.with(&cfg, v);
                     if candidate.validate().is_err() {
                         continue;
                     }
-                    let l = ll(&candidate);
-                    if l > best + 1e-6 {
-                        (best, cfg, improved) = (l, candidate, true);
+                    let e = eval(&candidate);
+                    if k.gain(&e, &best) > 1e-6 {
+                        (best, cfg, improved) = (e, candidate, true);
                     }
                 }
             }
@@ -238,37 +387,40 @@ pub fn tune(inputs: &[Input], base: &FusionConfig) -> Result<Tuned, Refused> {
             }
         }
     }
-    // Identified: halving and doubling from the optimum both cost more than the threshold.
-    let mut identified = Vec::new();
-    let mut unidentified = Vec::new();
-    for k in keys {
-        let v = value(&cfg, k);
-        let cost = [2.0, 0.5]
-            .iter()
-            .map(|f| best - ll(&with(&cfg, k, v * f)))
-            .fold(f64::INFINITY, f64::min);
-        if cost > IDENTIFIED_NATS {
-            identified.push((k.name, v));
+    // Identified: every probe around the optimum costs more than the threshold.
+    let identified: Vec<bool> = keys
+        .iter()
+        .map(|k| {
+            k.probes(k.get(&cfg))
+                .into_iter()
+                .map(|v| k.gain(&best, &eval(&k.with(&cfg, v))))
+                .fold(f64::INFINITY, f64::min)
+                > IDENTIFIED_NATS
+        })
+        .collect();
+    if !identified.contains(&true) {
+        return Err(Refused(format!(
+            "the drive cannot identify the noise parameters: none of {} changes the likelihood by {IDENTIFIED_NATS} nats for a factor 2 (or {:.0} ms)",
+            keys.iter().map(|k| k.name).collect::<Vec<_>>().join(", "),
+            LATENCY_RESOLUTION_S * 1e3
+        )));
+    }
+    let mut fitted = start.clone();
+    let (mut keys_out, mut unidentified) = (Vec::new(), Vec::new());
+    for (k, known) in keys.iter().zip(&identified) {
+        if *known {
+            let v = k.get(&cfg);
+            *(k.field)(&mut fitted) = v;
+            keys_out.push((k.name, v));
         } else {
             unidentified.push(k.name);
         }
     }
-    if identified.is_empty() {
-        return Err(Refused(format!(
-            "the drive cannot identify the noise parameters: none of {} changes the likelihood by {IDENTIFIED_NATS} nats for a factor 2",
-            keys.iter().map(|k| k.name).collect::<Vec<_>>().join(", ")
-        )));
-    }
-    let mut fitted = start;
-    for k in keys {
-        if let Some((_, v)) = identified.iter().find(|(n, _)| *n == k.name) {
-            *(k.field)(&mut fitted) = *v;
-        }
-    }
-    let after = score(&replay(&order, &fitted));
+    let before = score(&before);
+    let after = score(&eval(&fitted));
     Ok(Tuned {
         mode,
-        keys: identified,
+        keys: keys_out,
         unidentified,
         before,
         after,
@@ -317,6 +469,9 @@ impl Tuned {
 
 /// `v` with four significant digits, as TOML accepts it.
 fn significant(v: f64) -> String {
+    if v == 0.0 {
+        return "0.0".into();
+    }
     let digits = (3 - v.abs().log10().floor() as i32).max(0) as usize;
     let s = format!("{v:.digits$}");
     if s.contains('.') { s } else { format!("{s}.0") }
@@ -332,6 +487,7 @@ mod tests {
         assert_eq!(significant(21.53), "21.53");
         assert_eq!(significant(1234.0), "1234.0");
         assert_eq!(significant(2.0), "2.000");
+        assert_eq!(significant(0.0), "0.0", "a latency fitted to zero");
     }
 
     #[test]
@@ -344,6 +500,24 @@ mod tests {
         ] {
             assert_eq!(ModeSetting::parse(m.name()), Ok(m));
         }
+    }
+
+    #[test]
+    fn latencies_are_searched_in_steps_within_their_range() {
+        let k = STEERING_LATENCY;
+        assert_eq!(k.steps(0.0, 0.06, 0), vec![0.04]);
+        assert_eq!(k.steps(0.1, 0.06, 1), vec![0.12000000000000001, 0.08]);
+        assert!(k.steps(0.29, 0.06, 0).iter().all(|v| *v <= MAX_LATENCY_S));
+        assert_eq!(k.probes(0.0), vec![LATENCY_RESOLUTION_S]);
+        assert_eq!(k.probes(0.06).len(), 2);
+    }
+
+    #[test]
+    fn noise_keys_are_searched_by_factors_within_twenty_of_the_configured() {
+        let k = Q_ACCEL;
+        assert_eq!(k.steps(1.0, 1.0, 0), vec![2.0, 0.5]);
+        assert_eq!(k.steps(16.0, 1.0, 0), vec![8.0], "32 is beyond 20 × 1");
+        assert_eq!(k.probes(1.0), vec![2.0, 0.5]);
     }
 
     #[test]

@@ -437,8 +437,10 @@ pub(crate) fn gated<const S: usize, const M: usize>(
     gate: f64,
     lim: &Limits,
 ) -> UpdateOutcome {
+    let before = kf.likelihood.log_sum;
     let out = kf.update(m.z, m.h, m.hm, m.r, m.angles, gate, lim);
     record(stats, out, M);
+    stats.log_likelihood += kf.likelihood.log_sum - before;
     out
 }
 

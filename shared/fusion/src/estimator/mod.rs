@@ -593,14 +593,23 @@ impl Engine {
         fix: Fix,
         t: u64,
     ) -> UpdateOutcome {
+        let log_sum = |e: &Self| {
+            e.core
+                .filter
+                .as_ref()
+                .map_or(0.0, |f| f.likelihood().log_sum)
+        };
+        let before = log_sum(self);
         let (out, dims) = self
             .update(|f, ctx, _| (f.position(ctx, fix, z, sigma, arm), f.position_dims()))
             .unwrap_or((UpdateOutcome::Singular, 2));
+        let gained = log_sum(self) - before;
         let stats = match fix {
             Fix::Ins => &mut self.core.stats.ins,
             Fix::Gnss => &mut self.core.stats.gnss_pos,
         };
         record(stats, out, dims);
+        stats.log_likelihood += gained;
         self.after_absolute(out, z, sigma, arm, fix, t);
         out
     }

@@ -16,6 +16,9 @@ pub struct UpdateStats {
     pub nis_sum: f64,
     /// Measurement dimension.
     pub dim: usize,
+    /// This type's share of the innovations' log-likelihood
+    /// ([`crate::ekf::Likelihood`]), nats.
+    pub log_likelihood: f64,
 }
 
 impl UpdateStats {
