@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 use trolley::cmd::replay::{load_inputs, replay};
 use trolley::cmd::sim::write_offline;
 use trolley_fusion::tune::tune;
-use trolley_fusion::{FusionConfig, ModeSetting};
+use trolley_fusion::{FusionConfig, Input, ModeSetting};
 use trolley_pacmod_proto::vehicle::VehicleConfig;
 use trolley_sim::sensors::SensorProfile;
 use trolley_sim::{Scenario, Sensors, World, WorldConfig};
@@ -26,14 +26,31 @@ fn simulate(name: &str, seconds: f64, profile: SensorProfile) -> PathBuf {
     dir
 }
 
-/// Horizontal RMS against the truth of a replay of `dir` with `cfg`, m.
-fn error(dir: &Path, cfg: &FusionConfig) -> f64 {
-    let inputs = load_inputs(
+/// The inputs of the simulated drive in `dir`.
+fn drive(dir: &Path) -> Vec<Input> {
+    load_inputs(
         Some(&dir.join("vn300.cap")),
         Some(&dir.join("pacmod.log")),
         VehicleConfig::default(),
     )
-    .unwrap();
+    .unwrap()
+}
+
+/// Mode `ins` on the simulator's datum, so that the poses and `truth.csv` share the ENU origin.
+fn on_the_simulators_datum() -> FusionConfig {
+    let datum = WorldConfig::default().datum;
+    FusionConfig {
+        mode: ModeSetting::Ins,
+        datum_lat_deg: Some(datum[0]),
+        datum_lon_deg: Some(datum[1]),
+        datum_alt_m: Some(datum[2]),
+        ..FusionConfig::default()
+    }
+}
+
+/// Horizontal RMS against the truth of a replay of `dir` with `cfg`, m.
+fn error(dir: &Path, cfg: &FusionConfig) -> f64 {
+    let inputs = drive(dir);
     let poses = dir.join("poses.csv");
     std::fs::write(&poses, replay(&inputs, cfg.clone())).unwrap();
     trolley::report::horizontal_error(&poses, &dir.join("truth.csv"))
@@ -54,22 +71,11 @@ fn tune_recovers_the_ins_noise_and_is_no_worse_than_the_defaults() {
     ];
     for (profile, white, slow) in cases {
         let dir = simulate(profile.name(), 180.0, profile);
-        let inputs = load_inputs(
-            Some(&dir.join("vn300.cap")),
-            Some(&dir.join("pacmod.log")),
-            VehicleConfig::default(),
-        )
-        .unwrap();
-        // The simulator's datum, so that the poses and `truth.csv` share the ENU origin.
-        let datum = WorldConfig::default().datum;
+        let inputs = drive(&dir);
         // No steering latency configured: the simulator's is 60 ms.
         let base = FusionConfig {
-            mode: ModeSetting::Ins,
             steering_latency_s: 0.0,
-            datum_lat_deg: Some(datum[0]),
-            datum_lon_deg: Some(datum[1]),
-            datum_alt_m: Some(datum[2]),
-            ..FusionConfig::default()
+            ..on_the_simulators_datum()
         };
         let t = tune(&inputs, &base).unwrap();
         eprintln!("{profile}:\n{}", t.toml());
@@ -114,20 +120,8 @@ fn tune_recovers_the_ins_noise_and_is_no_worse_than_the_defaults() {
 fn a_short_drive_is_tuned_only_as_far_as_it_can_tell() {
     // As long as the team's real drive: 4 s standing, 14 s of driving.
     let dir = simulate("18s", 18.0, SensorProfile::Realistic);
-    let inputs = load_inputs(
-        Some(&dir.join("vn300.cap")),
-        Some(&dir.join("pacmod.log")),
-        VehicleConfig::default(),
-    )
-    .unwrap();
-    let datum = WorldConfig::default().datum;
-    let base = FusionConfig {
-        mode: ModeSetting::Ins,
-        datum_lat_deg: Some(datum[0]),
-        datum_lon_deg: Some(datum[1]),
-        datum_alt_m: Some(datum[2]),
-        ..FusionConfig::default()
-    };
+    let inputs = drive(&dir);
+    let base = on_the_simulators_datum();
     match tune(&inputs, &base) {
         Ok(t) => {
             eprintln!("18 s:\n{}", t.toml());
