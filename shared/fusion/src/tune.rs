@@ -1,4 +1,5 @@
-//! `trolley tune`: the filter's noise parameters from a recorded drive, without truth.
+//! `trolley tune`: the filter's noise parameters and the vehicle latencies from a recorded drive,
+//! without truth.
 //!
 //! The estimator replays the drive (the same [`Estimator`] as `trolley replay`, the replay order
 //! recomputed for every candidate's latencies) and a coordinate search fits a few `[estimator]`

@@ -1,5 +1,5 @@
 //! `trolley tune --vn300 CAP [--can LOG] [--mode M] [--dimensions 2|3] [--config FILE] [--json]`:
-//! the estimator's noise keys fitted to a recorded drive by the innovations' likelihood
+//! the estimator's noise keys and latencies fitted to a recorded drive by its innovations
 //! ([`trolley_fusion::tune`]), printed as an `[estimator]` TOML snippet or one JSON object;
 //! refused (exit 3, `{"refused": …}`) when the drive cannot identify them.
 
