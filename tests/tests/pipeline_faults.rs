@@ -20,6 +20,7 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
+use trolley_bus::realtime::{Policy, Realtime};
 use trolley_bus::{Bus, BusConfig, Topic};
 use trolley_msgs::{ImuSample, Pose, VehicleState, now_monotonic_ns, pose_flags};
 use trolley_tests::{PATIENCE, Proc, Rng, fifo_permitted, workspace_bin};
@@ -95,8 +96,8 @@ fn drivers_killed_hung_and_restarted_the_pose_keeps_flowing() {
     let mut toml = trolley::cmd::demo::estimator_toml_for_sim("auto") + "input_timeout_s = 0.2\n";
     // Default scheduling unless TROLLEY_FAULT_SCHED=fifo (the estimator at SCHED_FIFO 40, as
     // on a busy vehicle computer: docs/deploy.md#real-time, and this test's consumer thread at
-    // SCHED_FIFO 30); TROLLEY_FAULT_LOAD=N adds N busy
-    // threads during the faults. Both only to report the same figures under those conditions.
+    // SCHED_FIFO 30); TROLLEY_FAULT_LOAD=N adds N busy threads during the faults. Both only to
+    // report the same figures under those conditions.
     let fifo = std::env::var("TROLLEY_FAULT_SCHED").is_ok_and(|v| v == "fifo");
     if fifo {
         assert!(
@@ -149,10 +150,14 @@ fn drivers_killed_hung_and_restarted_the_pose_keeps_flowing() {
                 // The consumer as a controller would run beside a FIFO estimator: under load a
                 // time-shared reader falls behind its 16-pose queue and its losses would read
                 // as publication gaps.
-                let param = libc::sched_param { sched_priority: 30 };
-                // SAFETY: plain system call on this thread with a valid parameter.
-                let rc = unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) };
-                assert_eq!(rc, 0, "the consumer at SCHED_FIFO 30");
+                let consumer = Realtime {
+                    scheduling: Policy::Fifo,
+                    priority: 30,
+                    ..Realtime::default()
+                };
+                consumer
+                    .apply("fault_consumer")
+                    .expect("the consumer at SCHED_FIFO 30");
             }
             let bus = Bus::open("fault_consumer", &domain).unwrap();
             let poses = bus.subscriber::<Pose>(Topic::Pose).unwrap();

@@ -1,6 +1,7 @@
 //! Scheduling as configuration (`[process.<name>]`): a permitted policy is visible in
 //! `/proc/<pid>/sched` on every thread of the service (the janitor, housekeeping, below it:
-//! `SCHED_FIFO` 1), with its CPU affinity and locked memory; an unpermitted one is refused at start with exit 2, naming the key and what to change.
+//! `SCHED_FIFO` 1), with its CPU affinity and locked memory; an unpermitted one is refused at
+//! start with exit 2, naming the key and what to change.
 
 use std::path::PathBuf;
 use std::process::{Command, Stdio};

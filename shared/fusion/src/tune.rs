@@ -12,7 +12,6 @@
 //! as configured and listed. The drive is refused when it has too little motion or no absolute
 //! measurements, or when no key is identified.
 
-use crate::config::chi2_quantile;
 use crate::{Estimator, FusionConfig, Input, ModeSetting, Stats, UpdateStats};
 
 /// Log-likelihood a factor 2 must cost for a key to count as identified, nats (½·χ²₁ at 95 %).
@@ -22,27 +21,21 @@ pub const IDENTIFIED_NATS: f64 = 1.92;
 /// decides what a drive can tell (the team's one real drive has 14 s).
 pub const MIN_DRIVING_S: f64 = 10.0;
 
-/// How a key's value is searched.
+/// What a key is: how its value is searched and what it is fitted by.
 #[derive(Clone, Copy)]
-enum Scale {
-    /// A positive scale: factors 2, √2, ⁴√2, within 1/20 … 20 of the configured value; identified
-    /// when halving and doubling it from the optimum each cost more than [`IDENTIFIED_NATS`].
-    Log,
-    /// A latency, s: steps of 40, 20, 10 ms within 0 … [`MAX_LATENCY_S`]; identified when
+enum Kind {
+    /// A positive noise scale: factors 2, √2, ⁴√2, within 1/20 … 20 of the configured value,
+    /// fitted by the sensors' innovations' log-likelihood ([`Eval::sensor_log_likelihood`]);
+    /// identified when halving and doubling it from the optimum each cost more than
+    /// [`IDENTIFIED_NATS`].
+    Noise,
+    /// A latency, s: steps of 40, 20, 10 ms within 0 … [`MAX_LATENCY_S`], fitted by the least
+    /// squares of these update types' normalised innovations (a latency moves its signal
+    /// against the rest; the whole likelihood also moves with how the inputs' instants happen to
+    /// interleave, by more than the signal's own residuals tell); identified when
     /// [`LATENCY_RESOLUTION_S`] either way (within the range) costs more than
     /// [`IDENTIFIED_NATS`].
-    Latency,
-}
-
-/// What a key is fitted by.
-#[derive(Clone, Copy)]
-enum Fit {
-    /// The sensors' innovations' log-likelihood ([`Eval::sensor_log_likelihood`]).
-    Likelihood,
-    /// The least squares of these update types' normalised innovations (a latency moves its
-    /// signal against the rest; the whole likelihood also moves with how the inputs' instants
-    /// happen to interleave, by more than the signal's own residuals tell).
-    Residuals(&'static [&'static str]),
+    Latency(&'static [&'static str]),
 }
 
 /// Longest latency searched, s.
@@ -51,13 +44,12 @@ pub const MAX_LATENCY_S: f64 = 0.3;
 /// A latency is identified when moving it this far from the optimum either way is rejected, s.
 pub const LATENCY_RESOLUTION_S: f64 = 0.02;
 
-/// One tunable key: its name in `[estimator]`, where it lives in the configuration, how it is
-/// searched and what it is fitted by.
+/// One tunable key: its name in `[estimator]`, where it lives in the configuration, and what
+/// it is.
 struct Key {
     name: &'static str,
     field: fn(&mut FusionConfig) -> &mut f64,
-    scale: Scale,
-    fit: Fit,
+    kind: Kind,
 }
 
 impl Key {
@@ -65,8 +57,7 @@ impl Key {
         Key {
             name,
             field,
-            scale: Scale::Log,
-            fit: Fit::Likelihood,
+            kind: Kind::Noise,
         }
     }
 
@@ -79,16 +70,15 @@ impl Key {
         Key {
             name,
             field,
-            scale: Scale::Latency,
-            fit: Fit::Residuals(own),
+            kind: Kind::Latency(own),
         }
     }
 
     /// How much better `a` fits the key than `b`, nats (> 0: `a` is better).
     fn gain(&self, a: &Eval, b: &Eval) -> f64 {
-        match self.fit {
-            Fit::Likelihood => a.sensor_log_likelihood - b.sensor_log_likelihood,
-            Fit::Residuals(own) => {
+        match self.kind {
+            Kind::Noise => a.sensor_log_likelihood - b.sensor_log_likelihood,
+            Kind::Latency(own) => {
                 // A least-squares fit with its variance unknown: 2·Δ log-likelihood = n·ln(RSS
                 // ratio).
                 let (ra, n) = a.residuals(own);
@@ -116,15 +106,15 @@ impl Key {
     /// The candidate values one search step away from `v` (`stage` 0, 1, 2: coarse to fine),
     /// within the key's range around `configured`.
     fn steps(&self, v: f64, configured: f64, stage: usize) -> Vec<f64> {
-        match self.scale {
-            Scale::Log => {
+        match self.kind {
+            Kind::Noise => {
                 let f = 2f64.powf(1.0 / (1 << stage) as f64);
                 [v * f, v / f]
                     .into_iter()
                     .filter(|x| (configured / 20.0..=configured * 20.0).contains(x))
                     .collect()
             }
-            Scale::Latency => {
+            Kind::Latency(_) => {
                 let d = 0.04 / (1 << stage) as f64;
                 [v + d, v - d]
                     .into_iter()
@@ -136,9 +126,9 @@ impl Key {
 
     /// The values whose rejection identifies the key at the optimum `v`.
     fn probes(&self, v: f64) -> Vec<f64> {
-        match self.scale {
-            Scale::Log => vec![v * 2.0, v / 2.0],
-            Scale::Latency => [v + LATENCY_RESOLUTION_S, v - LATENCY_RESOLUTION_S]
+        match self.kind {
+            Kind::Noise => vec![v * 2.0, v / 2.0],
+            Kind::Latency(_) => [v + LATENCY_RESOLUTION_S, v - LATENCY_RESOLUTION_S]
                 .into_iter()
                 .filter(|x| (0.0..=MAX_LATENCY_S).contains(x))
                 .collect(),
@@ -252,7 +242,7 @@ impl Eval {
                 - stats.zupt.log_likelihood
                 - stats.nhc.log_likelihood,
             stats,
-            gates: std::array::from_fn(|d| chi2_quantile(d.max(1), cfg.gate_p)),
+            gates: std::array::from_fn(|d| est.gate(d)),
         }
     }
 
@@ -271,7 +261,7 @@ impl Eval {
     }
 }
 
-/// The sensor updates by name, as `Score::nis` and [`Fit::Residuals`] name them.
+/// The sensor updates by name, as `Score::nis` and [`Kind::Latency`] name them.
 fn update_types(st: &Stats) -> [(&'static str, &UpdateStats); 7] {
     [
         ("ins", &st.ins),
@@ -367,7 +357,8 @@ pub fn tune(inputs: &[Input], base: &FusionConfig) -> Result<Tuned, Refused> {
     }
     let eval = |c: &FusionConfig| Eval::replay(inputs, c);
     let mut cfg = start.clone();
-    let mut best = eval(&cfg);
+    let before_score = score(&before);
+    let mut best = before;
     for stage in 0..3 {
         for _round in 0..6 {
             let mut improved = false;
@@ -417,13 +408,12 @@ pub fn tune(inputs: &[Input], base: &FusionConfig) -> Result<Tuned, Refused> {
             unidentified.push(k.name);
         }
     }
-    let before = score(&before);
     let after = score(&eval(&fitted));
     Ok(Tuned {
         mode,
         keys: keys_out,
         unidentified,
-        before,
+        before: before_score,
         after,
         config: fitted,
     })

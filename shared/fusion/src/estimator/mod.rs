@@ -134,11 +134,12 @@ impl Estimator {
 
     /// The innovations' log-likelihood since the filter started (zero before).
     pub fn likelihood(&self) -> crate::ekf::Likelihood {
-        self.engine
-            .core
-            .filter
-            .as_ref()
-            .map_or_else(Default::default, Filter::likelihood)
+        self.engine.likelihood()
+    }
+
+    /// The χ² gate of a `dim`-dimensional update (a gated-out innovation counts at it).
+    pub(crate) fn gate(&self, dim: usize) -> f64 {
+        self.engine.gates[dim.min(3)]
     }
 
     /// The current mode.
@@ -335,6 +336,14 @@ impl Replay<Input> for Engine {
 }
 
 impl Engine {
+    /// The innovations' log-likelihood since the filter started (zero before).
+    fn likelihood(&self) -> crate::ekf::Likelihood {
+        self.core
+            .filter
+            .as_ref()
+            .map_or_else(Default::default, Filter::likelihood)
+    }
+
     /// An INS unusable this long (s) comes back with an error the filter no longer knows.
     const INS_GAP_S: f64 = 1.0;
 
@@ -593,17 +602,11 @@ impl Engine {
         fix: Fix,
         t: u64,
     ) -> UpdateOutcome {
-        let log_sum = |e: &Self| {
-            e.core
-                .filter
-                .as_ref()
-                .map_or(0.0, |f| f.likelihood().log_sum)
-        };
-        let before = log_sum(self);
+        let before = self.likelihood().log_sum;
         let (out, dims) = self
             .update(|f, ctx, _| (f.position(ctx, fix, z, sigma, arm), f.position_dims()))
             .unwrap_or((UpdateOutcome::Singular, 2));
-        let gained = log_sum(self) - before;
+        let gained = self.likelihood().log_sum - before;
         let stats = match fix {
             Fix::Ins => &mut self.core.stats.ins,
             Fix::Gnss => &mut self.core.stats.gnss_pos,
