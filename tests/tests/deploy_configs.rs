@@ -30,11 +30,11 @@ fn per_process_files_are_exactly_the_defaults_of_their_sections() {
         ),
         (
             "trolley-estimator.toml",
-            &["bus", "estimator", "output", "process"][..],
+            &["bus", "estimator", "output", "process", "vehicle"][..],
         ),
         (
             "trolley-foxglove.toml",
-            &["bus", "estimator", "foxglove", "process"][..],
+            &["bus", "foxglove", "process", "vehicle"][..],
         ),
     ] {
         let text = file(name);
@@ -43,6 +43,10 @@ fn per_process_files_are_exactly_the_defaults_of_their_sections() {
             c,
             TrolleyConfig::default(),
             "{name} differs from the defaults"
+        );
+        assert!(
+            c.renamed().is_empty(),
+            "{name} uses flat keys of before the sub-tables"
         );
         let mut got = sections(&text);
         got.sort();
@@ -86,16 +90,23 @@ fn gem_e6_serves_every_process() {
         c.vehicle_config().steering,
         trolley_pacmod_proto::vehicle::SteeringMap::Quadratic { .. }
     ));
-    assert_eq!(c.estimator, trolley_fusion::FusionConfig::default());
+    let mut estimator = c.estimator.clone();
+    estimator.vehicle = Default::default();
+    assert_eq!(estimator, trolley_fusion::FusionConfig::default());
+    assert!(c.renamed().is_empty());
     // Every key of the per-process defaults appears in the vehicle file.
-    let keys = |t: &str| -> Vec<String> {
-        let v: toml::Value = toml::from_str(t).unwrap();
-        let mut out = Vec::new();
-        for (section, table) in v.as_table().unwrap() {
-            for key in table.as_table().unwrap().keys() {
-                out.push(format!("{section}.{key}"));
+    fn walk(prefix: &str, table: &toml::Table, out: &mut Vec<String>) {
+        for (key, v) in table {
+            match v.as_table() {
+                Some(t) => walk(&format!("{prefix}{key}."), t, out),
+                None => out.push(format!("{prefix}{key}")),
             }
         }
+    }
+    let keys = |t: &str| -> Vec<String> {
+        let v: toml::Table = toml::from_str(t).unwrap();
+        let mut out = Vec::new();
+        walk("", &v, &mut out);
         out
     };
     let all = keys(&text);

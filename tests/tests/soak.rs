@@ -8,7 +8,7 @@
 
 use trolley_capture::candump::{CanFrame, ERR_FLAG};
 use trolley_fusion::Dimensions;
-use trolley_fusion::{Estimator, FusionConfig, Input};
+use trolley_fusion::{Estimator, FusionConfig, Input, InputStatus, Nanos, Source};
 use trolley_ingest::pacmod::Core;
 use trolley_ingest::pacmod::Received;
 use trolley_ingest::vn300::{HostTime, convert};
@@ -50,9 +50,7 @@ fn soak(dimensions: u8) {
     let mut sensors = Sensors::new(SensorConfig::harsh(), w, 77);
     let mut est = Estimator::new(FusionConfig {
         dimensions: Dimensions::from_number(dimensions).unwrap(),
-        datum_lat_deg: Some(w.datum[0]),
-        datum_lon_deg: Some(w.datum[1]),
-        datum_alt_m: Some(w.datum[2]),
+        datum: trolley_fusion::config::DatumSection::at(w.datum),
         ..FusionConfig::default()
     });
     let mut framer = Framer::new();
@@ -186,7 +184,7 @@ fn soak(dimensions: u8) {
             est.push(&Input::Vehicle(s));
             inputs += 1;
         }
-        if let Some(p) = est.pose_at(t_ns) {
+        if let Some(p) = est.pose_at(Nanos(t_ns)) {
             poses += 1;
             assert!(
                 p.position_enu
@@ -210,13 +208,19 @@ fn soak(dimensions: u8) {
     }
     let rss_end = resident_kib();
     let s = est.stats();
+    let per = |f: fn(&InputStatus) -> u64| Source::ALL.map(|src| f(&s.inputs[src]));
+    let (invalid, too_old, from_future) = (
+        per(|i| i.invalid),
+        per(|i| i.too_old),
+        per(|i| i.from_future),
+    );
     eprintln!(
         "{dimensions}D: {minutes} min simulated: {inputs} inputs, {faults} value/time faults injected ({imu_faults} IMU, {ins_faults} INS values, {ahead_inputs} inputs an hour ahead; + serial and CAN faults), \
          {poses} poses; refused invalid {:?}, too old {:?}, from the future {:?} ({} stream jumps followed); framer: {:?}; PacMOD: {:?}; \
          worst error in the last minute {worst_err_end:.2} m; RSS {rss_10min} KiB at 10 min → {rss_end} KiB",
-        s.invalid,
-        s.too_old,
-        s.from_future,
+        invalid,
+        too_old,
+        from_future,
         s.time_jumps,
         framer.stats(),
         core.counters(),
@@ -227,7 +231,7 @@ fn soak(dimensions: u8) {
     );
     // Every fault was seen where it belongs. Hostile IMU values: four of the five kinds are
     // refused (a denormal is a valid number); a few are lost to serial faults first.
-    let inv = s.invalid;
+    let inv = invalid;
     assert!(
         inv[0] <= imu_faults && inv[0] as f64 >= 0.6 * imu_faults as f64,
         "IMU refused {} of {imu_faults} hostile samples",
@@ -244,7 +248,7 @@ fn soak(dimensions: u8) {
     let clock = est.sensor_clock();
     eprintln!("{dimensions}D sensor clock: {clock:?}");
     assert_eq!(
-        s.from_future.iter().sum::<u64>(),
+        from_future.iter().sum::<u64>(),
         0,
         "stamps an hour ahead placed by their sensor time"
     );
@@ -257,7 +261,7 @@ fn soak(dimensions: u8) {
         "single stamps ahead are faults, not a jump of the stream"
     );
     assert_eq!(
-        s.too_old[..3].iter().sum::<u64>(),
+        too_old[..3].iter().sum::<u64>(),
         0,
         "VN-300 chunks a second behind placed by their sensor time"
     );

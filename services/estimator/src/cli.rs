@@ -15,7 +15,7 @@ use trolley_bus::trace::StageTrace;
 use trolley_bus::wait::{self, Input as WaitInput};
 use trolley_bus::{Bus, Flow, ProcessName, Publisher, Subscriber, Topic, Wake};
 use trolley_config::{OutputTiming, TrolleyConfig};
-use trolley_fusion::{Estimator, Input};
+use trolley_fusion::{Aid, Estimator, Input, Nanos, PerSource, Source};
 use trolley_ingest::record::{Event, RECORD_MAGIC};
 use trolley_msgs::{
     GnssFix, HealthState, ImuSample, InsSolution, Pose, PoseMode, VehicleState, now_monotonic_ns,
@@ -146,7 +146,7 @@ impl Inputs {
 /// Where drained inputs go: the estimator, the input rates, the record and the stage trace.
 struct Sink {
     est: Estimator,
-    rates: [RateMeter; 4],
+    rates: PerSource<RateMeter>,
     rec: Recorder,
     trace: Traces,
     /// Inputs fused so far.
@@ -164,7 +164,7 @@ impl Sink {
 
 fn publish(sink: &mut Sink, publisher: &mut Publisher<Pose>, rate: &mut RateMeter) -> bool {
     let (mono_ns, real_ns) = (now_monotonic_ns(), now_realtime_ns());
-    let Some(pose) = sink.est.publication(mono_ns, real_ns) else {
+    let Some(pose) = sink.est.publication(Nanos(mono_ns), Nanos(real_ns)) else {
         return false;
     };
     sink.rec.event(|| Event::Publish { mono_ns, real_ns });
@@ -239,7 +239,7 @@ fn run(cfg: &TrolleyConfig, rec: Recorder) -> anyhow::Result<()> {
     // last pose, so that with an input missing (a driver restarting) a pose still goes out one
     // period after the previous one.
     let tick = GridTimer::new(period)?;
-    let mut missed = [0u64; 4];
+    let mut missed = PerSource::<u64>::default();
     tracing::info!(mode = ?cfg.estimator.mode, rate_hz = cfg.output.rate_hz, timing = ?cfg.output.timing, "starting");
     let waits = [
         WaitInput {
@@ -276,7 +276,7 @@ fn run(cfg: &TrolleyConfig, rec: Recorder) -> anyhow::Result<()> {
                     last_publish = now_monotonic_ns();
                 }
             }
-            Wake::Deadline(i) => missed[i] += 1,
+            Wake::Deadline(i) => missed[Source::ALL[i]] += 1,
             Wake::Tick | Wake::Idle => {
                 // A restarted driver is picked up here even before its first notification
                 // (the history a new subscriber gets comes without one). Pending notifications
@@ -313,10 +313,10 @@ fn run(cfg: &TrolleyConfig, rec: Recorder) -> anyhow::Result<()> {
                 "mode {} | pose {:.0} Hz | imu {:.0}, gnss {:.0}, ins {:.0}, vehicle {:.0} Hz",
                 sink.est.mode().name(),
                 pose_rate.rate_hz(now),
-                sink.rates[0].rate_hz(now),
-                sink.rates[1].rate_hz(now),
-                sink.rates[2].rate_hz(now),
-                sink.rates[3].rate_hz(now)
+                sink.rates[Source::Imu].rate_hz(now),
+                sink.rates[Source::Gnss].rate_hz(now),
+                sink.rates[Source::Ins].rate_hz(now),
+                sink.rates[Source::Vehicle].rate_hz(now)
             ));
             let lost =
                 inputs.imu.lost() + inputs.gnss.lost() + inputs.ins.lost() + inputs.vehicle.lost();
@@ -343,9 +343,9 @@ fn run(cfg: &TrolleyConfig, rec: Recorder) -> anyhow::Result<()> {
 fn publish_health(
     health: &mut HealthReporter,
     est: &Estimator,
-    rates: &mut [RateMeter; 4],
+    rates: &mut PerSource<RateMeter>,
     pose_rate: &mut RateMeter,
-    missed: &[u64; 4],
+    missed: &PerSource<u64>,
     janitor: &Janitor,
     lost: u64,
 ) {
@@ -358,38 +358,41 @@ fn publish_health(
         _ => HealthState::Ok,
     };
     // Per input: rate, age, deadlines missed (static names: nothing is formatted per report).
-    const PER_INPUT: [[&str; 3]; 4] = [
+    const PER_INPUT: PerSource<[&str; 3]> = PerSource([
         ["imu_hz", "imu_age_s", "imu_deadline_missed"],
         ["gnss_hz", "gnss_age_s", "gnss_deadline_missed"],
         ["ins_hz", "ins_age_s", "ins_deadline_missed"],
         ["vehicle_hz", "vehicle_age_s", "vehicle_deadline_missed"],
-    ];
+    ]);
+    let inputs = &s.inputs;
+    let total = |f: fn(&trolley_fusion::InputStatus) -> u64| inputs.values().map(f).sum::<u64>();
     let _ = health.publish(|h| {
         h.state = state as u32;
         h.set("mode", mode as u8 as f64);
         h.set("dimensions", est.config().dimensions.number() as f64);
         h.set("pose_hz", pose_rate.rate_hz(now));
-        for (k, [hz, age, late]) in PER_INPUT.iter().enumerate() {
-            h.set(hz, rates[k].rate_hz(now));
-            h.set(age, rates[k].age_s(now).unwrap_or(-1.0));
-            h.set(late, missed[k] as f64);
+        for (src, [hz, age, late]) in PER_INPUT.iter() {
+            h.set(hz, rates[src].rate_hz(now));
+            h.set(age, rates[src].age_s(now).unwrap_or(-1.0));
+            h.set(late, missed[src] as f64);
         }
-        h.set("invalid_inputs", s.invalid.iter().sum::<u64>() as f64);
-        h.set("too_old", s.too_old.iter().sum::<u64>() as f64);
-        h.set("from_future", s.from_future.iter().sum::<u64>() as f64);
+        h.set("invalid_inputs", total(|i| i.invalid) as f64);
+        h.set("too_old", total(|i| i.too_old) as f64);
+        h.set("from_future", total(|i| i.from_future) as f64);
         h.set("time_jumps", s.time_jumps as f64);
         h.set("rolled_back", s.rolled_back as f64);
-        h.set("gnss_rejected", s.gnss_pos.rejected as f64);
-        h.set("ins_rejected", s.ins.rejected as f64);
-        h.set("gnss_nis", s.gnss_pos.nis_mean());
-        h.set("ins_nis", s.ins.nis_mean());
+        let (gnss, ins) = (&s.aids[Aid::GnssPosition], &s.aids[Aid::InsPosition]);
+        h.set("gnss_rejected", gnss.rejected as f64);
+        h.set("ins_rejected", ins.rejected as f64);
+        h.set("gnss_nis", gnss.nis_mean());
+        h.set("ins_nis", ins.nis_mean());
         h.set("reanchors", s.reanchors as f64);
-        h.set("nhc_rejected", s.nhc.rejected as f64);
+        h.set("nhc_rejected", s.aids[Aid::Nhc].rejected as f64);
         h.set("held_at_rest", s.held_at_rest as f64);
         h.set("stationary", est.stationary() as u8 as f64);
         h.set("dead_nodes", janitor.dead() as f64);
         h.set("cleanup_ms_max", janitor.slowest_ms());
-        h.set("inputs_received", s.received.iter().sum::<u64>() as f64);
+        h.set("inputs_received", total(|i| i.received) as f64);
         // The last metric: a full table (`MAX_METRICS`) would drop it silently.
         let room = h.set("lost_inputs", lost as f64);
         debug_assert!(room, "health metrics table full");

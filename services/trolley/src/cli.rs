@@ -1,8 +1,8 @@
 //! The `trolley` command line: the subcommands and their dispatch to `cmd/`.
 
 use crate::cmd::{
-    bench, calibrate, demo, echo, export, hz, link, pacmod_decode, plot, record, replay, sim,
-    topics, tune, vn300_decode,
+    bench, calibrate, config, demo, echo, export, hz, link, pacmod_decode, plot, record, replay,
+    sim, topics, tune, vn300_decode,
 };
 use clap::{Parser, Subcommand};
 use std::path::PathBuf;
@@ -69,9 +69,18 @@ enum Command {
     /// The bus across hosts: iceoryx2's Zenoh link set up for this domain.
     #[command(subcommand)]
     Link(LinkCommand),
+    /// The configuration's key table (units, ranges, defaults, docs; the values of --config).
+    #[command(subcommand)]
+    Config(ConfigCommand),
     /// The single-hop publisher of `trolley bench pipeline`.
     #[command(hide = true, name = "bench-hop")]
     BenchHop(bench::HopArgs),
+}
+
+#[derive(Subcommand, Debug)]
+enum ConfigCommand {
+    /// Every estimator and vehicle key: unit, range, default, doc, and the value of --config.
+    Keys(config::KeysArgs),
 }
 
 #[derive(Subcommand, Debug)]
@@ -179,6 +188,7 @@ pub fn main(argv: Vec<String>) -> i32 {
         }),
         Command::Record(a) => record::run(&a, &config),
         Command::Plot(a) => plot::run(&a),
+        Command::Config(ConfigCommand::Keys(a)) => config::run_keys(&config, &a),
         Command::BenchHop(a) => bench::hop_publisher(&a, &config.bus.domain()),
         Command::DemoConsumer(a) => demo::consume(&a, &config.bus.domain()),
         Command::Exec { .. } => unreachable!("handled before parsing"),
@@ -194,7 +204,7 @@ fn replay(config: &TrolleyConfig, a: &replay::ReplayArgs) -> anyhow::Result<()> 
     fusion
         .apply_flags(a.mode.as_deref(), a.dimensions)
         .map_err(process::usage)?;
-    config.vehicle.validate().map_err(process::usage)?;
+    config.vehicle().check_all().map_err(process::usage)?;
     replay::run(a, fusion, config.vehicle_config(), &config.bus.domain())
 }
 
@@ -203,7 +213,7 @@ fn export(config: &TrolleyConfig, a: &export::ExportArgs) -> anyhow::Result<()> 
     fusion
         .apply_flags(a.mode.as_deref(), None)
         .map_err(process::usage)?;
-    config.vehicle.validate().map_err(process::usage)?;
+    config.vehicle().check_all().map_err(process::usage)?;
     export::run(a, fusion, config.vehicle_config())
 }
 
@@ -212,6 +222,6 @@ fn tune(config: &TrolleyConfig, a: &tune::TuneArgs) -> anyhow::Result<i32> {
     fusion
         .apply_flags(a.mode.as_deref(), a.dimensions)
         .map_err(process::usage)?;
-    config.vehicle.validate().map_err(process::usage)?;
+    config.vehicle().check_all().map_err(process::usage)?;
     tune::run(a, fusion, config.vehicle_config())
 }

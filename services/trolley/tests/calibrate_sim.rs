@@ -7,6 +7,7 @@ use std::path::{Path, PathBuf};
 use trolley::cmd::calibrate::load_series;
 use trolley::cmd::sim::write_offline;
 use trolley_calib::{Series, imu, steering};
+use trolley_fusion::config::DatumSection;
 use trolley_fusion::{FusionConfig, ModeSetting};
 use trolley_pacmod_proto::vehicle::{SteeringMap, VehicleConfig};
 use trolley_sim::{Scenario, SensorConfig, Sensors, World, WorldConfig};
@@ -143,18 +144,14 @@ fn steering_calibration_recovers_ratio_offset_and_lag_and_improves_the_estimator
 
     // The uncalibrated cart: the baseline design's ratio, no latency, no gyro bias known.
     let datum = WorldConfig::default().datum;
-    let base = FusionConfig {
-        datum_lat_deg: Some(datum[0]),
-        datum_lon_deg: Some(datum[1]),
-        datum_alt_m: Some(datum[2]),
-        steering_latency_s: 0.0,
+    let mut base = FusionConfig {
+        datum: DatumSection::at(datum),
         ..FusionConfig::default()
     };
-    let calibrated = FusionConfig {
-        steering_latency_s: f.latency_s,
-        imu_gyro_bias_rad_s: g.gyro_bias,
-        ..base.clone()
-    };
+    base.latency.steering_s = 0.0;
+    let mut calibrated = base.clone();
+    calibrated.latency.steering_s = f.latency_s;
+    calibrated.imu.gyro_bias_rad_s = g.gyro_bias;
     let vehicle = |ratio: f64, offset_rad: f64| VehicleConfig {
         steering: SteeringMap::Ratio { ratio, offset_rad },
         ..VehicleConfig::default()

@@ -15,6 +15,7 @@
 
 use std::path::{Path, PathBuf};
 use trolley_fusion::Dimensions;
+use trolley_fusion::config::DatumSection;
 use trolley_fusion::{Estimator, FusionConfig, Input, ModeSetting};
 use trolley_geo::{Datum, ecef_to_lla};
 use trolley_msgs::{
@@ -198,21 +199,20 @@ fn rms(v: &[f64]) -> f64 {
 /// Mode `raw` on this car with fix latency `latency` and the planar (2) or strapdown (3)
 /// filter.
 fn config(drive: &Drive, latency: f64, dimensions: u8) -> FusionConfig {
-    FusionConfig {
+    let mut c = FusionConfig {
         mode: ModeSetting::Raw,
         dimensions: Dimensions::from_number(dimensions).unwrap(),
-        datum_lat_deg: Some(drive.datum.0),
-        datum_lon_deg: Some(drive.datum.1),
-        datum_alt_m: Some(drive.datum.2),
-        wheelbase_m: 2.65,
-        gnss_lever_arm_m: [0.0, 0.0],
-        steering_latency_s: 0.0,
-        gnss_latency_s: latency,
-        gnss_pos_sigma_floor: 1.0,
-        // The u-blox log has ground speed and course only.
-        gnss_velocity_up: false,
+        datum: DatumSection::at([drive.datum.0, drive.datum.1, drive.datum.2]),
         ..FusionConfig::default()
-    }
+    };
+    c.vehicle.wheelbase_m = 2.65;
+    c.vehicle.mounts.gnss_m = [0.0; 3];
+    c.latency.steering_s = 0.0;
+    c.latency.gnss_s = latency;
+    c.gnss.pos_sigma_floor = 1.0;
+    // The u-blox log has ground speed and course only.
+    c.gnss.velocity_up = false;
+    c
 }
 
 /// Replays the inputs `keep` lets through (given the input and its receipt time, s) and
@@ -227,10 +227,10 @@ fn run(
     let order = est.replay_order(&drive.inputs);
     let (mut ri, mut err) = (0, Vec::new());
     for input in &order {
-        let t = est.validity_time(input) as f64 * 1e-9;
+        let t = est.validity_time(input).secs();
         while ri < drive.reference.len() && drive.reference[ri].0 <= t {
             let (rt, r) = drive.reference[ri];
-            if let Some(p) = est.pose_at((rt * 1e9).round() as u64) {
+            if let Some(p) = est.pose_at(trolley_fusion::Nanos((rt * 1e9).round() as u64)) {
                 err.push((
                     rt,
                     (p.position_enu[0] - r[0]).hypot(p.position_enu[1] - r[1]),
@@ -251,7 +251,7 @@ fn fused(drive: &Drive, latency: f64, dimensions: u8) -> (f64, usize, f64) {
     let start = drive.reference[0].0 + 5.0;
     let (err, est) = run(drive, config(drive, latency, dimensions), |_, _| true);
     let err: Vec<f64> = err.iter().filter(|e| e.0 > start).map(|e| e.1).collect();
-    let g = est.stats().gnss_pos;
+    let g = est.stats().aids[trolley_fusion::Aid::GnssPosition];
     (rms(&err), err.len(), g.nis_sum / g.applied.max(1) as f64)
 }
 
@@ -330,14 +330,16 @@ fn outage(drive: &Drive, dimensions: u8, from: f64, secs: f64, vehicle: bool) ->
     let pose_at_end = |keep: &dyn Fn(&Input, f64) -> bool| {
         let mut est = Estimator::new(cfg.clone());
         for input in est.replay_order(&drive.inputs) {
-            if est.validity_time(&input) as f64 * 1e-9 > to {
+            if est.validity_time(&input).secs() > to {
                 break;
             }
             if keep(&input, input.header().host_mono_ns as f64 * 1e-9) {
                 est.push(&input);
             }
         }
-        let p = est.pose_at((to * 1e9).round() as u64).expect("a pose");
+        let p = est
+            .pose_at(trolley_fusion::Nanos((to * 1e9).round() as u64))
+            .expect("a pose");
         [p.position_enu[0], p.position_enu[1]]
     };
     let with_gnss = pose_at_end(&|_, _| true);

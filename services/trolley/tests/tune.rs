@@ -41,9 +41,7 @@ fn on_the_simulators_datum() -> FusionConfig {
     let datum = WorldConfig::default().datum;
     FusionConfig {
         mode: ModeSetting::Ins,
-        datum_lat_deg: Some(datum[0]),
-        datum_lon_deg: Some(datum[1]),
-        datum_alt_m: Some(datum[2]),
+        datum: trolley_fusion::config::DatumSection::at(datum),
         ..FusionConfig::default()
     }
 }
@@ -73,13 +71,11 @@ fn tune_recovers_the_ins_noise_and_is_no_worse_than_the_defaults() {
         let dir = simulate(profile.name(), 180.0, profile);
         let inputs = drive(&dir);
         // No steering latency configured: the simulator's is 60 ms.
-        let base = FusionConfig {
-            steering_latency_s: 0.0,
-            ..on_the_simulators_datum()
-        };
+        let mut base = on_the_simulators_datum();
+        base.latency.steering_s = 0.0;
         let t = tune(&inputs, &base).unwrap();
         eprintln!("{profile}:\n{}", t.toml());
-        let key = |name: &str| t.keys.iter().find(|k| k.0 == name).map(|k| k.1);
+        let key = |name: &str| t.keys.iter().find(|k| k.name == name).map(|k| k.value);
         // The white noise within a factor 3: on the realistic profile it is 3 mm, below what
         // the 0–3 ms transport jitter makes of the motion (up to 1.5 cm at 5 m/s), and the
         // innovation-driven scale (never below the configured σ) covers part of it.
@@ -90,10 +86,10 @@ fn tune_recovers_the_ins_noise_and_is_no_worse_than_the_defaults() {
         );
         // The slow error is fitted as σ at the configured τ: the innovations see its density
         // σ·√(2/τ), not σ and τ apart, and the simulator's is a smooth second-order process.
-        let s = key("ins_error_sigma_m").unwrap_or(base.ins_error_sigma_m);
+        let s = key("ins_error_sigma_m").unwrap_or(base.ins.error_sigma_m);
         eprintln!(
             "{profile}: slow error σ {s:.3} m at τ {} s (the simulator's {slow:.3} m)",
-            base.ins_error_tau_s
+            base.ins.error_tau_s
         );
         let lag = key("steering_latency_s").expect("the steering lag is identified");
         let lag_truth = profile.config().steering_lag_s;

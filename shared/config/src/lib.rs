@@ -1,13 +1,16 @@
 //! The one typed vehicle configuration of trolley ([`TrolleyConfig`]): a TOML file with a
 //! section per concern — `[serial]`, `[sensor]`, `[health]` (trolley-vn300), `[can]`,
-//! `[pacmod]`, `[vehicle]` (trolley-pacmod, `trolley replay`), `[estimator]`, `[output]`
-//! (trolley-estimator), `[bus]` (every process), `[foxglove]`, `[process.*]`, `[link]`
-//! (`trolley link run`). One file serves every process: each parses all
-//! of it (so a typo anywhere is found) and validates the sections it uses.
+//! `[pacmod]`, `[vehicle]` and `[vehicle.mounts]` (trolley-pacmod, the estimator, `trolley
+//! replay`), `[estimator]` and its sub-tables, `[output]` (trolley-estimator), `[bus]` (every
+//! process), `[foxglove]`, `[process.*]`, `[link]` (`trolley link run`). One file serves every
+//! process: each parses all of it (so a typo anywhere is found) and validates the sections it
+//! uses.
 //!
 //! Every key is optional; the defaults are what `deploy/config/*.toml` list (a test checks it).
-//! Enumerated settings are serde enums spelled as in the file (`protocol = "pacmod3"`,
-//! `steering_map = "quadratic"`, `mode = "ins"`, `dimensions = 3`).
+//! The estimator's and the vehicle's keys are defined once in the key tables of
+//! [`trolley_fusion::config`], with their units, ranges and docs. Enumerated settings are serde
+//! enums spelled as in the file (`protocol = "pacmod3"`, `steering_map = "quadratic"`, `mode =
+//! "ins"`, `dimensions = 3`).
 //!
 //! ```
 //! let cfg: trolley_config::TrolleyConfig =
@@ -28,18 +31,20 @@ pub use load::{load, parse};
 pub use sections::{
     BAUD_RATES, CanSection, FoxgloveSection, HealthSection, LinkSection, OutputSection,
     OutputTiming, PacmodSection, ProcessSection, ProtocolSetting, SensorSection, SerialSection,
-    SteeringMapKind, VehicleSection,
 };
 pub use trolley_bus::BusSection;
 pub use trolley_fusion::FusionConfig;
+pub use trolley_fusion::config::{Mounts, Renamed, SteeringMapKind, VehicleSection};
 
 use serde::Deserialize;
 use trolley_pacmod_proto::Profile;
 use trolley_pacmod_proto::vehicle::{SteeringMap, VehicleConfig};
 
-/// The whole configuration file.
+/// The whole configuration file. `[vehicle]` is read into the estimator's configuration
+/// ([`FusionConfig::vehicle`], [`TrolleyConfig::vehicle`]): the vehicle the estimator models is
+/// the one the PacMOD driver describes.
 #[derive(Debug, Clone, Default, PartialEq, Deserialize)]
-#[serde(deny_unknown_fields, default)]
+#[serde(from = "ConfigFile")]
 pub struct TrolleyConfig {
     /// `[serial]`: the VN-300's port (trolley-vn300).
     pub serial: SerialSection,
@@ -51,9 +56,8 @@ pub struct TrolleyConfig {
     pub can: CanSection,
     /// `[pacmod]`: the PacMOD protocol (trolley-pacmod).
     pub pacmod: PacmodSection,
-    /// `[vehicle]`: steering map and wheel geometry (trolley-pacmod, `trolley replay`).
-    pub vehicle: VehicleSection,
-    /// `[estimator]`: the filter (trolley-estimator, `trolley replay`).
+    /// `[estimator]` and its sub-tables: the filter (trolley-estimator, `trolley replay`), with
+    /// `[vehicle]` (steering map, wheels, wheelbase, mounts) in its `vehicle`.
     pub estimator: FusionConfig,
     /// `[output]`: the pose publication (trolley-estimator).
     pub output: OutputSection,
@@ -67,10 +71,73 @@ pub struct TrolleyConfig {
     pub link: LinkSection,
 }
 
+/// The file as it is written: `[vehicle]` a table of its own.
+#[derive(Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+struct ConfigFile {
+    serial: SerialSection,
+    sensor: SensorSection,
+    health: HealthSection,
+    can: CanSection,
+    pacmod: PacmodSection,
+    vehicle: VehicleSection,
+    estimator: FusionConfig,
+    output: OutputSection,
+    bus: BusSection,
+    foxglove: FoxgloveSection,
+    process: ProcessSection,
+    link: LinkSection,
+}
+
+impl From<ConfigFile> for TrolleyConfig {
+    fn from(f: ConfigFile) -> Self {
+        let mut estimator = f.estimator;
+        // The flat `[estimator]` keys of before `[vehicle]` (wheelbase_m, the lever arms) were
+        // read into the estimator's vehicle; they win over `[vehicle]`.
+        let flat = std::mem::replace(&mut estimator.vehicle, f.vehicle);
+        for r in &estimator.renamed.0 {
+            estimator.vehicle.take_flat(&flat, &r.new);
+        }
+        TrolleyConfig {
+            serial: f.serial,
+            sensor: f.sensor,
+            health: f.health,
+            can: f.can,
+            pacmod: f.pacmod,
+            estimator,
+            output: f.output,
+            bus: f.bus,
+            foxglove: f.foxglove,
+            process: f.process,
+            link: f.link,
+        }
+    }
+}
+
 impl TrolleyConfig {
-    /// Reads `path` (or the defaults without a file).
+    /// Reads `path` (or the defaults without a file); a flat `[estimator]` key of before the
+    /// sub-tables is read and logged as a warning naming the key that replaces it.
     pub fn load(path: Option<&std::path::Path>) -> Result<Self, ConfigError> {
-        load(path)
+        let cfg: TrolleyConfig = load(path)?;
+        for r in cfg.renamed() {
+            tracing::warn!(
+                "{}: {} is now {} (the flat key still works)",
+                path.map_or("".into(), |p| p.display().to_string()),
+                r.old,
+                r.new
+            );
+        }
+        Ok(cfg)
+    }
+
+    /// The flat `[estimator]` keys of before the sub-tables that the file used.
+    pub fn renamed(&self) -> &[Renamed] {
+        self.estimator.renamed()
+    }
+
+    /// `[vehicle]`: the steering map, the wheels, the wheelbase and the mounts.
+    pub fn vehicle(&self) -> &VehicleSection {
+        &self.estimator.vehicle
     }
 
     /// Checks the sections trolley-vn300 uses; the error names the key.
@@ -84,7 +151,7 @@ impl TrolleyConfig {
     pub fn validate_pacmod(&self) -> Result<(), ConfigError> {
         self.can.validate()?;
         self.pacmod.validate()?;
-        self.vehicle.validate()
+        Ok(self.vehicle().check_all()?)
     }
 
     /// Checks the sections trolley-estimator uses.
@@ -95,7 +162,7 @@ impl TrolleyConfig {
 
     /// The PacMOD vehicle view of `[vehicle]` and `[pacmod]` (validate first).
     pub fn vehicle_config(&self) -> VehicleConfig {
-        let v = &self.vehicle;
+        let v = self.vehicle();
         let steering = match v.steering_map {
             SteeringMapKind::Quadratic => SteeringMap::Quadratic {
                 a1: v.steering_a1,
@@ -189,19 +256,19 @@ mod tests {
         for (text, key) in [
             (
                 "[estimator]\ndatum_lat_deg = 30.0\ndatum_lon_deg = -96.0\ndatum_alt_m = nan\n",
-                "estimator.datum_alt_m",
+                "estimator.datum.alt_m",
             ),
             (
-                "[estimator]\ndatum_lat_deg = nan\ndatum_lon_deg = -96.0\n",
-                "estimator.datum_lat_deg",
+                "[estimator.datum]\nlat_deg = nan\nlon_deg = -96.0\n",
+                "estimator.datum.lat_deg",
             ),
             (
                 "[estimator]\noutput_point_m = [1e300, 0.0]\n",
-                "estimator.output_point_m[0]",
+                "vehicle.mounts.output_m",
             ),
             (
-                "[estimator]\ngnss_lever_arm_m = [0.0, inf]\n",
-                "estimator.gnss_lever_arm_m[1]",
+                "[vehicle.mounts]\ngnss_m = [0.0, inf, 0.0]\n",
+                "vehicle.mounts.gnss_m",
             ),
         ] {
             let c: TrolleyConfig = parse(text).unwrap();
@@ -217,6 +284,33 @@ mod tests {
     }
 
     #[test]
+    fn the_flat_keys_of_before_the_sub_tables_still_work_and_are_named() {
+        let flat: TrolleyConfig = parse(
+            "[vehicle]\nwheelbase_m = 2.0\n[estimator]\nq_accel = 0.5\nwheelbase_m = 2.5\nins_lever_arm_m = [2.0, 0.4]\nins_lever_arm_up_m = 1.1\n",
+        )
+        .unwrap();
+        let nested: TrolleyConfig = parse(
+            "[vehicle]\nwheelbase_m = 2.5\n[vehicle.mounts]\nins_m = [2.0, 0.4, 1.1]\n[estimator.process_noise]\naccel = 0.5\n",
+        )
+        .unwrap();
+        assert_eq!(flat, nested);
+        assert_eq!(flat.vehicle().wheelbase_m, 2.5, "the flat key wins");
+        assert_eq!(flat.vehicle().mounts.ins_m, [2.0, 0.4, 1.1]);
+        let mut renamed: Vec<&str> = flat.renamed().iter().map(|r| r.new.as_str()).collect();
+        renamed.sort();
+        assert_eq!(
+            renamed,
+            [
+                "estimator.process_noise.accel",
+                "vehicle.mounts.ins_m[0..2]",
+                "vehicle.mounts.ins_m[2]",
+                "vehicle.wheelbase_m",
+            ]
+        );
+        assert!(nested.renamed().is_empty());
+    }
+
+    #[test]
     fn bad_values_name_their_key() {
         let mut c = TrolleyConfig::default();
         c.serial.baud = 12345;
@@ -228,7 +322,7 @@ mod tests {
             Some("sensor.sensor_port")
         );
         let mut c = TrolleyConfig::default();
-        c.vehicle.steering_ratio = f64::NAN;
+        c.estimator.vehicle.steering_ratio = f64::NAN;
         assert_eq!(
             c.validate_pacmod().unwrap_err().key(),
             Some("vehicle.steering_ratio")
@@ -240,10 +334,10 @@ mod tests {
             Some("output.rate_hz")
         );
         let mut c = TrolleyConfig::default();
-        c.estimator.wheelbase_m = -1.0;
+        c.estimator.vehicle.wheelbase_m = -1.0;
         assert_eq!(
             c.validate_estimator().unwrap_err().key(),
-            Some("estimator.wheelbase_m")
+            Some("vehicle.wheelbase_m")
         );
     }
 }

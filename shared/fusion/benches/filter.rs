@@ -50,9 +50,7 @@ fn cfg(mode: ModeSetting, dimensions: u8) -> FusionConfig {
     FusionConfig {
         mode,
         dimensions: Dimensions::from_number(dimensions).unwrap(),
-        datum_lat_deg: Some(w.datum[0]),
-        datum_lon_deg: Some(w.datum[1]),
-        datum_alt_m: Some(w.datum[2]),
+        datum: trolley_fusion::config::DatumSection::at(w.datum),
         ..FusionConfig::default()
     }
 }

@@ -1,39 +1,211 @@
-//! Measurement models of the planar filter ([`crate::ekf`], state
-//! `[e, n, θ, v, ω, b_g, s, δ₀, εₑ, εₙ]`)
-//! as pure `(h, ∂h/∂x)` functions, beside the 3D filter's in [`crate::strapdown`]. Units: m,
-//! rad, m/s, rad/s; ENU world, FLU body; arms from the rear axle (the reference point).
+//! The planar model (`dimensions = 2`): its state, its motion model, and its measurement models
+//! as pure `(h(x), ∂h/∂x)` functions, beside the 3D filter's in [`crate::strapdown`].
+//!
+//! State (rear-axle reference point, local ENU), laid out in [`state`]: east and north (m),
+//! heading (rad, 0 = east, CCW), forward speed (m/s, signed), yaw rate (rad/s), gyro z bias
+//! (rad/s), wheel-speed scale (reported / true, ≈ 1), road-wheel angle offset (rad); the INS's
+//! position error east and north (m, a first-order Gauss–Markov process: the VN-300's own
+//! solution errs smoothly and slowly, not white). The bias, scale and offset are slow states the
+//! filter calibrates online. Units: m, rad, m/s, rad/s; ENU world, FLU body; arms from the rear
+//! axle (the reference point).
 
-use crate::ekf::{BG, DO, E, IE, IN, N, NO, SC, State, TH, V, W};
+use crate::kalman::{GaussMarkov, Kalman, Limits};
 use nalgebra::{SMatrix, SVector};
+use trolley_geo::wrap;
 
+/// The planar state's blocks, each defined once.
+pub mod state {
+    use crate::state::{Block, Layout, Named};
+
+    /// East, north of the reference point, m.
+    pub const POSITION: Block = Block::first(2);
+    /// Heading, rad (0 = east, counter-clockwise).
+    pub const HEADING: Block = POSITION.then(1);
+    /// Forward speed, m/s (signed).
+    pub const SPEED: Block = HEADING.then(1);
+    /// Yaw rate, rad/s.
+    pub const YAW_RATE: Block = SPEED.then(1);
+    /// Gyro z bias, rad/s.
+    pub const GYRO_BIAS: Block = YAW_RATE.then(1);
+    /// Wheel-speed scale, reported / true.
+    pub const WHEEL_SCALE: Block = GYRO_BIAS.then(1);
+    /// Road-wheel angle offset, rad.
+    pub const STEER_OFFSET: Block = WHEEL_SCALE.then(1);
+    /// The INS's position error, east and north, m.
+    pub const INS_ERROR: Block = STEER_OFFSET.then(2);
+    /// Number of states.
+    pub const N: usize = INS_ERROR.end();
+
+    /// East (the first position state).
+    pub const E: usize = POSITION.at(0);
+    /// North.
+    pub const NO: usize = POSITION.at(1);
+    /// Heading.
+    pub const TH: usize = HEADING.idx;
+    /// Forward speed.
+    pub const V: usize = SPEED.idx;
+    /// Yaw rate.
+    pub const W: usize = YAW_RATE.idx;
+
+    const fn named(name: &'static str, block: Block, unit: &'static str) -> Named {
+        Named { name, block, unit }
+    }
+
+    /// The slowly varying states the filter calibrates while it runs.
+    const CALIBRATION: [Named; 3] = [
+        named("gyro_bias", GYRO_BIAS, "rad/s"),
+        named("wheel_scale", WHEEL_SCALE, "1"),
+        named("steer_offset", STEER_OFFSET, "rad"),
+    ];
+
+    /// Every block in order.
+    const BLOCKS: [Named; 8] = [
+        named("position", POSITION, "m"),
+        named("heading", HEADING, "rad"),
+        named("speed", SPEED, "m/s"),
+        named("yaw_rate", YAW_RATE, "rad/s"),
+        CALIBRATION[0],
+        CALIBRATION[1],
+        CALIBRATION[2],
+        named("ins_error", INS_ERROR, "m"),
+    ];
+
+    /// The layout.
+    pub const LAYOUT: Layout = Layout {
+        blocks: &BLOCKS,
+        position: POSITION,
+        ins_error: INS_ERROR,
+        calibration: &CALIBRATION,
+    };
+}
+
+use state::{E, GYRO_BIAS, INS_ERROR, N, NO, STEER_OFFSET, TH, V, W, WHEEL_SCALE};
+
+/// State vector.
+pub type State = SVector<f64, N>;
+/// Covariance.
+pub type Cov = SMatrix<f64, N, N>;
 /// A measurement row block: `M` rows over the planar state.
 pub type Jac<const M: usize> = SMatrix<f64, M, N>;
+/// The planar filter.
+pub type Ekf = Kalman<N>;
+
+/// Process noise densities.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ProcessNoise {
+    /// Longitudinal acceleration, m/s²/√Hz.
+    pub accel: f64,
+    /// Yaw acceleration, rad/s²/√Hz.
+    pub yaw_accel: f64,
+    /// Gyro bias random walk, rad/s/√s.
+    pub gyro_bias: f64,
+    /// Position random walk (unmodelled motion), m/√s.
+    pub position: f64,
+    /// Wheel-speed scale random walk, 1/√s.
+    pub speed_scale: f64,
+    /// Road-wheel offset random walk, rad/√s.
+    pub steer_offset: f64,
+    /// The INS's position error, per axis.
+    pub ins_error: GaussMarkov,
+}
+
+impl Ekf {
+    /// A planar filter at `x` with diagonal covariance `var`.
+    pub fn new(x: State, var: [f64; N]) -> Self {
+        let mut angles = [false; N];
+        angles[TH] = true;
+        Kalman::with_angles(x, var, angles)
+    }
+
+    /// Motion model over `dt` (s): constant speed and yaw rate, midpoint heading.
+    pub fn f(x: &State, dt: f64) -> State {
+        let th_mid = x[TH] + 0.5 * x[W] * dt;
+        let mut y = *x;
+        y[E] += x[V] * th_mid.cos() * dt;
+        y[NO] += x[V] * th_mid.sin() * dt;
+        y[TH] = wrap(x[TH] + x[W] * dt);
+        y
+    }
+
+    /// Jacobian of [`Ekf::f`].
+    pub fn jacobian(x: &State, dt: f64) -> Cov {
+        let th_mid = x[TH] + 0.5 * x[W] * dt;
+        let (s, c) = th_mid.sin_cos();
+        let mut j = Cov::identity();
+        j[(E, TH)] = -x[V] * s * dt;
+        j[(E, V)] = c * dt;
+        j[(E, W)] = -x[V] * s * 0.5 * dt * dt;
+        j[(NO, TH)] = x[V] * c * dt;
+        j[(NO, V)] = s * dt;
+        j[(NO, W)] = x[V] * c * 0.5 * dt * dt;
+        j[(TH, W)] = dt;
+        j
+    }
+
+    /// Predicts over `dt` ≥ 0 s.
+    pub fn predict(&mut self, dt: f64, q: &ProcessNoise, lim: &Limits) {
+        if dt <= 0.0 {
+            return;
+        }
+        let mut f = Self::jacobian(&self.x, dt);
+        self.x = Self::f(&self.x, dt);
+        let a = q.ins_error.pole(dt);
+        for i in INS_ERROR.range() {
+            f[(i, i)] = a;
+            self.x[i] *= a;
+        }
+        let mut qm = Cov::zeros();
+        // Discrete white-acceleration model for (position, speed) along the heading and
+        // (heading, yaw rate); bias and position random walks.
+        let (dt2, dt3) = (dt * dt, dt * dt * dt);
+        let qa = q.accel * q.accel;
+        let qw = q.yaw_accel * q.yaw_accel;
+        qm[(V, V)] = qa * dt;
+        qm[(W, W)] = qw * dt;
+        qm[(TH, TH)] = qw * dt3 / 3.0;
+        qm[(TH, W)] = qw * dt2 / 2.0;
+        qm[(W, TH)] = qw * dt2 / 2.0;
+        let qp = q.position * q.position * dt + qa * dt3 / 3.0;
+        qm[(E, E)] = qp;
+        qm[(NO, NO)] = qp;
+        let (bg, sc, dof) = (GYRO_BIAS.idx, WHEEL_SCALE.idx, STEER_OFFSET.idx);
+        qm[(bg, bg)] = q.gyro_bias * q.gyro_bias * dt;
+        qm[(sc, sc)] = q.speed_scale * q.speed_scale * dt;
+        qm[(dof, dof)] = q.steer_offset * q.steer_offset * dt;
+        for i in INS_ERROR.range() {
+            qm[(i, i)] = q.ins_error.variance(dt);
+        }
+        self.p = f * self.p * f.transpose() + qm;
+        self.condition(lim);
+    }
+}
 
 /// The gyro's z rate: ω + b_g, rad/s.
 pub fn gyro(x: &State) -> (f64, Jac<1>) {
     let mut hm = Jac::<1>::zeros();
     hm[W] = 1.0;
-    hm[BG] = 1.0;
-    (x[W] + x[BG], hm)
+    hm[GYRO_BIAS.idx] = 1.0;
+    (x[W] + x[GYRO_BIAS.idx], hm)
 }
 
 /// The reported wheel speed: scale × forward speed, m/s.
 pub fn wheel_speed(x: &State) -> (f64, Jac<1>) {
+    let sc = WHEEL_SCALE.idx;
     let mut hm = Jac::<1>::zeros();
-    hm[V] = x[SC];
-    hm[SC] = x[V];
-    (x[SC] * x[V], hm)
+    hm[V] = x[sc];
+    hm[sc] = x[V];
+    (x[sc] * x[V], hm)
 }
 
 /// The bicycle constraint (≈ 0): ω − v/L·tan(δ − δ₀) for the reported road-wheel angle
 /// `delta` (rad) and wheelbase `l` (m).
 pub fn bicycle(x: &State, delta: f64, l: f64) -> (f64, Jac<1>) {
-    let d = delta - x[DO];
+    let d = delta - x[STEER_OFFSET.idx];
     let (t, sec2) = (d.tan(), 1.0 / d.cos().powi(2));
     let mut hm = Jac::<1>::zeros();
     hm[V] = -t / l;
     hm[W] = 1.0;
-    hm[DO] = x[V] / l * sec2;
+    hm[STEER_OFFSET.idx] = x[V] / l * sec2;
     (x[W] - x[V] / l * t, hm)
 }
 
@@ -56,10 +228,10 @@ pub fn position(x: &State, arm: [f64; 2]) -> (SVector<f64, 2>, Jac<2>) {
 /// (εₑ, εₙ), m.
 pub fn ins_position(x: &State, arm: [f64; 2]) -> (SVector<f64, 2>, Jac<2>) {
     let (mut h, mut hm) = position(x, arm);
-    h[0] += x[IE];
-    h[1] += x[IN];
-    hm[(0, IE)] = 1.0;
-    hm[(1, IN)] = 1.0;
+    for k in 0..2 {
+        h[k] += x[INS_ERROR.at(k)];
+        hm[(k, INS_ERROR.at(k))] = 1.0;
+    }
     (h, hm)
 }
 
@@ -121,6 +293,25 @@ mod tests {
 
     fn scalar(h: (f64, Jac<1>)) -> (SVector<f64, 1>, Jac<1>) {
         (SVector::from([h.0]), h.1)
+    }
+
+    #[test]
+    fn the_layout_covers_the_state_once() {
+        assert!(state::LAYOUT.is_contiguous());
+        assert_eq!(state::LAYOUT.n(), N);
+        assert_eq!(N, 10);
+    }
+
+    #[test]
+    fn the_motion_jacobian_matches_numerical_differentiation() {
+        let x = sample();
+        let dt = 0.05;
+        let j = Ekf::jacobian(&x, dt);
+        check::<N>(
+            "motion",
+            SMatrix::from_fn(|i, k| j[(i, k)]),
+            numeric(&x, |x| Ekf::f(x, dt)),
+        );
     }
 
     #[test]

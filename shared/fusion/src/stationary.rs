@@ -1,5 +1,8 @@
 //! Standstill detection from wheel speed and IMU together, with dwell time and hysteresis
-//! (`estimator.md` §5 rule 1).
+//! ([`crate::config::StationarySection`]).
+
+use crate::config::StationarySection;
+use trolley_msgs::Nanos;
 
 /// Thresholds.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -11,10 +14,22 @@ pub struct StationaryConfig {
     pub gyro: f64,
     /// Accelerometer-norm std below, m/s².
     pub accel_std: f64,
-    /// Dwell, ns.
-    pub dwell_ns: u64,
+    /// Dwell.
+    pub dwell: Nanos,
     /// Leave above this speed, m/s.
     pub moving_speed: f64,
+}
+
+impl From<&StationarySection> for StationaryConfig {
+    fn from(s: &StationarySection) -> Self {
+        StationaryConfig {
+            speed: s.speed,
+            gyro: s.gyro,
+            accel_std: s.accel_std,
+            dwell: Nanos::from_secs(s.dwell_s),
+            moving_speed: s.moving_speed,
+        }
+    }
 }
 
 /// The detector. Feed it speeds and IMU samples in time order.
@@ -26,18 +41,21 @@ pub struct Stationary {
     accel_norms: Ring<f64>,
     /// Gyro vectors of the last 0.5 s.
     gyros: Ring<[f64; 3]>,
-    speed: Option<(u64, f64)>,
-    quiet_since: Option<u64>,
+    speed: Option<(Nanos, f64)>,
+    quiet_since: Option<Nanos>,
     stationary: bool,
 }
 
-const WINDOW_NS: u64 = 500_000_000;
+/// The IMU statistics' window.
+const WINDOW: Nanos = Nanos::from_millis(500);
+/// A wheel speed older than this no longer counts.
+const SPEED_FRESH: Nanos = Nanos::SECOND;
 /// Room for 0.5 s of IMU samples at up to 128 Hz; at higher rates the window is the newest 64.
 const RING: usize = 64;
 
 #[derive(Debug, Clone, PartialEq)]
 struct Ring<V> {
-    t: [u64; RING],
+    t: [Nanos; RING],
     v: [V; RING],
     head: usize,
     len: usize,
@@ -46,14 +64,14 @@ struct Ring<V> {
 impl<V: Copy + Default> Ring<V> {
     fn new() -> Self {
         Ring {
-            t: [0; RING],
+            t: [Nanos::ZERO; RING],
             v: [V::default(); RING],
             head: 0,
             len: 0,
         }
     }
 
-    fn push(&mut self, t: u64, v: V) {
+    fn push(&mut self, t: Nanos, v: V) {
         let i = (self.head + self.len) % RING;
         self.t[i] = t;
         self.v[i] = v;
@@ -64,7 +82,7 @@ impl<V: Copy + Default> Ring<V> {
         }
     }
 
-    fn expire_before(&mut self, t: u64) {
+    fn expire_before(&mut self, t: Nanos) {
         while self.len > 0 && self.t[self.head] < t {
             self.head = (self.head + 1) % RING;
             self.len -= 1;
@@ -94,19 +112,19 @@ impl Stationary {
         self.stationary
     }
 
-    /// A vehicle speed at `t`.
-    pub fn speed(&mut self, t: u64, v: f64) {
+    /// A vehicle speed (m/s) at `t`.
+    pub fn speed(&mut self, t: Nanos, v: f64) {
         self.speed = Some((t, v));
         self.evaluate(t);
     }
 
     /// An IMU sample at `t` (specific force m/s², angular rate rad/s).
-    pub fn imu(&mut self, t: u64, accel: [f64; 3], gyro: [f64; 3]) {
+    pub fn imu(&mut self, t: Nanos, accel: [f64; 3], gyro: [f64; 3]) {
         let n = (accel[0] * accel[0] + accel[1] * accel[1] + accel[2] * accel[2]).sqrt();
         self.accel_norms.push(t, n);
-        self.accel_norms.expire_before(t.saturating_sub(WINDOW_NS));
+        self.accel_norms.expire_before(t.saturating_sub(WINDOW));
         self.gyros.push(t, gyro);
-        self.gyros.expire_before(t.saturating_sub(WINDOW_NS));
+        self.gyros.expire_before(t.saturating_sub(WINDOW));
         self.evaluate(t);
     }
 
@@ -136,11 +154,11 @@ impl Stationary {
         )
     }
 
-    fn evaluate(&mut self, t: u64) {
+    fn evaluate(&mut self, t: Nanos) {
         let c = self.cfg;
         let speed = self
             .speed
-            .filter(|(ts, _)| t.saturating_sub(*ts) < 1_000_000_000)
+            .filter(|(ts, _)| t.since(*ts) < SPEED_FRESH)
             .map(|(_, v)| v.abs());
         // The IMU statistics cost two passes over the window: only when they can matter (not
         // while driving).
@@ -163,7 +181,7 @@ impl Stationary {
             }
         } else if quiet {
             let since = *self.quiet_since.get_or_insert(t);
-            if t.saturating_sub(since) >= c.dwell_ns {
+            if t.since(since) >= c.dwell {
                 self.stationary = true;
             }
         } else {
@@ -181,7 +199,7 @@ mod tests {
             speed: 0.05,
             gyro: 0.01,
             accel_std: 0.1,
-            dwell_ns: 500_000_000,
+            dwell: Nanos::from_millis(500),
             moving_speed: 0.1,
         }
     }
@@ -190,20 +208,20 @@ mod tests {
     fn dwell_then_hysteresis() {
         let mut s = Stationary::new(cfg());
         for i in 0..40u64 {
-            let t = i * 10_000_000;
+            let t = Nanos::from_millis(i * 10);
             s.imu(t, [0.0, 0.0, 9.81], [0.0, 0.0, 0.001]);
             s.speed(t, 0.0);
         }
         assert!(!s.is_stationary(), "0.39 s < dwell");
         for i in 40..80u64 {
-            let t = i * 10_000_000;
+            let t = Nanos::from_millis(i * 10);
             s.imu(t, [0.0, 0.0, 9.81], [0.0, 0.0, 0.001]);
             s.speed(t, 0.0);
         }
         assert!(s.is_stationary());
-        s.speed(800_000_000, 0.08);
+        s.speed(Nanos::from_millis(800), 0.08);
         assert!(s.is_stationary(), "between the thresholds: stays");
-        s.speed(810_000_000, 0.2);
+        s.speed(Nanos::from_millis(810), 0.2);
         assert!(!s.is_stationary());
     }
 
@@ -213,7 +231,7 @@ mod tests {
         // above the threshold, the 0.5 s mean is not.
         let mut s = Stationary::new(cfg());
         for i in 0..200u64 {
-            let t = i * 10_000_000;
+            let t = Nanos::from_millis(i * 10);
             let n = if i % 2 == 0 { 0.02 } else { -0.02 };
             s.imu(t, [0.0, 0.0, 9.81], [n, -n, n]);
             s.speed(t, 0.0);
@@ -225,7 +243,7 @@ mod tests {
     fn a_turning_cart_with_zero_speed_reading_is_not_stationary() {
         let mut s = Stationary::new(cfg());
         for i in 0..200u64 {
-            let t = i * 10_000_000;
+            let t = Nanos::from_millis(i * 10);
             s.imu(t, [0.0, 0.0, 9.81], [0.0, 0.0, 0.2]);
             s.speed(t, 0.0);
         }

@@ -1,12 +1,12 @@
-//! The 3D model (`dimensions = 3`): a strapdown EKF with the IMU as control input
-//! (`estimator.md` §1.3), and its measurement models as pure functions `(h(x), ∂h/∂x)`.
+//! The 3D model (`dimensions = 3`): a strapdown EKF with the IMU as control input, and its
+//! measurement models as pure functions `(h(x), ∂h/∂x)`.
 //!
-//! State (rear-axle reference point, local ENU, body FLU): `[p(3), v(3), φ, θ, ψ, b_a(3),
-//! b_g(3), s, δ₀, ε(3)]` — position (m) and velocity (m/s) in ENU; roll, pitch, yaw (rad; ZYX
-//! Euler angles of the body w.r.t. ENU, R = R_z(ψ)·R_y(θ)·R_x(φ) maps body → world, yaw 0 =
-//! east, pitch positive nose down); accelerometer bias (m/s², body); gyro bias (rad/s, body);
-//! wheel-speed scale (reported / true); road-wheel angle offset (rad); the INS's position error
-//! (m, ENU, first-order Gauss–Markov).
+//! State (rear-axle reference point, local ENU, body FLU), laid out in [`state`]: position (m)
+//! and velocity (m/s) in ENU; roll, pitch, yaw (rad; ZYX Euler angles of the body w.r.t. ENU,
+//! R = R_z(ψ)·R_y(θ)·R_x(φ) maps body → world, yaw 0 = east, pitch positive nose down);
+//! accelerometer bias (m/s², body); gyro bias (rad/s, body); wheel-speed scale (reported /
+//! true); road-wheel angle offset (rad); the INS's position error (m, ENU, first-order
+//! Gauss–Markov).
 //!
 //! Prediction over Δt with the control u = (f, ω) (specific force, m/s², and angular rate,
 //! rad/s, body FLU, at the reference point): a_w = R·(f − b_a) + g_w with g_w = (0, 0, −g);
@@ -14,30 +14,80 @@
 //! Jacobian is I + D with D sparse (54 entries), so P ← (I + D)·P·(I + D)ᵀ + Q costs O(54·S)
 //! instead of O(S³).
 
-use crate::ekf::{GaussMarkov, Kalman, Limits};
+use crate::kalman::{GaussMarkov, Kalman, Limits};
 use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
 use trolley_geo::GRAVITY;
 
-/// Number of states.
-pub const NS: usize = 20;
-/// Index of east (north, up follow).
-pub const POS: usize = 0;
-/// Index of the east velocity (north, up follow).
-pub const VEL: usize = 3;
-/// Index of roll (pitch, yaw follow).
-pub const ATT: usize = 6;
-/// Index of yaw.
-pub const YAW: usize = ATT + 2;
-/// Index of the accelerometer bias x (y, z follow).
-pub const BA: usize = 9;
-/// Index of the gyro bias x (y, z follow).
-pub const BG: usize = 12;
-/// Index of the wheel-speed scale.
-pub const SC: usize = 15;
-/// Index of the road-wheel angle offset.
-pub const DO: usize = 16;
-/// Index of the INS's east position error (north, up follow).
-pub const INS_ERR: usize = 17;
+/// The 3D state's blocks, each defined once.
+pub mod state {
+    use crate::state::{Block, Layout, Named};
+
+    /// East, north, up of the reference point, m.
+    pub const POSITION: Block = Block::first(3);
+    /// Velocity, ENU, m/s.
+    pub const VELOCITY: Block = POSITION.then(3);
+    /// Roll, pitch, yaw, rad.
+    pub const ATTITUDE: Block = VELOCITY.then(3);
+    /// Accelerometer bias, body FLU, m/s².
+    pub const ACCEL_BIAS: Block = ATTITUDE.then(3);
+    /// Gyro bias, body FLU, rad/s.
+    pub const GYRO_BIAS: Block = ACCEL_BIAS.then(3);
+    /// Wheel-speed scale, reported / true.
+    pub const WHEEL_SCALE: Block = GYRO_BIAS.then(1);
+    /// Road-wheel angle offset, rad.
+    pub const STEER_OFFSET: Block = WHEEL_SCALE.then(1);
+    /// The INS's position error, ENU, m.
+    pub const INS_ERROR: Block = STEER_OFFSET.then(3);
+    /// Number of states.
+    pub const NS: usize = INS_ERROR.end();
+
+    /// Yaw (the attitude's third state).
+    pub const YAW: usize = ATTITUDE.at(2);
+
+    const fn named(name: &'static str, block: Block, unit: &'static str) -> Named {
+        Named { name, block, unit }
+    }
+
+    /// The slowly varying states the filter calibrates while it runs.
+    const CALIBRATION: [Named; 4] = [
+        named("accel_bias", ACCEL_BIAS, "m/s²"),
+        named("gyro_bias", GYRO_BIAS, "rad/s"),
+        named("wheel_scale", WHEEL_SCALE, "1"),
+        named("steer_offset", STEER_OFFSET, "rad"),
+    ];
+
+    /// Every block in order.
+    const BLOCKS: [Named; 8] = [
+        named("position", POSITION, "m"),
+        named("velocity", VELOCITY, "m/s"),
+        named("attitude", ATTITUDE, "rad"),
+        CALIBRATION[0],
+        CALIBRATION[1],
+        CALIBRATION[2],
+        CALIBRATION[3],
+        named("ins_error", INS_ERROR, "m"),
+    ];
+
+    /// The layout.
+    pub const LAYOUT: Layout = Layout {
+        blocks: &BLOCKS,
+        position: POSITION,
+        ins_error: INS_ERROR,
+        calibration: &CALIBRATION,
+    };
+}
+
+use state::{NS, YAW};
+
+/// First index of each block (the Jacobians index them a lot).
+const POS: usize = state::POSITION.idx;
+const VEL: usize = state::VELOCITY.idx;
+const ATT: usize = state::ATTITUDE.idx;
+const BA: usize = state::ACCEL_BIAS.idx;
+const BG: usize = state::GYRO_BIAS.idx;
+const SC: usize = state::WHEEL_SCALE.idx;
+const DO: usize = state::STEER_OFFSET.idx;
+const INS_ERR: usize = state::INS_ERROR.idx;
 
 /// State vector.
 pub type State3 = SVector<f64, NS>;
@@ -279,13 +329,6 @@ impl Strapdown {
         Kalman::with_angles(x, var, angles)
     }
 
-    /// Freezes (or releases) the position states against updates.
-    pub fn freeze_position(&mut self, on: bool) {
-        for k in 0..3 {
-            self.frozen[POS + k] = on;
-        }
-    }
-
     /// Predicts over `dt` ≥ 0 s with the IMU input `u`.
     pub fn predict(&mut self, dt: f64, u: &Control, q: &ImuNoise, lim: &Limits) {
         if dt <= 0.0 {
@@ -510,6 +553,13 @@ mod tests {
                 );
             }
         }
+    }
+
+    #[test]
+    fn the_layout_covers_the_state_once() {
+        assert!(state::LAYOUT.is_contiguous());
+        assert_eq!(state::LAYOUT.n(), NS);
+        assert_eq!(NS, 20);
     }
 
     #[test]

@@ -12,7 +12,7 @@
 //! as configured and listed. The drive is refused when it has too little motion or no absolute
 //! measurements, or when no key is identified.
 
-use crate::{Estimator, FusionConfig, Input, ModeSetting, Stats, UpdateStats};
+use crate::{Aid, AidStatus, Estimator, FusionConfig, Input, ModeSetting, Stats};
 
 /// Log-likelihood a factor 2 must cost for a key to count as identified, nats (½·χ²₁ at 95 %).
 pub const IDENTIFIED_NATS: f64 = 1.92;
@@ -35,7 +35,7 @@ enum Kind {
     /// interleave, by more than the signal's own residuals tell); identified when
     /// [`LATENCY_RESOLUTION_S`] either way (within the range) costs more than
     /// [`IDENTIFIED_NATS`].
-    Latency(&'static [&'static str]),
+    Latency(&'static [Aid]),
 }
 
 /// Longest latency searched, s.
@@ -44,34 +44,35 @@ pub const MAX_LATENCY_S: f64 = 0.3;
 /// A latency is identified when moving it this far from the optimum either way is rejected, s.
 pub const LATENCY_RESOLUTION_S: f64 = 0.02;
 
-/// One tunable key: its name in `[estimator]`, where it lives in the configuration, and what
-/// it is.
+/// One tunable key: its path in the key table ([`FusionConfig::key_table`]) and what it is.
 struct Key {
-    name: &'static str,
-    field: fn(&mut FusionConfig) -> &mut f64,
+    path: &'static str,
     kind: Kind,
 }
 
 impl Key {
-    const fn log(name: &'static str, field: fn(&mut FusionConfig) -> &mut f64) -> Key {
+    const fn log(path: &'static str) -> Key {
         Key {
-            name,
-            field,
+            path,
             kind: Kind::Noise,
         }
     }
 
-    /// A latency fitted by the residuals of the update types `own`.
-    const fn latency(
-        name: &'static str,
-        field: fn(&mut FusionConfig) -> &mut f64,
-        own: &'static [&'static str],
-    ) -> Key {
+    /// A latency fitted by the residuals of the update kinds `own`.
+    const fn latency(path: &'static str, own: &'static [Aid]) -> Key {
         Key {
-            name,
-            field,
+            path,
             kind: Kind::Latency(own),
         }
+    }
+
+    /// Its flat `[estimator]` name of before the sub-tables, as `--json` names it.
+    fn flat_name(&self) -> &'static str {
+        FusionConfig::key_table()
+            .into_iter()
+            .find(|r| r.path() == self.path)
+            .and_then(|r| r.legacy)
+            .unwrap_or(self.path)
     }
 
     /// How much better `a` fits the key than `b`, nats (> 0: `a` is better).
@@ -93,13 +94,16 @@ impl Key {
     }
 
     fn get(&self, c: &FusionConfig) -> f64 {
-        *(self.field)(&mut c.clone())
+        c.number(self.path)
+            .unwrap_or_else(|| panic!("{} is not a number key of the table", self.path))
     }
 
     /// `c` with the key at `v`.
     fn with(&self, c: &FusionConfig, v: f64) -> FusionConfig {
         let mut c = c.clone();
-        *(self.field)(&mut c) = v;
+        if let Some(x) = c.number_mut(self.path) {
+            *x = v;
+        }
         c
     }
 
@@ -137,16 +141,12 @@ impl Key {
 }
 
 /// The process noise of the motion model, tuned in every mode.
-const Q_ACCEL: Key = Key::log("q_accel", |c| &mut c.q_accel);
-const Q_YAW_ACCEL: Key = Key::log("q_yaw_accel", |c| &mut c.q_yaw_accel);
+const Q_ACCEL: Key = Key::log("estimator.process_noise.accel");
+const Q_YAW_ACCEL: Key = Key::log("estimator.process_noise.yaw_accel");
 /// The vehicle reports' latencies behind the IMU, tuned in every mode: the steering's by the
 /// bicycle model's yaw-rate updates, the wheel speed's by its own.
-const STEERING_LATENCY: Key = Key::latency(
-    "steering_latency_s",
-    |c| &mut c.steering_latency_s,
-    &["bicycle"],
-);
-const SPEED_LATENCY: Key = Key::latency("speed_latency_s", |c| &mut c.speed_latency_s, &["speed"]);
+const STEERING_LATENCY: Key = Key::latency("estimator.latency.steering_s", &[Aid::Bicycle]);
+const SPEED_LATENCY: Key = Key::latency("estimator.latency.speed_s", &[Aid::Speed]);
 
 /// Mode `ins`. Not `ins_error_tau_s`: the innovations see the INS error's density σ·√(2/τ)
 /// far more than σ and τ apart, so σ is fitted at the configured τ. Fitted as a free key, and
@@ -154,8 +154,8 @@ const SPEED_LATENCY: Key = Key::latency("speed_latency_s", |c| &mut c.speed_late
 /// walks at rest: an error that looks like a bias while driving, which cannot follow the INS at
 /// a stop) and the pose came out 1.6–2.7× worse against the truth.
 const INS_KEYS: [Key; 6] = [
-    Key::log("ins_white_sigma_m", |c| &mut c.ins_white_sigma_m),
-    Key::log("ins_error_sigma_m", |c| &mut c.ins_error_sigma_m),
+    Key::log("estimator.ins.white_sigma_m"),
+    Key::log("estimator.ins.error_sigma_m"),
     Q_ACCEL,
     Q_YAW_ACCEL,
     STEERING_LATENCY,
@@ -164,14 +164,13 @@ const INS_KEYS: [Key; 6] = [
 
 /// Mode `raw`.
 const RAW_KEYS: [Key; 7] = [
-    Key::log("gnss_pos_sigma_floor", |c| &mut c.gnss_pos_sigma_floor),
+    Key::log("estimator.gnss.pos_sigma_floor"),
     Q_ACCEL,
     Q_YAW_ACCEL,
-    Key::log("gyro_sigma", |c| &mut c.gyro_sigma),
+    Key::log("estimator.imu.gyro_sigma"),
     Key::latency(
-        "gnss_latency_s",
-        |c| &mut c.gnss_latency_s,
-        &["gnss_pos", "gnss_vel"],
+        "estimator.latency.gnss_s",
+        &[Aid::GnssPosition, Aid::GnssVelocity],
     ),
     STEERING_LATENCY,
     SPEED_LATENCY,
@@ -187,14 +186,25 @@ pub struct Score {
     pub nis: Vec<(&'static str, f64)>,
 }
 
+/// A fitted key.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct TunedKey {
+    /// Its path in the key table (`estimator.process_noise.accel`).
+    pub path: &'static str,
+    /// Its flat `[estimator]` name of before the sub-tables (`q_accel`), as `--json` names it.
+    pub name: &'static str,
+    /// The fitted value.
+    pub value: f64,
+}
+
 /// The result of a tuning.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct Tuned {
     /// The mode tuned (`ins` or `raw`; `auto` resolves to the one the drive used).
     pub mode: ModeSetting,
     /// The identified keys and their fitted values.
-    pub keys: Vec<(&'static str, f64)>,
-    /// Keys the drive cannot tell, left as configured.
+    pub keys: Vec<TunedKey>,
+    /// Keys the drive cannot tell (their flat names), left as configured.
     pub unidentified: Vec<&'static str>,
     /// The configured values' score, and the fitted ones'.
     pub before: Score,
@@ -237,10 +247,14 @@ impl Eval {
             est.push(input);
         }
         let stats = *est.stats();
+        let pseudo: f64 = stats
+            .aids
+            .iter()
+            .filter(|(a, _)| a.is_pseudo())
+            .map(|(_, s)| s.log_likelihood)
+            .sum();
         Eval {
-            sensor_log_likelihood: est.likelihood().log_sum
-                - stats.zupt.log_likelihood
-                - stats.nhc.log_likelihood,
+            sensor_log_likelihood: est.likelihood().log_sum - pseudo,
             stats,
             gates: std::array::from_fn(|d| est.gate(d)),
         }
@@ -248,10 +262,10 @@ impl Eval {
 
     /// The sum of squared normalised innovations of the update types `own` (gated-out ones at
     /// their gate) and how many there were.
-    fn residuals(&self, own: &[&str]) -> (f64, u64) {
+    fn residuals(&self, own: &[Aid]) -> (f64, u64) {
         update_types(&self.stats)
             .iter()
-            .filter(|(name, _)| own.contains(name))
+            .filter(|(aid, _)| own.contains(aid))
             .fold((0.0, 0), |(sum, n), (_, u)| {
                 (
                     sum + u.nis_sum + u.rejected as f64 * self.gates[u.dim.min(3)],
@@ -261,17 +275,18 @@ impl Eval {
     }
 }
 
-/// The sensor updates by name, as `Score::nis` and [`Kind::Latency`] name them.
-fn update_types(st: &Stats) -> [(&'static str, &UpdateStats); 7] {
+/// The sensor updates `Score::nis` lists and [`Kind::Latency`] fits by.
+fn update_types(st: &Stats) -> [(Aid, &AidStatus); 7] {
     [
-        ("ins", &st.ins),
-        ("ins_vel", &st.ins_vel),
-        ("gnss_pos", &st.gnss_pos),
-        ("gnss_vel", &st.gnss_vel),
-        ("gyro", &st.gyro),
-        ("speed", &st.speed),
-        ("bicycle", &st.bicycle),
+        Aid::InsPosition,
+        Aid::InsVelocity,
+        Aid::GnssPosition,
+        Aid::GnssVelocity,
+        Aid::Gyro,
+        Aid::Speed,
+        Aid::Bicycle,
     ]
+    .map(|a| (a, &st.aids[a]))
 }
 
 fn score(eval: &Eval) -> Score {
@@ -280,7 +295,7 @@ fn score(eval: &Eval) -> Score {
         nis: update_types(&eval.stats)
             .iter()
             .filter(|(_, u)| u.applied > 0 && u.dim > 0)
-            .map(|(n, u)| (*n, u.nis_mean() / u.dim as f64))
+            .map(|(a, u)| (a.name(), u.nis_mean() / u.dim as f64))
             .collect(),
     }
 }
@@ -288,7 +303,7 @@ fn score(eval: &Eval) -> Score {
 /// Seconds of the drive (`order`, as `est` orders it) with a speed (wheel or INS) above
 /// 0.5 m/s.
 fn driving_seconds(est: &Estimator, order: &[Input]) -> f64 {
-    let mut last: Option<u64> = None;
+    let mut last: Option<crate::Nanos> = None;
     let mut total = 0.0;
     for input in order {
         let speed = match input {
@@ -300,7 +315,7 @@ fn driving_seconds(est: &Estimator, order: &[Input]) -> f64 {
         if let Some(l) = last
             && speed > 0.5
         {
-            total += (t.saturating_sub(l) as f64 * 1e-9).min(0.5);
+            total += t.since(l).secs().min(0.5);
         }
         last = Some(t);
     }
@@ -320,7 +335,7 @@ pub fn tune(inputs: &[Input], base: &FusionConfig) -> Result<Tuned, Refused> {
     }
     let first = Eval::replay(inputs, base);
     let mode = match base.mode {
-        ModeSetting::Auto if first.stats.ins.applied >= 100 => ModeSetting::Ins,
+        ModeSetting::Auto if first.stats.aids[Aid::InsPosition].applied >= 100 => ModeSetting::Ins,
         ModeSetting::Auto => ModeSetting::Raw,
         ModeSetting::DeadReckoning => {
             return Err(Refused(
@@ -345,9 +360,9 @@ pub fn tune(inputs: &[Input], base: &FusionConfig) -> Result<Tuned, Refused> {
         Eval::replay(inputs, &start)
     };
     let absolute = if mode == ModeSetting::Ins {
-        before.stats.ins.applied
+        before.stats.aids[Aid::InsPosition].applied
     } else {
-        before.stats.gnss_pos.applied
+        before.stats.aids[Aid::GnssPosition].applied
     };
     if absolute < 50 {
         return Err(Refused(format!(
@@ -393,7 +408,10 @@ pub fn tune(inputs: &[Input], base: &FusionConfig) -> Result<Tuned, Refused> {
     if !identified.contains(&true) {
         return Err(Refused(format!(
             "the drive cannot identify the noise parameters: none of {} changes the likelihood by {IDENTIFIED_NATS} nats for a factor 2 (or {:.0} ms)",
-            keys.iter().map(|k| k.name).collect::<Vec<_>>().join(", "),
+            keys.iter()
+                .map(|k| k.flat_name())
+                .collect::<Vec<_>>()
+                .join(", "),
             LATENCY_RESOLUTION_S * 1e3
         )));
     }
@@ -402,10 +420,14 @@ pub fn tune(inputs: &[Input], base: &FusionConfig) -> Result<Tuned, Refused> {
     for (k, known) in keys.iter().zip(&identified) {
         if *known {
             let v = k.get(&cfg);
-            *(k.field)(&mut fitted) = v;
-            keys_out.push((k.name, v));
+            fitted = k.with(&fitted, v);
+            keys_out.push(TunedKey {
+                path: k.path,
+                name: k.flat_name(),
+                value: v,
+            });
         } else {
-            unidentified.push(k.name);
+            unidentified.push(k.flat_name());
         }
     }
     let after = score(&eval(&fitted));
@@ -450,9 +472,14 @@ impl Tuned {
                 self.unidentified.join(", ")
             ));
         }
-        out.push_str("[estimator]\n");
-        for (name, v) in &self.keys {
-            out.push_str(&format!("{name} = {}\n", significant(*v)));
+        let mut section = "";
+        for k in &self.keys {
+            let (table, name) = k.path.rsplit_once('.').unwrap_or(("estimator", k.path));
+            if table != section {
+                out.push_str(&format!("[{table}]\n"));
+                section = table;
+            }
+            out.push_str(&format!("{name} = {}\n", significant(k.value)));
         }
         out
     }
@@ -509,6 +536,47 @@ mod tests {
         assert_eq!(k.steps(1.0, 1.0, 0), vec![2.0, 0.5]);
         assert_eq!(k.steps(16.0, 1.0, 0), vec![8.0], "32 is beyond 20 × 1");
         assert_eq!(k.probes(1.0), vec![2.0, 0.5]);
+    }
+
+    #[test]
+    fn every_tuned_key_is_a_number_key_of_the_table_with_its_flat_name() {
+        let c = FusionConfig::default();
+        for k in INS_KEYS.iter().chain(RAW_KEYS.iter()) {
+            assert!(c.number(k.path).is_some(), "{}", k.path);
+            assert_ne!(k.flat_name(), k.path, "{} has a flat name", k.path);
+        }
+        assert_eq!(Q_ACCEL.flat_name(), "q_accel");
+    }
+
+    #[test]
+    fn the_snippet_groups_the_keys_by_table() {
+        let score = Score {
+            log_likelihood: 0.0,
+            nis: Vec::new(),
+        };
+        let t = Tuned {
+            mode: ModeSetting::Ins,
+            keys: [Q_ACCEL, Q_YAW_ACCEL, STEERING_LATENCY]
+                .iter()
+                .map(|k| TunedKey {
+                    path: k.path,
+                    name: k.flat_name(),
+                    value: 0.5,
+                })
+                .collect(),
+            unidentified: Vec::new(),
+            before: score.clone(),
+            after: score,
+            config: FusionConfig::default(),
+        };
+        let toml = t.toml();
+        assert!(
+            toml.contains("[estimator.process_noise]\naccel = 0.5000\nyaw_accel = 0.5000\n[estimator.latency]\nsteering_s = 0.5000\n"),
+            "{toml}"
+        );
+        let parsed: FusionConfig =
+            toml::from_str(&toml.replace("[estimator.", "[").replace("[estimator]", "")).unwrap();
+        assert_eq!(parsed.process_noise.accel, 0.5);
     }
 
     #[test]

@@ -6,8 +6,9 @@
 
 use nalgebra::{Matrix3, Vector3};
 use trolley_fusion::Dimensions;
+use trolley_fusion::config::DatumSection;
 use trolley_fusion::strapdown::rotation_of;
-use trolley_fusion::{Estimator, FusionConfig, Input, ModeSetting};
+use trolley_fusion::{Estimator, FusionConfig, Input, ModeSetting, Nanos};
 use trolley_geo::{Datum, GRAVITY};
 use trolley_msgs::{
     GnssFix, Header, ImuSample, VehicleState, gnss_valid, imu_valid, vehicle_flags, vehicle_signal,
@@ -157,17 +158,16 @@ struct Errors {
 fn run(dimensions: u8) -> Errors {
     let datum = Datum::new(30.6187, -96.3365, 100.0);
     let (truth, inputs) = drive(180.0, datum);
-    let mut est = Estimator::new(FusionConfig {
+    let mut cfg = FusionConfig {
         mode: ModeSetting::Raw,
         dimensions: Dimensions::from_number(dimensions).unwrap(),
-        datum_lat_deg: Some(datum.lat_deg),
-        datum_lon_deg: Some(datum.lon_deg),
-        datum_alt_m: Some(datum.alt_m),
-        wheelbase_m: WHEELBASE,
-        gnss_lever_arm_m: [0.0, 0.0],
-        steering_latency_s: 0.0,
+        datum: DatumSection::at([datum.lat_deg, datum.lon_deg, datum.alt_m]),
         ..FusionConfig::default()
-    });
+    };
+    cfg.vehicle.wheelbase_m = WHEELBASE;
+    cfg.vehicle.mounts.gnss_m = [0.0; 3];
+    cfg.latency.steering_s = 0.0;
+    let mut est = Estimator::new(cfg);
     let (mut h, mut u, mut r, mut p, mut y) = (vec![], vec![], vec![], vec![], vec![]);
     let mut next = 0;
     for input in &inputs {
@@ -179,7 +179,7 @@ fn run(dimensions: u8) -> Errors {
             if tt < 20.0 {
                 continue;
             }
-            let Some(pose) = est.pose_at(T0_NS + (tt * 1e9).round() as u64) else {
+            let Some(pose) = est.pose_at(Nanos(T0_NS + (tt * 1e9).round() as u64)) else {
                 continue;
             };
             let e = pose.position_enu;
@@ -198,12 +198,12 @@ fn run(dimensions: u8) -> Errors {
         pitch: rms(&p).to_degrees(),
         yaw: rms(&y).to_degrees(),
         gyro_bias: est.strapdown().map(|kf| {
-            let b = trolley_fusion::strapdown::BG;
-            [kf.x[b], kf.x[b + 1], kf.x[b + 2]]
+            let b = trolley_fusion::strapdown::state::GYRO_BIAS;
+            std::array::from_fn(|k| kf.x[b.at(k)])
         }),
         accel_bias: est.strapdown().map(|kf| {
-            let b = trolley_fusion::strapdown::BA;
-            [kf.x[b], kf.x[b + 1], kf.x[b + 2]]
+            let b = trolley_fusion::strapdown::state::ACCEL_BIAS;
+            std::array::from_fn(|k| kf.x[b.at(k)])
         }),
     }
 }

@@ -4,7 +4,7 @@
 
 use proptest::prelude::*;
 use trolley_fusion::Dimensions;
-use trolley_fusion::{Estimator, FusionConfig, Input};
+use trolley_fusion::{Arrival, Estimator, FusionConfig, Input, Nanos, Source, Stats};
 use trolley_msgs::{
     GnssFix, Header, ImuSample, InsSolution, VehicleState, gnss_valid, imu_valid, ins_flags,
     ins_valid, vehicle_flags, vehicle_signal,
@@ -134,7 +134,7 @@ proptest! {
                 prop_assert!(f.is_finite(), "3D state or covariance not finite");
             }
             // Uninitialised only after a reset (a non-finite state is dropped, never published).
-            if let Some(p) = est.pose_at(t as u64 + 5_000_000) {
+            if let Some(p) = est.pose_at(Nanos(t as u64 + 5_000_000)) {
                 checked += 1;
                 prop_assert!(p.position_enu.iter().chain(&p.ypr).chain(&p.velocity_enu).all(|x| x.is_finite()), "pose not finite");
                 prop_assert!(p.pose_covariance.iter().flatten().all(|x| x.is_finite()));
@@ -146,12 +146,12 @@ proptest! {
         prop_assert!(checked > 0 || !est.initialized(), "poses were checked while it ran");
         // And it recovers: clean inputs after the storm give a finite pose again (the stream
         // may have jumped ahead, so they continue from the newest time it accepted).
-        let mut t = est.time().max(t as u64);
+        let mut t = est.time().ns().max(t as u64);
         for _ in 0..200 {
             t += 20_000_000;
             est.push(&build(3, [0.5; 6], t));
         }
-        let p = est.pose_at(t);
+        let p = est.pose_at(Nanos(t));
         prop_assert!(p.is_some_and(|p| p.position_enu.iter().all(|x| x.is_finite())), "recovered after the hostile inputs");
     }
 }
@@ -163,7 +163,13 @@ fn refusals_are_counted() {
     est.push(&build(1, [f64::INFINITY, 0.0, 0.0, 0.0, 0.0, 0.0], 2_000));
     est.push(&build(2, [f64::NAN, 0.0, 0.0, 0.0, 0.0, 1.0], 3_000));
     est.push(&build(3, [0.0, 0.0, 0.0, f64::NAN, 0.0, 0.5], 4_000));
-    assert_eq!(est.stats().invalid, [1, 1, 1, 1]);
+    let invalid = |s: &Stats| Source::ALL.map(|src| s.inputs[src].invalid);
+    assert_eq!(invalid(est.stats()), [1, 1, 1, 1]);
+    assert_eq!(
+        est.stats().inputs[Source::Ins].last.map(|l| l.1),
+        Some(Arrival::Invalid),
+        "the last INS input's verdict"
+    );
     // Time far behind the newest input is refused once the filter runs.
     for k in 0..50u64 {
         est.push(&build(
@@ -174,7 +180,11 @@ fn refusals_are_counted() {
     }
     assert!(est.initialized());
     est.push(&build(0, [0.0; 6], 1_000_000));
-    assert_eq!(est.stats().too_old[0], 1);
+    assert_eq!(est.stats().inputs[Source::Imu].too_old, 1);
+    assert_eq!(
+        est.stats().inputs[Source::Imu].last.map(|l| l.1),
+        Some(Arrival::TooOld)
+    );
 }
 
 #[test]
@@ -188,7 +198,8 @@ fn a_stamp_an_hour_ahead_is_refused_but_a_whole_stream_ahead_is_followed() {
     let hour = 3_600_000_000_000u64;
     // One input an hour ahead: refused, and the filter goes on at its own time.
     assert!(!est.push(&build(3, [0.5; 6], t0 + 2_000_000_000 + hour)));
-    assert_eq!(est.stats().from_future.iter().sum::<u64>(), 1);
+    let from_future = |s: &Stats| s.inputs.values().map(|i| i.from_future).sum::<u64>();
+    assert_eq!(from_future(est.stats()), 1);
     assert!(est.push(&build(3, [0.5; 6], t0 + 2_020_000_000)));
     // Every input 10 s ahead from now on (all sensors were away): refused for 0.5 s of their
     // timeline, then followed.
@@ -219,8 +230,15 @@ fn arrival_counters_survive_a_roll_back() {
     assert!(est.push(&build(0, [0.0; 6], newest - 100_000_000)));
     let after = est.stats();
     assert_eq!(after.rolled_back, before.rolled_back + 1);
-    assert_eq!(after.from_future, before.from_future);
-    assert_eq!(after.from_future.iter().sum::<u64>(), 1);
-    assert_eq!(after.invalid, before.invalid);
-    assert_eq!(after.received[0], before.received[0] + 1);
+    let imu = Source::Imu;
+    for src in Source::ALL {
+        assert_eq!(
+            after.inputs[src].from_future,
+            before.inputs[src].from_future
+        );
+        assert_eq!(after.inputs[src].invalid, before.inputs[src].invalid);
+    }
+    assert_eq!(after.inputs[Source::Ins].from_future, 1);
+    assert_eq!(after.inputs[imu].received, before.inputs[imu].received + 1);
+    assert_eq!(after.inputs[imu].last.map(|l| l.1), Some(Arrival::Accepted));
 }

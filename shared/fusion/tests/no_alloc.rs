@@ -5,7 +5,8 @@
 //! trolley-fusion --test no_alloc -- --nocapture` prints a backtrace of every 997th allocation
 //! to find one.
 
-use trolley_fusion::{Dimensions, Estimator, FusionConfig, Input, ModeSetting};
+use trolley_fusion::config::DatumSection;
+use trolley_fusion::{Dimensions, Estimator, FusionConfig, Input, ModeSetting, Nanos};
 use trolley_msgs::Header;
 use trolley_sim::sensors::{Event, SensorConfig, Sensors, TICK_S};
 use trolley_sim::{Scenario, World, WorldConfig};
@@ -68,13 +69,11 @@ fn the_steady_state_allocates_nothing() {
         let mut est = Estimator::new(FusionConfig {
             mode,
             dimensions,
-            datum_lat_deg: Some(wcfg.datum[0]),
-            datum_lon_deg: Some(wcfg.datum[1]),
-            datum_alt_m: Some(wcfg.datum[2]),
+            datum: DatumSection::at(wcfg.datum),
             ..FusionConfig::default()
         });
         let publish = |est: &Estimator, i: &Input| {
-            let t = i.header().host_mono_ns;
+            let t = Nanos(i.header().host_mono_ns);
             std::hint::black_box(est.publication(t, t));
         };
         for i in &inputs[..half] {

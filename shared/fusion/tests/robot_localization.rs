@@ -9,7 +9,7 @@
 use nalgebra::{Rotation3, Vector3};
 use std::path::PathBuf;
 use trolley_fusion::Dimensions;
-use trolley_fusion::{Estimator, FusionConfig, Input, ModeSetting};
+use trolley_fusion::{Estimator, FusionConfig, Input, ModeSetting, Nanos};
 use trolley_msgs::{
     GnssFix, Header, ImuSample, VehicleState, gnss_valid, imu_valid, vehicle_flags, vehicle_signal,
 };
@@ -158,13 +158,15 @@ fn load() -> Bag {
 
 /// Mode `raw` on the Husky with the planar (2) or strapdown (3) filter.
 fn config(dims: u8) -> FusionConfig {
-    FusionConfig {
+    let mut c = FusionConfig {
         mode: ModeSetting::Raw,
         dimensions: Dimensions::from_number(dims).unwrap(),
-        gnss_lever_arm_m: [0.0, 0.0],
-        ins_lever_arm_m: [0.0, 0.0],
         ..FusionConfig::default()
-    }
+    };
+    let m = &mut c.vehicle.mounts;
+    m.gnss_m = [0.0, 0.0, m.gnss_m[2]];
+    m.ins_m = [0.0, 0.0, m.ins_m[2]];
+    c
 }
 
 #[test]
@@ -219,7 +221,7 @@ fn husky_bag_stands_still_during_its_stop() {
         let mut next_pose = t0;
         for (t, _, i) in &inputs {
             while next_pose <= *t {
-                if let Some(p) = est.pose_at((next_pose * 1e9).round() as u64) {
+                if let Some(p) = est.pose_at(Nanos((next_pose * 1e9).round() as u64)) {
                     let rel = next_pose - t0;
                     let xy = [p.position_enu[0], p.position_enu[1]];
                     first.get_or_insert((rel, xy));
@@ -280,7 +282,9 @@ fn pose_at(bag: &Bag, dims: u8, to: f64, keep: impl Fn(&Input, f64) -> bool) -> 
             est.push(i);
         }
     }
-    let p = est.pose_at((to * 1e9).round() as u64).expect("a pose");
+    let p = est
+        .pose_at(Nanos((to * 1e9).round() as u64))
+        .expect("a pose");
     [p.position_enu[0], p.position_enu[1]]
 }
 

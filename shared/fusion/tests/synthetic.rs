@@ -3,7 +3,8 @@
 //! late measurements, NIS consistency.
 
 use trolley_fusion::Dimensions;
-use trolley_fusion::{Estimator, FusionConfig, Input, ModeSetting};
+use trolley_fusion::config::DatumSection;
+use trolley_fusion::{Aid, Estimator, FusionConfig, Input, ModeSetting, Nanos};
 use trolley_msgs::Header;
 use trolley_sim::sensors::{Event, SensorConfig, Sensors, TICK_S};
 use trolley_sim::{Scenario, Segment, World, WorldConfig};
@@ -104,9 +105,7 @@ fn run(
     let mut s = Sensors::new(sensors, wcfg, 7);
     let datum = s.datum();
     let mut est = Estimator::new(FusionConfig {
-        datum_lat_deg: Some(wcfg.datum[0]),
-        datum_lon_deg: Some(wcfg.datum[1]),
-        datum_alt_m: Some(wcfg.datum[2]),
+        datum: DatumSection::at(wcfg.datum),
         ..cfg
     });
     let mut out = Run {
@@ -145,7 +144,7 @@ fn run(
             }
         }
         if k % 10 == 9
-            && let Some(p) = est.pose_at(T0_NS + (t * 1e9).round() as u64)
+            && let Some(p) = est.pose_at(Nanos(T0_NS + (t * 1e9).round() as u64))
         {
             out.samples.push(Sample {
                 truth: [truth.east, truth.north],
@@ -221,7 +220,7 @@ fn ins_mode_beats_the_ins_on_the_campus_loop() {
         let ins = rms(r.ins_err.iter().copied());
         eprintln!(
             "{dims}D ins mode: fused RMS {fused:.3} m, INS RMS {ins:.3} m, stats {:?}",
-            r.est.stats().ins
+            r.est.stats().aids[Aid::InsPosition]
         );
         assert!(fused < ins, "fused {fused} vs INS {ins}");
     }
@@ -241,7 +240,7 @@ fn raw_mode_beats_gnss_alone_on_the_campus_loop() {
         let gnss = rms(r.gnss_err.iter().copied());
         eprintln!(
             "{dims}D raw mode: fused RMS {fused:.3} m, GNSS RMS {gnss:.3} m, gnss_pos {:?}",
-            r.est.stats().gnss_pos
+            r.est.stats().aids[Aid::GnssPosition]
         );
         assert!(fused < gnss, "fused {fused} vs GNSS {gnss}");
     }
@@ -325,9 +324,9 @@ fn a_ten_metre_gnss_outlier_is_rejected() {
         );
         assert!(injected);
         assert!(
-            r.est.stats().gnss_pos.rejected >= 1,
+            r.est.stats().aids[Aid::GnssPosition].rejected >= 1,
             "{:?}",
-            r.est.stats().gnss_pos
+            r.est.stats().aids[Aid::GnssPosition]
         );
         let worst = errors(&r).into_iter().skip(200).fold(0.0, f64::max);
         assert!(worst < 2.0, "worst error {worst}");
@@ -361,7 +360,8 @@ fn a_lasting_gnss_shift_is_rejected_then_re_anchored() {
         eprintln!(
             "{dims}D GNSS shifted 15 m: north offset {before:.2} m before, {held:.2} m in the \
              first 4 s, {after:.2} m from 52 s; {} re-anchors, {} fixes rejected",
-            s.reanchors, s.gnss_pos.rejected
+            s.reanchors,
+            s.aids[Aid::GnssPosition].rejected
         );
         assert!(s.reanchors >= 1, "no re-anchor");
         assert!(
@@ -440,7 +440,8 @@ fn non_finite_inputs_are_refused_and_the_state_stays_finite() {
             },
         );
         let s = r.est.stats();
-        assert!(s.invalid.iter().sum::<u64>() > 10, "{:?}", s.invalid);
+        let invalid: u64 = s.inputs.values().map(|i| i.invalid).sum();
+        assert!(invalid > 10, "{:?}", s.inputs);
         assert!(
             r.est.filter().is_some_and(|f| f.is_finite())
                 || r.est.strapdown().is_some_and(|f| f.is_finite())
@@ -453,10 +454,8 @@ fn late_measurements_within_the_window_are_merged_by_rolling_back() {
     for dims in DIMENSIONS {
         // Late on the receipt clock, exactly: without the sensor clock, whose window would
         // see the late fixes in another order (a nanosecond of rounding apart).
-        let cfg = FusionConfig {
-            sensor_clock: false,
-            ..raw(dims)
-        };
+        let mut cfg = raw(dims);
+        cfg.timing.sensor_clock = false;
         let sensors = without_gnss_jumps();
         let in_order = run(
             Scenario::campus_loop(),
@@ -468,9 +467,7 @@ fn late_measurements_within_the_window_are_merged_by_rolling_back() {
         // The same drive with every GNSS fix held back by 0.2 s (its timestamp stays the time
         // of validity): a fresh estimator fed in arrival order.
         let mut est = Estimator::new(FusionConfig {
-            datum_lat_deg: Some(30.6187),
-            datum_lon_deg: Some(-96.3365),
-            datum_alt_m: Some(100.0),
+            datum: DatumSection::at([30.6187, -96.3365, 100.0]),
             ..cfg
         });
         let mut held = 0;
@@ -495,16 +492,16 @@ fn late_measurements_within_the_window_are_merged_by_rolling_back() {
             while queue.front().is_some_and(|(due, _)| *due <= t) {
                 est.push(&queue.pop_front().unwrap().1);
             }
-            last = est.pose_at(T0_NS + (t * 1e9).round() as u64);
+            last = est.pose_at(Nanos(T0_NS + (t * 1e9).round() as u64));
         }
         // Deliver what is still held back, so both runs saw the same inputs.
         while let Some((_, i)) = queue.pop_front() {
             est.push(&i);
-            last = est.pose_at(T0_NS + 60_000_000_000);
+            last = est.pose_at(Nanos(T0_NS + 60_000_000_000));
         }
         let (p, q) = (
             last.unwrap(),
-            in_order.est.pose_at(T0_NS + 60_000_000_000).unwrap(),
+            in_order.est.pose_at(Nanos(T0_NS + 60_000_000_000)).unwrap(),
         );
         let d =
             (p.position_enu[0] - q.position_enu[0]).hypot(p.position_enu[1] - q.position_enu[1]);
@@ -525,15 +522,13 @@ fn normalised_innovations_are_consistent_with_white_gnss_noise() {
             gnss_sigma: 1.2,
             ..without_gnss_jumps()
         };
-        let cfg = FusionConfig {
-            gnss_pos_sigma_floor: 0.5,
-            ..raw(dims)
-        };
+        let mut cfg = raw(dims);
+        cfg.gnss.pos_sigma_floor = 0.5;
         let r = run(Scenario::campus_loop(), 120.0, cfg, sensors, |_, i| Some(i));
-        let nis = r.est.stats().gnss_pos.nis_mean();
+        let nis = r.est.stats().aids[Aid::GnssPosition].nis_mean();
         eprintln!(
             "{dims}D GNSS position NIS mean {nis:.2} (dim {})",
-            r.est.stats().gnss_pos.dim
+            r.est.stats().aids[Aid::GnssPosition].dim
         );
         assert!((1.0..3.5).contains(&nis), "NIS {nis}");
     }
@@ -726,11 +721,14 @@ fn transport_jitter_and_a_sensor_reboot_leave_the_pose_alone() {
         }
     };
     for dims in DIMENSIONS {
-        let cfg = |sensor_clock| FusionConfig {
-            dimensions: Dimensions::from_number(dims).unwrap(),
-            mode: ModeSetting::Ins,
-            sensor_clock,
-            ..Default::default()
+        let cfg = |sensor_clock| {
+            let mut c = FusionConfig {
+                dimensions: Dimensions::from_number(dims).unwrap(),
+                mode: ModeSetting::Ins,
+                ..Default::default()
+            };
+            c.timing.sensor_clock = sensor_clock;
+            c
         };
         let realistic = SensorConfig::realistic;
         let clean_run = run(open_sky(), 120.0, cfg(true), realistic(), |_, i| Some(i));

@@ -24,16 +24,18 @@ mod ins;
 pub mod layout;
 mod pose;
 mod text;
+pub mod time;
 mod vehicle;
 
 pub use gnss::{GnssFix, GnssFixType, gnss_valid};
 pub use header::{Header, Message, now_monotonic_ns, now_realtime_ns};
 pub use health::{Health, HealthState, MAX_METRICS, Metric};
 pub use imu::{ImuSample, imu_valid};
-pub use input::Input;
+pub use input::{Input, PerSource, Source};
 pub use ins::{InsMode, InsSolution, ins_flags, ins_valid};
 pub use pose::{Pose, PoseMode, pose_flags, pose_inputs};
 pub use text::{text_from_bytes, text_to_bytes};
+pub use time::Nanos;
 pub use vehicle::{Gear, VehicleState, vehicle_flags, vehicle_signal};
 
 #[cfg(test)]

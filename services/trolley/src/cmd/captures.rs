@@ -348,12 +348,19 @@ impl Ordered<'_> {
             Order::Replay(cfg) => {
                 // Ordered by the sensor instant (the estimator places the VN-300's messages
                 // there when it takes them, with the same clock over the same messages).
-                let placed = self.clock.place(cfg.sensor_clock, &input);
+                let placed = self.clock.place(cfg.timing.sensor_clock, &input);
                 let (a, b) = cfg.split(&input);
                 let (pa, pb) = cfg.split(&placed);
                 let parts = std::iter::once((a, pa)).chain(b.zip(pb));
                 for (part, (i, p)) in parts.enumerate() {
-                    let key = (cfg.validity_time(&p), prio, host, k as u8, seq, part as u8);
+                    let key = (
+                        cfg.validity_time(&p).ns(),
+                        prio,
+                        host,
+                        k as u8,
+                        seq,
+                        part as u8,
+                    );
                     self.reorder.push(key, i);
                 }
             }

@@ -8,6 +8,7 @@ pub mod bench;
 pub mod calibrate;
 pub mod captures;
 pub mod checks;
+pub mod config;
 pub mod demo;
 pub mod echo;
 pub mod export;

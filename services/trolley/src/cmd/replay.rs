@@ -11,7 +11,7 @@ use std::io::BufReader;
 use std::path::{Path, PathBuf};
 use trolley_bus::process::usage;
 use trolley_capture::{CutLastLine, Fault, LineError, LineReader, Skipped};
-use trolley_fusion::{Estimator, FusionConfig, Input};
+use trolley_fusion::{Estimator, FusionConfig, Input, Nanos};
 use trolley_ingest::record::Event;
 use trolley_msgs::{Pose, PoseMode, pose_flags};
 use trolley_pacmod_proto::vehicle::VehicleConfig;
@@ -120,12 +120,12 @@ pub fn replay_poses(
     let mut last: Option<u64> = None;
     let mut pushed = 0;
     for i in inputs {
-        let t = est.validity_time(&i);
+        let t = est.validity_time(&i).ns();
         if last.is_some_and(|l| t > l.saturating_add(GAP_NS)) {
             next = Some((t / STEP_NS + 1) * STEP_NS);
         } else if let Some(mut n) = next {
             while n <= t {
-                if let Some(p) = est.pose_at(n) {
+                if let Some(p) = est.pose_at(Nanos(n)) {
                     pose(n, &p)?;
                 }
                 n += STEP_NS;
@@ -192,7 +192,7 @@ pub fn replay_record_rows(
         events += 1;
         match ev {
             Event::Publish { mono_ns, real_ns } => {
-                if let Some(p) = est.publication(mono_ns, real_ns) {
+                if let Some(p) = est.publication(Nanos(mono_ns), Nanos(real_ns)) {
                     row(&pose_row(p.header.host_real_ns as f64 * 1e-9, &p))?;
                 }
             }

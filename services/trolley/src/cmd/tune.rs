@@ -35,7 +35,7 @@ fn json(t: &Tuned) -> serde_json::Value {
     let keys: serde_json::Map<String, serde_json::Value> = t
         .keys
         .iter()
-        .map(|(k, v)| (k.to_string(), serde_json::json!(v)))
+        .map(|k| (k.name.to_string(), serde_json::json!(k.value)))
         .collect();
     let nis: serde_json::Map<String, serde_json::Value> = t
         .after

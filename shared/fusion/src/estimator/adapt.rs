@@ -7,7 +7,8 @@
 //! tracker (Robbins–Monro): up a little after an innovation above the median, down a little
 //! after one below — never below 1 (the configured σ is the floor), at most [`NoiseScale::MAX`].
 
-use crate::ekf::UpdateOutcome;
+use crate::chi2;
+use crate::kalman::UpdateOutcome;
 
 /// How far the INS's error may range now, from its own position σ (PosU). In open sky a
 /// VN-300's PosU sits near a floor of its own; in and after a GNSS outage (an underpass, trees)
@@ -73,21 +74,12 @@ impl NoiseScale {
     /// raises the factor, below lowers it.
     pub fn observe(&mut self, out: UpdateOutcome, dim: usize) {
         let above = match out {
-            UpdateOutcome::Applied(d2) => d2 > chi2_median(dim),
+            UpdateOutcome::Applied(d2) => d2 > chi2::median(dim),
             UpdateOutcome::Rejected(_) => true,
             UpdateOutcome::Singular => return,
         };
         let step = if above { Self::STEP } else { -Self::STEP };
         self.log_factor = (self.log_factor + step).clamp(0.0, Self::MAX.ln());
-    }
-}
-
-/// The median of χ² with `dim` degrees of freedom (1–3).
-fn chi2_median(dim: usize) -> f64 {
-    match dim {
-        1 => 0.454_936,
-        2 => 1.386_294,
-        _ => 2.365_974,
     }
 }
 

@@ -1,17 +1,20 @@
-//! The filter behind the estimator, chosen once (`dimensions`): [`Filter::Planar`] (the 8-state
-//! EKF of [`crate::ekf`], measurement models in [`crate::planar`]) or [`Filter::Spatial`] (the
-//! 17-state strapdown filter of [`crate::strapdown`]). The estimator's handlers decide *when*
-//! a measurement is applied; the methods here apply it to whichever filter runs
-//! (`planar_updates`, `spatial_updates`).
+//! The filter behind the estimator: one interface, [`FilterModel`] — predict, each measurement
+//! update, the resets, the pose out — implemented by the planar EKF (`planar_updates`, over
+//! [`crate::planar`]) and the 3D strapdown filter (`spatial_updates`, over
+//! [`crate::strapdown`]). The estimator's handlers decide *when* a measurement is applied and
+//! count what it did; the models say *how*. A measurement a model has no state for returns
+//! [`Fusion::Unsupported`]: a visible choice in its implementation, not a missing arm.
+//!
+//! [`Filter`], chosen once by `dimensions`, holds either filter inline and hands it out as a
+//! `dyn FilterModel` in one place.
 
-use super::stats::{Stats, UpdateStats, record};
-use super::{planar_updates as p2, spatial_updates as p3};
-use crate::config::FusionConfig;
-use crate::ekf::{Ekf, IE, IN, Kalman, Limits, ProcessNoise, UpdateOutcome};
-use crate::strapdown::{INS_ERR, ImuNoise, Strapdown};
-use nalgebra::{SMatrix, SVector};
+use super::params::Ctx;
+use crate::kalman::{Kalman, Likelihood, Update};
+use crate::planar::Ekf;
+use crate::state::{Block, Layout};
+use crate::strapdown::Strapdown;
 use trolley_geo::Datum;
-use trolley_msgs::{InsSolution, Pose, VehicleState, pose_flags};
+use trolley_msgs::{InsSolution, Pose};
 
 /// Where an absolute position comes from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -32,60 +35,35 @@ pub(crate) enum Kind {
     Spatial,
 }
 
-/// The running filter. Stored inline (one per core; boxing the 3D filter would add a heap
-/// allocation to every roll-back snapshot).
-#[derive(Debug, Clone, PartialEq)]
-#[allow(clippy::large_enum_variant)]
-pub(crate) enum Filter {
-    /// Planar EKF over `[e, n, θ, v, ω, b_g, s, δ₀]`.
-    Planar(Ekf),
-    /// Strapdown EKF over `[p, v, φ, θ, ψ, b_a, b_g, s, δ₀]`.
-    Spatial(Strapdown),
+impl Kind {
+    /// What the filter does with the IMU.
+    pub fn imu_use(self) -> ImuUse {
+        match self {
+            Kind::Planar => ImuUse::GyroUpdate,
+            Kind::Spatial => ImuUse::Control,
+        }
+    }
 }
 
-/// Process noise of both models and the covariance limits.
+/// What a filter does with the IMU's samples.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum ImuUse {
+    /// The gyro's z rate is a measurement of the yaw rate (the planar filter).
+    GyroUpdate,
+    /// The sample (specific force and rate) is the control input of the prediction (3D).
+    Control,
+}
+
+/// What a filter did with a measurement it was offered.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub(crate) struct Noise {
-    /// Planar model.
-    pub planar: ProcessNoise,
-    /// Strapdown model.
-    pub spatial: ImuNoise,
-    /// Covariance bounds.
-    pub lim: Limits,
-}
-
-/// What an update needs to know besides the filter.
-#[derive(Debug, Clone, Copy)]
-pub(crate) struct Ctx<'a> {
-    /// The configuration.
-    pub cfg: &'a FusionConfig,
-    /// Process noise and limits.
-    pub noise: &'a Noise,
-    /// χ² gates by measurement dimension (index 1–3).
-    pub gates: &'a [f64; 4],
-    /// The newest IMU sample when fresh: (specific force at the reference point, rate), body
-    /// FLU, m/s² and rad/s (the strapdown filter's control input).
-    pub imu: Option<([f64; 3], [f64; 3])>,
-    /// The stationary detector's verdict.
-    pub stationary: bool,
-    /// The INS error's σ per axis now (the configured one, or more while the INS says its
-    /// error is larger), m.
-    pub ins_error_sigma: f64,
-}
-
-impl Ctx<'_> {
-    /// The gate of an `dim`-dimensional measurement.
-    pub fn gate(&self, dim: usize) -> f64 {
-        self.gates[dim.min(3)]
-    }
-
-    /// Variance of the bicycle yaw rate (rad²/s²) at forward speed `v` (m/s) and road-wheel
-    /// angle `d` (rad, offset removed): the model's own σ plus the road-wheel σ through
-    /// ∂(v/L·tan d)/∂d.
-    pub fn bicycle_variance(&self, v: f64, d: f64) -> f64 {
-        let sd = v.abs() / self.cfg.wheelbase_m * self.cfg.road_wheel_sigma / d.cos().powi(2);
-        self.cfg.bicycle_yaw_rate_sigma.powi(2) + sd * sd
-    }
+pub(crate) enum Fusion {
+    /// Updated (or gated out, or singular): what the update saw.
+    Done(Update),
+    /// The model has no state this measurement constrains (the planar filter and the
+    /// non-holonomic constraint, which is about lateral and vertical speed).
+    Unsupported,
+    /// The model needs a fresh IMU sample for this measurement and has none.
+    NeedsImu,
 }
 
 /// Where a filter starts: a fix, the heading, and (3D) the tilt when known.
@@ -127,12 +105,189 @@ impl Start {
     }
 }
 
+/// What both filters' Kalman cores offer the common code.
+pub(crate) trait KalmanOps {
+    /// State and covariance finite.
+    fn is_finite(&self) -> bool;
+    /// The innovations' log-likelihood so far.
+    fn likelihood(&self) -> Likelihood;
+    /// Freezes (or releases) `block` against updates.
+    fn freeze(&mut self, block: Block, on: bool);
+    /// Sets `block` to `value` with σ `sigma`, uncorrelated with the rest.
+    fn reset_to(&mut self, block: Block, value: f64, sigma: f64);
+    /// State `i` and its σ.
+    fn estimate(&self, i: usize) -> (f64, f64);
+}
+
+impl<const S: usize> KalmanOps for Kalman<S> {
+    fn is_finite(&self) -> bool {
+        Kalman::is_finite(self)
+    }
+
+    fn likelihood(&self) -> Likelihood {
+        self.likelihood
+    }
+
+    fn freeze(&mut self, block: Block, on: bool) {
+        Kalman::freeze(self, block, on);
+    }
+
+    fn reset_to(&mut self, block: Block, value: f64, sigma: f64) {
+        for i in block.range() {
+            self.x[i] = value;
+        }
+        self.reset(&[(block, sigma)]);
+    }
+
+    fn estimate(&self, i: usize) -> (f64, f64) {
+        Kalman::estimate(self, i)
+    }
+}
+
+/// A filter model: what the estimator asks of the planar and the 3D filter alike. Units SI;
+/// positions and velocities ENU, arms body FLU from the reference point (the rear axle).
+pub(crate) trait FilterModel {
+    /// A filter started at `start`.
+    fn start(start: &Start) -> Self
+    where
+        Self: Sized;
+
+    /// Its state's layout.
+    fn layout(&self) -> &'static Layout;
+
+    /// Its Kalman core.
+    fn kalman(&self) -> &dyn KalmanOps;
+
+    /// Its Kalman core, to change.
+    fn kalman_mut(&mut self) -> &mut dyn KalmanOps;
+
+    /// Dimensions of a position fix (2: horizontal only).
+    fn position_dims(&self) -> usize;
+
+    /// Pose flags of this filter ([`trolley_msgs::pose_flags::THREE_D`] for the 3D filter).
+    fn pose_flags(&self) -> u32;
+
+    /// Predicts over `dt` s (the 3D filter with `ctx.imu` as control input).
+    fn predict(&mut self, dt: f64, ctx: &Ctx<'_>);
+
+    /// The gyro's z rate (rad/s, calibrated) against the yaw rate.
+    fn gyro(&mut self, ctx: &Ctx<'_>, gyro_z: f64) -> Fusion;
+
+    /// The reported wheel speed (m/s) against scale × forward speed.
+    fn wheel_speed(&mut self, ctx: &Ctx<'_>, speed: f64) -> Fusion;
+
+    /// No lateral or vertical speed of the reference point (while moving).
+    fn nhc(&mut self, ctx: &Ctx<'_>) -> Fusion;
+
+    /// The bicycle model's yaw rate v/L·tan(δ − δ₀) for the road-wheel angle `delta` (rad).
+    fn bicycle(&mut self, ctx: &Ctx<'_>, delta: f64) -> Fusion;
+
+    /// Forward speed of the reference point, m/s (signed).
+    fn forward_speed(&self) -> f64;
+
+    /// Position of the point at `arm` measured by `fix` at `z` (ENU, white σ `sigma`, m); the
+    /// planar filter uses the horizontal parts.
+    fn position(
+        &mut self,
+        ctx: &Ctx<'_>,
+        fix: Fix,
+        z: [f64; 3],
+        sigma: [f64; 3],
+        arm: [f64; 3],
+    ) -> Fusion;
+
+    /// An INS fix at standstill, where the pose is held: it corrects only the INS's error
+    /// states (what the INS reports moving while the cart stands is the INS's error).
+    fn ins_error_at_rest(
+        &mut self,
+        ctx: &Ctx<'_>,
+        z: [f64; 3],
+        sigma: [f64; 3],
+        arm: [f64; 3],
+    ) -> Fusion;
+
+    /// The velocity (ENU, m/s, σ `sigma` per axis) of the point at `arm`; the vertical part
+    /// with `vertical` where the filter has one.
+    fn velocity(
+        &mut self,
+        ctx: &Ctx<'_>,
+        vel: [f64; 3],
+        sigma: f64,
+        arm: [f64; 3],
+        vertical: bool,
+    ) -> Fusion;
+
+    /// The INS attitude (its yaw with σ `yaw_sigma`, and roll and pitch where the filter has
+    /// them).
+    fn ins_attitude(&mut self, ctx: &Ctx<'_>, m: &InsSolution, yaw_sigma: f64) -> Fusion;
+
+    /// A yaw measurement (dual-antenna compass), rad, variance `r`.
+    fn compass(&mut self, ctx: &Ctx<'_>, yaw: f64, r: f64) -> Fusion;
+
+    /// At standstill: zero velocity.
+    fn zupt(&mut self, ctx: &Ctx<'_>) -> Fusion;
+
+    /// At standstill: zero angular rate.
+    fn zaru(&mut self, ctx: &Ctx<'_>) -> Fusion;
+
+    /// Puts the position on the fix `z` of the point at `arm`, with twice its σ.
+    fn reanchor(&mut self, z: [f64; 3], sigma: [f64; 3], arm: [f64; 3]);
+
+    /// The gyro bias the filter applies to the IMU's rate, rad/s (zero for the planar filter,
+    /// whose gyro bias is a measurement offset).
+    fn imu_gyro_bias(&self) -> [f64; 3];
+
+    /// The pose `dt` s ahead of the filter's time (predicted on a copy), at the configured
+    /// output point; flags, times and sequence numbers are the estimator's.
+    fn pose(&self, ctx: &Ctx<'_>, dt: f64, datum: &Datum) -> Pose;
+
+    /// Freezes (or releases) the position against updates (standstill).
+    fn freeze_position(&mut self, on: bool) {
+        let b = self.layout().position;
+        self.kalman_mut().freeze(b, on);
+    }
+
+    /// The INS is back after a gap: its error is unknown again, zero with σ `sigma` per axis
+    /// (m), uncorrelated with the rest.
+    fn restart_ins_error(&mut self, sigma: f64) {
+        let b = self.layout().ins_error;
+        self.kalman_mut().reset_to(b, 0.0, sigma);
+    }
+}
+
+/// The running filter. Stored inline (one per core; boxing the 3D filter would add a heap
+/// allocation to every roll-back snapshot).
+#[derive(Debug, Clone, PartialEq)]
+#[allow(clippy::large_enum_variant)]
+pub(crate) enum Filter {
+    /// The planar EKF ([`crate::planar::state`]).
+    Planar(Ekf),
+    /// The strapdown EKF ([`crate::strapdown::state`]).
+    Spatial(Strapdown),
+}
+
 impl Filter {
     /// A filter of `kind` started at `start`.
     pub fn start(kind: Kind, start: &Start) -> Filter {
         match kind {
-            Kind::Planar => Filter::Planar(p2::start(start)),
-            Kind::Spatial => Filter::Spatial(p3::start(start)),
+            Kind::Planar => Filter::Planar(Ekf::start(start)),
+            Kind::Spatial => Filter::Spatial(Strapdown::start(start)),
+        }
+    }
+
+    /// The filter as its model.
+    pub fn model(&self) -> &dyn FilterModel {
+        match self {
+            Filter::Planar(k) => k,
+            Filter::Spatial(k) => k,
+        }
+    }
+
+    /// The filter as its model, to update.
+    pub fn model_mut(&mut self) -> &mut dyn FilterModel {
+        match self {
+            Filter::Planar(k) => k,
+            Filter::Spatial(k) => k,
         }
     }
 
@@ -150,309 +305,5 @@ impl Filter {
             Filter::Planar(_) => None,
             Filter::Spatial(k) => Some(k),
         }
-    }
-
-    /// Pose flags of this filter ([`pose_flags::THREE_D`] for the 3D filter).
-    pub fn pose_flags(&self) -> u32 {
-        match self {
-            Filter::Planar(_) => 0,
-            Filter::Spatial(_) => pose_flags::THREE_D,
-        }
-    }
-
-    /// Dimensions of a position fix in this filter (2: horizontal only).
-    pub fn position_dims(&self) -> usize {
-        match self {
-            Filter::Planar(_) => 2,
-            Filter::Spatial(_) => 3,
-        }
-    }
-
-    /// State and covariance finite.
-    pub fn is_finite(&self) -> bool {
-        match self {
-            Filter::Planar(k) => k.is_finite(),
-            Filter::Spatial(k) => k.is_finite(),
-        }
-    }
-
-    /// Freezes (or releases) the position against updates (standstill).
-    pub fn freeze_position(&mut self, on: bool) {
-        match self {
-            Filter::Planar(k) => k.freeze_position(on),
-            Filter::Spatial(k) => k.freeze_position(on),
-        }
-    }
-
-    /// Predicts over `dt` s (the strapdown filter with `ctx.imu` as control input).
-    pub fn predict(&mut self, dt: f64, ctx: &Ctx<'_>) {
-        match self {
-            Filter::Planar(k) => {
-                let mut q = ctx.noise.planar;
-                q.ins_error.sigma = ctx.ins_error_sigma;
-                k.predict(dt, &q, &ctx.noise.lim);
-            }
-            Filter::Spatial(k) => {
-                let u = p3::control(k, ctx);
-                let mut q = ctx.noise.spatial;
-                q.ins_error.sigma = ctx.ins_error_sigma;
-                k.predict(dt, &u, &q, &ctx.noise.lim);
-            }
-        }
-    }
-
-    /// The gyro's z rate (rad/s, calibrated): an update of the planar filter; the strapdown
-    /// filter takes the IMU as its control input instead.
-    pub fn gyro(&mut self, ctx: &Ctx<'_>, stats: &mut Stats, gyro_z: f64) {
-        if let Filter::Planar(k) = self {
-            p2::gyro(k, ctx, stats, gyro_z);
-        }
-    }
-
-    /// The gyro bias the strapdown filter estimates (zero for the planar filter), rad/s.
-    pub fn imu_gyro_bias(&self) -> [f64; 3] {
-        match self {
-            Filter::Planar(_) => [0.0; 3],
-            Filter::Spatial(k) => p3::gyro_bias(k),
-        }
-    }
-
-    /// A vehicle report: wheel speed (`speed_ok`) and the bicycle constraint (`steering_ok`).
-    pub fn vehicle(
-        &mut self,
-        ctx: &Ctx<'_>,
-        stats: &mut Stats,
-        m: &VehicleState,
-        speed_ok: bool,
-        steering_ok: bool,
-    ) {
-        match self {
-            Filter::Planar(k) => p2::vehicle(k, ctx, stats, m, speed_ok, steering_ok),
-            Filter::Spatial(k) => p3::vehicle(k, ctx, stats, m, speed_ok, steering_ok),
-        }
-    }
-
-    /// Position update of the point at `arm` (body, m) measured by `fix` at `z` (ENU, m, white
-    /// σ `sigma`); the planar filter uses the horizontal parts.
-    pub fn position(
-        &mut self,
-        ctx: &Ctx<'_>,
-        fix: Fix,
-        z: [f64; 3],
-        sigma: [f64; 3],
-        arm: [f64; 3],
-    ) -> UpdateOutcome {
-        match self {
-            Filter::Planar(k) => p2::position(k, ctx, fix, z, sigma, arm),
-            Filter::Spatial(k) => p3::position(k, ctx, fix, z, sigma, arm),
-        }
-    }
-
-    /// An INS fix at standstill, where the pose is held: it corrects only the INS's error
-    /// states (what the INS reports moving while the cart stands is the INS's error).
-    pub fn ins_error_at_rest(
-        &mut self,
-        ctx: &Ctx<'_>,
-        z: [f64; 3],
-        sigma: [f64; 3],
-        arm: [f64; 3],
-    ) -> UpdateOutcome {
-        match self {
-            Filter::Planar(k) => p2::ins_error_at_rest(k, ctx, z, sigma, arm),
-            Filter::Spatial(k) => p3::ins_error_at_rest(k, ctx, z, sigma, arm),
-        }
-    }
-
-    /// The innovations' log-likelihood so far.
-    pub fn likelihood(&self) -> crate::ekf::Likelihood {
-        match self {
-            Filter::Planar(k) => k.likelihood,
-            Filter::Spatial(k) => k.likelihood,
-        }
-    }
-
-    /// The INS is back after a gap: its error is unknown again, zero with σ `sigma` per axis
-    /// (m), uncorrelated with the rest.
-    pub fn restart_ins_error(&mut self, sigma: f64) {
-        match self {
-            Filter::Planar(k) => {
-                k.x[IE] = 0.0;
-                k.x[IN] = 0.0;
-                reset_states(k, &[(IE, sigma), (IN, sigma)]);
-            }
-            Filter::Spatial(k) => {
-                let e = INS_ERR;
-                for i in e..e + 3 {
-                    k.x[i] = 0.0;
-                }
-                reset_states(k, &[(e, sigma), (e + 1, sigma), (e + 2, sigma)]);
-            }
-        }
-    }
-
-    /// Puts the position on the fix `z` of the point at `arm`, with twice its σ; after an INS
-    /// fix, the INS error starts again from zero with its σ `ins_error_sigma`.
-    pub fn reanchor(
-        &mut self,
-        fix: Fix,
-        z: [f64; 3],
-        sigma: [f64; 3],
-        arm: [f64; 3],
-        ins_error_sigma: f64,
-    ) {
-        match self {
-            Filter::Planar(k) => p2::reanchor(k, z, sigma, arm),
-            Filter::Spatial(k) => p3::reanchor(k, z, sigma, arm),
-        }
-        if fix == Fix::Ins {
-            self.restart_ins_error(ins_error_sigma);
-        }
-    }
-
-    /// GNSS velocity (ENU, m/s, σ `sigma` per axis) of the antenna at `arm` (the vertical
-    /// part with `gnss_velocity_up`).
-    pub fn gnss_velocity(
-        &mut self,
-        ctx: &Ctx<'_>,
-        stats: &mut Stats,
-        vel: [f64; 3],
-        sigma: f64,
-        arm: [f64; 3],
-    ) {
-        let up = ctx.cfg.gnss_velocity_up;
-        self.velocity(ctx, &mut stats.gnss_vel, (vel, sigma), arm, up);
-    }
-
-    /// The INS's velocity (ENU, m/s, σ `sigma` per axis) of its point at `arm`.
-    pub fn ins_velocity(
-        &mut self,
-        ctx: &Ctx<'_>,
-        stats: &mut Stats,
-        vel: [f64; 3],
-        sigma: f64,
-        arm: [f64; 3],
-    ) {
-        self.velocity(ctx, &mut stats.ins_vel, (vel, sigma), arm, true);
-    }
-
-    /// A velocity (ENU, m/s, with its σ per axis) of the point at `arm`, counted in `stats`;
-    /// the 3D filter uses the vertical part with `up`.
-    fn velocity(
-        &mut self,
-        ctx: &Ctx<'_>,
-        stats: &mut UpdateStats,
-        (vel, sigma): ([f64; 3], f64),
-        arm: [f64; 3],
-        up: bool,
-    ) {
-        match self {
-            Filter::Planar(k) => p2::velocity(k, ctx, stats, vel, sigma, arm),
-            Filter::Spatial(k) => p3::velocity(k, ctx, stats, vel, sigma, arm, up),
-        }
-    }
-
-    /// The INS attitude after an applied INS position: its yaw (planar, σ `yaw_sigma`
-    /// inflated), or roll, pitch and yaw (3D).
-    pub fn ins_attitude(
-        &mut self,
-        ctx: &Ctx<'_>,
-        stats: &mut Stats,
-        m: &InsSolution,
-        yaw_sigma: f64,
-    ) {
-        match self {
-            Filter::Planar(k) => {
-                let r = (yaw_sigma * ctx.cfg.ins_inflation).powi(2);
-                p2::yaw(k, ctx, stats, m.ypr[0], r);
-            }
-            Filter::Spatial(k) => p3::attitude(k, ctx, stats, m),
-        }
-    }
-
-    /// A yaw measurement (dual-antenna compass), rad, variance `r`.
-    pub fn compass(&mut self, ctx: &Ctx<'_>, stats: &mut Stats, yaw: f64, r: f64) {
-        match self {
-            Filter::Planar(k) => p2::yaw(k, ctx, stats, yaw, r),
-            Filter::Spatial(k) => p3::yaw(k, ctx, stats, yaw, r),
-        }
-    }
-
-    /// At standstill: zero velocity and zero rate.
-    pub fn zero_motion(&mut self, ctx: &Ctx<'_>, stats: &mut Stats) {
-        match self {
-            Filter::Planar(k) => p2::zero_motion(k, ctx, stats),
-            Filter::Spatial(k) => p3::zero_motion(k, ctx, stats),
-        }
-    }
-
-    /// The pose `dt` s ahead of the filter's time (predicted on a copy), at the configured
-    /// output point; flags, times and sequence numbers are the estimator's (`mark`).
-    pub fn pose(&self, ctx: &Ctx<'_>, dt: f64, datum: &Datum) -> Pose {
-        match self {
-            Filter::Planar(k) => p2::pose(k, ctx, dt, datum),
-            Filter::Spatial(k) => p3::pose(k, ctx, dt, datum),
-        }
-    }
-}
-
-/// One measurement for [`gated`]: value, prediction, Jacobian, noise, angle rows.
-pub(crate) struct Measurement<'a, const S: usize, const M: usize> {
-    pub z: SVector<f64, M>,
-    pub h: SVector<f64, M>,
-    pub hm: SMatrix<f64, M, S>,
-    pub r: SMatrix<f64, M, M>,
-    pub angles: &'a [usize],
-}
-
-impl<const S: usize, const M: usize> Measurement<'static, S, M> {
-    /// A measurement whose `M` components are independent with variance `r`.
-    pub fn isotropic(
-        z: SVector<f64, M>,
-        h: SVector<f64, M>,
-        hm: SMatrix<f64, M, S>,
-        r: f64,
-    ) -> Self {
-        Measurement {
-            z,
-            h,
-            hm,
-            r: SMatrix::identity() * r,
-            angles: &[],
-        }
-    }
-}
-
-impl<const S: usize> Measurement<'static, S, 1> {
-    /// A scalar measurement `z` of prediction `h`, variance `r`.
-    pub fn scalar(z: f64, h: f64, hm: SMatrix<f64, 1, S>, r: f64) -> Self {
-        Measurement::isotropic(SVector::from([z]), SVector::from([h]), hm, r)
-    }
-}
-
-/// The gated update of either filter, counted in `stats`.
-pub(crate) fn gated<const S: usize, const M: usize>(
-    kf: &mut Kalman<S>,
-    stats: &mut UpdateStats,
-    m: Measurement<'_, S, M>,
-    gate: f64,
-    lim: &Limits,
-) -> UpdateOutcome {
-    let before = kf.likelihood.log_sum;
-    let out = kf.update(m.z, m.h, m.hm, m.r, m.angles, gate, lim);
-    record(stats, out, M);
-    stats.log_likelihood += kf.likelihood.log_sum - before;
-    out
-}
-
-/// Sets states `(index, σ)` to σ² with no correlation (re-anchoring).
-pub(crate) fn reset_states<const S: usize>(kf: &mut Kalman<S>, states: &[(usize, f64)]) {
-    for &(i, _) in states {
-        for j in 0..S {
-            kf.p[(i, j)] = 0.0;
-            kf.p[(j, i)] = 0.0;
-        }
-    }
-    for &(i, sigma) in states {
-        kf.p[(i, i)] = sigma * sigma;
     }
 }

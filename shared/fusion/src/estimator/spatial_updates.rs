@@ -1,20 +1,49 @@
-//! The 3D filter's side of each estimator update ([`super::filter::Filter::Spatial`]): the IMU as
-//! control input, 3D position/velocity/attitude, wheel speed with the non-holonomic constraint,
-//! the bicycle yaw rate against the gyro, ZUPT/ZARU, the start, and the 3D pose.
+//! The 3D filter as a [`FilterModel`]: the IMU as control input, 3D position, velocity and
+//! attitude, wheel speed with the non-holonomic constraint, the bicycle yaw rate against the
+//! gyro, ZUPT/ZARU, the start, and the 3D pose.
 
-use super::filter::{Ctx, Fix, Measurement, Start, gated, reset_states};
-use super::stats::{Stats, UpdateStats};
-use crate::ekf::UpdateOutcome;
-use crate::strapdown::{
-    self as sd, ATT, BA, BG, Control, DO, NS, POS, SC, State3, Strapdown, VEL, YAW, rotation,
+use super::filter::{FilterModel, Fix, Fusion, KalmanOps, Start};
+use super::params::Ctx;
+use crate::kalman::{Measurement, Update};
+use crate::state::Layout;
+use crate::strapdown::state::{
+    self, ACCEL_BIAS, ATTITUDE, GYRO_BIAS, INS_ERROR, NS, POSITION, STEER_OFFSET, VELOCITY,
+    WHEEL_SCALE, YAW,
 };
+use crate::strapdown::{self as sd, Control, State3, Strapdown, rotation};
 use nalgebra::{SMatrix, SVector, Vector3};
 use trolley_geo::Datum;
-use trolley_msgs::{InsSolution, Pose, VehicleState, ins_valid};
+use trolley_msgs::{InsSolution, Pose, ins_valid, pose_flags};
+
+/// The initial σ of the states a start does not measure.
+mod initial {
+    /// Velocity's variance per axis, m²/s².
+    pub const VELOCITY_VARIANCE: f64 = 0.5;
+    /// Accelerometer bias, m/s².
+    pub const ACCEL_BIAS: f64 = 0.1;
+    /// Gyro bias, rad/s.
+    pub const GYRO_BIAS: f64 = 0.01;
+    /// Wheel-speed scale.
+    pub const WHEEL_SCALE: f64 = 0.05;
+    /// Road-wheel angle offset, rad.
+    pub const STEER_OFFSET: f64 = 0.02;
+    /// Roll and pitch: given by the INS, levelled from the specific force, or neither, rad.
+    pub const TILT: [f64; 3] = [0.01, 0.03, 0.1];
+}
+
+/// The INS attitude's σ when it reports none (roll, pitch, yaw), and the floors of roll and
+/// pitch (the yaw's is `estimator.ins.yaw_sigma_floor`), rad.
+const ATTITUDE_SIGMA_DEFAULT_DEG: [f64; 3] = [0.5, 0.5, 2.0];
+const TILT_SIGMA_FLOOR_DEG: f64 = 0.05;
+
+/// The gated update of `m`.
+fn gated<const M: usize>(k: &mut Strapdown, ctx: &Ctx<'_>, m: Measurement<'_, NS, M>) -> Fusion {
+    Fusion::Done(k.fuse(m, ctx.gate(M), &ctx.noise.lim))
+}
 
 /// The control input of a prediction: the fresh IMU sample (held), or without one constant
 /// velocity; position and attitude held at standstill.
-pub(super) fn control(k: &Strapdown, ctx: &Ctx<'_>) -> Control {
+fn control(k: &Strapdown, ctx: &Ctx<'_>) -> Control {
     match ctx.imu {
         Some((accel, gyro)) => Control {
             accel,
@@ -25,138 +54,302 @@ pub(super) fn control(k: &Strapdown, ctx: &Ctx<'_>) -> Control {
     }
 }
 
-/// The gyro bias estimate, rad/s (body FLU).
-pub(super) fn gyro_bias(k: &Strapdown) -> [f64; 3] {
-    [k.x[BG], k.x[BG + 1], k.x[BG + 2]]
-}
-
-/// Starts the 3D filter: position from the fix, yaw from the heading, roll and pitch from
-/// `start.tilt` or, without one, from the newest specific force (the cart is nearly
-/// unaccelerated when the first fix arrives), velocity along the body axis at the wheel speed.
-pub(super) fn start(start: &Start) -> Strapdown {
-    let Start {
-        pos,
-        pos_sigma,
-        arm,
-        heading,
-        heading_sigma,
-        tilt,
-        speed,
-        force,
-        ins_error_sigma,
-    } = *start;
-    let (roll, pitch, tilt_sigma) = match (tilt, force) {
-        (Some((r, p)), _) => (r, p, 0.01),
-        (None, Some(f)) => {
-            let (r, p) = sd::level(f);
-            (r, p, 0.03)
+impl FilterModel for Strapdown {
+    /// Position from the fix, yaw from the heading, roll and pitch from `start.tilt` or,
+    /// without one, from the newest specific force (the cart is nearly unaccelerated when the
+    /// first fix arrives), velocity along the body axis at the wheel speed.
+    fn start(start: &Start) -> Self {
+        let Start {
+            pos,
+            pos_sigma,
+            arm,
+            heading,
+            heading_sigma,
+            tilt,
+            speed,
+            force,
+            ins_error_sigma,
+        } = *start;
+        let [given, levelled, unknown] = initial::TILT;
+        let (roll, pitch, tilt_sigma) = match (tilt, force) {
+            (Some((r, p)), _) => (r, p, given),
+            (None, Some(f)) => {
+                let (r, p) = sd::level(f);
+                (r, p, levelled)
+            }
+            (None, None) => (0.0, 0.0, unknown),
+        };
+        let r = sd::rotation_of(roll, pitch, heading);
+        let p = Vector3::from(pos) - r * Vector3::from(arm);
+        let v = r * Vector3::new(speed, 0.0, 0.0);
+        let mut x = State3::zeros();
+        let mut var = [0.0; NS];
+        for k in 0..3 {
+            x[POSITION.at(k)] = p[k];
+            x[VELOCITY.at(k)] = v[k];
+            var[POSITION.at(k)] = pos_sigma[k] * pos_sigma[k];
+            var[VELOCITY.at(k)] = initial::VELOCITY_VARIANCE;
+            var[ACCEL_BIAS.at(k)] = initial::ACCEL_BIAS.powi(2);
+            var[GYRO_BIAS.at(k)] = initial::GYRO_BIAS.powi(2);
+            var[INS_ERROR.at(k)] = ins_error_sigma * ins_error_sigma;
         }
-        (None, None) => (0.0, 0.0, 0.1),
-    };
-    let r = sd::rotation_of(roll, pitch, heading);
-    let p = Vector3::from(pos) - r * Vector3::from(arm);
-    let v = r * Vector3::new(speed, 0.0, 0.0);
-    let mut x = State3::zeros();
-    let mut var = [0.0; NS];
-    for k in 0..3 {
-        x[POS + k] = p[k];
-        x[VEL + k] = v[k];
-        var[POS + k] = pos_sigma[k] * pos_sigma[k];
-        var[VEL + k] = 0.5;
-        var[BA + k] = 0.1f64.powi(2);
-        var[BG + k] = 0.01f64.powi(2);
-        var[sd::INS_ERR + k] = ins_error_sigma * ins_error_sigma;
+        x[ATTITUDE.at(0)] = roll;
+        x[ATTITUDE.at(1)] = pitch;
+        x[YAW] = trolley_geo::wrap(heading);
+        var[ATTITUDE.at(0)] = tilt_sigma * tilt_sigma;
+        var[ATTITUDE.at(1)] = tilt_sigma * tilt_sigma;
+        var[YAW] = heading_sigma * heading_sigma;
+        x[WHEEL_SCALE.idx] = 1.0;
+        var[WHEEL_SCALE.idx] = initial::WHEEL_SCALE.powi(2);
+        var[STEER_OFFSET.idx] = initial::STEER_OFFSET.powi(2);
+        Strapdown::new(x, var)
     }
-    x[ATT] = roll;
-    x[ATT + 1] = pitch;
-    x[YAW] = trolley_geo::wrap(heading);
-    var[ATT] = tilt_sigma * tilt_sigma;
-    var[ATT + 1] = tilt_sigma * tilt_sigma;
-    var[YAW] = heading_sigma * heading_sigma;
-    x[SC] = 1.0;
-    var[SC] = 0.05f64.powi(2);
-    var[DO] = 0.02f64.powi(2);
-    Strapdown::new(x, var)
-}
 
-/// Wheel speed, the non-holonomic constraint (while moving) and the bicycle yaw rate against
-/// the gyro: ω_z − b_gz − v/L · tan(δ_measured − δ₀) = 0.
-pub(super) fn vehicle(
-    k: &mut Strapdown,
-    ctx: &Ctx<'_>,
-    stats: &mut Stats,
-    m: &VehicleState,
-    speed_ok: bool,
-    steering_ok: bool,
-) {
-    let (cfg, lim) = (ctx.cfg, &ctx.noise.lim);
-    if speed_ok {
-        let v = m.speed_mps;
-        let sv = cfg.speed_sigma + cfg.speed_sigma_scale * v.abs();
-        let (h, hm) = sd::wheel_speed(&k.x);
+    fn layout(&self) -> &'static Layout {
+        &state::LAYOUT
+    }
+
+    fn kalman(&self) -> &dyn KalmanOps {
+        self
+    }
+
+    fn kalman_mut(&mut self) -> &mut dyn KalmanOps {
+        self
+    }
+
+    fn position_dims(&self) -> usize {
+        3
+    }
+
+    fn pose_flags(&self) -> u32 {
+        pose_flags::THREE_D
+    }
+
+    fn predict(&mut self, dt: f64, ctx: &Ctx<'_>) {
+        let u = control(self, ctx);
+        let mut q = ctx.noise.spatial;
+        q.ins_error.sigma = ctx.ins_error_sigma;
+        Strapdown::predict(self, dt, &u, &q, &ctx.noise.lim);
+    }
+
+    /// The IMU is this filter's control input ([`super::filter::ImuUse::Control`]), not a
+    /// measurement.
+    fn gyro(&mut self, _: &Ctx<'_>, _: f64) -> Fusion {
+        Fusion::Unsupported
+    }
+
+    /// Reported = scale × forward body speed.
+    fn wheel_speed(&mut self, ctx: &Ctx<'_>, v: f64) -> Fusion {
+        let m = &ctx.cfg.vehicle_model;
+        let sv = m.speed_sigma + m.speed_sigma_scale * v.abs();
+        let (h, hm) = sd::wheel_speed(&self.x);
+        gated(self, ctx, Measurement::scalar(v, h, hm, sv * sv))
+    }
+
+    /// Lateral and vertical body speed both zero.
+    fn nhc(&mut self, ctx: &Ctx<'_>) -> Fusion {
+        let (h, hm) = sd::lateral_vertical(&self.x);
+        let sigma = ctx.cfg.vehicle_model.nhc_sigma;
         gated(
-            k,
-            &mut stats.speed,
-            Measurement::scalar(v, h, hm, sv * sv),
-            ctx.gate(1),
-            lim,
-        );
-        if !ctx.stationary {
-            let (h, hm) = sd::lateral_vertical(&k.x);
-            let m = Measurement::isotropic(SVector::zeros(), h, hm, cfg.nhc_sigma.powi(2));
-            gated(k, &mut stats.nhc, m, ctx.gate(2), lim);
+            self,
+            ctx,
+            Measurement::isotropic(SVector::zeros(), h, hm, sigma.powi(2)),
+        )
+    }
+
+    /// ω_z − b_gz − v/L · tan(δ_measured − δ₀) = 0, with the fresh gyro sample (its noise
+    /// too: it is part of this pseudo-measurement).
+    fn bicycle(&mut self, ctx: &Ctx<'_>, delta: f64) -> Fusion {
+        let Some((_, gyro)) = ctx.imu else {
+            return Fusion::NeedsImu;
+        };
+        let x = self.x;
+        let forward = sd::body_velocity(&x).0[0];
+        let (h, hm) = sd::bicycle(&x, gyro[2], delta, ctx.cfg.vehicle.wheelbase_m);
+        let r = ctx.bicycle_variance(forward, delta - x[STEER_OFFSET.idx])
+            + ctx.cfg.imu.gyro_sigma.powi(2);
+        gated(self, ctx, Measurement::scalar(0.0, h, hm, r))
+    }
+
+    fn forward_speed(&self) -> f64 {
+        sd::body_velocity(&self.x).0[0]
+    }
+
+    fn position(
+        &mut self,
+        ctx: &Ctx<'_>,
+        fix: Fix,
+        z: [f64; 3],
+        sigma: [f64; 3],
+        arm: [f64; 3],
+    ) -> Fusion {
+        let model = match fix {
+            Fix::Gnss => sd::position(&self.x, arm),
+            Fix::Ins => sd::ins_position(&self.x, arm),
+        };
+        Fusion::Done(position_update(self, ctx, z, sigma, model))
+    }
+
+    /// The pose is known not to move, so the sample measures the INS's error alone — the
+    /// pose's own uncertainty left out of the gain, only ε corrected.
+    fn ins_error_at_rest(
+        &mut self,
+        ctx: &Ctx<'_>,
+        z: [f64; 3],
+        sigma: [f64; 3],
+        arm: [f64; 3],
+    ) -> Fusion {
+        let (h, mut hm) = sd::ins_position(&self.x, arm);
+        for j in (0..hm.ncols()).filter(|j| !INS_ERROR.contains(*j)) {
+            hm.column_mut(j).fill(0.0);
+        }
+        Fusion::Done(self.with_only(INS_ERROR, |k| position_update(k, ctx, z, sigma, (h, hm))))
+    }
+
+    /// v + R·(ω × arm) with the fresh gyro sample (or the bias estimate without one);
+    /// horizontal only unless `vertical`.
+    fn velocity(
+        &mut self,
+        ctx: &Ctx<'_>,
+        vel: [f64; 3],
+        sigma: f64,
+        arm: [f64; 3],
+        vertical: bool,
+    ) -> Fusion {
+        let x = self.x;
+        let bg = GYRO_BIAS.idx;
+        let gyro = ctx.imu.map_or([x[bg], x[bg + 1], x[bg + 2]], |(_, w)| w);
+        let (h, hm) = sd::velocity(&x, arm, gyro);
+        let (z, r) = (Vector3::from(vel), sigma * sigma);
+        if vertical {
+            gated(self, ctx, first_rows::<3>(z, h, hm, r))
+        } else {
+            gated(self, ctx, first_rows::<2>(z, h, hm, r))
         }
     }
-    let x = k.x;
-    let forward = sd::body_velocity(&x).0[0];
-    let gyro = ctx.imu.map(|(_, w)| w[2]);
-    if let Some(gyro_z) = gyro.filter(|_| steering_ok && forward.abs() > 0.3 && !ctx.stationary) {
-        let (h, hm) = sd::bicycle(&x, gyro_z, m.road_wheel_angle_rad, cfg.wheelbase_m);
-        // The gyro sample is part of this pseudo-measurement: its noise too.
-        let r =
-            ctx.bicycle_variance(forward, m.road_wheel_angle_rad - x[DO]) + cfg.gyro_sigma.powi(2);
+
+    /// Roll, pitch and yaw, σ from the INS (floored and inflated); `yaw_sigma` is the planar
+    /// filter's.
+    fn ins_attitude(&mut self, ctx: &Ctx<'_>, m: &InsSolution, _yaw_sigma: f64) -> Fusion {
+        let cfg = ctx.cfg;
+        let std = if m.header.has(ins_valid::ATTITUDE_STD) {
+            m.attitude_std_rpy
+        } else {
+            ATTITUDE_SIGMA_DEFAULT_DEG.map(f64::to_radians)
+        };
+        let floor = [
+            TILT_SIGMA_FLOOR_DEG.to_radians(),
+            TILT_SIGMA_FLOOR_DEG.to_radians(),
+            cfg.ins.yaw_sigma_floor,
+        ];
+        let var: [f64; 3] =
+            std::array::from_fn(|i| (std[i].max(floor[i]) * cfg.ins.inflation).powi(2));
+        let (h, hm) = sd::direct::<3>(&self.x, ATTITUDE.idx);
+        let meas = Measurement {
+            z: Vector3::new(m.ypr[2], m.ypr[1], m.ypr[0]),
+            h,
+            hm,
+            r: SMatrix::from_diagonal(&Vector3::from(var)),
+            angles: &[0, 1, 2],
+        };
+        gated(self, ctx, meas)
+    }
+
+    fn compass(&mut self, ctx: &Ctx<'_>, yaw: f64, r: f64) -> Fusion {
+        let (h, hm) = sd::direct::<1>(&self.x, YAW);
+        let mut m = Measurement::scalar(yaw, h[0], hm, r);
+        m.angles = &[0];
+        gated(self, ctx, m)
+    }
+
+    /// Zero velocity, ENU.
+    fn zupt(&mut self, ctx: &Ctx<'_>) -> Fusion {
+        let zv = ctx.cfg.stationary.zupt_sigma;
+        let (h, hm) = sd::direct::<3>(&self.x, VELOCITY.idx);
         gated(
-            k,
-            &mut stats.bicycle,
-            Measurement::scalar(0.0, h, hm, r),
-            ctx.gate(1),
-            lim,
-        );
+            self,
+            ctx,
+            Measurement::isotropic(SVector::zeros(), h, hm, zv * zv),
+        )
     }
-}
 
-/// 3D position of the point at `arm` (body, m) measured at `z` (ENU, m, σ `sigma`).
-pub(super) fn position(
-    k: &mut Strapdown,
-    ctx: &Ctx<'_>,
-    fix: Fix,
-    z: [f64; 3],
-    sigma: [f64; 3],
-    arm: [f64; 3],
-) -> UpdateOutcome {
-    let model = match fix {
-        Fix::Gnss => sd::position(&k.x, arm),
-        Fix::Ins => sd::ins_position(&k.x, arm),
-    };
-    position_update(k, ctx, z, sigma, model)
-}
-
-/// An INS position at standstill: the pose is known not to move, so the sample measures the
-/// INS's error alone — the pose's own uncertainty left out of the gain, only ε corrected.
-pub(super) fn ins_error_at_rest(
-    k: &mut Strapdown,
-    ctx: &Ctx<'_>,
-    z: [f64; 3],
-    sigma: [f64; 3],
-    arm: [f64; 3],
-) -> UpdateOutcome {
-    let (h, mut hm) = sd::ins_position(&k.x, arm);
-    let eps = sd::INS_ERR..sd::INS_ERR + 3;
-    for j in (0..hm.ncols()).filter(|j| !eps.contains(j)) {
-        hm.column_mut(j).fill(0.0);
+    /// The gyro's reading at rest is its bias.
+    fn zaru(&mut self, ctx: &Ctx<'_>) -> Fusion {
+        let Some((_, w)) = ctx.imu else {
+            return Fusion::NeedsImu;
+        };
+        let (zw, gs) = (ctx.cfg.stationary.zaru_sigma, ctx.cfg.imu.gyro_sigma);
+        let (h, hm) = sd::direct::<3>(&self.x, GYRO_BIAS.idx);
+        gated(
+            self,
+            ctx,
+            Measurement::isotropic(Vector3::from(w), h, hm, zw * zw + gs * gs),
+        )
     }
-    let free: [usize; 3] = std::array::from_fn(|i| sd::INS_ERR + i);
-    k.with_only(&free, |k| position_update(k, ctx, z, sigma, (h, hm)))
+
+    fn reanchor(&mut self, z: [f64; 3], sigma: [f64; 3], arm: [f64; 3]) {
+        let p = Vector3::from(z) - rotation(&self.x) * Vector3::from(arm);
+        for i in 0..3 {
+            self.x[POSITION.at(i)] = p[i];
+        }
+        self.reset(&[
+            (POSITION.part(0), 2.0 * sigma[0]),
+            (POSITION.part(1), 2.0 * sigma[1]),
+            (POSITION.part(2), 2.0 * sigma[2]),
+        ]);
+    }
+
+    fn imu_gyro_bias(&self) -> [f64; 3] {
+        let b = GYRO_BIAS.idx;
+        [self.x[b], self.x[b + 1], self.x[b + 2]]
+    }
+
+    /// Predicted on a copy with the IMU control. Covariance over (e, n, u, roll, pitch, yaw);
+    /// twist over (v_e, v_n, v_u, ω) with the gyro's noise on the rates.
+    fn pose(&self, ctx: &Ctx<'_>, dt: f64, datum: &Datum) -> Pose {
+        let u = control(self, ctx);
+        let (x, p) = if dt > 0.0 {
+            let mut e = self.clone();
+            Strapdown::predict(&mut e, dt, &u, &ctx.noise.spatial, &ctx.noise.lim);
+            (e.x, e.p)
+        } else {
+            (self.x, self.p)
+        };
+        let a = ATTITUDE.idx;
+        let (roll, pitch, yaw) = (x[a], x[a + 1], x[YAW]);
+        let [ox, oy] = ctx.cfg.vehicle.mounts.output_m;
+        let pos = POSITION.idx;
+        let out =
+            Vector3::new(x[pos], x[pos + 1], x[pos + 2]) + rotation(&x) * Vector3::new(ox, oy, 0.0);
+        let enu = [out[0], out[1], out[2]];
+        let (lat, lon, alt) = datum.to_lla(enu);
+        let rate = u.rate(&x);
+        let vel = VELOCITY.idx;
+        let mut pose = Pose {
+            datum_lla: [datum.lat_deg, datum.lon_deg, datum.alt_m],
+            lat_deg: lat,
+            lon_deg: lon,
+            alt_m: alt,
+            position_enu: enu,
+            orientation: quaternion(roll, pitch, yaw),
+            ypr: [yaw, pitch, roll],
+            velocity_enu: [x[vel], x[vel + 1], x[vel + 2]],
+            angular_rate_body: [rate[0], rate[1], rate[2]],
+            ..Pose::default()
+        };
+        let bg = GYRO_BIAS.idx;
+        let pose_idx = [pos, pos + 1, pos + 2, a, a + 1, YAW];
+        let twist_idx = [vel, vel + 1, vel + 2, bg, bg + 1, bg + 2];
+        let gyro_var = ctx.cfg.imu.gyro_sigma.powi(2);
+        for i in 0..6 {
+            for j in 0..6 {
+                pose.pose_covariance[i][j] = p[(pose_idx[i], pose_idx[j])];
+                pose.velocity_covariance[i][j] =
+                    p[(twist_idx[i], twist_idx[j])] + if i == j && i >= 3 { gyro_var } else { 0.0 };
+            }
+        }
+        pose
+    }
 }
 
 /// The gated update of a position `z` (white σ `sigma`, m) with its model.
@@ -166,140 +359,9 @@ fn position_update(
     z: [f64; 3],
     sigma: [f64; 3],
     (h, hm): (Vector3<f64>, SMatrix<f64, 3, NS>),
-) -> UpdateOutcome {
+) -> Update {
     let r = SMatrix::from_diagonal(&Vector3::from(sigma).component_mul(&Vector3::from(sigma)));
     k.update(Vector3::from(z), h, hm, r, &[], ctx.gate(3), &ctx.noise.lim)
-}
-
-/// Puts the position on the fix `z` of the point at `arm`, with twice its σ.
-pub(super) fn reanchor(k: &mut Strapdown, z: [f64; 3], sigma: [f64; 3], arm: [f64; 3]) {
-    let p = Vector3::from(z) - rotation(&k.x) * Vector3::from(arm);
-    for i in 0..3 {
-        k.x[POS + i] = p[i];
-    }
-    reset_states(
-        k,
-        &[
-            (POS, 2.0 * sigma[0]),
-            (POS + 1, 2.0 * sigma[1]),
-            (POS + 2, 2.0 * sigma[2]),
-        ],
-    );
-}
-
-/// Velocity (ENU, m/s, σ `sigma` per axis) of the point at `arm`, counted in `stats`;
-/// horizontal only unless `vertical`.
-#[allow(clippy::too_many_arguments)]
-pub(super) fn velocity(
-    k: &mut Strapdown,
-    ctx: &Ctx<'_>,
-    stats: &mut UpdateStats,
-    vel: [f64; 3],
-    sigma: f64,
-    arm: [f64; 3],
-    vertical: bool,
-) {
-    let x = k.x;
-    let gyro = ctx.imu.map_or([x[BG], x[BG + 1], x[BG + 2]], |(_, w)| w);
-    let (h, hm) = sd::velocity(&x, arm, gyro);
-    let (z, r, lim) = (Vector3::from(vel), sigma * sigma, &ctx.noise.lim);
-    if vertical {
-        gated(k, stats, first_rows::<3>(z, h, hm, r), ctx.gates[3], lim);
-    } else {
-        gated(k, stats, first_rows::<2>(z, h, hm, r), ctx.gates[2], lim);
-    }
-}
-
-/// The INS attitude (roll, pitch, yaw; σ from the INS, floored and inflated).
-pub(super) fn attitude(k: &mut Strapdown, ctx: &Ctx<'_>, stats: &mut Stats, m: &InsSolution) {
-    let cfg = ctx.cfg;
-    let std = if m.header.has(ins_valid::ATTITUDE_STD) {
-        m.attitude_std_rpy
-    } else {
-        [0.5f64.to_radians(), 0.5f64.to_radians(), 2f64.to_radians()]
-    };
-    let floor = [
-        0.05f64.to_radians(),
-        0.05f64.to_radians(),
-        cfg.yaw_sigma_floor,
-    ];
-    let var: [f64; 3] = std::array::from_fn(|i| (std[i].max(floor[i]) * cfg.ins_inflation).powi(2));
-    let (h, hm) = sd::direct::<3>(&k.x, ATT);
-    let meas = Measurement {
-        z: Vector3::new(m.ypr[2], m.ypr[1], m.ypr[0]),
-        h,
-        hm,
-        r: SMatrix::from_diagonal(&Vector3::from(var)),
-        angles: &[0, 1, 2],
-    };
-    gated(k, &mut stats.attitude, meas, ctx.gate(3), &ctx.noise.lim);
-}
-
-/// A yaw measurement (dual-antenna compass), rad, variance `r`.
-pub(super) fn yaw(k: &mut Strapdown, ctx: &Ctx<'_>, stats: &mut Stats, yaw: f64, r: f64) {
-    let (h, hm) = sd::direct::<1>(&k.x, YAW);
-    let mut m = Measurement::scalar(yaw, h[0], hm, r);
-    m.angles = &[0];
-    gated(k, &mut stats.compass, m, ctx.gate(1), &ctx.noise.lim);
-}
-
-/// At standstill: zero velocity (ZUPT), and the gyro reading is its bias (ZARU).
-pub(super) fn zero_motion(k: &mut Strapdown, ctx: &Ctx<'_>, stats: &mut Stats) {
-    let cfg = ctx.cfg;
-    let (zv, zw, gs) = (cfg.zupt_sigma, cfg.zaru_sigma, cfg.gyro_sigma);
-    let (gate, lim) = (ctx.gate(3), &ctx.noise.lim);
-    let (h, hm) = sd::direct::<3>(&k.x, VEL);
-    let m = Measurement::isotropic(SVector::zeros(), h, hm, zv * zv);
-    gated(k, &mut stats.zupt, m, gate, lim);
-    if let Some((_, w)) = ctx.imu {
-        let (h, hm) = sd::direct::<3>(&k.x, BG);
-        let m = Measurement::isotropic(Vector3::from(w), h, hm, zw * zw + gs * gs);
-        gated(k, &mut stats.zupt, m, gate, lim);
-    }
-}
-
-/// The 3D pose `dt` s ahead (predicted on a copy with the IMU control) at the output point.
-/// Covariance over (e, n, u, roll, pitch, yaw); twist over (v_e, v_n, v_u, ω) with the gyro's
-/// noise on the rates.
-pub(super) fn pose(k: &Strapdown, ctx: &Ctx<'_>, dt: f64, datum: &Datum) -> Pose {
-    let u = control(k, ctx);
-    let (x, p) = if dt > 0.0 {
-        let mut e = k.clone();
-        e.predict(dt, &u, &ctx.noise.spatial, &ctx.noise.lim);
-        (e.x, e.p)
-    } else {
-        (k.x, k.p)
-    };
-    let (roll, pitch, yaw) = (x[ATT], x[ATT + 1], x[YAW]);
-    let [ox, oy] = ctx.cfg.output_point_m;
-    let out =
-        Vector3::new(x[POS], x[POS + 1], x[POS + 2]) + rotation(&x) * Vector3::new(ox, oy, 0.0);
-    let enu = [out[0], out[1], out[2]];
-    let (lat, lon, alt) = datum.to_lla(enu);
-    let rate = u.rate(&x);
-    let mut pose = Pose {
-        datum_lla: [datum.lat_deg, datum.lon_deg, datum.alt_m],
-        lat_deg: lat,
-        lon_deg: lon,
-        alt_m: alt,
-        position_enu: enu,
-        orientation: quaternion(roll, pitch, yaw),
-        ypr: [yaw, pitch, roll],
-        velocity_enu: [x[VEL], x[VEL + 1], x[VEL + 2]],
-        angular_rate_body: [rate[0], rate[1], rate[2]],
-        ..Pose::default()
-    };
-    let pose_idx = [POS, POS + 1, POS + 2, ATT, ATT + 1, YAW];
-    let twist_idx = [VEL, VEL + 1, VEL + 2, BG, BG + 1, BG + 2];
-    let gyro_var = ctx.cfg.gyro_sigma.powi(2);
-    for i in 0..6 {
-        for j in 0..6 {
-            pose.pose_covariance[i][j] = p[(pose_idx[i], pose_idx[j])];
-            pose.velocity_covariance[i][j] =
-                p[(twist_idx[i], twist_idx[j])] + if i == j && i >= 3 { gyro_var } else { 0.0 };
-        }
-    }
-    pose
 }
 
 /// The first `M` rows of a 3-row measurement, each with variance `r`.
@@ -354,12 +416,9 @@ mod tests {
             force: Some(f),
             ..Start::new([0.0; 3], [1.0; 3], [0.0; 3], (0.0, 0.1))
         };
-        let k = start(&s);
-        assert!(
-            (k.x[ATT + 1] + 0.05).abs() < 1e-12,
-            "pitch {}",
-            k.x[ATT + 1]
-        );
-        assert!(k.x[ATT].abs() < 1e-12);
+        let k = Strapdown::start(&s);
+        let a = ATTITUDE.idx;
+        assert!((k.x[a + 1] + 0.05).abs() < 1e-12, "pitch {}", k.x[a + 1]);
+        assert!(k.x[a].abs() < 1e-12);
     }
 }

@@ -1,62 +1,10 @@
-//! The Kalman filter core shared by both models (the gated Joseph-form update, covariance
-//! conditioning) and the planar model: state, prediction.
-//!
-//! State (rear-axle reference point, local ENU): `[e, n, θ, v, ω, b_g, s, δ₀, εₑ, εₙ]` — east
-//! and north (m), heading (rad, 0 = east, CCW), forward speed (m/s, signed), yaw rate (rad/s),
-//! gyro z bias (rad/s), wheel-speed scale (reported / true, ≈ 1), road-wheel angle offset
-//! (rad); the INS's position error east and north (m, a first-order Gauss–Markov process: the
-//! VN-300's own solution errs smoothly and slowly, not white). The bias, scale and offset are
-//! slow states the filter calibrates online.
+//! The Kalman filter core both models share: state and covariance, the gated Joseph-form
+//! update (which reports what it saw: the innovation, its variance and its test against the
+//! gate), covariance conditioning, and the innovations' log-likelihood.
 
+use crate::state::Block;
 use nalgebra::{SMatrix, SVector};
 use trolley_geo::wrap;
-
-/// Number of states.
-pub const N: usize = 10;
-/// Index of east.
-pub const E: usize = 0;
-/// Index of north.
-pub const NO: usize = 1;
-/// Index of heading.
-pub const TH: usize = 2;
-/// Index of forward speed.
-pub const V: usize = 3;
-/// Index of yaw rate.
-pub const W: usize = 4;
-/// Index of the gyro bias.
-pub const BG: usize = 5;
-/// Index of the wheel-speed scale.
-pub const SC: usize = 6;
-/// Index of the road-wheel angle offset.
-pub const DO: usize = 7;
-/// Index of the INS's east position error (north follows).
-pub const IE: usize = 8;
-/// Index of the INS's north position error.
-pub const IN: usize = 9;
-
-/// State vector.
-pub type State = SVector<f64, N>;
-/// Covariance.
-pub type Cov = SMatrix<f64, N, N>;
-
-/// Process noise densities.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct ProcessNoise {
-    /// Longitudinal acceleration, m/s²/√Hz.
-    pub accel: f64,
-    /// Yaw acceleration, rad/s²/√Hz.
-    pub yaw_accel: f64,
-    /// Gyro bias random walk, rad/s/√s.
-    pub gyro_bias: f64,
-    /// Position random walk (unmodelled motion), m/√s.
-    pub position: f64,
-    /// Wheel-speed scale random walk, 1/√s.
-    pub speed_scale: f64,
-    /// Road-wheel offset random walk, rad/√s.
-    pub steer_offset: f64,
-    /// The INS's position error, per axis.
-    pub ins_error: GaussMarkov,
-}
 
 /// A first-order Gauss–Markov process: ẋ = −x/τ + w, stationary σ.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -99,8 +47,39 @@ pub enum UpdateOutcome {
     Singular,
 }
 
+/// Most rows an update records of its innovation.
+pub const RECORDED_ROWS: usize = 3;
+
+/// What one update did and saw: the outcome, and (its first [`RECORDED_ROWS`] rows) the
+/// innovation z − h(x) and its variance, the diagonal of S = H·P·Hᵀ + R.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Update {
+    /// Applied, gated out or singular.
+    pub outcome: UpdateOutcome,
+    /// The measurement's dimension.
+    pub dim: usize,
+    /// The innovation, per row (angles wrapped), in the measurement's unit; unused rows 0.
+    pub innovation: [f64; RECORDED_ROWS],
+    /// The innovation's variance per row (the measurement's unit squared); unused rows 0.
+    pub variance: [f64; RECORDED_ROWS],
+    /// This update's share of the log-likelihood ([`Likelihood`]), nats (0 when singular).
+    pub log_likelihood: f64,
+    /// The gate it was tested against (d² above it is rejected).
+    pub gate: f64,
+}
+
+impl Update {
+    /// d² over the gate: above 1 the update is rejected (PX4's test ratio); NaN when singular.
+    pub fn test_ratio(&self) -> f64 {
+        match self.outcome {
+            UpdateOutcome::Applied(d2) | UpdateOutcome::Rejected(d2) => d2 / self.gate,
+            UpdateOutcome::Singular => f64::NAN,
+        }
+    }
+}
+
 /// A Kalman filter over `S` states: state, covariance, and the update shared by the planar
-/// model ([`Ekf`]) and the strapdown model ([`crate::strapdown::Strapdown`]).
+/// model ([`crate::planar::Ekf`]) and the strapdown model ([`crate::strapdown::Strapdown`]).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Kalman<const S: usize> {
     /// State.
@@ -129,88 +108,53 @@ pub struct Likelihood {
 }
 
 impl Likelihood {
-    fn add(&mut self, d2: f64, log_det_s: f64, dim: usize) {
+    /// Adds one innovation; returns its term.
+    fn add(&mut self, d2: f64, log_det_s: f64, dim: usize) -> f64 {
         const LN_TAU: f64 = 1.837_877_066_409_345_3;
+        let before = self.log_sum;
         self.log_sum += -0.5 * (d2 + log_det_s + dim as f64 * LN_TAU);
         self.count += 1;
+        self.log_sum - before
     }
 }
 
-/// The planar filter.
-pub type Ekf = Kalman<N>;
+/// One measurement: value, prediction, Jacobian, noise, and which rows are angles (their
+/// innovation is wrapped).
+pub struct Measurement<'a, const S: usize, const M: usize> {
+    /// The measured value z.
+    pub z: SVector<f64, M>,
+    /// The prediction h(x).
+    pub h: SVector<f64, M>,
+    /// ∂h/∂x.
+    pub hm: SMatrix<f64, M, S>,
+    /// The measurement noise's covariance R.
+    pub r: SMatrix<f64, M, M>,
+    /// Angle rows.
+    pub angles: &'a [usize],
+}
 
-impl Ekf {
-    /// A planar filter at `x` with diagonal covariance `var`.
-    pub fn new(x: State, var: [f64; N]) -> Self {
-        let mut angles = [false; N];
-        angles[TH] = true;
-        Kalman::with_angles(x, var, angles)
-    }
-
-    /// Freezes (or releases) the position states against updates.
-    pub fn freeze_position(&mut self, on: bool) {
-        self.frozen[E] = on;
-        self.frozen[NO] = on;
-    }
-
-    /// Motion model over `dt` (s): constant speed and yaw rate, midpoint heading.
-    pub fn f(x: &State, dt: f64) -> State {
-        let th_mid = x[TH] + 0.5 * x[W] * dt;
-        let mut y = *x;
-        y[E] += x[V] * th_mid.cos() * dt;
-        y[NO] += x[V] * th_mid.sin() * dt;
-        y[TH] = wrap(x[TH] + x[W] * dt);
-        y
-    }
-
-    /// Jacobian of [`Ekf::f`].
-    pub fn jacobian(x: &State, dt: f64) -> Cov {
-        let th_mid = x[TH] + 0.5 * x[W] * dt;
-        let (s, c) = th_mid.sin_cos();
-        let mut j = Cov::identity();
-        j[(E, TH)] = -x[V] * s * dt;
-        j[(E, V)] = c * dt;
-        j[(E, W)] = -x[V] * s * 0.5 * dt * dt;
-        j[(NO, TH)] = x[V] * c * dt;
-        j[(NO, V)] = s * dt;
-        j[(NO, W)] = x[V] * c * 0.5 * dt * dt;
-        j[(TH, W)] = dt;
-        j
-    }
-
-    /// Predicts over `dt` ≥ 0 s.
-    pub fn predict(&mut self, dt: f64, q: &ProcessNoise, lim: &Limits) {
-        if dt <= 0.0 {
-            return;
+impl<const S: usize, const M: usize> Measurement<'static, S, M> {
+    /// A measurement whose `M` components are independent with variance `r`.
+    pub fn isotropic(
+        z: SVector<f64, M>,
+        h: SVector<f64, M>,
+        hm: SMatrix<f64, M, S>,
+        r: f64,
+    ) -> Self {
+        Measurement {
+            z,
+            h,
+            hm,
+            r: SMatrix::identity() * r,
+            angles: &[],
         }
-        let mut f = Self::jacobian(&self.x, dt);
-        self.x = Self::f(&self.x, dt);
-        let a = q.ins_error.pole(dt);
-        for i in [IE, IN] {
-            f[(i, i)] = a;
-            self.x[i] *= a;
-        }
-        let mut qm = Cov::zeros();
-        // Discrete white-acceleration model for (position, speed) along the heading and
-        // (heading, yaw rate); bias and position random walks.
-        let (dt2, dt3) = (dt * dt, dt * dt * dt);
-        let qa = q.accel * q.accel;
-        let qw = q.yaw_accel * q.yaw_accel;
-        qm[(V, V)] = qa * dt;
-        qm[(W, W)] = qw * dt;
-        qm[(TH, TH)] = qw * dt3 / 3.0;
-        qm[(TH, W)] = qw * dt2 / 2.0;
-        qm[(W, TH)] = qw * dt2 / 2.0;
-        let qp = q.position * q.position * dt + qa * dt3 / 3.0;
-        qm[(E, E)] = qp;
-        qm[(NO, NO)] = qp;
-        qm[(BG, BG)] = q.gyro_bias * q.gyro_bias * dt;
-        qm[(SC, SC)] = q.speed_scale * q.speed_scale * dt;
-        qm[(DO, DO)] = q.steer_offset * q.steer_offset * dt;
-        qm[(IE, IE)] = q.ins_error.variance(dt);
-        qm[(IN, IN)] = q.ins_error.variance(dt);
-        self.p = f * self.p * f.transpose() + qm;
-        self.condition(lim);
+    }
+}
+
+impl<const S: usize> Measurement<'static, S, 1> {
+    /// A scalar measurement `z` of prediction `h`, variance `r`.
+    pub fn scalar(z: f64, h: f64, hm: SMatrix<f64, 1, S>, r: f64) -> Self {
+        Measurement::isotropic(SVector::from([z]), SVector::from([h]), hm, r)
     }
 }
 
@@ -226,16 +170,42 @@ impl<const S: usize> Kalman<S> {
         }
     }
 
-    /// Runs `f` (an update) with every state but `free` frozen: the measurement corrects only
-    /// those (the Joseph form keeps P consistent for that gain). The frozen set is restored.
-    pub fn with_only<R>(&mut self, free: &[usize], f: impl FnOnce(&mut Self) -> R) -> R {
+    /// Freezes (or releases) the states of `block` against updates.
+    pub fn freeze(&mut self, block: Block, on: bool) {
+        for i in block.range() {
+            self.frozen[i] = on;
+        }
+    }
+
+    /// Runs `f` (an update) with every state but those of `free` frozen: the measurement
+    /// corrects only those (the Joseph form keeps P consistent for that gain). The frozen set
+    /// is restored.
+    pub fn with_only<R>(&mut self, free: Block, f: impl FnOnce(&mut Self) -> R) -> R {
         let saved = self.frozen;
         for (i, frozen) in self.frozen.iter_mut().enumerate() {
-            *frozen = !free.contains(&i);
+            *frozen = !free.contains(i);
         }
         let out = f(self);
         self.frozen = saved;
         out
+    }
+
+    /// Sets the states `(block, σ)` to their value with variance σ² and no correlation (a
+    /// reset: re-anchoring, an INS back after a gap).
+    pub fn reset(&mut self, states: &[(Block, f64)]) {
+        for &(b, _) in states {
+            for i in b.range() {
+                for j in 0..S {
+                    self.p[(i, j)] = 0.0;
+                    self.p[(j, i)] = 0.0;
+                }
+            }
+        }
+        for &(b, sigma) in states {
+            for i in b.range() {
+                self.p[(i, i)] = sigma * sigma;
+            }
+        }
     }
 
     /// Gated update with measurement `z`, prediction `h` (angle rows listed in `angles` are
@@ -250,7 +220,7 @@ impl<const S: usize> Kalman<S> {
         angles: &[usize],
         gate: f64,
         lim: &Limits,
-    ) -> UpdateOutcome {
+    ) -> Update {
         let mut y = z - h;
         for &a in angles {
             y[a] = wrap(y[a]);
@@ -269,15 +239,27 @@ impl<const S: usize> Kalman<S> {
             }
         }
         let s = hm * pht + r;
+        let mut update = Update {
+            outcome: UpdateOutcome::Singular,
+            dim: M,
+            innovation: [0.0; RECORDED_ROWS],
+            variance: [0.0; RECORDED_ROWS],
+            log_likelihood: 0.0,
+            gate,
+        };
+        for k in 0..M.min(RECORDED_ROWS) {
+            update.innovation[k] = y[k];
+            update.variance[k] = s[(k, k)];
+        }
         if !all_finite(s.as_slice()) || !all_finite(y.as_slice()) {
-            return UpdateOutcome::Singular;
+            return update;
         }
         let Some(chol) = s.cholesky() else {
-            return UpdateOutcome::Singular;
+            return update;
         };
         let d2 = (y.transpose() * chol.solve(&y))[(0, 0)];
         if !d2.is_finite() {
-            return UpdateOutcome::Singular;
+            return update;
         }
         let log_det_s = 2.0
             * chol
@@ -287,10 +269,12 @@ impl<const S: usize> Kalman<S> {
                 .map(|l| l.ln())
                 .sum::<f64>();
         if d2 > gate {
-            self.likelihood.add(gate, log_det_s, M);
-            return UpdateOutcome::Rejected(d2);
+            update.log_likelihood = self.likelihood.add(gate, log_det_s, M);
+            update.outcome = UpdateOutcome::Rejected(d2);
+            return update;
         }
-        self.likelihood.add(d2, log_det_s, M);
+        update.log_likelihood = self.likelihood.add(d2, log_det_s, M);
+        update.outcome = UpdateOutcome::Applied(d2);
         // K = P Hᵀ S⁻¹, with S⁻¹ from the Cholesky factor (M ≤ 3: one small inverse instead of
         // S·M triangular solves).
         let mut k = pht * chol.inverse();
@@ -333,7 +317,17 @@ impl<const S: usize> Kalman<S> {
             }
         }
         self.clamp(lim);
-        UpdateOutcome::Applied(d2)
+        update
+    }
+
+    /// The gated update of `m` ([`Kalman::update`]).
+    pub fn fuse<const M: usize>(
+        &mut self,
+        m: Measurement<'_, S, M>,
+        gate: f64,
+        lim: &Limits,
+    ) -> Update {
+        self.update(m.z, m.h, m.hm, m.r, m.angles, gate, lim)
     }
 
     /// Symmetrises P and clamps its diagonal.
@@ -363,6 +357,11 @@ impl<const S: usize> Kalman<S> {
     pub fn is_finite(&self) -> bool {
         all_finite(self.x.as_slice()) && all_finite(self.p.as_slice())
     }
+
+    /// State `i` and its σ.
+    pub fn estimate(&self, i: usize) -> (f64, f64) {
+        (self.x[i], self.p[(i, i)].max(0.0).sqrt())
+    }
 }
 
 /// True when every value is finite: v·0 is 0 for finite v and NaN for ±∞ or NaN, so the sum
@@ -386,64 +385,71 @@ fn all_finite(v: &[f64]) -> bool {
 mod tests {
     use super::*;
 
-    #[test]
-    fn jacobian_matches_numerical_differentiation() {
-        let x = State::from([3.0, -2.0, 0.7, 4.5, 0.3, 0.01, 1.02, 0.003, 0.2, -0.1]);
-        let dt = 0.05;
-        let j = Ekf::jacobian(&x, dt);
-        for k in 0..N {
-            let mut dx = State::zeros();
-            dx[k] = 1e-6;
-            let num = (Ekf::f(&(x + dx), dt) - Ekf::f(&(x - dx), dt)) / 2e-6;
-            for i in 0..N {
-                assert!(
-                    (num[i] - j[(i, k)]).abs() < 1e-6,
-                    "∂f{i}/∂x{k}: {} vs {}",
-                    num[i],
-                    j[(i, k)]
-                );
-            }
+    const N: usize = 4;
+    const XY: Block = Block::first(2);
+    const ANGLE: Block = XY.then(1);
+
+    fn lim() -> Limits {
+        Limits {
+            max_variance: 1e6,
+            min_variance: 1e-12,
         }
     }
 
-    #[test]
-    fn update_pulls_toward_measurement_and_keeps_p_symmetric_pd() {
-        let lim = Limits {
-            max_variance: 1e6,
-            min_variance: 1e-12,
-        };
-        let mut f = Ekf::new(State::zeros(), [1.0; N]);
+    fn filter() -> Kalman<N> {
+        let mut angles = [false; N];
+        angles[ANGLE.idx] = true;
+        Kalman::with_angles(SVector::zeros(), [1.0; N], angles)
+    }
+
+    fn position_rows() -> SMatrix<f64, 2, N> {
         let mut hm = SMatrix::<f64, 2, N>::zeros();
-        hm[(0, E)] = 1.0;
-        hm[(1, NO)] = 1.0;
-        let out = f.update(
-            SVector::from([1.0, 2.0]),
+        hm[(0, XY.at(0))] = 1.0;
+        hm[(1, XY.at(1))] = 1.0;
+        hm
+    }
+
+    #[test]
+    fn an_update_pulls_toward_the_measurement_keeps_p_symmetric_and_reports_what_it_saw() {
+        let mut f = filter();
+        let hm = position_rows();
+        let z = SVector::from([1.0, 2.0]);
+        let u = f.update(
+            z,
             SVector::zeros(),
             hm,
             SMatrix::identity(),
             &[],
             100.0,
-            &lim,
+            &lim(),
         );
-        assert!(matches!(out, UpdateOutcome::Applied(_)));
-        assert!((f.x[E] - 0.5).abs() < 1e-12 && (f.x[NO] - 1.0).abs() < 1e-12);
+        assert!(matches!(u.outcome, UpdateOutcome::Applied(_)));
+        assert_eq!(u.innovation, [1.0, 2.0, 0.0]);
+        assert_eq!(u.variance, [2.0, 2.0, 0.0], "P + R on each row");
+        assert!(
+            (u.test_ratio() - 2.5 / 100.0).abs() < 1e-12,
+            "d² = 1/2 + 4/2"
+        );
+        assert!((u.log_likelihood - f.likelihood.log_sum).abs() < 1e-12);
+        assert!((f.x[0] - 0.5).abs() < 1e-12 && (f.x[1] - 1.0).abs() < 1e-12);
         assert!((f.p - f.p.transpose()).norm() < 1e-15);
         assert!(f.p.cholesky().is_some());
-        let out = f.update(
+        let u = f.update(
             SVector::from([100.0, 0.0]),
-            SVector::from([f.x[E], f.x[NO]]),
+            SVector::from([f.x[0], f.x[1]]),
             hm,
             SMatrix::identity(),
             &[],
             13.8,
-            &lim,
+            &lim(),
         );
-        assert!(matches!(out, UpdateOutcome::Rejected(d) if d > 13.8));
+        assert!(matches!(u.outcome, UpdateOutcome::Rejected(d) if d > 13.8));
+        assert!(u.test_ratio() > 1.0);
     }
 
     #[test]
     fn finiteness_check_sees_every_non_finite_value() {
-        let mut f = Ekf::new(State::zeros(), [1.0; N]);
+        let mut f = filter();
         assert!(f.is_finite());
         for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
             for k in 0..N * N {
@@ -461,29 +467,60 @@ mod tests {
     fn angle_innovations_wrap() {
         assert!((wrap(3.0 * std::f64::consts::PI) - std::f64::consts::PI).abs() < 1e-12);
         assert!((wrap(-std::f64::consts::PI) - std::f64::consts::PI).abs() < 1e-12);
-        let lim = Limits {
-            max_variance: 1e6,
-            min_variance: 1e-12,
-        };
-        let mut f = Ekf::new(
-            State::from([0., 0., 3.1, 0., 0., 0., 1., 0., 0., 0.]),
-            [1.0; N],
-        );
+        let mut f = filter();
+        f.x[ANGLE.idx] = 3.1;
         let mut hm = SMatrix::<f64, 1, N>::zeros();
-        hm[TH] = 1.0;
-        f.update(
+        hm[ANGLE.idx] = 1.0;
+        let u = f.update(
             SVector::from([-3.1]),
             SVector::from([3.1]),
             hm,
-            SMatrix::identity() * 1.0,
+            SMatrix::identity(),
             &[0],
             100.0,
-            &lim,
+            &lim(),
         );
+        assert!(u.innovation[0] > 0.0, "−3.1 − 3.1 wraps to +0.08");
         assert!(
-            f.x[TH].abs() > 3.1,
-            "moved across ±π, not through 0: {}",
-            f.x[TH]
+            f.x[ANGLE.idx].abs() > 3.1,
+            "moved across ±π: {}",
+            f.x[ANGLE.idx]
         );
+    }
+
+    #[test]
+    fn a_reset_block_is_uncorrelated_with_the_given_sigma() {
+        let mut f = filter();
+        f.p.fill(0.5);
+        f.reset(&[(XY, 2.0)]);
+        assert_eq!(f.p[(0, 0)], 4.0);
+        assert_eq!(f.p[(0, 1)], 0.0);
+        assert_eq!(f.p[(1, 3)], 0.0);
+        assert_eq!(f.p[(2, 3)], 0.5, "other states untouched");
+    }
+
+    #[test]
+    fn only_the_free_block_moves() {
+        let mut f = filter();
+        f.p.fill(0.5);
+        for i in 0..N {
+            f.p[(i, i)] = 1.0;
+        }
+        let hm = position_rows();
+        let before = f.x;
+        f.with_only(Block { idx: 1, dof: 1 }, |f| {
+            f.update(
+                SVector::from([1.0, 1.0]),
+                SVector::zeros(),
+                hm,
+                SMatrix::identity(),
+                &[],
+                100.0,
+                &lim(),
+            )
+        });
+        assert_eq!(f.x[0], before[0]);
+        assert_ne!(f.x[1], before[1]);
+        assert_eq!(f.frozen, [false; N], "restored");
     }
 }

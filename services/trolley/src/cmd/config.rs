@@ -1,0 +1,85 @@
+//! `trolley config keys [--format text|markdown|toml|json] [--tables all|estimator|vehicle]`:
+//! every key of the estimator's and the vehicle's key table with its unit, range, default and
+//! doc — and, with `--config FILE`, that file's values. `--format toml` writes the sections as
+//! the shipped `deploy/config/*.toml` list them (`.ci/generated-check` keeps those, and the table
+//! of `docs/cli.md`, equal to this output).
+
+use trolley_config::TrolleyConfig;
+use trolley_fusion::config::keys::{self, Row};
+
+/// Output formats of `trolley config keys`.
+#[derive(clap::ValueEnum, Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Format {
+    /// One line per key, aligned.
+    Text,
+    /// A Markdown table (docs/cli.md).
+    Markdown,
+    /// The TOML sections with a comment per key (deploy/config/*.toml).
+    Toml,
+    /// One JSON array of objects.
+    Json,
+}
+
+/// Which tables to list.
+#[derive(clap::ValueEnum, Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Tables {
+    /// `[vehicle]` and `[estimator]` with their sub-tables.
+    All,
+    /// `[estimator]` and its sub-tables.
+    Estimator,
+    /// `[vehicle]` and `[vehicle.mounts]`.
+    Vehicle,
+}
+
+/// Arguments of `trolley config keys`.
+#[derive(clap::Args, Debug, Clone)]
+pub struct KeysArgs {
+    /// How to print the table.
+    #[arg(long, value_enum, default_value = "text")]
+    pub format: Format,
+    /// Which tables.
+    #[arg(long, value_enum, default_value = "all")]
+    pub tables: Tables,
+}
+
+/// The rows of `tables` with `config`'s values.
+pub fn rows(config: &TrolleyConfig, tables: Tables) -> Vec<Row> {
+    config
+        .estimator
+        .rows()
+        .into_iter()
+        .filter(|r| match tables {
+            Tables::All => true,
+            Tables::Estimator => r.section.starts_with("estimator"),
+            Tables::Vehicle => r.section.starts_with("vehicle"),
+        })
+        .collect()
+}
+
+/// The table in `format`.
+pub fn render(rows: &[Row], format: Format) -> String {
+    match format {
+        Format::Markdown => keys::markdown(rows),
+        Format::Toml => keys::toml(rows),
+        Format::Json => serde_json::to_string_pretty(rows).expect("rows serialise") + "\n",
+        Format::Text => {
+            let width = rows.iter().map(|r| r.path().len()).max().unwrap_or(0);
+            rows.iter()
+                .map(|r| {
+                    let unit = if r.unit.is_empty() || r.unit == "1" {
+                        String::new()
+                    } else {
+                        format!(" {}", r.unit)
+                    };
+                    format!("{:width$}  {}{unit}  {}\n", r.path(), r.value, r.doc)
+                })
+                .collect()
+        }
+    }
+}
+
+/// Prints the table.
+pub fn run_keys(config: &TrolleyConfig, a: &KeysArgs) -> anyhow::Result<()> {
+    print!("{}", render(&rows(config, a.tables), a.format));
+    Ok(())
+}
