@@ -26,6 +26,7 @@ from ._messages import (
 )
 from .client import (
     Client,
+    EstimatorStatus,
     GnssFix,
     Header,
     Health,
@@ -46,7 +47,7 @@ from .client import (
 __all__ = [
     "Client", "Subscriber", "TrolleyError", "PermissionDenied", "Verdict", "age", "verdict",
     "to_numpy", "library_version", "Header", "Pose", "ImuSample", "GnssFix", "InsSolution",
-    "VehicleState", "Health", "PoseMode", "InsMode", "GnssFixType", "Gear", "HealthState",
+    "VehicleState", "Health", "EstimatorStatus", "PoseMode", "InsMode", "GnssFixType", "Gear", "HealthState",
     "pose_flags", "pose_inputs", "imu_valid", "gnss_valid", "ins_valid", "ins_flags",
     "vehicle_flags", "vehicle_signal", "MAX_METRICS",
 ]

@@ -167,6 +167,12 @@ class pose_inputs:
     VEHICLE = 3
     """Vehicle state."""
 
+MAX_AIDS = 16
+"""Most kinds of update one status message carries."""
+
+MAX_CALIBRATION = 16
+"""Most calibration states one status message carries."""
+
 
 class vehicle_signal:
     """Index of each signal in `VehicleState::signal_time_ns`, and its bit in `header.valid` (`1 << index`: the signal has been received at least once) and in `stale` (`1 << index`: not received for 3 report periods)."""
@@ -294,6 +300,35 @@ class PoseMode(enum.IntEnum):
     """Vehicle model (+ IMU) only."""
 
 
+class Arrival(enum.IntEnum):
+    """What happened to an input when it arrived, before any update."""
+
+    ACCEPTED = 1
+    """Taken (applied at its time, rolling back when late)."""
+
+    INVALID = 2
+    """Refused: a used value was not finite or physically absurd."""
+
+    TOO_OLD = 3
+    """Refused: older than the roll-back window (`estimator.timing.history_s`)."""
+
+    FROM_FUTURE = 4
+    """Refused: stamped more than `estimator.timing.max_lead_s` ahead of the filter."""
+
+
+class Verdict(enum.IntEnum):
+    """What an update did."""
+
+    FUSED = 1
+    """Applied to the filter."""
+
+    REJECTED = 2
+    """Rejected by the χ² gate."""
+
+    SINGULAR = 3
+    """Skipped: the innovation's covariance was not positive definite (or not finite)."""
+
+
 class Gear(enum.IntEnum):
     """Gear as reported by the shift report."""
 
@@ -347,6 +382,75 @@ class Metric(ctypes.Structure):
     _fields_ = [
         ("name", ctypes.c_uint8 * 24),
         ("value", ctypes.c_double),
+    ]
+
+
+class InputRecord(ctypes.Structure):
+    """One input stream's arrivals. 48 bytes.
+
+    ``received``: Inputs received.
+    ``invalid``: Refused: a used value not finite or absurd.
+    ``too_old``: Refused: older than the roll-back window.
+    ``from_future``: Refused: stamped too far ahead.
+    ``last_ns``: The last input's time of validity, CLOCK_MONOTONIC ns (0: none yet).
+    ``last_arrival``: The last input's `Arrival` as u32 (0: none yet).
+    ``_reserved``: Padding (zero).
+    """
+
+    _fields_ = [
+        ("received", ctypes.c_uint64),
+        ("invalid", ctypes.c_uint64),
+        ("too_old", ctypes.c_uint64),
+        ("from_future", ctypes.c_uint64),
+        ("last_ns", ctypes.c_uint64),
+        ("last_arrival", ctypes.c_uint32),
+        ("_reserved", ctypes.c_uint32),
+    ]
+
+
+class AidRecord(ctypes.Structure):
+    """One kind of measurement update. 120 bytes.
+
+    ``name``: NUL-padded name (`gnss_pos`, `ins`, `bicycle`, …).
+    ``applied``: Updates applied.
+    ``rejected``: Updates rejected by the gate.
+    ``singular``: Updates skipped (S not positive definite).
+    ``nis_mean``: Mean normalised innovation squared of the applied ones (≈ the dimension when the noise model fits).
+    ``last_ns``: When the last update was made, CLOCK_MONOTONIC ns (0: none yet).
+    ``innovation``: The last innovation z − h(x), its first three rows, in the measurement's unit.
+    ``innovation_variance``: Its variance per row, the diagonal of H·P·Hᵀ + R.
+    ``test_ratio``: The last update's d² over its gate: above 1 rejected.
+    ``dim``: The measurement's dimension.
+    ``last_verdict``: The last update's `Verdict` as u32 (0: none yet).
+    """
+
+    _fields_ = [
+        ("name", ctypes.c_uint8 * 16),
+        ("applied", ctypes.c_uint64),
+        ("rejected", ctypes.c_uint64),
+        ("singular", ctypes.c_uint64),
+        ("nis_mean", ctypes.c_double),
+        ("last_ns", ctypes.c_uint64),
+        ("innovation", ctypes.c_double * 3),
+        ("innovation_variance", ctypes.c_double * 3),
+        ("test_ratio", ctypes.c_double),
+        ("dim", ctypes.c_uint32),
+        ("last_verdict", ctypes.c_uint32),
+    ]
+
+
+class CalibrationRecord(ctypes.Structure):
+    """One calibration state: its name, estimate and σ. 40 bytes.
+
+    ``name``: NUL-padded name with its axis (`gyro_bias_z`, `wheel_scale`, …).
+    ``value``: The estimate, in the state's unit (rad/s, m/s², 1, rad).
+    ``sigma``: Its σ.
+    """
+
+    _fields_ = [
+        ("name", ctypes.c_uint8 * 24),
+        ("value", ctypes.c_double),
+        ("sigma", ctypes.c_double),
     ]
 
 
@@ -578,14 +682,40 @@ class Health(ctypes.Structure):
     ]
 
 
+class EstimatorStatus(ctypes.Structure):
+    """The estimator's status, published once a second on `trolley/estimator/status`.
+
+    ``header``: Common header (`host_mono_ns`: when it was made).
+    ``inputs``: Per input stream, in `Source::ALL` order (the pose's per-input order).
+    ``aid_count``: Number of valid entries in `aids`.
+    ``calibration_count``: Number of valid entries in `calibration`.
+    ``aids``: Per kind of update.
+    ``calibration``: The calibration states of the running filter (none before it starts).
+    """
+
+    TYPE_NAME = "trolley::EstimatorStatus/v1"
+    _fields_ = [
+        ("header", Header),
+        ("inputs", InputRecord * 4),
+        ("aid_count", ctypes.c_uint32),
+        ("calibration_count", ctypes.c_uint32),
+        ("aids", AidRecord * MAX_AIDS),
+        ("calibration", CalibrationRecord * MAX_CALIBRATION),
+    ]
+
+
 # Sizes and field offsets of the Rust structs: checked against ctypes and the library.
 LAYOUTS = {
     "Header": (40, {"seq": 0, "sensor_time_ns": 8, "host_mono_ns": 16, "host_real_ns": 24, "valid": 32, "source": 36}),
     "Metric": (32, {"name": 0, "value": 24}),
+    "InputRecord": (48, {"received": 0, "invalid": 8, "too_old": 16, "from_future": 24, "last_ns": 32, "last_arrival": 40, "_reserved": 44}),
+    "AidRecord": (120, {"name": 0, "applied": 16, "rejected": 24, "singular": 32, "nis_mean": 40, "last_ns": 48, "innovation": 56, "innovation_variance": 80, "test_ratio": 104, "dim": 112, "last_verdict": 116}),
+    "CalibrationRecord": (40, {"name": 0, "value": 24, "sigma": 32}),
     "ImuSample": (168, {"header": 0, "accel": 40, "gyro": 64, "delta_theta": 88, "delta_velocity": 112, "delta_time_s": 136, "temperature_c": 144, "pressure_pa": 152, "time_gps_ns": 160}),
     "GnssFix": (192, {"header": 0, "tow_ns": 40, "week": 48, "fix_type": 50, "num_sats": 51, "time_status": 52, "leap_seconds": 53, "_reserved": 54, "lat_deg": 56, "lon_deg": 64, "alt_m": 72, "velocity_enu": 80, "position_std_enu": 104, "velocity_std": 128, "dop": 136}),
     "InsSolution": (248, {"header": 0, "time_gps_ns": 40, "status_raw": 48, "mode": 50, "status_flags": 51, "_reserved": 52, "orientation": 56, "ypr": 88, "attitude_std_rpy": 112, "lat_deg": 136, "lon_deg": 144, "alt_m": 152, "velocity_enu": 160, "velocity_body": 184, "position_std": 208, "velocity_std": 216, "linear_accel_body": 224}),
     "VehicleState": (216, {"header": 0, "steering_wheel_manual_rad": 40, "steering_wheel_commanded_rad": 48, "steering_wheel_output_rad": 56, "road_wheel_angle_rad": 64, "speed_mps": 72, "wheel_speed_mps": 80, "brake": 112, "accelerator": 120, "yaw_rate_rps": 128, "signal_time_ns": 136, "flags": 200, "stale": 204, "gear": 208, "protocol": 209, "_reserved": 210}),
     "Pose": (864, {"header": 0, "datum_lla": 40, "lat_deg": 64, "lon_deg": 72, "alt_m": 80, "position_enu": 88, "orientation": 112, "ypr": 144, "velocity_enu": 168, "angular_rate_body": 192, "pose_covariance": 216, "velocity_covariance": 504, "input_host_mono_ns": 792, "input_seq": 824, "flags": 856, "mode": 860, "_reserved": 861}),
     "Health": (1256, {"header": 0, "process": 40, "pid": 72, "state": 76, "uptime_s": 80, "last_error_age_s": 88, "metric_count": 96, "_reserved": 100, "metrics": 104, "last_error": 1128}),
+    "EstimatorStatus": (2800, {"header": 0, "inputs": 40, "aid_count": 232, "calibration_count": 236, "aids": 240, "calibration": 2160}),
 }

@@ -107,6 +107,13 @@ class Health(m.Health):
     """A process's health report (topic ``trolley/<process>/health``: pass it to subscribe)."""
 
 
+class EstimatorStatus(m.EstimatorStatus):
+    """What the estimator did with each input stream and each kind of update, once a second:
+    arrivals and refusals, and the last update's innovation, its variance and test ratio."""
+
+    TOPIC = "trolley/estimator/status"
+
+
 T = TypeVar("T", bound=ctypes.Structure)
 
 # Longest single blocking call: Ctrl-C is seen between calls.

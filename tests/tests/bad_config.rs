@@ -1,5 +1,6 @@
 //! Every binary: an unknown key, a wrong type, or a value out of range in `--config`, and a bad
-//! flag, give exit code 2 and one line on stderr that names it.
+//! flag, give exit code 2 and one line on stderr that names it (besides the log's warnings, such
+//! as one per flat key of before the sub-tables, which name the key that replaces it).
 
 use trolley_tests::workspace_bin;
 
@@ -18,10 +19,12 @@ fn check(bin: &str, toml: &str, needle: &str) {
         err.contains(needle),
         "{bin} with {toml:?}: {err:?} does not name {needle:?}"
     );
-    assert_eq!(
-        err.trim().lines().count(),
-        1,
-        "{bin}: one line, got {err:?}"
+    let (warnings, reason): (Vec<&str>, Vec<&str>) =
+        err.trim().lines().partition(|l| l.contains("WARN"));
+    assert_eq!(reason.len(), 1, "{bin}: one line, got {err:?}");
+    assert!(
+        warnings.iter().all(|w| w.contains(" is now ")),
+        "{bin}: only the renamed keys warn: {err:?}"
     );
 }
 
@@ -66,16 +69,26 @@ fn estimator_config_errors() {
     for (toml, needle) in [
         ("[estimator]\nwheelbase = 3\n", "wheelbase"),
         ("[estimator]\nmode = \"fast\"\n", "fast"),
-        ("[estimator]\nwheelbase_m = -3\n", "estimator.wheelbase_m"),
-        ("[estimator]\ngate_p = 2\n", "estimator.gate_p"),
+        // A flat key of before the sub-tables: the error names the key and how it was written.
         (
-            "[estimator]\ndatum_lat_deg = 40.0\n",
-            "estimator.datum_lat_deg",
+            "[estimator]\nwheelbase_m = -3\n",
+            "vehicle.wheelbase_m = -3: must be within 0.1 … 20 m (written as estimator.wheelbase_m)",
+        ),
+        ("[vehicle]\nwheelbase_m = -3\n", "vehicle.wheelbase_m"),
+        (
+            "[estimator.gating]\ngate_p = 2\n",
+            "estimator.gating.gate_p",
+        ),
+        ("[estimator]\ngate_p = 2\n", "written as estimator.gate_p"),
+        (
+            "[estimator.datum]\nlat_deg = 40.0\n",
+            "estimator.datum.lat_deg",
         ),
         (
-            "[estimator]\nmoving_speed = 0.01\n",
-            "estimator.moving_speed",
+            "[estimator.stationary]\nmoving_speed = 0.01\n",
+            "estimator.stationary.moving_speed",
         ),
+        ("[estimator.ins]\nwhite = 0.1\n", "white"),
         ("[output]\nrate_hz = 0\n", "output.rate_hz"),
     ] {
         check("trolley-estimator", toml, needle);

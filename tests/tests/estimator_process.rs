@@ -2,14 +2,16 @@
 //! sensor models, published on the bus): it publishes poses, keeps publishing and flags the
 //! input when a "driver" goes silent, switches mode, and is back in mode `ins` with the first
 //! pose that fuses the returned input; killed and restarted (with the 3D filter), the consumer
-//! sees the pose age grow, then fresh poses. Times are the messages' own stamps; wall-clock
-//! bounds are gross sanity limits only (the process tests share a loaded machine).
+//! sees the pose age grow, then fresh poses; its status says what it did with each input stream
+//! and each kind of update (one hostile IMU sample refused as invalid). Times are the messages'
+//! own stamps; wall-clock bounds are gross sanity limits only (the process tests share a loaded
+//! machine).
 
 use std::time::{Duration, Instant};
 use trolley_bus::{Bus, BusConfig, Topic};
 use trolley_msgs::{
-    ImuSample, InsSolution, Pose, PoseMode, VehicleState, now_monotonic_ns, now_realtime_ns,
-    pose_flags,
+    Arrival, EstimatorStatus, ImuSample, InsSolution, Pose, PoseMode, Source, VehicleState,
+    Verdict, now_monotonic_ns, now_realtime_ns, pose_flags,
 };
 use trolley_sim::sensors::{Event, SensorConfig, Sensors, TICK_S};
 use trolley_sim::{Scenario, World, WorldConfig};
@@ -31,6 +33,7 @@ fn silent_input_is_flagged_and_fusion_resumes_quickly() {
     let mut ins = bus.publisher::<InsSolution>(Topic::Ins).unwrap();
     let mut veh = bus.publisher::<VehicleState>(Topic::Vehicle).unwrap();
     let poses = bus.subscriber::<Pose>(Topic::Pose).unwrap();
+    let status = bus.subscriber::<EstimatorStatus>(Topic::Status).unwrap();
     let cfg = config(&dir);
     let est = Proc::spawn(
         &workspace_bin("trolley-estimator"),
@@ -70,6 +73,12 @@ fn silent_input_is_flagged_and_fusion_resumes_quickly() {
                 Event::Imu(mut m) => {
                     stamp(&mut m.header);
                     imu.publish(&m).unwrap();
+                    if k == 300 {
+                        // One hostile sample: refused, counted, and the last verdict for a
+                        // moment.
+                        m.accel[0] = f64::NAN;
+                        imu.publish(&m).unwrap();
+                    }
                 }
                 Event::Ins(mut m) if !ins_silent => {
                     stamp(&mut m.header);
@@ -138,6 +147,34 @@ fn silent_input_is_flagged_and_fusion_resumes_quickly() {
     assert!(
         max_pose_gap_ns < 1_000_000_000,
         "the pose kept flowing: gap {max_pose_gap_ns} ns"
+    );
+
+    // The status of the last second: every stream counted, the hostile IMU sample among the
+    // invalid, the INS positions fused with their innovation and test ratio, the calibration
+    // states with their σ.
+    let mut last_status = None;
+    status.drain(|s| last_status = Some(*s)).unwrap();
+    let st = last_status.expect("a status once a second");
+    eprintln!("{}", serde_json::to_string(&st).unwrap());
+    assert_eq!(
+        st.input(Source::Imu).invalid,
+        1,
+        "the one hostile IMU sample"
+    );
+    assert_eq!(
+        Arrival::from_code(st.input(Source::Imu).last_arrival),
+        Some(Arrival::Accepted)
+    );
+    assert!(st.input(Source::Ins).received > 300 && st.input(Source::Vehicle).received > 300);
+    let ins_pos = st.aid("ins").expect("the INS position's record");
+    assert!(ins_pos.applied > 100, "{ins_pos:?}");
+    assert_eq!(ins_pos.dim, 2);
+    assert!(Verdict::from_code(ins_pos.last_verdict).is_some());
+    assert!(ins_pos.innovation_variance[0] > 0.0 && ins_pos.test_ratio.is_finite());
+    let scale = st.calibration().find(|(n, _)| *n == "wheel_scale");
+    assert!(
+        scale.is_some_and(|(_, c)| (c.value - 1.0).abs() < 0.2 && c.sigma > 0.0),
+        "{scale:?}"
     );
 
     // SIGKILL the estimator: no fresh poses; restart: fresh poses again without anything else.

@@ -18,11 +18,12 @@ use trolley_config::{OutputTiming, TrolleyConfig};
 use trolley_fusion::{Aid, Estimator, Input, Nanos, PerSource, Source};
 use trolley_ingest::record::{Event, RECORD_MAGIC};
 use trolley_msgs::{
-    GnssFix, HealthState, ImuSample, InsSolution, Pose, PoseMode, VehicleState, now_monotonic_ns,
-    now_realtime_ns, pose_inputs,
+    EstimatorStatus, GnssFix, HealthState, ImuSample, InsSolution, Pose, PoseMode, VehicleState,
+    now_monotonic_ns, now_realtime_ns, pose_inputs,
 };
 
-/// Fusion process: publishes trolley/estimator/pose and trolley/estimator/health.
+/// Fusion process: publishes trolley/estimator/pose, trolley/estimator/health and
+/// trolley/estimator/status.
 #[derive(Parser, Debug)]
 #[command(name = "trolley-estimator", version, about)]
 struct Args {
@@ -221,6 +222,9 @@ fn run(cfg: &TrolleyConfig, rec: Recorder) -> anyhow::Result<()> {
     };
     let mut publisher = bus.publisher::<Pose>(Topic::Pose)?;
     let mut health = HealthReporter::new(&bus, ProcessName::Estimator)?;
+    // Beside the health, once a second: per input stream and per kind of update, what the
+    // estimator did (why an input was refused).
+    let mut status = bus.publisher::<EstimatorStatus>(Topic::Status)?;
     // Dead drivers' nodes are removed on another thread, off the publish path.
     let janitor = Janitor::spawn(&cfg.bus.domain(), Duration::from_secs(1))?;
     let mut sink = Sink {
@@ -318,6 +322,9 @@ fn run(cfg: &TrolleyConfig, rec: Recorder) -> anyhow::Result<()> {
                 sink.rates[Source::Ins].rate_hz(now),
                 sink.rates[Source::Vehicle].rate_hz(now)
             ));
+            if let Err(e) = status.publish(&sink.est.status(Nanos(now))) {
+                tracing::debug!(error = %e, "status not published");
+            }
             let lost =
                 inputs.imu.lost() + inputs.gnss.lost() + inputs.ins.lost() + inputs.vehicle.lost();
             publish_health(

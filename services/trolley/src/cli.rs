@@ -199,29 +199,33 @@ pub fn main(argv: Vec<String>) -> i32 {
     }
 }
 
-fn replay(config: &TrolleyConfig, a: &replay::ReplayArgs) -> anyhow::Result<()> {
-    let mut fusion = config.estimator.clone();
-    fusion
-        .apply_flags(a.mode.as_deref(), a.dimensions)
+/// The estimator's configuration with the `--mode` and `--dimensions` flags applied, checked
+/// with the vehicle (errors name the flag or the key, as written).
+fn fusion(
+    config: &TrolleyConfig,
+    mode: Option<&str>,
+    dimensions: Option<u8>,
+) -> anyhow::Result<trolley_fusion::FusionConfig> {
+    let mut config = config.clone();
+    config
+        .estimator
+        .apply_flags(mode, dimensions)
         .map_err(process::usage)?;
-    config.vehicle().check_all().map_err(process::usage)?;
+    config.validate_estimator().map_err(process::usage)?;
+    Ok(config.estimator)
+}
+
+fn replay(config: &TrolleyConfig, a: &replay::ReplayArgs) -> anyhow::Result<()> {
+    let fusion = fusion(config, a.mode.as_deref(), a.dimensions)?;
     replay::run(a, fusion, config.vehicle_config(), &config.bus.domain())
 }
 
 fn export(config: &TrolleyConfig, a: &export::ExportArgs) -> anyhow::Result<()> {
-    let mut fusion = config.estimator.clone();
-    fusion
-        .apply_flags(a.mode.as_deref(), None)
-        .map_err(process::usage)?;
-    config.vehicle().check_all().map_err(process::usage)?;
+    let fusion = fusion(config, a.mode.as_deref(), None)?;
     export::run(a, fusion, config.vehicle_config())
 }
 
 fn tune(config: &TrolleyConfig, a: &tune::TuneArgs) -> anyhow::Result<i32> {
-    let mut fusion = config.estimator.clone();
-    fusion
-        .apply_flags(a.mode.as_deref(), a.dimensions)
-        .map_err(process::usage)?;
-    config.vehicle().check_all().map_err(process::usage)?;
+    let fusion = fusion(config, a.mode.as_deref(), a.dimensions)?;
     tune::run(a, fusion, config.vehicle_config())
 }

@@ -58,7 +58,7 @@ pub fn wake_services(domain: &BusConfig, topics: LinkTopics) -> Vec<String> {
     topics
         .topics()
         .into_iter()
-        .filter(|t| !matches!(t, Topic::Health(_)))
+        .filter(|t| !matches!(t, Topic::Health(_) | Topic::Status))
         .map(|t| domain.service_name(t))
         .collect()
 }

@@ -5,7 +5,9 @@
 
 use std::fmt;
 use std::str::FromStr;
-use trolley_msgs::{GnssFix, Health, ImuSample, InsSolution, Message, Pose, VehicleState};
+use trolley_msgs::{
+    EstimatorStatus, GnssFix, Health, ImuSample, InsSolution, Message, Pose, VehicleState,
+};
 
 /// The processes that publish health.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -63,6 +65,9 @@ pub enum Topic {
     Pose,
     /// `trolley/<process>/health`: [`Health`].
     Health(ProcessName),
+    /// `trolley/estimator/status`: [`EstimatorStatus`] — what the estimator did with each input
+    /// stream and each kind of update, once a second beside its health.
+    Status,
 }
 
 /// The iceoryx2 settings of one service.
@@ -143,6 +148,7 @@ impl Topic {
             Topic::Pose,
         ];
         v.extend(ProcessName::ALL.iter().map(|p| Topic::Health(*p)));
+        v.push(Topic::Status);
         v
     }
 
@@ -155,6 +161,7 @@ impl Topic {
             Topic::Vehicle => "trolley/pacmod/vehicle".into(),
             Topic::Pose => "trolley/estimator/pose".into(),
             Topic::Health(p) => format!("trolley/{}/health", p.as_str()),
+            Topic::Status => "trolley/estimator/status".into(),
         }
     }
 
@@ -167,6 +174,7 @@ impl Topic {
             Topic::Vehicle => VehicleState::TYPE_NAME,
             Topic::Pose => Pose::TYPE_NAME,
             Topic::Health(_) => Health::TYPE_NAME,
+            Topic::Status => EstimatorStatus::TYPE_NAME,
         }
     }
 
@@ -178,7 +186,7 @@ impl Topic {
             Topic::Ins => 50.0,
             Topic::Vehicle => 30.0,
             Topic::Pose => 100.0,
-            Topic::Health(_) => 1.0,
+            Topic::Health(_) | Topic::Status => 1.0,
         }
     }
 
@@ -192,7 +200,7 @@ impl Topic {
             Topic::Vehicle => ServiceSettings::stream(32, 8),
             // The pose has many readers (controller, recorder, CLI tools); each wants the newest.
             Topic::Pose => ServiceSettings::stream(16, 16),
-            Topic::Health(_) => ServiceSettings::stream(4, 8),
+            Topic::Health(_) | Topic::Status => ServiceSettings::stream(4, 8),
         }
     }
 }
@@ -258,6 +266,7 @@ impl Topic {
             Topic::Vehicle => v.visit::<VehicleState>(self),
             Topic::Pose => v.visit::<Pose>(self),
             Topic::Health(_) => v.visit::<Health>(self),
+            Topic::Status => v.visit::<EstimatorStatus>(self),
         }
     }
 }
@@ -278,6 +287,7 @@ mod tests {
             "trolley/vn300/health",
             "trolley/pacmod/health",
             "trolley/estimator/health",
+            "trolley/estimator/status",
         ] {
             assert!(names.iter().any(|x| x == n), "{n} missing");
         }

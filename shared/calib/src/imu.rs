@@ -341,13 +341,13 @@ impl ImuFit {
         (a * (Vector3::from(f) - Vector3::from(self.accel_bias))).into()
     }
 
-    /// The snippet for the `[estimator]` section of the vehicle config.
+    /// The snippet for the `[estimator.imu]` table of the vehicle config.
     pub fn toml(&self) -> String {
         let v =
             |x: &[f64; 3], p: usize| format!("[{:.p$}, {:.p$}, {:.p$}]", x[0], x[1], x[2], p = p);
         let m = &self.misalignment;
         format!(
-            "[estimator]\nimu_gyro_bias_rad_s = {}\nimu_accel_bias_mps2 = {}\nimu_accel_matrix = [{}, {}, {}]\n",
+            "[estimator.imu]\ngyro_bias_rad_s = {}\naccel_bias_mps2 = {}\naccel_matrix = [{}, {}, {}]\n",
             v(&self.gyro_bias, 7),
             v(&self.accel_bias, 4),
             v(&m[0], 5),

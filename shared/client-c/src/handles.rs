@@ -3,8 +3,7 @@
 use crate::status::*;
 use std::ffi::{CString, c_char};
 use std::time::Duration;
-use trolley_client::{Client, Message, Reader, Topic};
-use trolley_msgs::GnssFix;
+use trolley_client::{Client, Message, Reader, Topic, TopicVisitor};
 
 /// A joined bus domain (opaque).
 pub struct TrolleyClient {
@@ -143,16 +142,16 @@ pub unsafe extern "C" fn trolley_subscribe(
     })
 }
 
+/// A reader of `topic`'s payload type, erased.
 fn open(client: &Client, topic: Topic) -> Result<Box<dyn ErasedReader>, trolley_client::Error> {
-    use trolley_client::msgs::{Health, ImuSample, InsSolution, Pose, VehicleState};
-    Ok(match topic {
-        Topic::Imu => Box::new(client.subscribe::<ImuSample>(topic)?),
-        Topic::Gnss => Box::new(client.subscribe::<GnssFix>(topic)?),
-        Topic::Ins => Box::new(client.subscribe::<InsSolution>(topic)?),
-        Topic::Vehicle => Box::new(client.subscribe::<VehicleState>(topic)?),
-        Topic::Pose => Box::new(client.subscribe::<Pose>(topic)?),
-        Topic::Health(_) => Box::new(client.subscribe::<Health>(topic)?),
-    })
+    struct Open<'a>(&'a Client);
+    impl TopicVisitor for Open<'_> {
+        type Output = Result<Box<dyn ErasedReader>, trolley_client::Error>;
+        fn visit<T: Message>(self, topic: Topic) -> Self::Output {
+            Ok(Box::new(self.0.subscribe::<T>(topic)?))
+        }
+    }
+    topic.visit(Open(client))
 }
 
 /// Unsubscribes. NULL is ignored.

@@ -39,7 +39,7 @@ mod usable;
 
 pub use client::{Client, Error};
 pub use reader::Reader;
-pub use trolley_bus::{BusConfig, ProcessName, Topic};
+pub use trolley_bus::{BusConfig, ProcessName, Topic, TopicVisitor};
 pub use trolley_msgs::{
     self as msgs, GnssFix, Header, Health, ImuSample, InsSolution, Message, Pose, PoseMode,
     VehicleState, now_monotonic_ns, now_realtime_ns, pose_flags,

@@ -151,13 +151,27 @@ impl TrolleyConfig {
     pub fn validate_pacmod(&self) -> Result<(), ConfigError> {
         self.can.validate()?;
         self.pacmod.validate()?;
-        Ok(self.vehicle().check_all()?)
+        self.vehicle().check_all().map_err(|e| self.as_written(e))?;
+        Ok(())
     }
 
     /// Checks the sections trolley-estimator uses.
     pub fn validate_estimator(&self) -> Result<(), ConfigError> {
-        self.estimator.validate()?;
+        self.estimator.validate().map_err(|e| self.as_written(e))?;
         self.output.validate()
+    }
+
+    /// `e`, naming also the flat key of before the sub-tables when the file set the value
+    /// through one (`vehicle.wheelbase_m = -3: … (written as estimator.wheelbase_m)`).
+    fn as_written(&self, mut e: trolley_fusion::InvalidSetting) -> ConfigError {
+        let flat = self.renamed().iter().find(|r| {
+            let new = r.new.split('[').next().unwrap_or(&r.new);
+            new == e.key
+        });
+        if let Some(r) = flat {
+            e.message = format!("{} (written as {})", e.message, r.old);
+        }
+        ConfigError::Invalid(e)
     }
 
     /// The PacMOD vehicle view of `[vehicle]` and `[pacmod]` (validate first).

@@ -4,7 +4,7 @@
 //! The estimator replays the drive (the same [`Estimator`] as `trolley replay`, the replay order
 //! recomputed for every candidate's latencies) and a coordinate search fits a few `[estimator]`
 //! keys: the noise keys in log space (factors 2, √2, ⁴√2, within 1/20…20 of the configured
-//! value) by the sensors' innovations' log-likelihood ([`crate::ekf::Likelihood`], without the
+//! value) by the sensors' innovations' log-likelihood ([`crate::kalman::Likelihood`], without the
 //! zero-motion pseudo-measurements, whose count follows the input rate), the latencies (steps of
 //! 40, 20, 10 ms) each by the least squares of its own signal's normalised innovations. A key is
 //! identified when a factor 2 (a latency: 20 ms) either way from the optimum costs more than
@@ -246,7 +246,7 @@ impl Eval {
         for input in &est.replay_order(inputs) {
             est.push(input);
         }
-        let stats = *est.stats();
+        let stats = est.stats();
         let pseudo: f64 = stats
             .aids
             .iter()

@@ -164,7 +164,7 @@ fn refusals_are_counted() {
     est.push(&build(2, [f64::NAN, 0.0, 0.0, 0.0, 0.0, 1.0], 3_000));
     est.push(&build(3, [0.0, 0.0, 0.0, f64::NAN, 0.0, 0.5], 4_000));
     let invalid = |s: &Stats| Source::ALL.map(|src| s.inputs[src].invalid);
-    assert_eq!(invalid(est.stats()), [1, 1, 1, 1]);
+    assert_eq!(invalid(&est.stats()), [1, 1, 1, 1]);
     assert_eq!(
         est.stats().inputs[Source::Ins].last.map(|l| l.1),
         Some(Arrival::Invalid),
@@ -199,7 +199,7 @@ fn a_stamp_an_hour_ahead_is_refused_but_a_whole_stream_ahead_is_followed() {
     // One input an hour ahead: refused, and the filter goes on at its own time.
     assert!(!est.push(&build(3, [0.5; 6], t0 + 2_000_000_000 + hour)));
     let from_future = |s: &Stats| s.inputs.values().map(|i| i.from_future).sum::<u64>();
-    assert_eq!(from_future(est.stats()), 1);
+    assert_eq!(from_future(&est.stats()), 1);
     assert!(est.push(&build(3, [0.5; 6], t0 + 2_020_000_000)));
     // Every input 10 s ahead from now on (all sensors were away): refused for 0.5 s of their
     // timeline, then followed.
@@ -225,7 +225,7 @@ fn arrival_counters_survive_a_roll_back() {
     let newest = t0 + 99 * 20_000_000;
     assert!(!est.push(&build(3, [0.5; 6], newest + 3_600_000_000_000)));
     assert!(!est.push(&build(0, [f64::NAN; 6], newest)));
-    let before = *est.stats();
+    let before = est.stats();
     // A late IMU sample 100 ms back: merged by rolling back.
     assert!(est.push(&build(0, [0.0; 6], newest - 100_000_000)));
     let after = est.stats();

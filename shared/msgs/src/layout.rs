@@ -3,7 +3,10 @@
 //! no implicit padding anywhere, which is what lets C, C++ and Python mirror the layout field
 //! for field — and the C/C++ header and the Python mirrors are checked against these tables.
 
-use crate::{GnssFix, Header, Health, ImuSample, InsSolution, Message, Metric, Pose, VehicleState};
+use crate::{
+    AidRecord, CalibrationRecord, EstimatorStatus, GnssFix, Header, Health, ImuSample, InputRecord,
+    InsSolution, Message, Metric, Pose, VehicleState,
+};
 use core::mem::{align_of, offset_of, size_of};
 
 /// One field of a message struct.
@@ -106,16 +109,43 @@ pub const HEALTH: Layout = layout!(Health, Health::TYPE_NAME, {
     metrics: [Metric; crate::MAX_METRICS], last_error: [u8; 128],
 });
 
-/// Every layout: the embedded structs first, then the six bus payloads.
-pub const ALL: [Layout; 8] = [
+/// [`InputRecord`].
+pub const INPUT_RECORD: Layout = layout!(InputRecord, "", {
+    received: u64, invalid: u64, too_old: u64, from_future: u64, last_ns: u64,
+    last_arrival: u32, _reserved: u32,
+});
+
+/// [`AidRecord`].
+pub const AID_RECORD: Layout = layout!(AidRecord, "", {
+    name: [u8; 16], applied: u64, rejected: u64, singular: u64, nis_mean: f64, last_ns: u64,
+    innovation: [f64; 3], innovation_variance: [f64; 3], test_ratio: f64, dim: u32,
+    last_verdict: u32,
+});
+
+/// [`CalibrationRecord`].
+pub const CALIBRATION_RECORD: Layout =
+    layout!(CalibrationRecord, "", { name: [u8; 24], value: f64, sigma: f64 });
+
+/// [`EstimatorStatus`].
+pub const ESTIMATOR_STATUS: Layout = layout!(EstimatorStatus, EstimatorStatus::TYPE_NAME, {
+    header: Header, inputs: [InputRecord; 4], aid_count: u32, calibration_count: u32,
+    aids: [AidRecord; crate::MAX_AIDS], calibration: [CalibrationRecord; crate::MAX_CALIBRATION],
+});
+
+/// Every layout: the embedded structs first, then the seven bus payloads.
+pub const ALL: [Layout; 12] = [
     HEADER,
     METRIC,
+    INPUT_RECORD,
+    AID_RECORD,
+    CALIBRATION_RECORD,
     IMU_SAMPLE,
     GNSS_FIX,
     INS_SOLUTION,
     VEHICLE_STATE,
     POSE,
     HEALTH,
+    ESTIMATOR_STATUS,
 ];
 
 #[cfg(test)]

@@ -83,3 +83,43 @@ pub fn run_keys(config: &TrolleyConfig, a: &KeysArgs) -> anyhow::Result<()> {
     print!("{}", render(&rows(config, a.tables), a.format));
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_toml_reads_back_as_the_configuration_it_was_made_from() {
+        let mut c = TrolleyConfig::default();
+        c.estimator.process_noise.accel = 0.3;
+        c.estimator.datum.lat_deg = Some(30.5);
+        c.estimator.datum.lon_deg = Some(-96.25);
+        c.estimator.vehicle.mounts.ins_m = [2.5, 0.4, 1.2];
+        c.estimator.vehicle.steering_map = trolley_config::SteeringMapKind::Quadratic;
+        let text = render(&rows(&c, Tables::All), Format::Toml);
+        let back: TrolleyConfig = trolley_config::parse(&text).unwrap();
+        assert_eq!(back, c);
+        assert!(back.renamed().is_empty());
+        assert!(text.contains("accel = 0.3\n"), "{text}");
+        assert!(text.contains("(m/s²/√Hz; > 0; default 1.0)"), "{text}");
+        assert!(
+            text.contains("# alt_m =\n"),
+            "an unset key is written commented out"
+        );
+        // Every key is in the Markdown table once.
+        let md = render(&rows(&c, Tables::All), Format::Markdown);
+        for r in rows(&c, Tables::All) {
+            assert_eq!(
+                md.matches(&format!("| `{}` |", r.path())).count(),
+                1,
+                "{}",
+                r.path()
+            );
+        }
+        assert!(
+            rows(&c, Tables::Vehicle)
+                .iter()
+                .all(|r| r.section.starts_with("vehicle"))
+        );
+    }
+}

@@ -196,20 +196,20 @@ pub(crate) fn spawn_pacmod(sock: &Path, domain: &BusConfig, logs: &Path) -> anyh
     Ok(p)
 }
 
-/// The `[estimator]` section that matches the simulated cart: its datum (so that `truth.csv`
-/// and the poses share the ENU origin), its antenna and VN-300 lever arms, and `mode`.
+/// The configuration that matches the simulated cart: its datum (so that `truth.csv` and the
+/// poses share the ENU origin), its antenna and VN-300 mounts, and `mode`.
 pub fn estimator_toml_for_sim(mode: &str) -> String {
     let w = WorldConfig::default();
     let sc = SensorConfig::harsh();
     format!(
-        "[estimator]\nmode = \"{mode}\"\ndatum_lat_deg = {}\ndatum_lon_deg = {}\ndatum_alt_m = {}\ngnss_lever_arm_m = [{}, {}]\nins_lever_arm_m = [{}, {}]\n",
-        w.datum[0],
-        w.datum[1],
-        w.datum[2],
+        "[vehicle.mounts]\ngnss_m = [{}, {}, 0.0]\nins_m = [{}, {}, 0.0]\n\n[estimator]\nmode = \"{mode}\"\n\n[estimator.datum]\nlat_deg = {}\nlon_deg = {}\nalt_m = {}\n",
         sc.antenna_a[0],
         sc.antenna_a[1],
         sc.ins_point[0],
-        sc.ins_point[1]
+        sc.ins_point[1],
+        w.datum[0],
+        w.datum[1],
+        w.datum[2],
     )
 }
 

@@ -117,6 +117,11 @@
 /** Vehicle state. */
 #define TROLLEY_POSE_INPUTS_VEHICLE ((size_t)(3))
 
+/** Most kinds of update one status message carries. */
+#define TROLLEY_MAX_AIDS ((size_t)(16))
+/** Most calibration states one status message carries. */
+#define TROLLEY_MAX_CALIBRATION ((size_t)(16))
+
 /** `vehicle_signal`: Index of each signal in `VehicleState::signal_time_ns`, and its bit in `header.valid` (`1 << index`: the signal has been received at least once) and in `stale` (`1 << index`: not received for 3 report periods). */
 /** Steering report (steering-wheel angles). */
 #define TROLLEY_VEHICLE_SIGNAL_STEERING ((size_t)(0))
@@ -197,6 +202,24 @@
 /** Vehicle model (+ IMU) only. */
 #define TROLLEY_POSE_MODE_DEAD_RECKONING 3
 
+/** What happened to an input when it arrived, before any update. */
+/** Taken (applied at its time, rolling back when late). */
+#define TROLLEY_ARRIVAL_ACCEPTED 1
+/** Refused: a used value was not finite or physically absurd. */
+#define TROLLEY_ARRIVAL_INVALID 2
+/** Refused: older than the roll-back window (`estimator.timing.history_s`). */
+#define TROLLEY_ARRIVAL_TOO_OLD 3
+/** Refused: stamped more than `estimator.timing.max_lead_s` ahead of the filter. */
+#define TROLLEY_ARRIVAL_FROM_FUTURE 4
+
+/** What an update did. */
+/** Applied to the filter. */
+#define TROLLEY_VERDICT_FUSED 1
+/** Rejected by the χ² gate. */
+#define TROLLEY_VERDICT_REJECTED 2
+/** Skipped: the innovation's covariance was not positive definite (or not finite). */
+#define TROLLEY_VERDICT_SINGULAR 3
+
 /** Gear as reported by the shift report. */
 /** Park. */
 #define TROLLEY_GEAR_PARK 0
@@ -244,6 +267,84 @@ typedef struct trolley_Metric {
 TROLLEY_STATIC_ASSERT(sizeof(trolley_Metric) == 32, "trolley_Metric: size differs from the Rust struct");
 TROLLEY_STATIC_ASSERT(offsetof(trolley_Metric, name) == 0, "trolley_Metric.name: offset differs from the Rust struct");
 TROLLEY_STATIC_ASSERT(offsetof(trolley_Metric, value) == 24, "trolley_Metric.value: offset differs from the Rust struct");
+
+/** One input stream's arrivals. 48 bytes. */
+typedef struct trolley_InputRecord {
+    /** Inputs received. */
+    uint64_t received;
+    /** Refused: a used value not finite or absurd. */
+    uint64_t invalid;
+    /** Refused: older than the roll-back window. */
+    uint64_t too_old;
+    /** Refused: stamped too far ahead. */
+    uint64_t from_future;
+    /** The last input's time of validity, CLOCK_MONOTONIC ns (0: none yet). */
+    uint64_t last_ns;
+    /** The last input's `Arrival` as u32 (0: none yet). */
+    uint32_t last_arrival;
+    /** Padding (zero). */
+    uint32_t _reserved;
+} trolley_InputRecord;
+TROLLEY_STATIC_ASSERT(sizeof(trolley_InputRecord) == 48, "trolley_InputRecord: size differs from the Rust struct");
+TROLLEY_STATIC_ASSERT(offsetof(trolley_InputRecord, received) == 0, "trolley_InputRecord.received: offset differs from the Rust struct");
+TROLLEY_STATIC_ASSERT(offsetof(trolley_InputRecord, invalid) == 8, "trolley_InputRecord.invalid: offset differs from the Rust struct");
+TROLLEY_STATIC_ASSERT(offsetof(trolley_InputRecord, too_old) == 16, "trolley_InputRecord.too_old: offset differs from the Rust struct");
+TROLLEY_STATIC_ASSERT(offsetof(trolley_InputRecord, from_future) == 24, "trolley_InputRecord.from_future: offset differs from the Rust struct");
+TROLLEY_STATIC_ASSERT(offsetof(trolley_InputRecord, last_ns) == 32, "trolley_InputRecord.last_ns: offset differs from the Rust struct");
+TROLLEY_STATIC_ASSERT(offsetof(trolley_InputRecord, last_arrival) == 40, "trolley_InputRecord.last_arrival: offset differs from the Rust struct");
+TROLLEY_STATIC_ASSERT(offsetof(trolley_InputRecord, _reserved) == 44, "trolley_InputRecord._reserved: offset differs from the Rust struct");
+
+/** One kind of measurement update. 120 bytes. */
+typedef struct trolley_AidRecord {
+    /** NUL-padded name (`gnss_pos`, `ins`, `bicycle`, …). */
+    uint8_t name[16];
+    /** Updates applied. */
+    uint64_t applied;
+    /** Updates rejected by the gate. */
+    uint64_t rejected;
+    /** Updates skipped (S not positive definite). */
+    uint64_t singular;
+    /** Mean normalised innovation squared of the applied ones (≈ the dimension when the noise model fits). */
+    double nis_mean;
+    /** When the last update was made, CLOCK_MONOTONIC ns (0: none yet). */
+    uint64_t last_ns;
+    /** The last innovation z − h(x), its first three rows, in the measurement's unit. */
+    double innovation[3];
+    /** Its variance per row, the diagonal of H·P·Hᵀ + R. */
+    double innovation_variance[3];
+    /** The last update's d² over its gate: above 1 rejected. */
+    double test_ratio;
+    /** The measurement's dimension. */
+    uint32_t dim;
+    /** The last update's `Verdict` as u32 (0: none yet). */
+    uint32_t last_verdict;
+} trolley_AidRecord;
+TROLLEY_STATIC_ASSERT(sizeof(trolley_AidRecord) == 120, "trolley_AidRecord: size differs from the Rust struct");
+TROLLEY_STATIC_ASSERT(offsetof(trolley_AidRecord, name) == 0, "trolley_AidRecord.name: offset differs from the Rust struct");
+TROLLEY_STATIC_ASSERT(offsetof(trolley_AidRecord, applied) == 16, "trolley_AidRecord.applied: offset differs from the Rust struct");
+TROLLEY_STATIC_ASSERT(offsetof(trolley_AidRecord, rejected) == 24, "trolley_AidRecord.rejected: offset differs from the Rust struct");
+TROLLEY_STATIC_ASSERT(offsetof(trolley_AidRecord, singular) == 32, "trolley_AidRecord.singular: offset differs from the Rust struct");
+TROLLEY_STATIC_ASSERT(offsetof(trolley_AidRecord, nis_mean) == 40, "trolley_AidRecord.nis_mean: offset differs from the Rust struct");
+TROLLEY_STATIC_ASSERT(offsetof(trolley_AidRecord, last_ns) == 48, "trolley_AidRecord.last_ns: offset differs from the Rust struct");
+TROLLEY_STATIC_ASSERT(offsetof(trolley_AidRecord, innovation) == 56, "trolley_AidRecord.innovation: offset differs from the Rust struct");
+TROLLEY_STATIC_ASSERT(offsetof(trolley_AidRecord, innovation_variance) == 80, "trolley_AidRecord.innovation_variance: offset differs from the Rust struct");
+TROLLEY_STATIC_ASSERT(offsetof(trolley_AidRecord, test_ratio) == 104, "trolley_AidRecord.test_ratio: offset differs from the Rust struct");
+TROLLEY_STATIC_ASSERT(offsetof(trolley_AidRecord, dim) == 112, "trolley_AidRecord.dim: offset differs from the Rust struct");
+TROLLEY_STATIC_ASSERT(offsetof(trolley_AidRecord, last_verdict) == 116, "trolley_AidRecord.last_verdict: offset differs from the Rust struct");
+
+/** One calibration state: its name, estimate and σ. 40 bytes. */
+typedef struct trolley_CalibrationRecord {
+    /** NUL-padded name with its axis (`gyro_bias_z`, `wheel_scale`, …). */
+    uint8_t name[24];
+    /** The estimate, in the state's unit (rad/s, m/s², 1, rad). */
+    double value;
+    /** Its σ. */
+    double sigma;
+} trolley_CalibrationRecord;
+TROLLEY_STATIC_ASSERT(sizeof(trolley_CalibrationRecord) == 40, "trolley_CalibrationRecord: size differs from the Rust struct");
+TROLLEY_STATIC_ASSERT(offsetof(trolley_CalibrationRecord, name) == 0, "trolley_CalibrationRecord.name: offset differs from the Rust struct");
+TROLLEY_STATIC_ASSERT(offsetof(trolley_CalibrationRecord, value) == 24, "trolley_CalibrationRecord.value: offset differs from the Rust struct");
+TROLLEY_STATIC_ASSERT(offsetof(trolley_CalibrationRecord, sigma) == 32, "trolley_CalibrationRecord.sigma: offset differs from the Rust struct");
 
 /** One IMU sample. Body frame FLU; `header.sensor_time_ns` is the sensor clock (VN-300 TimeStartup). */
 #define TROLLEY_IMU_SAMPLE_TYPE_NAME "trolley::ImuSample/v1"
@@ -532,5 +633,29 @@ TROLLEY_STATIC_ASSERT(offsetof(trolley_Health, metric_count) == 96, "trolley_Hea
 TROLLEY_STATIC_ASSERT(offsetof(trolley_Health, _reserved) == 100, "trolley_Health._reserved: offset differs from the Rust struct");
 TROLLEY_STATIC_ASSERT(offsetof(trolley_Health, metrics) == 104, "trolley_Health.metrics: offset differs from the Rust struct");
 TROLLEY_STATIC_ASSERT(offsetof(trolley_Health, last_error) == 1128, "trolley_Health.last_error: offset differs from the Rust struct");
+
+/** The estimator's status, published once a second on `trolley/estimator/status`. */
+#define TROLLEY_ESTIMATOR_STATUS_TYPE_NAME "trolley::EstimatorStatus/v1"
+typedef struct trolley_EstimatorStatus {
+    /** Common header (`host_mono_ns`: when it was made). */
+    trolley_Header header;
+    /** Per input stream, in `Source::ALL` order (the pose's per-input order). */
+    trolley_InputRecord inputs[4];
+    /** Number of valid entries in `aids`. */
+    uint32_t aid_count;
+    /** Number of valid entries in `calibration`. */
+    uint32_t calibration_count;
+    /** Per kind of update. */
+    trolley_AidRecord aids[TROLLEY_MAX_AIDS];
+    /** The calibration states of the running filter (none before it starts). */
+    trolley_CalibrationRecord calibration[TROLLEY_MAX_CALIBRATION];
+} trolley_EstimatorStatus;
+TROLLEY_STATIC_ASSERT(sizeof(trolley_EstimatorStatus) == 2800, "trolley_EstimatorStatus: size differs from the Rust struct");
+TROLLEY_STATIC_ASSERT(offsetof(trolley_EstimatorStatus, header) == 0, "trolley_EstimatorStatus.header: offset differs from the Rust struct");
+TROLLEY_STATIC_ASSERT(offsetof(trolley_EstimatorStatus, inputs) == 40, "trolley_EstimatorStatus.inputs: offset differs from the Rust struct");
+TROLLEY_STATIC_ASSERT(offsetof(trolley_EstimatorStatus, aid_count) == 232, "trolley_EstimatorStatus.aid_count: offset differs from the Rust struct");
+TROLLEY_STATIC_ASSERT(offsetof(trolley_EstimatorStatus, calibration_count) == 236, "trolley_EstimatorStatus.calibration_count: offset differs from the Rust struct");
+TROLLEY_STATIC_ASSERT(offsetof(trolley_EstimatorStatus, aids) == 240, "trolley_EstimatorStatus.aids: offset differs from the Rust struct");
+TROLLEY_STATIC_ASSERT(offsetof(trolley_EstimatorStatus, calibration) == 2160, "trolley_EstimatorStatus.calibration: offset differs from the Rust struct");
 
 #endif /* TROLLEY_MESSAGES_H */

@@ -311,7 +311,7 @@ impl FusionConfig {
     }
 
     /// Applies the `--mode` and `--dimensions` flags of `trolley-estimator` and `trolley
-    /// replay`, then validates; errors name the flag that set a bad value.
+    /// replay` (validate afterwards); errors name the flag that set a bad value.
     pub fn apply_flags(
         &mut self,
         mode: Option<&str>,
@@ -329,7 +329,7 @@ impl FusionConfig {
                 )
             })?;
         }
-        self.validate()
+        Ok(())
     }
 
     /// The input's time of validity: host receive time minus the configured latency of its

@@ -5,7 +5,7 @@
 use super::adapt::{InsErrorBound, NoiseScale};
 use super::filter::{Filter, FilterModel, Fix, Fusion, ImuUse, Start};
 use super::params::{Ctx, Params};
-use super::status::{Aid, Stats};
+use super::status::{Aid, Counts, LastUpdate, Observed};
 use super::timeline::Replay;
 use crate::config::ModeSetting;
 use crate::kalman::{Likelihood, UpdateOutcome};
@@ -33,10 +33,6 @@ pub(super) struct Core {
     pub last_input: PerSource<Option<Nanos>>,
     pub last_seq: PerSource<u64>,
     pub last_host: PerSource<u64>,
-    /// (`seq`, receipt `host_mono_ns`) of the newest input accepted per source, before the
-    /// sensor clock placed it: what the pose reports as `input_host_mono_ns` (latency probes
-    /// measure from the receipt, not from the sensor instant).
-    pub last_receipt: PerSource<(u64, u64)>,
     pub last_ins_fused: Option<Nanos>,
     /// The INS's white noise as its innovations show it, a multiple of `ins.white_sigma_m`.
     pub ins_noise: NoiseScale,
@@ -57,14 +53,17 @@ pub(super) struct Core {
     pub track: Option<(Nanos, [f64; 2], f64)>,
     pub last_imu_t: Option<Nanos>,
     pub mode: PoseMode,
-    pub stats: Stats,
+    /// The update counters (re-counted when a roll-back re-applies inputs).
+    pub counts: Counts,
 }
 
-/// The parameters and the state the inputs change.
+/// The parameters, the state the inputs change, and what was observed of them.
 #[derive(Debug, Clone)]
 pub(super) struct Engine {
     pub params: Params,
     pub core: Core,
+    /// Arrivals and the last update of each kind (outside the roll-back snapshots).
+    pub observed: Observed,
 }
 
 /// The update context of `params` with what `core` knows at `t`: the one place it is built.
@@ -117,7 +116,6 @@ impl Engine {
             last_input: PerSource::default(),
             last_seq: PerSource::default(),
             last_host: PerSource::default(),
-            last_receipt: PerSource([(u64::MAX, 0); 4]),
             last_ins_fused: None,
             ins_usable_at: None,
             gnss_usable_at: None,
@@ -133,9 +131,13 @@ impl Engine {
             track: None,
             last_imu_t: None,
             mode: PoseMode::Initializing,
-            stats: Stats::default(),
+            counts: Counts::default(),
         };
-        Engine { params, core }
+        Engine {
+            params,
+            core,
+            observed: Observed::new(),
+        }
     }
 
     /// The innovations' log-likelihood since the filter started (zero before).
@@ -171,7 +173,8 @@ impl Engine {
         let filter = self.core.filter.as_mut()?.model_mut();
         match f(filter, &ctx) {
             Fusion::Done(u) => {
-                self.core.stats.aids[aid].record(&u, t);
+                self.core.counts.aids[aid].count(&u);
+                self.observed.last[aid] = Some(LastUpdate::of(&u, t));
                 Some(u.outcome)
             }
             Fusion::Unsupported | Fusion::NeedsImu => None,
@@ -198,7 +201,7 @@ impl Engine {
             let max_dt = self.params.cfg.timing.max_dt_s;
             if dt > max_dt {
                 dt = max_dt;
-                self.core.stats.dt_clamped += 1;
+                self.core.counts.dt_clamped += 1;
             }
             let ctx = ctx_at(&self.params, &self.core, t);
             if let Some(f) = self.core.filter.as_mut() {
@@ -391,7 +394,7 @@ impl Engine {
             return;
         }
         if self.core.stationary.is_stationary() {
-            self.core.stats.held_at_rest += 1;
+            self.core.counts.held_at_rest += 1;
             return;
         }
         self.position_update(enu, sigma, arm, Fix::Gnss, t);
@@ -479,7 +482,7 @@ impl Engine {
                 if let Some(out) = out {
                     self.core.ins_noise.observe(out, 2);
                 }
-                self.core.stats.held_at_rest += 1;
+                self.core.counts.held_at_rest += 1;
                 return;
             }
             let out = self.position_update(enu, [sp; 3], arm, Fix::Ins, t);
@@ -538,16 +541,12 @@ impl Replay<Input> for Engine {
         self.core.clone()
     }
 
-    /// Update statistics come from the snapshot (the re-applied inputs count again); arrival
-    /// counters and receipts are kept, and the roll-back is counted.
+    /// The update counters come from the snapshot (the re-applied inputs count again); what
+    /// was observed — arrivals, receipts, the last updates — is not part of it, and the
+    /// roll-back is counted.
     fn restore(&mut self, snapshot: Core) {
-        let (now, receipts) = (self.core.stats, self.core.last_receipt);
         self.core = snapshot;
-        self.core.stats.keep_arrivals(&now);
-        // Receipts are arrival order too: a roll-back for a late vehicle report must not make
-        // the newest IMU sample look unreceived (the pose would report its placed instant).
-        self.core.last_receipt = receipts;
-        self.core.stats.rolled_back += 1;
+        self.observed.rolled_back += 1;
     }
 
     fn apply(&mut self, t: u64, input: &Input) {

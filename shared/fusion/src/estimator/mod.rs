@@ -46,7 +46,7 @@ use params::Params;
 use timeline::Timeline;
 use trolley_clock::SensorClock;
 use trolley_geo::Datum;
-use trolley_msgs::{Input, Nanos, Pose, PoseMode, pose_flags};
+use trolley_msgs::{EstimatorStatus, Input, InputRecord, Nanos, Pose, PoseMode, pose_flags};
 
 /// A snapshot every this many inputs (a roll-back re-applies at most this many extra inputs).
 const SNAPSHOT_EVERY: usize = 8;
@@ -74,6 +74,8 @@ pub struct Calibration {
     pub name: &'static str,
     /// Axis within the block (0 for a scalar).
     pub axis: usize,
+    /// The block's dimension.
+    pub dof: usize,
     /// The estimate, in the block's unit.
     pub value: f64,
     /// Its σ.
@@ -99,8 +101,8 @@ impl Estimator {
     }
 
     /// Counters, per input stream and per kind of update.
-    pub fn stats(&self) -> &Stats {
-        &self.engine.core.stats
+    pub fn stats(&self) -> Stats {
+        Stats::of(&self.engine.core.counts, &self.engine.observed)
     }
 
     /// The innovations' log-likelihood since the filter started (zero before).
@@ -154,28 +156,54 @@ impl Estimator {
     }
 
     /// The slowly varying states the running filter calibrates (IMU biases, wheel-speed
-    /// scale, steering offset), each axis with its σ; empty before initialisation.
-    pub fn calibration(&self) -> Vec<Calibration> {
-        let Some(f) = self.engine.core.filter.as_ref().map(Filter::model) else {
-            return Vec::new();
-        };
-        let k = f.kalman();
-        f.layout()
-            .calibration
-            .iter()
-            .flat_map(|&Named { name, block, unit }| {
-                block.range().enumerate().map(move |(axis, i)| {
-                    let (value, sigma) = k.estimate(i);
-                    Calibration {
+    /// scale, steering offset), each axis with its σ; none before initialisation.
+    pub fn calibration(&self) -> impl Iterator<Item = Calibration> + '_ {
+        let filter = self.engine.core.filter.as_ref().map(Filter::model);
+        let blocks = filter.map_or(&[][..], |f| f.layout().calibration);
+        blocks.iter().zip(std::iter::repeat(filter)).flat_map(
+            |(&Named { name, block, unit }, f)| {
+                let k = f.map(|f| f.kalman());
+                block.range().enumerate().filter_map(move |(axis, i)| {
+                    let (value, sigma) = k?.estimate(i);
+                    Some(Calibration {
                         name,
                         axis,
+                        dof: block.dof,
                         value,
                         sigma,
                         unit,
-                    }
+                    })
                 })
-            })
-            .collect()
+            },
+        )
+    }
+
+    /// The status message of now (`now`: its stamp, CLOCK_MONOTONIC): per input stream what
+    /// arrived and was refused, per kind of update its counts and last record, and the
+    /// calibration states with their σ.
+    pub fn status(&self, now: Nanos) -> EstimatorStatus {
+        let s = self.stats();
+        let mut m = EstimatorStatus::default();
+        m.header.host_mono_ns = now.ns();
+        for (src, i) in s.inputs.iter() {
+            m.inputs[src.index()] = InputRecord {
+                received: i.received,
+                invalid: i.invalid,
+                too_old: i.too_old,
+                from_future: i.from_future,
+                last_ns: i.last.map_or(0, |l| l.0),
+                last_arrival: i.last.map_or(0, |l| l.1 as u32),
+                ..InputRecord::default()
+            };
+        }
+        for (aid, a) in s.aids.iter() {
+            m.push_aid(aid.name(), a.record_msg());
+        }
+        for c in self.calibration() {
+            let axis = (c.dof > 1).then_some(c.axis);
+            m.push_calibration(c.name, axis, c.value, c.sigma);
+        }
+        m
     }
 
     /// The input's time of validity: host receive time minus the configured latency (offline
@@ -233,10 +261,10 @@ impl Estimator {
         let sensor_clock = self.engine.params.cfg.timing.sensor_clock;
         let input = &self.clock.place(sensor_clock, input);
         let src = input.source();
-        self.engine.core.stats.inputs[src].received += 1;
+        self.engine.observed.inputs[src].received += 1;
         if !valid(input) {
             let t = self.engine.time_of(input);
-            self.engine.core.stats.inputs[src].arrived(t, Arrival::Invalid);
+            self.engine.observed.inputs[src].arrived(t, Arrival::Invalid);
             return false;
         }
         let accepted = match self.split(input) {
@@ -247,7 +275,7 @@ impl Estimator {
             }
         };
         if accepted {
-            self.engine.core.last_receipt[src] = receipt;
+            self.engine.observed.last_receipt[src] = receipt;
         }
         accepted
     }
@@ -291,20 +319,20 @@ impl Estimator {
             };
             if last.since(first) < FOLLOW_AHEAD_AFTER {
                 self.ahead = Some((first, last));
-                self.engine.core.stats.inputs[src].arrived(t, Arrival::FromFuture);
+                self.engine.observed.inputs[src].arrived(t, Arrival::FromFuture);
                 return false;
             }
             self.ahead = None;
             self.timeline.clear();
-            self.engine.core.stats.time_jumps += 1;
+            self.engine.observed.time_jumps += 1;
         } else {
             self.ahead = None;
         }
         if self.engine.initialized() && t + window < self.engine.core.t {
-            self.engine.core.stats.inputs[src].arrived(t, Arrival::TooOld);
+            self.engine.observed.inputs[src].arrived(t, Arrival::TooOld);
             return false;
         }
-        self.engine.core.stats.inputs[src].arrived(t, Arrival::Accepted);
+        self.engine.observed.inputs[src].arrived(t, Arrival::Accepted);
         self.timeline
             .insert(&mut self.engine, t.ns(), input.priority(), *input);
         let newest = self.engine.core.t;

@@ -58,7 +58,7 @@ impl Engine {
         for src in Source::ALL {
             // The receipt stamp of the newest input fused (its placed instant only when the
             // newest fused is not the newest received: a late one replayed in order).
-            let (seq, receipt) = self.core.last_receipt[src];
+            let (seq, receipt) = self.observed.last_receipt[src];
             let i = src.index();
             pose.input_host_mono_ns[i] = if seq == self.core.last_seq[src] {
                 receipt

@@ -92,7 +92,7 @@ impl Engine {
                 let since = *self.core.reject_run_since.get_or_insert(t);
                 if t.since(since).secs() >= self.params.cfg.gating.reanchor_after_s {
                     self.reanchor(fix, z, sigma, arm);
-                    self.core.stats.reanchors += 1;
+                    self.core.counts.reanchors += 1;
                     self.core.last_reanchor = Some(t);
                     self.core.reject_run_since = None;
                 }

@@ -6,7 +6,8 @@
 
 use crate::kalman::{RECORDED_ROWS, Update, UpdateOutcome};
 use serde::Serialize;
-use trolley_msgs::{Nanos, PerSource};
+use trolley_msgs::{AidRecord, Nanos, PerSource};
+pub use trolley_msgs::{Arrival, Verdict};
 
 /// A kind of measurement update: one per model the filters fuse.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize)]
@@ -126,18 +127,6 @@ impl<T: Serialize> Serialize for PerAid<T> {
     }
 }
 
-/// What the last update of a kind did.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Verdict {
-    /// Applied to the filter.
-    Fused,
-    /// Rejected by the χ² gate.
-    Rejected,
-    /// Skipped: the innovation's covariance was not positive definite (or not finite).
-    Singular,
-}
-
 /// The last update of a kind.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct LastUpdate {
@@ -177,6 +166,24 @@ pub struct AidStatus {
 }
 
 impl AidStatus {
+    /// The record the status message carries.
+    pub fn record_msg(&self) -> AidRecord {
+        let last = self.last;
+        AidRecord {
+            applied: self.applied,
+            rejected: self.rejected,
+            singular: self.singular,
+            nis_mean: self.nis_mean(),
+            last_ns: last.map_or(0, |l| l.t),
+            innovation: last.map_or([0.0; 3], |l| l.innovation),
+            innovation_variance: last.map_or([0.0; 3], |l| l.variance),
+            test_ratio: last.map_or(0.0, |l| l.test_ratio),
+            dim: self.dim as u32,
+            last_verdict: last.map_or(0, |l| l.verdict as u32),
+            ..AidRecord::default()
+        }
+    }
+
     /// Average NIS of the applied updates (≈ `dim` when the noise model is right).
     pub fn nis_mean(&self) -> f64 {
         if self.applied == 0 {
@@ -185,49 +192,52 @@ impl AidStatus {
             self.nis_sum / self.applied as f64
         }
     }
+}
 
-    /// Counts `u`, made at `t`.
-    pub(crate) fn record(&mut self, u: &Update, t: Nanos) {
+/// The counters of one kind of update that a roll-back restores (they are re-counted as the
+/// inputs are re-applied): part of the snapshots, so kept small.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub(crate) struct AidCounts {
+    pub applied: u64,
+    pub rejected: u64,
+    pub singular: u64,
+    pub nis_sum: f64,
+    pub dim: usize,
+    pub log_likelihood: f64,
+}
+
+impl AidCounts {
+    /// Counts `u`.
+    pub fn count(&mut self, u: &Update) {
         self.dim = u.dim;
         self.log_likelihood += u.log_likelihood;
-        let verdict = match u.outcome {
+        match u.outcome {
             UpdateOutcome::Applied(d2) => {
                 self.applied += 1;
                 self.nis_sum += d2;
-                Verdict::Fused
             }
-            UpdateOutcome::Rejected(_) => {
-                self.rejected += 1;
-                Verdict::Rejected
-            }
-            UpdateOutcome::Singular => {
-                self.singular += 1;
-                Verdict::Singular
-            }
-        };
-        self.last = Some(LastUpdate {
+            UpdateOutcome::Rejected(_) => self.rejected += 1,
+            UpdateOutcome::Singular => self.singular += 1,
+        }
+    }
+}
+
+impl LastUpdate {
+    /// The record of `u`, made at `t`.
+    pub(crate) fn of(u: &Update, t: Nanos) -> Self {
+        LastUpdate {
             t: t.ns(),
-            verdict,
+            verdict: match u.outcome {
+                UpdateOutcome::Applied(_) => Verdict::Fused,
+                UpdateOutcome::Rejected(_) => Verdict::Rejected,
+                UpdateOutcome::Singular => Verdict::Singular,
+            },
             dim: u.dim,
             innovation: u.innovation,
             variance: u.variance,
             test_ratio: u.test_ratio(),
-        });
+        }
     }
-}
-
-/// What happened to an input when it arrived, before any update.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Arrival {
-    /// Taken (applied at its time, rolling back when late).
-    Accepted,
-    /// Refused: a used value was not finite or physically absurd.
-    Invalid,
-    /// Refused: older than the roll-back window (`history_s`).
-    TooOld,
-    /// Refused: stamped more than `max_lead_s` ahead of the filter (a clock or stamp fault).
-    FromFuture,
 }
 
 /// The inputs of one stream as they arrived.
@@ -277,14 +287,63 @@ pub struct Stats {
     pub held_at_rest: u64,
 }
 
+/// The counters a roll-back restores: part of the state the inputs change (the re-applied
+/// inputs count again).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub(crate) struct Counts {
+    pub aids: PerAid<AidCounts>,
+    pub dt_clamped: u64,
+    pub reanchors: u64,
+    pub held_at_rest: u64,
+}
+
+/// What the estimator saw arrive, and the last update of each kind: outside the roll-back
+/// snapshots — what arrived stays arrived, and the re-applied updates record their last again.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub(crate) struct Observed {
+    pub inputs: PerSource<InputStatus>,
+    pub last: PerAid<Option<LastUpdate>>,
+    pub time_jumps: u64,
+    pub rolled_back: u64,
+    /// (`seq`, receipt `host_mono_ns`) of the newest input accepted per source, before the
+    /// sensor clock placed it: what the pose reports as `input_host_mono_ns` (latency probes
+    /// measure from the receipt, not from the sensor instant).
+    pub last_receipt: PerSource<(u64, u64)>,
+}
+
+impl Observed {
+    pub fn new() -> Self {
+        Observed {
+            last_receipt: PerSource([(u64::MAX, 0); 4]),
+            ..Observed::default()
+        }
+    }
+}
+
 impl Stats {
-    /// Takes the arrival counters — what happened to inputs as they came in, before any filter
-    /// update: the inputs' records, time jumps, roll-backs — from `now`. A roll-back restores a
-    /// snapshot's update statistics, but must not forget arrivals.
-    pub(crate) fn keep_arrivals(&mut self, now: &Stats) {
-        self.inputs = now.inputs;
-        self.time_jumps = now.time_jumps;
-        self.rolled_back = now.rolled_back;
+    /// The counters of `counts` and `observed` together.
+    pub(crate) fn of(counts: &Counts, observed: &Observed) -> Stats {
+        let mut aids = PerAid::<AidStatus>::default();
+        for (aid, c) in counts.aids.iter() {
+            aids[aid] = AidStatus {
+                applied: c.applied,
+                rejected: c.rejected,
+                singular: c.singular,
+                nis_sum: c.nis_sum,
+                dim: c.dim,
+                log_likelihood: c.log_likelihood,
+                last: observed.last[aid],
+            };
+        }
+        Stats {
+            inputs: observed.inputs,
+            aids,
+            time_jumps: observed.time_jumps,
+            rolled_back: observed.rolled_back,
+            dt_clamped: counts.dt_clamped,
+            reanchors: counts.reanchors,
+            held_at_rest: counts.held_at_rest,
+        }
     }
 }
 
@@ -305,17 +364,23 @@ mod tests {
 
     #[test]
     fn an_update_is_counted_and_its_last_record_kept() {
-        let mut s = AidStatus::default();
-        s.record(&update(UpdateOutcome::Applied(2.0)), Nanos(5));
-        s.record(&update(UpdateOutcome::Rejected(20.0)), Nanos(7));
+        let (mut counts, mut observed) = (Counts::default(), Observed::new());
+        for (u, t) in [
+            (update(UpdateOutcome::Applied(2.0)), 5),
+            (update(UpdateOutcome::Rejected(20.0)), 7),
+        ] {
+            counts.aids[Aid::GnssPosition].count(&u);
+            observed.last[Aid::GnssPosition] = Some(LastUpdate::of(&u, Nanos(t)));
+        }
+        let s = Stats::of(&counts, &observed).aids[Aid::GnssPosition];
         assert_eq!((s.applied, s.rejected, s.singular), (1, 1, 0));
         assert_eq!(s.nis_mean(), 2.0);
         assert_eq!(s.log_likelihood, -3.0);
         let last = s.last.unwrap();
         assert_eq!((last.t, last.verdict, last.dim), (7, Verdict::Rejected, 2));
         assert!((last.test_ratio - 20.0 / 13.82).abs() < 1e-12);
-        s.record(&update(UpdateOutcome::Singular), Nanos(9));
-        assert!(s.last.unwrap().test_ratio.is_nan());
+        let singular = LastUpdate::of(&update(UpdateOutcome::Singular), Nanos(9));
+        assert!(singular.test_ratio.is_nan());
     }
 
     #[test]

@@ -84,7 +84,7 @@ pub fn run_steering(args: &SteeringArgs) -> anyhow::Result<i32> {
             "[vehicle]\nsteering_map = \"ratio\"\nsteering_ratio = {:.3}\nsteering_offset_rad = {:.4}\n",
             f.steering_ratio, f.steering_offset_rad
         );
-        println!("[estimator]\nsteering_latency_s = {:.3}", f.latency_s);
+        println!("[estimator.latency]\nsteering_s = {:.3}", f.latency_s);
         if let Some(m) = report.steering_map_quadratic {
             println!(
                 "\n# or the steering map (hand-wheel° = a2·δ°·|δ°| + a1·δ°; a1 {:.3} ± {:.3}, a2 {:.5} ± {:.5} /°, δ up to {:.1}°)",
