@@ -93,7 +93,8 @@ fn drivers_killed_hung_and_restarted_the_pose_keeps_flowing() {
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
     let cfg = dir.join("estimator.toml");
-    let mut toml = trolley::cmd::demo::estimator_toml_for_sim("auto") + "input_timeout_s = 0.2\n";
+    let mut toml = trolley::cmd::demo::estimator_toml_for_sim("auto")
+        + "\n[estimator.timing]\ninput_timeout_s = 0.2\n";
     // Default scheduling unless TROLLEY_FAULT_SCHED=fifo (the estimator at SCHED_FIFO 40, as
     // on a busy vehicle computer: docs/deploy.md#real-time, and this test's consumer thread at
     // SCHED_FIFO 30); TROLLEY_FAULT_LOAD=N adds N busy threads during the faults. Both only to
