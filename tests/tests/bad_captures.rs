@@ -836,3 +836,101 @@ fn memory_is_bounded_whatever_the_length_of_the_file() {
     }
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// `trolley` run with `args`: (exit code, stderr).
+fn trolley_run(args: &[&str]) -> (Option<i32>, String) {
+    let out = std::process::Command::new(trolley_tests::workspace_bin("trolley"))
+        .args(args)
+        .output()
+        .unwrap();
+    (
+        out.status.code(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+/// A PacMOD 2 log without GLOBAL_RPT (the reports a real cart's log may hold alone): `auto`
+/// cannot tell its generation, so a replay of it is an error naming the setting to change (it
+/// was a silent replay without the vehicle); with the protocol set — `[pacmod] protocol` or
+/// `--protocol` — every report is decoded, and the summary counts the vehicle inputs.
+#[test]
+fn a_pacmod2_log_without_global_rpt_is_decoded_when_the_protocol_is_set() {
+    let dir = scratch("no-global");
+    let log = trolley_testdata::read_to_string("pacmod/logs/synthetic_gem_pacmod2_dbc2.0.1.log");
+    let without: String = log
+        .lines()
+        .filter(|l| !l.contains(" 06A#"))
+        .map(|l| format!("{l}\n"))
+        .collect();
+    assert!(without.lines().count() > 4_000, "the log's other reports are kept");
+    let can = dir.join("no_global.log");
+    std::fs::write(&can, &without).unwrap();
+    let cfg = dir.join("pacmod2.toml");
+    std::fs::write(&cfg, "[pacmod]\nprotocol = \"pacmod2\"\n").unwrap();
+    let (can, cfg) = (can.to_str().unwrap(), cfg.to_str().unwrap());
+    let out = dir.join("poses.csv");
+    let out = out.to_str().unwrap();
+
+    let (code, err) = trolley_run(&["replay", "--can", can, "--out", out]);
+    assert_eq!(code, Some(1), "{err}");
+    assert!(
+        err.contains("no vehicle input") && err.contains("[pacmod] protocol"),
+        "names the setting: {err}"
+    );
+    let whole = trolley_testdata::path("pacmod/logs/synthetic_gem_pacmod2_dbc2.0.1.log");
+    let (code, err) = trolley_run(&["replay", "--can", whole.to_str().unwrap(), "--out", out]);
+    assert_eq!(code, Some(0), "{err}");
+    let reference = err.clone();
+    assert!(reference.contains("vehicle 600)"), "{reference}");
+    for args in [
+        vec!["replay", "--can", can, "--out", out, "--protocol", "pacmod2"],
+        vec!["--config", cfg, "replay", "--can", can, "--out", out],
+        vec!["replay", "--can", can, "--out", out, "--dbc", "2.0.1"],
+    ] {
+        let (code, err) = trolley_run(&args);
+        assert_eq!(code, Some(0), "{args:?}: {err}");
+        assert!(err.contains("vehicle 600)"), "{args:?}: every report: {err}");
+    }
+    let (code, err) = trolley_run(&[
+        "replay", "--can", can, "--out", out, "--protocol", "pacmod2", "--dbc", "12.3",
+    ]);
+    assert_eq!(code, Some(2), "{err}");
+    assert!(err.contains("--dbc 12.3"), "{err}");
+}
+
+/// A VN-300 file that yields nothing is an error naming it, even when the CAN log yields
+/// something (it was a replay of the vehicle alone, exit 0, "0 poses"): an empty file, 16 KiB
+/// of binary junk before the first line (the file is read as raw bytes, which hold no packet),
+/// /dev/null.
+#[test]
+fn a_vn300_file_that_yields_nothing_is_an_error_whatever_the_can_log_gives() {
+    let drive = drive();
+    let dir = scratch("empty-vn300");
+    let can = dir.join("pacmod.log");
+    std::fs::write(&can, join(drive.can[..2_000].iter().map(Vec::as_slice))).unwrap();
+    let empty = dir.join("empty.cap");
+    std::fs::write(&empty, b"").unwrap();
+    let junk = dir.join("junk.cap");
+    let mut bytes: Vec<u8> = (0..16 * 1024).map(|k| (k * 131 % 251) as u8).collect();
+    bytes.extend(join(drive.vn300[..500].iter().map(Vec::as_slice)));
+    std::fs::write(&junk, &bytes).unwrap();
+    let out = dir.join("poses.csv");
+    for vn300 in [empty.as_path(), junk.as_path(), Path::new("/dev/null")] {
+        let (code, err) = trolley_run(&[
+            "replay",
+            "--vn300",
+            vn300.to_str().unwrap(),
+            "--can",
+            can.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        assert_eq!(code, Some(1), "{}: {err}", vn300.display());
+        assert!(
+            err.contains(&format!("--vn300 {}", vn300.display()))
+                && err.contains("no VN-300 message"),
+            "{}: {err}",
+            vn300.display()
+        );
+    }
+}

@@ -27,7 +27,13 @@ fn simulate(name: &str, seconds: f64, sensors: SensorConfig, seed: u64) -> PathB
 }
 
 fn load(dir: &Path) -> Series {
-    load_series(&dir.join("vn300.cap"), Some(&dir.join("pacmod.log"))).unwrap()
+    load_series(
+        &dir.join("vn300.cap"),
+        Some(&dir.join("pacmod.log")),
+        &Default::default(),
+        VehicleConfig::default(),
+    )
+    .unwrap()
 }
 
 #[test]
@@ -160,6 +166,7 @@ fn steering_calibration_recovers_ratio_offset_and_lag_and_improves_the_estimator
         let inputs = trolley::cmd::replay::load_inputs(
             Some(&dir.join("vn300.cap")),
             Some(&dir.join("pacmod.log")),
+            &Default::default(),
             v,
         )
         .unwrap();

@@ -29,6 +29,7 @@ fn a_pacmod2_cart_decodes_as_pacmod2() {
     let inputs = trolley::cmd::replay::load_inputs(
         None,
         Some(&d.join("pacmod.log")),
+        &Default::default(),
         VehicleConfig::default(),
     )
     .unwrap();

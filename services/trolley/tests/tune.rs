@@ -31,6 +31,7 @@ fn drive(dir: &Path) -> Vec<Input> {
     load_inputs(
         Some(&dir.join("vn300.cap")),
         Some(&dir.join("pacmod.log")),
+        &Default::default(),
         VehicleConfig::default(),
     )
     .unwrap()

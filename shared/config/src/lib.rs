@@ -174,7 +174,8 @@ impl TrolleyConfig {
         ConfigError::Invalid(e)
     }
 
-    /// The PacMOD vehicle view of `[vehicle]` and `[pacmod]` (validate first).
+    /// The PacMOD vehicle view of `[vehicle]` and `[pacmod]`, the profile `[pacmod]` fixes
+    /// included (validate first).
     pub fn vehicle_config(&self) -> VehicleConfig {
         let v = self.vehicle();
         let steering = match v.steering_map {
@@ -193,6 +194,7 @@ impl TrolleyConfig {
             steering,
             wheel_radius_m: v.wheel_radius_m,
             stale_periods: self.pacmod.stale_periods,
+            profile: self.fixed_profile(),
             ..VehicleConfig::default()
         }
     }

@@ -392,11 +392,12 @@ pub struct CanInputs<R> {
 }
 
 impl<R: BufRead> CanInputs<R> {
-    /// The inputs of the log `inner` (with `strict`, the stream ends at the first bad line).
+    /// The inputs of the log `inner`, decoded with `vehicle.profile` or, without one, the
+    /// profile detected from the frames (with `strict`, the stream ends at the first bad line).
     pub fn new(inner: R, vehicle: VehicleConfig, strict: bool) -> Self {
         CanInputs {
             reader: candump::Reader::new(inner),
-            core: Core::new(None, vehicle, CAPTURE_BURST_GAP_US),
+            core: Core::new(vehicle.profile, vehicle, CAPTURE_BURST_GAP_US),
             guard: TimeGuard::default(),
             states: Vec::new(),
             out: VecDeque::new(),

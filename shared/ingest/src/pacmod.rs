@@ -192,8 +192,13 @@ impl Core {
         }
     }
 
-    /// Publishes what is pending now (end of a replay).
+    /// Publishes what is pending now (end of a replay); frames still held for an undecided
+    /// protocol are dropped and counted (`dropped_undecided`).
     pub fn flush(&mut self, out: &mut Vec<VehicleState>) {
+        if self.profile.is_none() {
+            self.counters.dropped_undecided += self.pending.len() as u64;
+            self.pending.clear();
+        }
         if self.coalescer.idle(i64::MAX) {
             out.push(self.state());
         }

@@ -130,6 +130,9 @@ pub struct VehicleConfig {
     pub stale_periods: f64,
     /// Report period when the DBC gives none, s (PacMOD sends at ≈ 30 Hz).
     pub default_period_s: f64,
+    /// The PacMOD profile, when the configuration fixes it (`[pacmod] protocol`, `dbc`);
+    /// `None`: detected from the frames.
+    pub profile: Option<crate::Profile>,
 }
 
 impl Default for VehicleConfig {
@@ -139,6 +142,7 @@ impl Default for VehicleConfig {
             wheel_radius_m: 0.2794,
             stale_periods: 3.0,
             default_period_s: 1.0 / 30.0,
+            profile: None,
         }
     }
 }

@@ -8,7 +8,7 @@ use std::io::{BufReader, Chain, Cursor, Read};
 use std::path::{Path, PathBuf};
 use trolley_bus::process::usage;
 use trolley_capture::serial::Format;
-use trolley_fusion::{FusionConfig, SensorClock};
+use trolley_fusion::{FusionConfig, PerSource, SensorClock};
 use trolley_ingest::captures::{CanInputs, CaptureStats, Vn300Inputs};
 use trolley_ingest::order::Reorder;
 use trolley_msgs::Input;
@@ -24,9 +24,52 @@ pub struct ReadArgs {
     /// Refuse the whole input at its first bad line (default: skip and count bad lines).
     #[arg(long)]
     pub strict: bool,
+    /// The CAN log's PacMOD generation (default: `[pacmod] protocol`; `auto` detects it).
+    #[arg(long, value_enum)]
+    pub protocol: Option<ProtocolArg>,
+    /// The CAN log's PacMOD 3 DBC version (3.4 … 14.1; default: `[pacmod] dbc`).
+    #[arg(long)]
+    pub dbc: Option<String>,
+}
+
+/// `--protocol`.
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ProtocolArg {
+    /// Detect from the ids seen.
+    Auto,
+    /// PacMOD 2 (DBC 2.0.1).
+    Pacmod2,
+    /// PacMOD 3 (DBC version detected, or `--dbc`).
+    Pacmod3,
 }
 
 impl ReadArgs {
+    /// `vehicle` with the profile `--protocol` / `--dbc` fix, when given (bad usage for an
+    /// unknown DBC version or one of the other generation).
+    pub fn vehicle(&self, mut vehicle: VehicleConfig) -> anyhow::Result<VehicleConfig> {
+        use trolley_pacmod_proto::{Profile, Protocol};
+        let dbc = match &self.dbc {
+            Some(v) => Some(Profile::from_dbc(v).ok_or_else(|| {
+                usage(anyhow::anyhow!("--dbc {v}: not a known PacMOD DBC version"))
+            })?),
+            None => None,
+        };
+        match (self.protocol, dbc) {
+            (Some(ProtocolArg::Pacmod2), Some(p)) if p.protocol() != Protocol::Pacmod2 => {
+                return Err(usage(anyhow::anyhow!(
+                    "--dbc {} is a PacMOD 3 version, but --protocol pacmod2",
+                    self.dbc.as_deref().unwrap_or_default()
+                )));
+            }
+            (_, Some(p)) => vehicle.profile = Some(p),
+            (Some(ProtocolArg::Pacmod2), None) => vehicle.profile = Some(Profile::Pacmod2V2_0_1),
+            // PacMOD 3 is recognised from any of its reports; its DBC version from the frames.
+            (Some(ProtocolArg::Pacmod3 | ProtocolArg::Auto), None) => vehicle.profile = None,
+            (None, None) => {}
+        }
+        Ok(vehicle)
+    }
+
     /// The `--format` value (bad usage when it is none of the three).
     pub fn format(&self) -> anyhow::Result<Format> {
         match &self.format {
@@ -77,6 +120,7 @@ impl Captures {
         vehicle: VehicleConfig,
     ) -> anyhow::Result<Self> {
         let format = read.format()?;
+        let vehicle = read.vehicle(vehicle)?;
         let vn300 = match vn300 {
             Some(p) => Some(("--vn300", p, Box::new(open_input("--vn300", p)?) as Source)),
             None => None,
@@ -92,6 +136,7 @@ impl Captures {
     /// VN-300 and CAN topics): the same inputs as the capture files it was made from.
     pub fn open_mcap(path: &Path, read: &ReadArgs, vehicle: VehicleConfig) -> anyhow::Result<Self> {
         use super::mcap_in::{self, Contents};
+        let vehicle = read.vehicle(vehicle)?;
         let Contents::Captures { vn300, can } = mcap_in::contents("--mcap", path)? else {
             return Err(usage(anyhow::anyhow!(
                 "--mcap {}: a record of the live bus, not captures",
@@ -169,7 +214,7 @@ impl Captures {
             streams,
             order,
             reorder: Reorder::default(),
-            pulled: 0,
+            pulled: PerSource::default(),
             clock: SensorClock::default(),
         };
         for k in 0..o.streams.len() {
@@ -253,6 +298,33 @@ impl Captures {
             }
             summary.can = Some(s.stats.clone());
         }
+        // A file given for a drive that yields nothing is a mistake, whatever the other gave.
+        if let (Some((flag, p, _)), Some(s)) = (&self.vn300, &summary.vn300)
+            && s.inputs == 0
+        {
+            return Err(anyhow::anyhow!(
+                "{flag} {}: no VN-300 message was read from it (not a capture or raw VN-300 output; see --format)",
+                p.display()
+            ));
+        }
+        if let (Some((flag, p, c)), Some(s)) = (&self.can, &summary.can)
+            && s.inputs == 0
+        {
+            let core = c.core();
+            let why = match core.profile() {
+                None => format!(
+                    "the PacMOD protocol was not detected ({} frames dropped undecided: PacMOD 2 is recognised by its GLOBAL_RPT): set [pacmod] protocol = \"pacmod2\" or \"pacmod3\", or --protocol",
+                    core.counters().dropped_undecided
+                ),
+                Some(profile) => format!(
+                    "no vehicle report decoded with {profile:?} ([pacmod] protocol / dbc, or --protocol / --dbc)"
+                ),
+            };
+            return Err(anyhow::anyhow!(
+                "{flag} {}: no vehicle input: {why}",
+                p.display()
+            ));
+        }
         let inputs: u64 = [&summary.vn300, &summary.can]
             .iter()
             .filter_map(|s| s.as_ref().map(|s| s.inputs))
@@ -317,7 +389,7 @@ pub struct Ordered<'a> {
     streams: Vec<Stream<'a>>,
     order: Order<'a>,
     reorder: Reorder<Key, Input>,
-    pulled: u64,
+    pulled: PerSource<u64>,
     /// The VN-300's clock, over its messages in receipt order.
     clock: SensorClock,
 }
@@ -325,6 +397,11 @@ pub struct Ordered<'a> {
 impl Ordered<'_> {
     /// Inputs read from the files so far (before vehicle reports are split).
     pub fn pulled(&self) -> u64 {
+        self.pulled.total()
+    }
+
+    /// Inputs read from the files so far, per input stream.
+    pub fn pulled_by_source(&self) -> PerSource<u64> {
         self.pulled
     }
 
@@ -334,7 +411,7 @@ impl Ordered<'_> {
             s.done = true;
             return;
         };
-        self.pulled += 1;
+        self.pulled[input.source()] += 1;
         let host = input.header().host_mono_ns;
         s.first.get_or_insert(host);
         s.watermark = s.watermark.max(host);

@@ -443,6 +443,7 @@ pub fn run(args: &DemoArgs) -> anyhow::Result<()> {
     let inputs = load_inputs(
         Some(&out.join("vn300.cap")),
         Some(&out.join("pacmod.log")),
+        &super::captures::ReadArgs::default(),
         VehicleConfig::default(),
     )?;
     // The raw mode, offline, with the planar and with the 3D filter.

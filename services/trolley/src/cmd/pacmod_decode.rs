@@ -9,16 +9,7 @@ use trolley_bus::process::usage;
 use trolley_capture::candump;
 use trolley_pacmod_proto::{DecodeError, Detection, Detector, Profile, Protocol, decode};
 
-/// `--protocol`.
-#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
-pub enum ProtocolArg {
-    /// Detect from the ids seen.
-    Auto,
-    /// PacMOD 2 (DBC 2.0.1).
-    Pacmod2,
-    /// PacMOD 3 (DBC version detected, or `--dbc`).
-    Pacmod3,
-}
+pub use super::captures::ProtocolArg;
 
 /// Arguments of `trolley pacmod decode`.
 #[derive(clap::Args, Debug)]

@@ -160,9 +160,10 @@ pub fn replay(inputs: &[Input], cfg: FusionConfig) -> String {
 pub fn load_inputs(
     vn300: Option<&Path>,
     can: Option<&Path>,
+    read: &ReadArgs,
     vehicle: VehicleConfig,
 ) -> anyhow::Result<Vec<Input>> {
-    let mut caps = Captures::open(vn300, can, &ReadArgs::default(), vehicle)?;
+    let mut caps = Captures::open(vn300, can, read, vehicle)?;
     let inputs: Vec<Input> = caps.ordered(Order::Arrival)?.collect();
     caps.finish()?;
     Ok(inputs)
@@ -291,11 +292,16 @@ pub fn run(
     let pulled = {
         let mut ordered = caps.ordered(Order::Replay(&cfg))?;
         replay_rows(ordered.by_ref(), cfg.clone(), |r| out.line(r))?;
-        ordered.pulled()
+        ordered.pulled_by_source()
     };
     caps.finish()?;
     let rows = out.finish()?;
-    eprintln!("replayed {pulled} inputs, {} poses", rows.saturating_sub(1));
+    let [imu, gnss, ins, veh] = pulled.0;
+    eprintln!(
+        "replayed {} inputs (IMU {imu}, GNSS {gnss}, INS {ins}, vehicle {veh}), {} poses",
+        pulled.total(),
+        rows.saturating_sub(1)
+    );
     if args.realtime {
         let shutdown = trolley_bus::process::Shutdown::install()?;
         let mut caps = open_captures(args, vehicle)?;

@@ -27,6 +27,9 @@ pub struct TuneArgs {
     /// One JSON object on stdout instead of the TOML snippet.
     #[arg(long)]
     pub json: bool,
+    /// How to read the captures.
+    #[command(flatten)]
+    pub read: crate::cmd::captures::ReadArgs,
 }
 
 /// The JSON form: `{"keys": {…}, "log_likelihood": [before, after], "nis": {type: [before,
@@ -58,7 +61,7 @@ fn json(t: &Tuned) -> serde_json::Value {
 /// Runs the command with the configuration's estimator and vehicle settings; exit code 3 when
 /// the drive cannot be tuned.
 pub fn run(args: &TuneArgs, fusion: FusionConfig, vehicle: VehicleConfig) -> anyhow::Result<i32> {
-    let inputs = load_inputs(Some(&args.vn300), args.can.as_deref(), vehicle)?;
+    let inputs = load_inputs(Some(&args.vn300), args.can.as_deref(), &args.read, vehicle)?;
     match tune(&inputs, &fusion) {
         Ok(t) if args.json => println!("{}", json(&t)),
         Ok(t) => print!("{}", t.toml()),

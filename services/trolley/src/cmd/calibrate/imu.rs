@@ -22,6 +22,9 @@ pub struct ImuArgs {
     /// Draw the velocity error per window and the forward speed, before and after.
     #[arg(long, value_name = "FILE.png")]
     pub plot: Option<std::path::PathBuf>,
+    /// How to read the captures.
+    #[command(flatten)]
+    pub read: crate::cmd::captures::ReadArgs,
 }
 
 fn print_table(f: &ImuFit, window_s: f64) {
@@ -58,10 +61,16 @@ fn print_table(f: &ImuFit, window_s: f64) {
     );
 }
 
-/// Runs the command; exit code 3 when the data cannot support the estimate.
-pub fn run_imu(args: &ImuArgs) -> anyhow::Result<i32> {
+/// Runs the command with the configuration's vehicle; exit code 3 when the data cannot
+/// support the estimate.
+pub fn run_imu(args: &ImuArgs, config: &trolley_config::TrolleyConfig) -> anyhow::Result<i32> {
     crate::cmd::checks::within("--window", args.window, 0.1, 30.0, "s")?;
-    let s = load_series(&args.vn300, args.can.as_deref())?;
+    let s = load_series(
+        &args.vn300,
+        args.can.as_deref(),
+        &args.read,
+        config.vehicle_config(),
+    )?;
     let f = match imu::fit(&s, args.window) {
         Ok(f) => f,
         Err(refusal) => return Ok(refuse("imu", &refusal.0, args.json)),

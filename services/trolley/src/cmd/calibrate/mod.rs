@@ -11,14 +11,21 @@ mod steering;
 pub use imu::{ImuArgs, run_imu};
 pub use steering::{SteeringArgs, run_steering};
 
+use crate::cmd::captures::ReadArgs;
 use crate::cmd::replay::load_inputs;
 use std::path::Path;
 use trolley_calib::Series;
 use trolley_pacmod_proto::vehicle::VehicleConfig;
 
-/// Reads a VN-300 capture and (optionally) a candump log into the fits' series.
-pub fn load_series(vn300: &Path, can: Option<&Path>) -> anyhow::Result<Series> {
-    let inputs = load_inputs(Some(vn300), can, VehicleConfig::default())?;
+/// Reads a VN-300 capture and (optionally) a candump log into the fits' series, the log
+/// decoded as `vehicle` (and `read`'s `--protocol`) says.
+pub fn load_series(
+    vn300: &Path,
+    can: Option<&Path>,
+    read: &ReadArgs,
+    vehicle: VehicleConfig,
+) -> anyhow::Result<Series> {
+    let inputs = load_inputs(Some(vn300), can, read, vehicle)?;
     Ok(Series::from_inputs(&inputs))
 }
 

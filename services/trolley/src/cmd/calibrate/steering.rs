@@ -2,6 +2,7 @@
 //! and map ([`trolley_calib::steering`]), printed as a table and TOML snippets or JSON.
 
 use super::{load_series, plot, refuse};
+use trolley_config::TrolleyConfig;
 use trolley_calib::steering;
 
 /// Arguments of `trolley calibrate steering`.
@@ -13,9 +14,9 @@ pub struct SteeringArgs {
     /// PacMOD candump log (speed, steering-wheel angle).
     #[arg(long, value_name = "CANDUMP")]
     pub can: std::path::PathBuf,
-    /// Wheelbase, m.
-    #[arg(long, default_value_t = 3.404)]
-    pub wheelbase: f64,
+    /// Wheelbase, m (default: `vehicle.wheelbase_m`).
+    #[arg(long)]
+    pub wheelbase: Option<f64>,
     /// One JSON object on stdout instead of the table.
     #[arg(long)]
     pub json: bool,
@@ -25,15 +26,25 @@ pub struct SteeringArgs {
     /// The ratio assumed before calibration (for the plot and the heading check).
     #[arg(long, default_value_t = 21.5)]
     pub prior_ratio: f64,
+    /// How to read the captures.
+    #[command(flatten)]
+    pub read: crate::cmd::captures::ReadArgs,
 }
 
-/// Runs the command; exit code 3 when the data cannot support the estimate.
-pub fn run_steering(args: &SteeringArgs) -> anyhow::Result<i32> {
+/// Runs the command with the configuration's vehicle; exit code 3 when the data cannot
+/// support the estimate.
+pub fn run_steering(args: &SteeringArgs, config: &TrolleyConfig) -> anyhow::Result<i32> {
     use crate::cmd::checks::within;
-    within("--wheelbase", args.wheelbase, 0.5, 10.0, "m")?;
+    let wheelbase = args.wheelbase.unwrap_or(config.vehicle().wheelbase_m);
+    within("--wheelbase", wheelbase, 0.5, 10.0, "m")?;
     within("--prior-ratio", args.prior_ratio, 1.0, 100.0, "")?;
-    let s = load_series(&args.vn300, Some(&args.can))?;
-    let report = match steering::calibrate(&s, args.wheelbase, args.prior_ratio) {
+    let s = load_series(
+        &args.vn300,
+        Some(&args.can),
+        &args.read,
+        config.vehicle_config(),
+    )?;
+    let report = match steering::calibrate(&s, wheelbase, args.prior_ratio) {
         Ok(r) => r,
         Err(refusal) => return Ok(refuse("steering", &refusal.0, args.json)),
     };
@@ -98,7 +109,7 @@ pub fn run_steering(args: &SteeringArgs) -> anyhow::Result<i32> {
     }
     if let Some(path) = &args.plot {
         let [reference, before, after] =
-            steering::yaw_rate_curves(&s, args.wheelbase, args.prior_ratio, f);
+            steering::yaw_rate_curves(&s, wheelbase, args.prior_ratio, f);
         plot::panels(
             path,
             &[&[
