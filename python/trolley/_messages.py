@@ -226,6 +226,9 @@ class vehicle_flags:
     BUS_ERROR = 1 << 5
     """The CAN bus is in an error state (bus-off / error passive / interface down)."""
 
+    SPEED_SIGN_FROM_GEAR = 1 << 6
+    """`speed_mps` was reported unsigned and is negative because the shift report says reverse."""
+
 
 class GnssFixType(enum.IntEnum):
     """GNSS fix type, as the VN-300 reports it."""
@@ -327,6 +330,19 @@ class Verdict(enum.IntEnum):
 
     SINGULAR = 3
     """Skipped: the innovation's covariance was not positive definite (or not finite)."""
+
+
+class SpeedSign(enum.IntEnum):
+    """Where the sign of the vehicle speed the estimator uses comes from."""
+
+    REPORTED = 1
+    """As the PacMOD reports it (signed, or the gear is known and not reverse)."""
+
+    GEAR = 2
+    """The PacMOD reports it unsigned; its shift report says reverse."""
+
+    VELOCITY = 3
+    """The PacMOD reports it unsigned and no gear: from the INS (or GNSS) velocity along the heading."""
 
 
 class Gear(enum.IntEnum):
@@ -689,6 +705,8 @@ class EstimatorStatus(ctypes.Structure):
     ``inputs``: Per input stream, in `Source::ALL` order (the pose's per-input order).
     ``aid_count``: Number of valid entries in `aids`.
     ``calibration_count``: Number of valid entries in `calibration`.
+    ``speed_sign``: `SpeedSign` of the newest vehicle report as u32 (0: none yet).
+    ``reversing``: 1 while the estimator takes the cart to be reversing, else 0.
     ``aids``: Per kind of update.
     ``calibration``: The calibration states of the running filter (none before it starts).
     """
@@ -699,6 +717,8 @@ class EstimatorStatus(ctypes.Structure):
         ("inputs", InputRecord * 4),
         ("aid_count", ctypes.c_uint32),
         ("calibration_count", ctypes.c_uint32),
+        ("speed_sign", ctypes.c_uint32),
+        ("reversing", ctypes.c_uint32),
         ("aids", AidRecord * MAX_AIDS),
         ("calibration", CalibrationRecord * MAX_CALIBRATION),
     ]
@@ -717,5 +737,5 @@ LAYOUTS = {
     "VehicleState": (216, {"header": 0, "steering_wheel_manual_rad": 40, "steering_wheel_commanded_rad": 48, "steering_wheel_output_rad": 56, "road_wheel_angle_rad": 64, "speed_mps": 72, "wheel_speed_mps": 80, "brake": 112, "accelerator": 120, "yaw_rate_rps": 128, "signal_time_ns": 136, "flags": 200, "stale": 204, "gear": 208, "protocol": 209, "_reserved": 210}),
     "Pose": (864, {"header": 0, "datum_lla": 40, "lat_deg": 64, "lon_deg": 72, "alt_m": 80, "position_enu": 88, "orientation": 112, "ypr": 144, "velocity_enu": 168, "angular_rate_body": 192, "pose_covariance": 216, "velocity_covariance": 504, "input_host_mono_ns": 792, "input_seq": 824, "flags": 856, "mode": 860, "_reserved": 861}),
     "Health": (1256, {"header": 0, "process": 40, "pid": 72, "state": 76, "uptime_s": 80, "last_error_age_s": 88, "metric_count": 96, "_reserved": 100, "metrics": 104, "last_error": 1128}),
-    "EstimatorStatus": (2800, {"header": 0, "inputs": 40, "aid_count": 232, "calibration_count": 236, "aids": 240, "calibration": 2160}),
+    "EstimatorStatus": (2808, {"header": 0, "inputs": 40, "aid_count": 232, "calibration_count": 236, "speed_sign": 240, "reversing": 244, "aids": 248, "calibration": 2168}),
 }

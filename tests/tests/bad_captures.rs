@@ -862,7 +862,10 @@ fn a_pacmod2_log_without_global_rpt_is_decoded_when_the_protocol_is_set() {
         .filter(|l| !l.contains(" 06A#"))
         .map(|l| format!("{l}\n"))
         .collect();
-    assert!(without.lines().count() > 4_000, "the log's other reports are kept");
+    assert!(
+        without.lines().count() > 4_000,
+        "the log's other reports are kept"
+    );
     let can = dir.join("no_global.log");
     std::fs::write(&can, &without).unwrap();
     let cfg = dir.join("pacmod2.toml");
@@ -883,16 +886,35 @@ fn a_pacmod2_log_without_global_rpt_is_decoded_when_the_protocol_is_set() {
     let reference = err.clone();
     assert!(reference.contains("vehicle 600)"), "{reference}");
     for args in [
-        vec!["replay", "--can", can, "--out", out, "--protocol", "pacmod2"],
+        vec![
+            "replay",
+            "--can",
+            can,
+            "--out",
+            out,
+            "--protocol",
+            "pacmod2",
+        ],
         vec!["--config", cfg, "replay", "--can", can, "--out", out],
         vec!["replay", "--can", can, "--out", out, "--dbc", "2.0.1"],
     ] {
         let (code, err) = trolley_run(&args);
         assert_eq!(code, Some(0), "{args:?}: {err}");
-        assert!(err.contains("vehicle 600)"), "{args:?}: every report: {err}");
+        assert!(
+            err.contains("vehicle 600)"),
+            "{args:?}: every report: {err}"
+        );
     }
     let (code, err) = trolley_run(&[
-        "replay", "--can", can, "--out", out, "--protocol", "pacmod2", "--dbc", "12.3",
+        "replay",
+        "--can",
+        can,
+        "--out",
+        out,
+        "--protocol",
+        "pacmod2",
+        "--dbc",
+        "12.3",
     ]);
     assert_eq!(code, Some(2), "{err}");
     assert!(err.contains("--dbc 12.3"), "{err}");

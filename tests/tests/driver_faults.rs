@@ -187,6 +187,7 @@ fn pacmod_driver_counts_a_10k_frames_per_second_burst_of_mixed_frames() {
         steering_wheel: 1.0,
         speed: 3.0,
         gear: 3,
+        shift_report: true,
     });
     let (mut reports, mut unknown, mut truncated, mut errors) = (0u64, 0u64, 0u64, 0u64);
     let mut rng = Rng(12345);

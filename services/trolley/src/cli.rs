@@ -171,10 +171,12 @@ pub fn main(argv: Vec<String>) -> i32 {
             Ok(code) => return code,
             Err(e) => Err(e),
         },
-        Command::Calibrate(CalibrateCommand::Steering(a)) => match calibrate::run_steering(&a, &config) {
-            Ok(code) => return code,
-            Err(e) => Err(e),
-        },
+        Command::Calibrate(CalibrateCommand::Steering(a)) => {
+            match calibrate::run_steering(&a, &config) {
+                Ok(code) => return code,
+                Err(e) => Err(e),
+            }
+        }
         Command::Calibrate(CalibrateCommand::Imu(a)) => match calibrate::run_imu(&a, &config) {
             Ok(code) => return code,
             Err(e) => Err(e),

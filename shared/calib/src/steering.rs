@@ -320,7 +320,8 @@ fn final_heading_error(
 
 /// The vehicle series the fit uses: the INS's forward speed at each report when the capture
 /// has the INS (zero where the wheels say standstill: the standstill test stays the wheels'),
-/// and the wheel-speed scale PacMOD / INS over the reports above 1 m/s.
+/// and the wheel-speed scale |PacMOD| / |INS| over the reports above 1 m/s (by magnitude: a
+/// PacMOD that reports its speed unsigned reports +2 m/s while the cart reverses).
 pub fn with_reference_speed(s: &Series) -> (Vec<(f64, f64, f64)>, Option<f64>) {
     if s.ins.len() < 100 {
         return (s.vehicle.clone(), None);
@@ -336,7 +337,7 @@ pub fn with_reference_speed(s: &Series) -> (Vec<(f64, f64, f64)>, Option<f64>) {
                 s.ins_at(t)?.forward_speed()
             };
             if r.abs() > 1.0 {
-                num += v * r;
+                num += v.abs() * r.abs();
                 den += r * r;
             }
             Some((t, r, sw))

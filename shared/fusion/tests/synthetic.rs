@@ -762,3 +762,91 @@ fn transport_jitter_and_a_sensor_reboot_leave_the_pose_alone() {
         assert!(jump < 0.03, "a {jump} m step at the reboot");
     }
 }
+
+/// Backing out of a parking spot and driving off, INS and GNSS cut for 8 s in each: once while
+/// reversing, once while driving forward at the same speed on the mirrored arc.
+fn parking_drive(sensors: SensorConfig, dims: u8, cut: (f64, f64), seconds: f64) -> (Run, f64) {
+    use trolley_sim::Segment;
+    let seg = |seconds, speed, steering| Segment {
+        seconds,
+        speed,
+        steering,
+        gnss_outage: false,
+    };
+    let scenario = Scenario {
+        name: "parking".into(),
+        segments: vec![
+            seg(5.0, 0.0, 0.0),
+            seg(14.0, -1.5, -3.0),
+            seg(3.0, 0.0, 0.0),
+            seg(14.0, 1.5, 3.0),
+            seg(5.0, 0.0, 0.0),
+        ],
+    };
+    let cfg = FusionConfig {
+        dimensions: Dimensions::from_number(dims).unwrap(),
+        mode: ModeSetting::Ins,
+        ..Default::default()
+    };
+    let r = run(scenario, seconds, cfg, sensors, |t, i| match i {
+        Input::Ins(_) | Input::Gnss(_) if (cut.0..cut.1).contains(&t) => None,
+        i => Some(i),
+    });
+    // The error the cut added: at its end, against its start (10 Hz samples).
+    let at = |t: f64| r.samples[((t * 10.0).round() as usize).min(r.samples.len()) - 1].error();
+    let grown = at(cut.1) - at(cut.0);
+    (r, grown)
+}
+
+/// A PacMOD that reports its speed unsigned (the GEM's PacMOD 2). With the shift report, dead
+/// reckoning through an outage that covers the whole reverse runs backwards and ends within
+/// the error of the same outage driving forward (the bug: dead reckoning forward, 27.8 m off
+/// after 14 m on the cart). Without it, the INS velocity before the outage signs the speed
+/// through an outage that starts while reversing. An outage over the whole reverse without the
+/// gear leaves the planar filter nothing to tell the direction by (it dead reckons forward, as
+/// on the cart); the 3D filter's accelerometer still tells it.
+#[test]
+fn an_outage_while_reversing_ends_within_the_error_of_one_driving_forward() {
+    for dims in DIMENSIONS {
+        let unsigned = |shift_report| SensorConfig {
+            speed_unsigned: true,
+            shift_report,
+            ..SensorConfig::realistic()
+        };
+        // The reverse runs 5–19 s (21 m), the forward arc 22–36 s.
+        let (_, forward) = parking_drive(unsigned(true), dims, (22.0, 36.0), 41.0);
+        let (_, whole) = parking_drive(unsigned(true), dims, (5.0, 19.0), 41.0);
+        let (_, in_reverse) = parking_drive(unsigned(false), dims, (8.0, 16.0), 41.0);
+        let (_, blind) = parking_drive(unsigned(false), dims, (5.0, 19.0), 41.0);
+        eprintln!(
+            "{dims}D: a 14 s outage added {forward:.3} m driving forward, {whole:.3} m reversing with the gear, \
+             {blind:.2} m reversing without it; an 8 s one from 3 s into the reverse without the gear {in_reverse:.3} m"
+        );
+        assert!(
+            whole < 1.5 * forward.max(0.1) + 0.2,
+            "{dims}D: {whole:.3} m reversing vs {forward:.3} m forward"
+        );
+        assert!(in_reverse < 0.3, "{dims}D: {in_reverse:.3} m");
+        if dims == 2 {
+            assert!(
+                blind > 10.0,
+                "{dims}D: without the gear or a reference: {blind:.2} m"
+            );
+        } else {
+            assert!(
+                blind < 1.0,
+                "{dims}D: the accelerometer tells the direction: {blind:.2} m"
+            );
+        }
+        for (shift_report, want) in [
+            (true, trolley_msgs::SpeedSign::Gear),
+            (false, trolley_msgs::SpeedSign::Velocity),
+        ] {
+            // Inside the 8 s cut while reversing: the sign from the gear, or held from the INS.
+            let (r, _) = parking_drive(unsigned(shift_report), dims, (8.0, 16.0), 12.0);
+            let status = r.est.status(Nanos(0));
+            let sign = trolley_msgs::SpeedSign::from_code(status.speed_sign);
+            assert_eq!((sign, status.reversing), (Some(want), 1), "{dims}D");
+        }
+    }
+}

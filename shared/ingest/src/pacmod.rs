@@ -6,7 +6,7 @@
 use std::collections::BTreeMap;
 use trolley_capture::candump::CanFrame;
 use trolley_msgs::{Header, VehicleState, vehicle_flags};
-use trolley_pacmod_proto::vehicle::{BurstCoalescer, Gear, Vehicle, VehicleConfig};
+use trolley_pacmod_proto::vehicle::{BurstCoalescer, Gear, Vehicle, VehicleConfig, signal};
 use trolley_pacmod_proto::{DecodeError, Detection, Detector, Profile, decode};
 
 /// A received frame with its receive times.
@@ -208,6 +208,23 @@ impl Core {
     pub fn state(&mut self) -> VehicleState {
         self.counters.updates += 1;
         let v = self.vehicle.view();
+        let stale = self.vehicle.stale_mask(self.last_t_us);
+        let gear = match v.gear {
+            Gear::Park => trolley_msgs::Gear::Park,
+            Gear::Reverse => trolley_msgs::Gear::Reverse,
+            Gear::Neutral => trolley_msgs::Gear::Neutral,
+            Gear::Forward => trolley_msgs::Gear::Forward,
+            Gear::Low => trolley_msgs::Gear::Low,
+            Gear::Unknown => trolley_msgs::Gear::Unknown,
+        };
+        // The gear signs an unsigned speed while its report is fresh.
+        let shift_fresh =
+            v.signal_time_us[signal::SHIFT].is_some() && stale & (1 << signal::SHIFT) == 0;
+        let (speed_mps, sign_from_gear) = if shift_fresh {
+            gear.sign_speed(v.speed_mps)
+        } else {
+            (v.speed_mps, false)
+        };
         let mut s = VehicleState {
             header: Header {
                 sensor_time_ns: crate::ns_from_us(self.last_t_us),
@@ -220,20 +237,13 @@ impl Core {
             steering_wheel_commanded_rad: v.steering_wheel_commanded_rad,
             steering_wheel_output_rad: v.steering_wheel_output_rad,
             road_wheel_angle_rad: v.road_wheel_angle_rad,
-            speed_mps: v.speed_mps,
+            speed_mps,
             wheel_speed_mps: v.wheel_speed_rps.map(|w| w * self.wheel_radius_m),
             brake: v.brake,
             accelerator: v.accelerator,
             yaw_rate_rps: v.yaw_rate_rps,
-            stale: self.vehicle.stale_mask(self.last_t_us),
-            gear: match v.gear {
-                Gear::Park => trolley_msgs::Gear::Park,
-                Gear::Reverse => trolley_msgs::Gear::Reverse,
-                Gear::Neutral => trolley_msgs::Gear::Neutral,
-                Gear::Forward => trolley_msgs::Gear::Forward,
-                Gear::Low => trolley_msgs::Gear::Low,
-                Gear::Unknown => trolley_msgs::Gear::Unknown,
-            } as u8,
+            stale,
+            gear: gear as u8,
             protocol: match v.protocol {
                 Some(trolley_pacmod_proto::Protocol::Pacmod2) => 2,
                 Some(trolley_pacmod_proto::Protocol::Pacmod3) => 3,
@@ -262,6 +272,9 @@ impl Core {
         }
         if self.bus_error_active {
             f |= vehicle_flags::BUS_ERROR;
+        }
+        if sign_from_gear {
+            f |= vehicle_flags::SPEED_SIGN_FROM_GEAR;
         }
         s.flags = f;
         s
@@ -304,6 +317,37 @@ mod tests {
         );
         assert!(s.flags & vehicle_flags::SPEED_VALID != 0);
         assert_eq!(s.header.valid, 0b11);
+    }
+
+    #[test]
+    fn the_shift_report_signs_an_unsigned_speed_while_it_is_fresh() {
+        let p = Profile::Pacmod2V2_0_1;
+        let frame = |t_us: i64, name: &str, values: &[(&str, f64)]| {
+            let (id, bytes) = trolley_pacmod_proto::encode_frame(p, name, values).expect(name);
+            rx(t_us, id as u32, &bytes)
+        };
+        let mut c = Core::new(Some(p), VehicleConfig::default(), 5_000);
+        let mut out = Vec::new();
+        let mut cycle = |c: &mut Core, t_us: i64, gear: Option<f64>, speed: f64| {
+            if let Some(g) = gear {
+                c.on_frame(frame(t_us, "SHIFT_RPT", &[("OUTPUT_VALUE", g)]), &mut out);
+            }
+            let v = [("VEHICLE_SPEED", speed), ("VEHICLE_SPEED_VALID", 1.0)];
+            c.on_frame(frame(t_us + 500, "VEHICLE_SPEED_RPT", &v), &mut out);
+            c.on_idle(t_us + 10_000, &mut out);
+            *out.last().unwrap()
+        };
+        let s = cycle(&mut c, 0, Some(1.0), 1.5);
+        assert_eq!(s.speed_mps, -1.5, "reverse signs it");
+        assert_ne!(s.flags & vehicle_flags::SPEED_SIGN_FROM_GEAR, 0);
+        assert_eq!(s.gear, trolley_msgs::Gear::Reverse as u8);
+        let s = cycle(&mut c, 33_000, Some(1.0), -1.5);
+        assert_eq!(s.speed_mps, -1.5, "a signed report keeps its sign");
+        assert_eq!(s.flags & vehicle_flags::SPEED_SIGN_FROM_GEAR, 0);
+        let s = cycle(&mut c, 400_000, None, 1.5);
+        assert_eq!(s.speed_mps, 1.5, "a stale shift report signs nothing");
+        let s = cycle(&mut c, 433_000, Some(3.0), 1.5);
+        assert_eq!(s.speed_mps, 1.5, "forward");
     }
 
     #[test]

@@ -129,7 +129,7 @@ pub const CALIBRATION_RECORD: Layout =
 /// [`EstimatorStatus`].
 pub const ESTIMATOR_STATUS: Layout = layout!(EstimatorStatus, EstimatorStatus::TYPE_NAME, {
     header: Header, inputs: [InputRecord; 4], aid_count: u32, calibration_count: u32,
-    aids: [AidRecord; crate::MAX_AIDS], calibration: [CalibrationRecord; crate::MAX_CALIBRATION],
+    speed_sign: u32, reversing: u32, aids: [AidRecord; crate::MAX_AIDS], calibration: [CalibrationRecord; crate::MAX_CALIBRATION],
 });
 
 /// Every layout: the embedded structs first, then the seven bus payloads.

@@ -37,7 +37,7 @@ pub use ins::{InsMode, InsSolution, ins_flags, ins_valid};
 pub use pose::{Pose, PoseMode, pose_flags, pose_inputs};
 pub use status::{
     AidRecord, Arrival, CalibrationRecord, EstimatorStatus, InputRecord, MAX_AIDS, MAX_CALIBRATION,
-    Verdict,
+    SpeedSign, Verdict,
 };
 pub use text::{text_from_bytes, text_to_bytes};
 pub use time::Nanos;
@@ -78,7 +78,7 @@ mod layout_tests {
         check::<GnssFix>(192, "trolley::GnssFix/v1");
         check::<InsSolution>(248, "trolley::InsSolution/v1");
         check::<VehicleState>(216, "trolley::VehicleState/v1");
-        check::<EstimatorStatus>(2800, "trolley::EstimatorStatus/v1");
+        check::<EstimatorStatus>(2808, "trolley::EstimatorStatus/v1");
         check::<Pose>(864, "trolley::Pose/v1");
         check::<Health>(1256, "trolley::Health/v1");
     }

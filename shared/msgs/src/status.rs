@@ -67,6 +67,29 @@ impl Verdict {
     }
 }
 
+/// Where the sign of the vehicle speed the estimator uses comes from.
+#[repr(u32)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SpeedSign {
+    /// As the PacMOD reports it (signed, or the gear is known and not reverse).
+    Reported = 1,
+    /// The PacMOD reports it unsigned; its shift report says reverse.
+    Gear = 2,
+    /// The PacMOD reports it unsigned and no gear: from the INS (or GNSS) velocity along the
+    /// heading.
+    Velocity = 3,
+}
+
+impl SpeedSign {
+    /// The source of its code (0: no vehicle report yet).
+    pub fn from_code(code: u32) -> Option<SpeedSign> {
+        [SpeedSign::Reported, SpeedSign::Gear, SpeedSign::Velocity]
+            .into_iter()
+            .find(|s| *s as u32 == code)
+    }
+}
+
 /// One input stream's arrivals. 48 bytes.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
@@ -141,6 +164,10 @@ pub struct EstimatorStatus {
     pub aid_count: u32,
     /// Number of valid entries in `calibration`.
     pub calibration_count: u32,
+    /// [`SpeedSign`] of the newest vehicle report as u32 (0: none yet).
+    pub speed_sign: u32,
+    /// 1 while the estimator takes the cart to be reversing, else 0.
+    pub reversing: u32,
     /// Per kind of update.
     pub aids: [AidRecord; MAX_AIDS],
     /// The calibration states of the running filter (none before it starts).
@@ -155,6 +182,8 @@ impl Default for EstimatorStatus {
             inputs: [InputRecord::default(); 4],
             aid_count: 0,
             calibration_count: 0,
+            speed_sign: 0,
+            reversing: 0,
             aids: [AidRecord::default(); MAX_AIDS],
             calibration: [CalibrationRecord::default(); MAX_CALIBRATION],
         }
@@ -298,9 +327,11 @@ impl Serialize for EstimatorStatus {
                 m.end()
             }
         }
-        let mut m = s.serialize_map(Some(4))?;
+        let mut m = s.serialize_map(Some(6))?;
         m.serialize_entry("header", &self.header)?;
         m.serialize_entry("inputs", &Inputs(self))?;
+        m.serialize_entry("speed_sign", &SpeedSign::from_code(self.speed_sign))?;
+        m.serialize_entry("reversing", &(self.reversing != 0))?;
         m.serialize_entry("aids", &Aids(self))?;
         m.serialize_entry("calibration", &Calibration(self))?;
         m.end()

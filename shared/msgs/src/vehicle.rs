@@ -42,6 +42,9 @@ pub mod vehicle_flags {
     pub const SPEED_VALID: u32 = 1 << 4;
     /// The CAN bus is in an error state (bus-off / error passive / interface down).
     pub const BUS_ERROR: u32 = 1 << 5;
+    /// `speed_mps` was reported unsigned and is negative because the shift report says
+    /// reverse.
+    pub const SPEED_SIGN_FROM_GEAR: u32 = 1 << 6;
 }
 
 /// Gear as reported by the shift report.
@@ -60,6 +63,33 @@ pub enum Gear {
     Low = 4,
     /// Unknown or not reported.
     Unknown = 255,
+}
+
+impl Gear {
+    /// The gear of its code (`VehicleState::gear`).
+    pub fn from_code(code: u8) -> Gear {
+        [
+            Gear::Park,
+            Gear::Reverse,
+            Gear::Neutral,
+            Gear::Forward,
+            Gear::Low,
+        ]
+        .into_iter()
+        .find(|g| *g as u8 == code)
+        .unwrap_or(Gear::Unknown)
+    }
+
+    /// A reported speed (m/s) with this gear's sign, and whether the gear changed it: negative
+    /// in reverse when it was reported unsigned (a PacMOD 2 reports +2 m/s while reversing); a
+    /// negative report keeps its sign.
+    pub fn sign_speed(self, reported: f64) -> (f64, bool) {
+        if self == Gear::Reverse && reported > 0.0 {
+            (-reported, true)
+        } else {
+            (reported, false)
+        }
+    }
 }
 
 /// The cart's drive-by-wire state. Angles CCW positive (left turn positive), rad.
@@ -122,5 +152,19 @@ impl Default for VehicleState {
             protocol: 0,
             _reserved: [0; 6],
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_gear_signs_an_unsigned_speed_and_a_negative_one_keeps_its_sign() {
+        assert_eq!(Gear::Reverse.sign_speed(1.5), (-1.5, true));
+        assert_eq!(Gear::Reverse.sign_speed(-1.5), (-1.5, false));
+        assert_eq!(Gear::Forward.sign_speed(1.5), (1.5, false));
+        assert_eq!(Gear::from_code(1), Gear::Reverse);
+        assert_eq!(Gear::from_code(9), Gear::Unknown);
     }
 }

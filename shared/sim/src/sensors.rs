@@ -77,6 +77,10 @@ pub struct SensorConfig {
     /// Serial transport delay of the VN-300's bytes: uniform in 0 … this, s (what a capture
     /// stamps on receipt; the messages' own times stay the sensor's).
     pub transport_jitter_s: f64,
+    /// The PacMOD reports its speed unsigned (|v|, as the GEM's PacMOD 2 does while reversing).
+    pub speed_unsigned: bool,
+    /// The PacMOD sends its shift report (SHIFT_RPT: the gear).
+    pub shift_report: bool,
 }
 
 /// Which sensor error statistics the simulator draws from.
@@ -167,6 +171,8 @@ impl SensorConfig {
             antenna_b: [1.0, -0.5],
             ins_point: [1.0, 0.0],
             transport_jitter_s: 0.0,
+            speed_unsigned: false,
+            shift_report: true,
         }
     }
 
@@ -235,6 +241,8 @@ pub struct PacmodSample {
     pub speed: f64,
     /// Gear (0 park, 1 reverse, 2 neutral, 3 forward).
     pub gear: u8,
+    /// The shift report (the gear) is sent.
+    pub shift_report: bool,
 }
 
 impl PacmodSample {
@@ -247,11 +255,22 @@ impl PacmodSample {
             road_wheel_angle_rad: self.steering_wheel / ratio,
             speed_mps: self.speed,
             flags: vehicle_flags::SPEED_VALID,
-            gear: self.gear,
+            gear: trolley_msgs::Gear::Unknown as u8,
             protocol: 3,
             ..trolley_msgs::VehicleState::default()
         };
         v.header.valid = (1 << vehicle_signal::STEERING) | (1 << vehicle_signal::SPEED);
+        if self.shift_report {
+            // As the driver does: the gear signs an unsigned speed.
+            let gear = trolley_msgs::Gear::from_code(self.gear);
+            let (speed, from_gear) = gear.sign_speed(self.speed);
+            v.gear = gear as u8;
+            v.speed_mps = speed;
+            if from_gear {
+                v.flags |= vehicle_flags::SPEED_SIGN_FROM_GEAR;
+            }
+            v.header.valid |= 1 << vehicle_signal::SHIFT;
+        }
         v
     }
 }
@@ -478,10 +497,12 @@ impl Sensors {
             } else {
                 3
             };
+            let speed = t.speed * (1.0 + c.speed_scale);
             out.push(Event::Pacmod(PacmodSample {
                 steering_wheel: lagged + c.steering_offset,
-                speed: t.speed * (1.0 + c.speed_scale),
+                speed: if c.speed_unsigned { speed.abs() } else { speed },
                 gear,
+                shift_report: c.shift_report,
             }));
         }
         // INS, 50 Hz.

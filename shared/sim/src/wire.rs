@@ -141,13 +141,15 @@ pub fn pacmod_frames_for(profile: Profile, p: &PacmodSample) -> Vec<(u16, Vec<u8
     }
     push("ACCEL_RPT", &[("MANUAL_INPUT", 0.2), ("OUTPUT_VALUE", 0.2)]);
     push("BRAKE_RPT", &[]);
-    push(
-        "SHIFT_RPT",
-        &[
-            ("MANUAL_INPUT", p.gear as f64),
-            ("OUTPUT_VALUE", p.gear as f64),
-        ],
-    );
+    if p.shift_report {
+        push(
+            "SHIFT_RPT",
+            &[
+                ("MANUAL_INPUT", p.gear as f64),
+                ("OUTPUT_VALUE", p.gear as f64),
+            ],
+        );
+    }
     push(
         if pacmod2 {
             "STEERING_RPT_1"

@@ -155,6 +155,8 @@
 #define TROLLEY_VEHICLE_FLAGS_SPEED_VALID ((uint32_t)(1 << 4))
 /** The CAN bus is in an error state (bus-off / error passive / interface down). */
 #define TROLLEY_VEHICLE_FLAGS_BUS_ERROR ((uint32_t)(1 << 5))
+/** `speed_mps` was reported unsigned and is negative because the shift report says reverse. */
+#define TROLLEY_VEHICLE_FLAGS_SPEED_SIGN_FROM_GEAR ((uint32_t)(1 << 6))
 
 /** GNSS fix type, as the VN-300 reports it. */
 /** No fix. */
@@ -219,6 +221,14 @@
 #define TROLLEY_VERDICT_REJECTED 2
 /** Skipped: the innovation's covariance was not positive definite (or not finite). */
 #define TROLLEY_VERDICT_SINGULAR 3
+
+/** Where the sign of the vehicle speed the estimator uses comes from. */
+/** As the PacMOD reports it (signed, or the gear is known and not reverse). */
+#define TROLLEY_SPEED_SIGN_REPORTED 1
+/** The PacMOD reports it unsigned; its shift report says reverse. */
+#define TROLLEY_SPEED_SIGN_GEAR 2
+/** The PacMOD reports it unsigned and no gear: from the INS (or GNSS) velocity along the heading. */
+#define TROLLEY_SPEED_SIGN_VELOCITY 3
 
 /** Gear as reported by the shift report. */
 /** Park. */
@@ -645,17 +655,23 @@ typedef struct trolley_EstimatorStatus {
     uint32_t aid_count;
     /** Number of valid entries in `calibration`. */
     uint32_t calibration_count;
+    /** `SpeedSign` of the newest vehicle report as u32 (0: none yet). */
+    uint32_t speed_sign;
+    /** 1 while the estimator takes the cart to be reversing, else 0. */
+    uint32_t reversing;
     /** Per kind of update. */
     trolley_AidRecord aids[TROLLEY_MAX_AIDS];
     /** The calibration states of the running filter (none before it starts). */
     trolley_CalibrationRecord calibration[TROLLEY_MAX_CALIBRATION];
 } trolley_EstimatorStatus;
-TROLLEY_STATIC_ASSERT(sizeof(trolley_EstimatorStatus) == 2800, "trolley_EstimatorStatus: size differs from the Rust struct");
+TROLLEY_STATIC_ASSERT(sizeof(trolley_EstimatorStatus) == 2808, "trolley_EstimatorStatus: size differs from the Rust struct");
 TROLLEY_STATIC_ASSERT(offsetof(trolley_EstimatorStatus, header) == 0, "trolley_EstimatorStatus.header: offset differs from the Rust struct");
 TROLLEY_STATIC_ASSERT(offsetof(trolley_EstimatorStatus, inputs) == 40, "trolley_EstimatorStatus.inputs: offset differs from the Rust struct");
 TROLLEY_STATIC_ASSERT(offsetof(trolley_EstimatorStatus, aid_count) == 232, "trolley_EstimatorStatus.aid_count: offset differs from the Rust struct");
 TROLLEY_STATIC_ASSERT(offsetof(trolley_EstimatorStatus, calibration_count) == 236, "trolley_EstimatorStatus.calibration_count: offset differs from the Rust struct");
-TROLLEY_STATIC_ASSERT(offsetof(trolley_EstimatorStatus, aids) == 240, "trolley_EstimatorStatus.aids: offset differs from the Rust struct");
-TROLLEY_STATIC_ASSERT(offsetof(trolley_EstimatorStatus, calibration) == 2160, "trolley_EstimatorStatus.calibration: offset differs from the Rust struct");
+TROLLEY_STATIC_ASSERT(offsetof(trolley_EstimatorStatus, speed_sign) == 240, "trolley_EstimatorStatus.speed_sign: offset differs from the Rust struct");
+TROLLEY_STATIC_ASSERT(offsetof(trolley_EstimatorStatus, reversing) == 244, "trolley_EstimatorStatus.reversing: offset differs from the Rust struct");
+TROLLEY_STATIC_ASSERT(offsetof(trolley_EstimatorStatus, aids) == 248, "trolley_EstimatorStatus.aids: offset differs from the Rust struct");
+TROLLEY_STATIC_ASSERT(offsetof(trolley_EstimatorStatus, calibration) == 2168, "trolley_EstimatorStatus.calibration: offset differs from the Rust struct");
 
 #endif /* TROLLEY_MESSAGES_H */

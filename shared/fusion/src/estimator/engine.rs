@@ -13,8 +13,9 @@ use crate::stationary::Stationary;
 use nalgebra::Vector3;
 use trolley_geo::Datum;
 use trolley_msgs::{
-    GnssFix, GnssFixType, ImuSample, Input, InsMode, InsSolution, Nanos, PerSource, PoseMode,
-    VehicleState, gnss_valid, imu_valid, ins_flags, ins_valid, vehicle_flags, vehicle_signal,
+    Gear, GnssFix, GnssFixType, ImuSample, Input, InsMode, InsSolution, Nanos, PerSource, PoseMode,
+    SpeedSign, VehicleState, gnss_valid, imu_valid, ins_flags, ins_valid, vehicle_flags,
+    vehicle_signal,
 };
 
 /// Everything a measurement can change (snapshotted for roll-back).
@@ -47,6 +48,14 @@ pub(super) struct Core {
     pub last_gnss_rejected: bool,
     pub last_ins_rejected: bool,
     pub last_speed: Option<(Nanos, f64)>,
+    /// The newest forward speed an absolute sensor saw (the INS velocity along its heading, or a
+    /// GNSS velocity along the filter's): (time, m/s), the reference that signs an unsigned
+    /// wheel speed when no gear is reported.
+    pub reference_forward: Option<(Nanos, f64)>,
+    /// The cart is taken to be reversing (by the gear, or by the reference).
+    pub reversing: bool,
+    /// Where the newest wheel speed's sign came from.
+    pub speed_sign: Option<SpeedSign>,
     pub pending_heading: Option<f64>,
     /// Before initialisation without a heading source: where the GNSS track started
     /// (time, ENU) and the gyro's yaw change since, rad.
@@ -97,6 +106,14 @@ const INS_YAW_SIGMA_DEFAULT_DEG: f64 = 2.0;
 /// long, s (a gap in the IMU is not a turn).
 const TRACK_MAX_STEP_S: f64 = 0.1;
 
+/// An unsigned wheel speed is taken as reversing when the reference forward speed is below
+/// minus this, and as forward again above it, m/s.
+const REVERSE_REFERENCE_MPS: f64 = 0.3;
+
+/// A GNSS velocity is a reference forward speed above this ground speed (its course is
+/// noise below), m/s.
+const GNSS_REFERENCE_MIN_MPS: f64 = 1.0;
+
 impl Engine {
     /// An INS unusable this long (s) comes back with an error the filter no longer knows.
     const INS_GAP_S: f64 = 1.0;
@@ -127,6 +144,9 @@ impl Engine {
             last_gnss_rejected: false,
             last_ins_rejected: false,
             last_speed: None,
+            reference_forward: None,
+            reversing: false,
+            speed_sign: None,
             pending_heading: None,
             track: None,
             last_imu_t: None,
@@ -286,15 +306,20 @@ impl Engine {
         let speed_ok = m.header.valid & (1 << vehicle_signal::SPEED) != 0
             && m.stale & (1 << vehicle_signal::SPEED) == 0
             && m.flags & vehicle_flags::SPEED_VALID != 0;
+        let speed = if speed_ok {
+            self.signed_speed(t, m)
+        } else {
+            0.0
+        };
         if speed_ok {
-            self.core.stationary.speed(t, m.speed_mps);
-            self.core.last_speed = Some((t, m.speed_mps));
+            self.core.stationary.speed(t, speed);
+            self.core.last_speed = Some((t, speed));
         }
         let steering_ok = m.header.valid & (1 << vehicle_signal::STEERING) != 0
             && m.stale & (1 << vehicle_signal::STEERING) == 0;
         let stationary = self.core.stationary.is_stationary();
         if speed_ok {
-            self.fuse(Aid::Speed, |f, ctx| f.wheel_speed(ctx, m.speed_mps));
+            self.fuse(Aid::Speed, |f, ctx| f.wheel_speed(ctx, speed));
             if !stationary {
                 self.fuse(Aid::Nhc, |f, ctx| f.nhc(ctx));
             }
@@ -309,6 +334,44 @@ impl Engine {
             self.fuse(Aid::Bicycle, |f, ctx| {
                 f.bicycle(ctx, m.road_wheel_angle_rad)
             });
+        }
+    }
+
+    /// The wheel speed of `m` with its sign, m/s: as reported when the PacMOD signs it (a
+    /// negative report, or the gear known — the driver signs an unsigned speed by the gear);
+    /// reported unsigned without a gear, negative while the reference forward speed (the INS
+    /// or GNSS velocity along the heading) says the cart is reversing, and through an outage
+    /// of both as last decided.
+    fn signed_speed(&mut self, t: Nanos, m: &VehicleState) -> f64 {
+        let c = &mut self.core;
+        let gear_known = m.header.valid & (1 << vehicle_signal::SHIFT) != 0
+            && m.stale & (1 << vehicle_signal::SHIFT) == 0
+            && m.gear != Gear::Unknown as u8;
+        if m.speed_mps < 0.0 || gear_known {
+            c.reversing = m.speed_mps < 0.0;
+            c.speed_sign = Some(if m.flags & vehicle_flags::SPEED_SIGN_FROM_GEAR != 0 {
+                SpeedSign::Gear
+            } else {
+                SpeedSign::Reported
+            });
+            return m.speed_mps;
+        }
+        let timeout = Nanos::from_secs(self.params.cfg.timing.input_timeout_s);
+        if let Some((tr, forward)) = c.reference_forward
+            && t.since(tr) <= timeout
+        {
+            if forward < -REVERSE_REFERENCE_MPS {
+                c.reversing = true;
+            } else if forward > REVERSE_REFERENCE_MPS {
+                c.reversing = false;
+            }
+        }
+        if c.reversing {
+            c.speed_sign = Some(SpeedSign::Velocity);
+            -m.speed_mps
+        } else {
+            c.speed_sign = Some(SpeedSign::Reported);
+            m.speed_mps
         }
     }
 
@@ -364,6 +427,16 @@ impl Engine {
             return;
         }
         self.core.gnss_usable_at = Some(t);
+        let fresh_ins = self.fresh_ins(t);
+        if let Some(f) = self.core.filter.as_ref()
+            && !fresh_ins
+            && m.header.has(gnss_valid::VELOCITY)
+            && m.velocity_enu[0].hypot(m.velocity_enu[1]) > GNSS_REFERENCE_MIN_MPS
+        {
+            let (s, c) = f.model().heading().sin_cos();
+            let forward = m.velocity_enu[0] * c + m.velocity_enu[1] * s;
+            self.core.reference_forward = Some((t, forward));
+        }
         let datum = self.ensure_datum(m.lat_deg, m.lon_deg, m.alt_m);
         let enu = datum.to_enu(m.lat_deg, m.lon_deg, m.alt_m);
         let cfg = &self.params.cfg.gnss;
@@ -413,6 +486,11 @@ impl Engine {
     fn on_ins(&mut self, t: Nanos, m: &InsSolution) {
         let cfg = &self.params.cfg;
         let has_att = m.header.has(ins_valid::ATTITUDE);
+        if has_att && m.header.has(ins_valid::VELOCITY) {
+            let (s, c) = m.ypr[0].sin_cos();
+            let forward = m.velocity_enu[0] * c + m.velocity_enu[1] * s;
+            self.core.reference_forward = Some((t, forward));
+        }
         let tracking = m.header.has(ins_valid::STATUS)
             && InsMode::from_status(m.status_raw) == InsMode::Tracking
             && m.status_flags & ins_flags::GNSS_FIX != 0;

@@ -185,6 +185,9 @@ pub(crate) trait FilterModel {
     /// Forward speed of the reference point, m/s (signed).
     fn forward_speed(&self) -> f64;
 
+    /// Heading, rad (ENU, 0 = east, counter-clockwise).
+    fn heading(&self) -> f64;
+
     /// Position of the point at `arm` measured by `fix` at `z` (ENU, white σ `sigma`, m); the
     /// planar filter uses the horizontal parts.
     fn position(

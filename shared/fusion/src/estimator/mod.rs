@@ -185,6 +185,9 @@ impl Estimator {
         let s = self.stats();
         let mut m = EstimatorStatus::default();
         m.header.host_mono_ns = now.ns();
+        let core = &self.engine.core;
+        m.speed_sign = core.speed_sign.map_or(0, |s| s as u32);
+        m.reversing = core.reversing as u32;
         for (src, i) in s.inputs.iter() {
             m.inputs[src.index()] = InputRecord {
                 received: i.received,

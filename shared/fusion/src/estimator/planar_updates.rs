@@ -135,6 +135,10 @@ impl FilterModel for Ekf {
         self.x[V]
     }
 
+    fn heading(&self) -> f64 {
+        self.x[TH]
+    }
+
     fn position(
         &mut self,
         ctx: &Ctx<'_>,

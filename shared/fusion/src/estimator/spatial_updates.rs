@@ -175,6 +175,10 @@ impl FilterModel for Strapdown {
         sd::body_velocity(&self.x).0[0]
     }
 
+    fn heading(&self) -> f64 {
+        self.x[YAW]
+    }
+
     fn position(
         &mut self,
         ctx: &Ctx<'_>,

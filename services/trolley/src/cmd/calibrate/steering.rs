@@ -2,8 +2,8 @@
 //! and map ([`trolley_calib::steering`]), printed as a table and TOML snippets or JSON.
 
 use super::{load_series, plot, refuse};
-use trolley_config::TrolleyConfig;
 use trolley_calib::steering;
+use trolley_config::TrolleyConfig;
 
 /// Arguments of `trolley calibrate steering`.
 #[derive(clap::Args, Debug, Clone)]
