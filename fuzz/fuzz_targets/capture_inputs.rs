@@ -18,7 +18,7 @@ fn filter(inputs: &[Input]) {
         est.push(i);
         last = last.max(i.header().host_mono_ns);
     }
-    if let Some(p) = est.pose_at(last) {
+    if let Some(p) = est.pose_at(trolley_fusion::Nanos(last)) {
         let numbers = p.position_enu.iter().chain(&p.orientation).chain(&p.velocity_enu);
         assert!(numbers.copied().all(f64::is_finite), "a non-finite pose: {p:?}");
         assert!(p.pose_covariance.iter().flatten().all(|v| v.is_finite()));
