@@ -103,6 +103,9 @@ enum CalibrateCommand {
     Steering(calibrate::SteeringArgs),
     /// Gyro bias, accelerometer bias and scale/misalignment (exit 3 when the data cannot tell).
     Imu(calibrate::ImuArgs),
+    /// The mounts, the wheel-speed scale and latency, the steering map, from a drive with
+    /// turns (exit 3 when the drive tells nothing).
+    Vehicle(calibrate::VehicleArgs),
 }
 
 #[derive(Subcommand, Debug)]
@@ -173,6 +176,12 @@ pub fn main(argv: Vec<String>) -> i32 {
         },
         Command::Calibrate(CalibrateCommand::Steering(a)) => {
             match calibrate::run_steering(&a, &config) {
+                Ok(code) => return code,
+                Err(e) => Err(e),
+            }
+        }
+        Command::Calibrate(CalibrateCommand::Vehicle(a)) => {
+            match calibrate::run_vehicle(&a, &config, cli.config.as_deref()) {
                 Ok(code) => return code,
                 Err(e) => Err(e),
             }

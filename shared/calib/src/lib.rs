@@ -6,17 +6,21 @@
 //! * [`steering`]: steering ratio, steering-wheel offset, report latency and the quadratic
 //!   steering map, by least squares of the bicycle yaw rate against the gyro;
 //! * [`imu`]: gyro bias at standstill, accelerometer bias and scale/misalignment by least
-//!   squares on the INS velocity.
+//!   squares on the INS velocity;
+//! * [`vehicle`]: where the VN-300 and GNSS antenna A sit, the VN-300's mounting yaw, the
+//!   wheel-speed scale and latency, by least squares of the one kinematic model.
 //!
 //! A fit that the data cannot support returns a [`Refusal`] with the reason (`trolley calibrate`
 //! prints it and exits 3).
 
 pub mod imu;
+pub mod lsq;
 mod series;
 pub mod steering;
+pub mod vehicle;
 
 pub use imu::ImuFit;
-pub use series::{ImuRow, InsRow, Series};
+pub use series::{GnssRow, ImuRow, InsRow, Series};
 pub use steering::{SteeringFit, SteeringMapFit, SteeringReport};
 
 /// The data cannot support the estimate: why (a sentence for the user).

@@ -14,7 +14,7 @@ pub struct ImuRow {
     pub gyro: [f64; 3],
 }
 
-/// One INS solution: time s, ENU velocity m/s, yaw/pitch/roll rad (ENU/FLU), latitude °.
+/// One INS solution: time s, ENU velocity m/s, yaw/pitch/roll rad (ENU/FLU), position.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct InsRow {
     /// Time, s.
@@ -25,6 +25,19 @@ pub struct InsRow {
     pub ypr: [f64; 3],
     /// Latitude, degrees.
     pub lat_deg: f64,
+    /// Position east, north of the drive's first INS position, m (NaN without a position).
+    pub en: [f64; 2],
+    /// The INS is tracking with a GNSS fix (not coasting through an outage).
+    pub aided: bool,
+}
+
+/// One GNSS fix of receiver A (3D fix or better) with its velocity: the velocity of antenna A.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GnssRow {
+    /// Time, s.
+    pub t: f64,
+    /// Velocity east, north, m/s.
+    pub v: [f64; 2],
 }
 
 impl InsRow {
@@ -45,12 +58,14 @@ pub struct Series {
     pub ins: Vec<InsRow>,
     /// PacMOD reports: (time s, speed m/s, steering-wheel angle rad).
     pub vehicle: Vec<(f64, f64, f64)>,
+    /// GNSS fixes of receiver A.
+    pub gnss: Vec<GnssRow>,
 }
 
 impl Series {
     /// From time-ordered estimator inputs.
     pub fn from_inputs(inputs: &[Input]) -> Self {
-        use trolley_msgs::{imu_valid, ins_valid};
+        use trolley_msgs::{GnssFixType, InsMode, gnss_valid, imu_valid, ins_flags, ins_valid};
         let t0 = inputs
             .iter()
             .map(|i| i.header().host_mono_ns)
@@ -58,6 +73,13 @@ impl Series {
             .unwrap_or(0);
         let t = |ns: u64| (ns - t0) as f64 * 1e-9;
         let mut s = Series::default();
+        // The drive's local plane: tangent at its first INS position.
+        let datum = inputs.iter().find_map(|i| match i {
+            Input::Ins(m) if m.header.has(ins_valid::POSITION) => {
+                Some(trolley_geo::Datum::new(m.lat_deg, m.lon_deg, m.alt_m))
+            }
+            _ => None,
+        });
         for i in inputs {
             match i {
                 Input::Imu(m)
@@ -79,6 +101,26 @@ impl Series {
                         v: m.velocity_enu,
                         ypr: m.ypr,
                         lat_deg: m.lat_deg,
+                        en: match datum {
+                            Some(d) if m.header.has(ins_valid::POSITION) => {
+                                let p = d.to_enu(m.lat_deg, m.lon_deg, m.alt_m);
+                                [p[0], p[1]]
+                            }
+                            _ => [f64::NAN; 2],
+                        },
+                        aided: InsMode::from_status(m.status_raw) == InsMode::Tracking
+                            && m.status_flags & ins_flags::GNSS_FIX != 0,
+                    })
+                }
+                Input::Gnss(m)
+                    if m.header.source == 1
+                        && m.header.has(gnss_valid::VELOCITY)
+                        && m.header.has(gnss_valid::FIX)
+                        && m.fix_type >= GnssFixType::Fix3D as u8 =>
+                {
+                    s.gnss.push(GnssRow {
+                        t: t(m.header.host_mono_ns),
+                        v: [m.velocity_enu[0], m.velocity_enu[1]],
                     })
                 }
                 Input::Vehicle(m) => s.vehicle.push((
@@ -110,7 +152,48 @@ impl Series {
             v: std::array::from_fn(|k| lerp(a.v[k], b.v[k])),
             ypr: std::array::from_fn(|k| alerp(a.ypr[k], b.ypr[k])),
             lat_deg: a.lat_deg,
+            en: std::array::from_fn(|k| lerp(a.en[k], b.en[k])),
+            aided: a.aided && b.aided,
         })
+    }
+
+    /// The gyro z rate at `t` (linear between samples; none across a gap above 50 ms), rad/s.
+    pub fn yaw_rate_at(&self, t: f64) -> Option<f64> {
+        let i = self.imu.partition_point(|r| r.t < t);
+        let (a, b) = (self.imu.get(i.checked_sub(1)?)?, self.imu.get(i)?);
+        if b.t - a.t > 0.05 {
+            return None;
+        }
+        let f = (t - a.t) / (b.t - a.t);
+        Some(a.gyro[2] + f * (b.gyro[2] - a.gyro[2]))
+    }
+
+    /// The drive as a VN-300 at the reference point and aligned with the vehicle would have
+    /// seen it, for one at `point` (body x, y, m) yawed by `yaw_mount` (rad): each INS yaw less
+    /// the mount, each velocity less that of the lever arm (ω × `point`, with the gyro's z
+    /// rate less `gyro_bias` rad/s). INS rows without an IMU sample near them are dropped.
+    pub fn seen_from_reference(&self, point: [f64; 2], yaw_mount: f64, gyro_bias: f64) -> Series {
+        let ins = self
+            .ins
+            .iter()
+            .filter_map(|r| {
+                let omega = self.yaw_rate_at(r.t)? - gyro_bias;
+                let yaw = trolley_geo::wrap(r.ypr[0] - yaw_mount);
+                let arm = trolley_fusion::planar::point_velocity(0.0, omega, point);
+                let (sn, cs) = yaw.sin_cos();
+                let mut moved = *r;
+                moved.ypr[0] = yaw;
+                moved.v[0] -= cs * arm[0] - sn * arm[1];
+                moved.v[1] -= sn * arm[0] + cs * arm[1];
+                Some(moved)
+            })
+            .collect();
+        Series {
+            imu: self.imu.clone(),
+            ins,
+            vehicle: self.vehicle.clone(),
+            gnss: self.gnss.clone(),
+        }
     }
 
     /// Standing still at `t`: the INS speed below 5 cm/s and (with CAN) the wheel speed zero,

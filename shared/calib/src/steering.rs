@@ -7,6 +7,7 @@
 //! beside. The bicycle model's heading, integrated over 10 s windows from the INS heading, is
 //! reported before and after as a check. Refuses when the data cannot support the estimate.
 
+use crate::lsq::{BLOCKS, jackknife_sigma};
 use crate::{Curve, Refusal, Series};
 use trolley_pacmod_proto::vehicle::SteeringMap;
 
@@ -28,12 +29,38 @@ pub struct SteeringFit {
     pub steering_offset_std_rad: f64,
     /// Steering report latency behind the yaw rate, s.
     pub latency_s: f64,
+    /// 1σ of the latency, s (from how fast the residual grows away from it).
+    pub latency_std_s: f64,
     /// RMS of the yaw-rate residual, rad/s.
     pub residual_rad_s: f64,
     /// Samples used.
     pub samples: usize,
     /// Gyro z bias removed (from the standstill segments), rad/s.
     pub gyro_bias_rad_s: f64,
+}
+
+/// The latencies searched are this far apart, s.
+const LAG_STEP_S: f64 = 0.005;
+
+/// The latency's σ from the residual's growth around the best lag `best`: a least-squares fit
+/// with its variance unknown costs ½·n_eff·ln(MS(τ)/MS(best)) nats at τ ≈ ½·(Δτ/σ)².
+fn latency_sigma(by_lag: &[(f64, f64, f64)], best: f64) -> f64 {
+    let at = |t: f64| by_lag.iter().find(|(l, _, _)| (l - t).abs() < 1e-9);
+    let Some(&(_, ms0, n_eff)) = at(best) else {
+        return LAG_STEP_S;
+    };
+    let cost = |t: f64| at(t).map(|&(_, ms, _)| 0.5 * n_eff * (ms / ms0).ln());
+    let h = LAG_STEP_S;
+    let curvature = match (cost(best - h), cost(best + h)) {
+        (Some(a), Some(b)) => a + b,
+        (Some(a), None) | (None, Some(a)) => 2.0 * a,
+        (None, None) => 0.0,
+    };
+    if curvature > 0.0 {
+        (h / curvature.sqrt()).max(h / 4.0)
+    } else {
+        h
+    }
 }
 
 /// Fits from (t, gyro z) and (t, speed, steering-wheel angle) series; `Err(reason)` when the
@@ -81,12 +108,56 @@ pub fn fit(
         )
         .into());
     }
+    let mut f = fit_lags(gyro, vehicle, wheelbase, bias, |_| true)
+        .ok_or_else(|| Refusal::from("no usable moving samples"))?;
+    // The residuals are correlated over seconds and the gyro bias drifts between standstills:
+    // the σs are at least the delete-a-block jackknife's (`crate::lsq`), each tenth of the
+    // drive left out in turn.
+    let (t0, t1) = (gyro[0].0, gyro[gyro.len() - 1].0);
+    let span = (t1 - t0) / BLOCKS as f64;
+    let without: Vec<Vec<f64>> = (0..BLOCKS)
+        .filter_map(|i| {
+            let (a, b) = (t0 + i as f64 * span, t0 + (i + 1) as f64 * span);
+            let g = fit_lags(gyro, vehicle, wheelbase, bias, |t| t < a || t >= b)?;
+            Some(vec![g.steering_ratio, g.steering_offset_rad, g.latency_s])
+        })
+        .collect();
+    if let Some(j) = jackknife_sigma(without.into_iter(), 3) {
+        f.steering_ratio_std = f.steering_ratio_std.max(j[0]);
+        f.steering_offset_std_rad = f.steering_offset_std_rad.max(j[1]);
+        f.latency_std_s = f.latency_std_s.max(j[2]);
+    }
+    let relative = f.steering_ratio_std / f.steering_ratio.abs();
+    if relative.is_nan() || relative > MAX_RATIO_STD {
+        return Err(format!(
+            "the drive cannot tell the ratio: {:.2} ± {:.2} ({:.1} %, need ≤ {:.0} %) — drive longer or with more turns",
+            f.steering_ratio,
+            f.steering_ratio_std,
+            100.0 * relative,
+            100.0 * MAX_RATIO_STD
+        )
+        .into());
+    }
+    Ok(f)
+}
+
+/// The ratio, offset and latency fit over the gyro samples whose time passes `keep`, the lag
+/// searched; `None` without enough moving samples.
+fn fit_lags(
+    gyro: &[(f64, f64)],
+    vehicle: &[(f64, f64, f64)],
+    wheelbase: f64,
+    bias: f64,
+    keep: impl Fn(f64) -> bool,
+) -> Option<SteeringFit> {
     let mut best: Option<(f64, SteeringFit)> = None;
+    // (lag, mean square residual, effective samples) of every lag.
+    let mut by_lag: Vec<(f64, f64, f64)> = Vec::new();
     for k in 0..=40 {
-        let lag = k as f64 * 0.005;
+        let lag = k as f64 * LAG_STEP_S;
         // The report lags the yaw response: the wheel angle behind ω(t) is reported at t + lag.
         let mut rows = Vec::with_capacity(gyro.len());
-        for &(t, w) in gyro {
+        for &(t, w) in gyro.iter().filter(|(t, _)| keep(*t)) {
             // Speed at the gyro's time, the hand-wheel angle `lag` later.
             let (Some((v, _)), Some((_, sw))) = (interp(vehicle, t), interp(vehicle, t + lag))
             else {
@@ -114,8 +185,8 @@ pub fn fit(
         let resid: Vec<f64> = rows.iter().map(|r| r.1 - (a * r.0 + b)).collect();
         // The residuals are correlated from sample to sample (the model's errors are slow):
         // the variance of the fit grows by (1 + ρ)/(1 − ρ) for a lag-1 correlation ρ.
-        let s2 =
-            resid.iter().map(|e| e * e).sum::<f64>() / (n - 2.0) * correlation_inflation(&resid);
+        let inflation = correlation_inflation(&resid);
+        let s2 = resid.iter().map(|e| e * e).sum::<f64>() / (n - 2.0) * inflation;
         let var_a = s2 / sxx;
         let var_b = s2 * (1.0 / n + mx * mx / sxx);
         let cov_ab = -mx * s2 / sxx;
@@ -139,29 +210,19 @@ pub fn fit(
                 .max(0.0)
                 .sqrt(),
             latency_s: lag,
+            latency_std_s: 0.0,
             residual_rad_s: resid_w,
             samples: rows.len(),
             gyro_bias_rad_s: bias,
         };
+        by_lag.push((lag, resid_w * resid_w, n / inflation));
         if best.as_ref().is_none_or(|(r, _)| resid_w < *r) {
             best = Some((resid_w, fit));
         }
     }
-    let f = best
-        .map(|(_, f)| f)
-        .ok_or_else(|| Refusal::from("no usable moving samples"))?;
-    let relative = f.steering_ratio_std / f.steering_ratio.abs();
-    if relative.is_nan() || relative > MAX_RATIO_STD {
-        return Err(format!(
-            "the drive cannot tell the ratio: {:.2} ± {:.2} ({:.1} %, need ≤ {:.0} %) — drive longer or with more turns",
-            f.steering_ratio,
-            f.steering_ratio_std,
-            100.0 * relative,
-            100.0 * MAX_RATIO_STD
-        )
-        .into());
-    }
-    Ok(f)
+    let (_, mut f) = best?;
+    f.latency_std_s = latency_sigma(&by_lag, f.latency_s);
+    Some(f)
 }
 
 /// The largest 1σ of the ratio, as a fraction of it, that a fit may report.

@@ -235,8 +235,17 @@ pub fn ins_position(x: &State, arm: [f64; 2]) -> (SVector<f64, 2>, Jac<2>) {
     (h, hm)
 }
 
+/// The velocity in the body frame (forward, left) of a point at `arm` (body x, y from the rear
+/// axle, m) of a vehicle moving at forward speed `v` (m/s) and yaw rate `w` (rad/s): the rear
+/// axle moves without side-slip, the point at v + ω × arm = (v − ω·y, ω·x). The kinematic model
+/// every position and velocity of a mounted sensor rests on ([`velocity`] is its world-frame
+/// form; `trolley calibrate vehicle` fits the mounts with it).
+pub fn point_velocity(v: f64, w: f64, arm: [f64; 2]) -> [f64; 2] {
+    [v - w * arm[1], w * arm[0]]
+}
+
 /// East and north velocity of a point at `arm` (body x, y from the reference point, m): the
-/// reference point's v·(cos θ, sin θ) plus ω × arm, m/s.
+/// reference point's v·(cos θ, sin θ) plus ω × arm, m/s ([`point_velocity`] turned into ENU).
 pub fn velocity(x: &State, arm: [f64; 2]) -> (SVector<f64, 2>, Jac<2>) {
     let (s, c) = x[TH].sin_cos();
     let (v, w) = (x[V], x[W]);
@@ -349,6 +358,16 @@ mod tests {
             direct(&x, TH).1,
             numeric(&x, |x| scalar(direct(x, TH)).0),
         );
+    }
+
+    #[test]
+    fn the_world_velocity_is_the_body_velocity_turned_by_the_heading() {
+        let x = sample();
+        let arm = [1.3, -0.4];
+        let (s, c) = x[TH].sin_cos();
+        let [u, w] = point_velocity(x[V], x[W], arm);
+        let (h, _) = velocity(&x, arm);
+        assert!((h[0] - (c * u - s * w)).abs() < 1e-12 && (h[1] - (s * u + c * w)).abs() < 1e-12);
     }
 
     #[test]

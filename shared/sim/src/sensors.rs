@@ -79,6 +79,14 @@ pub struct SensorConfig {
     pub transport_jitter_s: f64,
     /// The PacMOD reports its speed unsigned (|v|, as the GEM's PacMOD 2 does while reversing).
     pub speed_unsigned: bool,
+    /// Speed report lag, s.
+    pub speed_lag_s: f64,
+    /// Where the VN-300's IMU sits (body x fwd, y left, from the rear axle), m: its INS
+    /// velocity is that point's (its position `ins_point`'s).
+    pub imu_point: [f64; 2],
+    /// The VN-300 mounted yawed by this against the vehicle axis, rad: its yaw is the
+    /// vehicle's plus this.
+    pub ins_yaw_mount: f64,
     /// The PacMOD sends its shift report (SHIFT_RPT: the gear).
     pub shift_report: bool,
 }
@@ -172,6 +180,9 @@ impl SensorConfig {
             ins_point: [1.0, 0.0],
             transport_jitter_s: 0.0,
             speed_unsigned: false,
+            speed_lag_s: 0.0,
+            imu_point: [0.0, 0.0],
+            ins_yaw_mount: 0.0,
             shift_report: true,
         }
     }
@@ -310,6 +321,10 @@ pub struct Sensors {
     /// Ticks since the last GNSS outage ended (the receiver re-acquires with a degraded fix).
     since_outage: u64,
     steering_history: VecDeque<(f64, f64)>,
+    /// (t, speed) for the speed report's lag.
+    speed_history: VecDeque<(f64, f64)>,
+    /// The yaw rate of the tick before, rad/s (for the IMU lever arm's tangential term).
+    last_yaw_rate: f64,
 }
 
 /// Sensor tick: 100 Hz.
@@ -335,6 +350,8 @@ impl Sensors {
             jump: None,
             since_outage: u64::MAX / 2,
             steering_history: VecDeque::new(),
+            speed_history: VecDeque::new(),
+            last_yaw_rate: 0.0,
         };
         if cfg.ins_wander_order == 2 {
             // A smooth wander starts from its stationary distribution (a first-order one, as
@@ -447,7 +464,25 @@ impl Sensors {
         self.bias[2] += c.gyro_bias_walk * TICK_S.sqrt() * self.rng.normal();
         // IMU, 100 Hz. Specific force in FLU: forward accel, centripetal, gravity.
         let vib = c.accel_sigma + c.vibration * t.speed.abs();
-        let f = [t.accel, t.speed * t.yaw_rate, 9.80665];
+        let mut f = [t.accel, t.speed * t.yaw_rate, 9.80665];
+        let yaw_accel = (t.yaw_rate - self.last_yaw_rate) / TICK_S;
+        self.last_yaw_rate = t.yaw_rate;
+        if c.imu_point != [0.0, 0.0] {
+            // At the IMU's point: the tangential ω̇ × r and centripetal ω × (ω × r) terms.
+            let [x, y] = c.imu_point;
+            let w2 = t.yaw_rate * t.yaw_rate;
+            f[0] += -yaw_accel * y - w2 * x;
+            f[1] += yaw_accel * x - w2 * y;
+        }
+        let rate = [0.0, 0.0, t.yaw_rate];
+        let (f, rate) = if c.ins_yaw_mount == 0.0 {
+            (f, rate)
+        } else {
+            // In the VN-300's axes, yawed by the mount against the vehicle's.
+            let (s, co) = c.ins_yaw_mount.sin_cos();
+            let turn = |v: [f64; 3]| [co * v[0] + s * v[1], -s * v[0] + co * v[1], v[2]];
+            (turn(f), turn(rate))
+        };
         let m = &c.accel_matrix;
         let mut accel = [0.0; 3];
         for (i, a) in accel.iter_mut().enumerate() {
@@ -458,11 +493,10 @@ impl Sensors {
                 + vib * self.rng.normal();
         }
         let earth = if c.earth_rate {
-            self.earth_rate_body(t.yaw)
+            self.earth_rate_body(t.yaw + c.ins_yaw_mount)
         } else {
             [0.0; 3]
         };
-        let rate = [0.0, 0.0, t.yaw_rate];
         let mut gyro = [0.0; 3];
         for (i, g) in gyro.iter_mut().enumerate() {
             *g = rate[i] + earth[i] + self.bias[i] + c.gyro_sigma * self.rng.normal();
@@ -484,6 +518,14 @@ impl Sensors {
         {
             self.steering_history.pop_front();
         }
+        if c.speed_lag_s > 0.0 {
+            self.speed_history.push_back((t.t, t.speed));
+            while self.speed_history.len() > 2
+                && self.speed_history[1].0 <= t.t - c.speed_lag_s + 1e-9
+            {
+                self.speed_history.pop_front();
+            }
+        }
         // PacMOD, every 3 ticks (33.3 Hz ≈ the 30 Hz reports).
         if n.is_multiple_of(3) {
             let lagged = self
@@ -497,7 +539,12 @@ impl Sensors {
             } else {
                 3
             };
-            let speed = t.speed * (1.0 + c.speed_scale);
+            let true_speed = if c.speed_lag_s > 0.0 {
+                self.speed_history.front().map_or(t.speed, |(_, v)| *v)
+            } else {
+                t.speed
+            };
+            let speed = true_speed * (1.0 + c.speed_scale);
             out.push(Event::Pacmod(PacmodSample {
                 steering_wheel: lagged + c.steering_offset,
                 speed: if c.speed_unsigned { speed.abs() } else { speed },
@@ -556,11 +603,11 @@ impl Sensors {
             let nn = p[1] + err[1] + c.ins_noise * self.rng.normal();
             let (lat, lon, alt) = self.datum.to_lla([e, nn, 0.0]);
             let yaw = trolley_geo::wrap(
-                t.yaw + self.ins_yaw_wander + c.ins_yaw_sigma * self.rng.normal(),
+                t.yaw + self.ins_yaw_wander + c.ins_yaw_sigma * self.rng.normal() + c.ins_yaw_mount,
             );
-            // A VN-300 computes its velocity where its IMU is (here the reference point), its
-            // position at `ins_point`.
-            let v = Self::point_velocity(t, [0.0, 0.0]);
+            // A VN-300 computes its velocity where its IMU is (`imu_point`), its position at
+            // `ins_point`.
+            let v = Self::point_velocity(t, c.imu_point);
             let drift = self.ins_error_rate();
             let mode: u16 = if t.gnss_outage { 1 } else { 2 };
             let status = mode | (1 << 2) | (1 << 8) | (1 << 9);

@@ -58,6 +58,40 @@ pub fn refuse_input(flag: &str, path: &Path, inputs: &[&Path]) -> anyhow::Result
     }
 }
 
+/// The text of the file of `flag` (bad usage when it cannot be read or is not UTF-8).
+pub fn read_text(flag: &str, path: &Path) -> anyhow::Result<String> {
+    let mut f = open_input(flag, path)?;
+    let mut text = String::new();
+    std::io::Read::read_to_string(&mut f, &mut text)
+        .with_context(|| label(flag, path))
+        .map_err(usage)?;
+    Ok(text)
+}
+
+/// Writes `bytes` to `path` as a whole or not at all: into a temporary file beside it, synced,
+/// then renamed over it (a failure leaves no half-written file and the old one intact).
+pub fn write_atomically(flag: &str, path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
+    let dir = path
+        .parent()
+        .filter(|d| !d.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    let name = path
+        .file_name()
+        .map_or("out".into(), |n| n.to_string_lossy().into_owned());
+    let tmp = dir.join(format!(".{name}.{}.tmp", std::process::id()));
+    let written = (|| -> std::io::Result<()> {
+        let mut f = File::create(&tmp)?;
+        f.write_all(bytes)?;
+        f.sync_all()?;
+        std::fs::rename(&tmp, path)
+    })();
+    if let Err(e) = written {
+        let _ = std::fs::remove_file(&tmp);
+        return Err(anyhow::Error::from(e).context(label(flag, path)));
+    }
+    Ok(())
+}
+
 /// A file a command writes: buffered, and its write errors say what had been written.
 pub struct Output {
     flag: &'static str,

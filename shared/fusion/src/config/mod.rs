@@ -371,15 +371,32 @@ impl FusionConfig {
         }
     }
 
-    /// An IMU sample corrected with the configured calibration: (A·(f − b), ω − b_g), body FLU.
+    /// An IMU sample corrected with the configured calibration: (A·(f − b), ω − b_g), turned
+    /// from the VN-300's frame into the vehicle's when it is mounted yawed
+    /// (`vehicle.mounts.ins_yaw_rad`), body FLU.
     pub fn correct_imu(&self, accel: [f64; 3], gyro: [f64; 3]) -> ([f64; 3], [f64; 3]) {
         let imu = &self.imu;
         let a = &imu.accel_matrix;
         let d: [f64; 3] = std::array::from_fn(|k| accel[k] - imu.accel_bias_mps2[k]);
-        (
-            std::array::from_fn(|r| a[r][0] * d[0] + a[r][1] * d[1] + a[r][2] * d[2]),
-            std::array::from_fn(|k| gyro[k] - imu.gyro_bias_rad_s[k]),
-        )
+        let f = std::array::from_fn(|r| a[r][0] * d[0] + a[r][1] * d[1] + a[r][2] * d[2]);
+        let w = std::array::from_fn(|k| gyro[k] - imu.gyro_bias_rad_s[k]);
+        let yaw = self.vehicle.mounts.ins_yaw_rad;
+        if yaw == 0.0 {
+            return (f, w);
+        }
+        let (s, c) = yaw.sin_cos();
+        let turn = |v: [f64; 3]| [c * v[0] - s * v[1], s * v[0] + c * v[1], v[2]];
+        (turn(f), turn(w))
+    }
+
+    /// The VN-300's yaw (rad) as the vehicle's: its own minus its mounting yaw.
+    pub fn vehicle_yaw_of_ins(&self, ins_yaw: f64) -> f64 {
+        let mount = self.vehicle.mounts.ins_yaw_rad;
+        if mount == 0.0 {
+            ins_yaw
+        } else {
+            trolley_geo::wrap(ins_yaw - mount)
+        }
     }
 
     /// Reads a flat `[estimator]` key of before the sub-tables into the key that replaces it,

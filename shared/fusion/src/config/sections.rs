@@ -246,6 +246,8 @@ section! {
         imu_m: [f64; 3] = [0.0, 0.0, 0.0], "m", MOUNT, legacy "imu_lever_arm_m";
         /// The point whose pose is published (x, y).
         output_m: [f64; 2] = [0.0, 0.0], "m", MOUNT, legacy "output_point_m";
+        /// The VN-300 yawed against the vehicle axis by a small angle (its yaw is the vehicle's plus this; its IMU's x and y turn with it; a unit mounted turned by more is set in the VN-300's reference-frame rotation); measure it with `trolley calibrate vehicle`.
+        ins_yaw_rad: f64 = 0.0, "rad", Range::Within(-0.5, 0.5);
     }
 }
 
@@ -304,6 +306,8 @@ section! {
         wheel_radius_m: f64 = 0.2794, "m", Range::Within(0.05, 2.0);
         /// Wheelbase: the rear axle (the reference point) to the front axle.
         wheelbase_m: f64 = 3.404, "m", Range::Within(0.1, 20.0), legacy "wheelbase_m";
+        /// The speed the PacMOD reports over the true speed (the estimator's wheel-scale state starts here; `trolley calibrate vehicle` measures it).
+        speed_scale: f64 = 1.0, "1", Range::Within(0.5, 2.0);
     }
     tables {
         /// `[vehicle.mounts]`.

@@ -410,6 +410,7 @@ impl Engine {
             speed: self.core.last_speed.map_or(0.0, |(_, v)| v),
             force: self.core.imu.map(|(_, f, _)| f),
             ins_error_sigma: self.params.cfg.ins.error_sigma_m,
+            wheel_scale: self.params.cfg.vehicle.speed_scale,
             ..start
         };
         self.core.filter = Some(Filter::start(self.params.kind, &start));
@@ -485,6 +486,10 @@ impl Engine {
 
     fn on_ins(&mut self, t: Nanos, m: &InsSolution) {
         let cfg = &self.params.cfg;
+        // The VN-300's yaw as the vehicle's (mounted yawed by `vehicle.mounts.ins_yaw_rad`).
+        let mut mounted = *m;
+        mounted.ypr[0] = cfg.vehicle_yaw_of_ins(m.ypr[0]);
+        let m = &mounted;
         let has_att = m.header.has(ins_valid::ATTITUDE);
         if has_att && m.header.has(ins_valid::VELOCITY) {
             let (s, c) = m.ypr[0].sin_cos();

@@ -87,6 +87,8 @@ pub(crate) struct Start {
     pub force: Option<[f64; 3]>,
     /// The INS position error's σ per axis, m (its states start at zero with it).
     pub ins_error_sigma: f64,
+    /// The wheel-speed scale the state starts at (reported / true).
+    pub wheel_scale: f64,
 }
 
 impl Start {
@@ -101,6 +103,7 @@ impl Start {
             speed: 0.0,
             force: None,
             ins_error_sigma: 0.0,
+            wheel_scale: 1.0,
         }
     }
 }

@@ -47,6 +47,7 @@ impl FilterModel for Ekf {
             heading_sigma,
             speed,
             ins_error_sigma,
+            wheel_scale,
             ..
         } = *start;
         let pos_sigma = pos_sigma[0].max(pos_sigma[1]);
@@ -58,7 +59,7 @@ impl FilterModel for Ekf {
             speed,
             0.0,
             0.0,
-            1.0,
+            wheel_scale,
             0.0,
             0.0,
             0.0,

@@ -69,6 +69,7 @@ impl FilterModel for Strapdown {
             speed,
             force,
             ins_error_sigma,
+            wheel_scale,
         } = *start;
         let [given, levelled, unknown] = initial::TILT;
         let (roll, pitch, tilt_sigma) = match (tilt, force) {
@@ -99,7 +100,7 @@ impl FilterModel for Strapdown {
         var[ATTITUDE.at(0)] = tilt_sigma * tilt_sigma;
         var[ATTITUDE.at(1)] = tilt_sigma * tilt_sigma;
         var[YAW] = heading_sigma * heading_sigma;
-        x[WHEEL_SCALE.idx] = 1.0;
+        x[WHEEL_SCALE.idx] = wheel_scale;
         var[WHEEL_SCALE.idx] = initial::WHEEL_SCALE.powi(2);
         var[STEER_OFFSET.idx] = initial::STEER_OFFSET.powi(2);
         Strapdown::new(x, var)

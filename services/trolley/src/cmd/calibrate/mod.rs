@@ -1,4 +1,4 @@
-//! `trolley calibrate steering|imu`: the parameters the vehicle model and the estimator need,
+//! `trolley calibrate steering|imu|vehicle`: the parameters the vehicle model and the estimator need,
 //! from recorded captures (the fits are `trolley-calib`'s). Each tool prints a table and a TOML
 //! snippet for the vehicle config, or one JSON object with `--json`; it refuses (exit 3,
 //! `{"refused": …}`) when the data cannot support the estimate; `--plot FILE.png` draws the
@@ -7,9 +7,11 @@
 mod imu;
 mod plot;
 mod steering;
+mod vehicle;
 
 pub use imu::{ImuArgs, run_imu};
 pub use steering::{SteeringArgs, run_steering};
+pub use vehicle::{VehicleArgs, run_vehicle};
 
 use crate::cmd::captures::ReadArgs;
 use crate::cmd::replay::load_inputs;
@@ -27,6 +29,41 @@ pub fn load_series(
 ) -> anyhow::Result<Series> {
     let inputs = load_inputs(Some(vn300), can, read, vehicle)?;
     Ok(Series::from_inputs(&inputs))
+}
+
+/// A step's progress on a terminal (stderr): its name, then how long it took. Silent when
+/// stderr is not a terminal.
+pub struct Progress {
+    what: &'static str,
+    start: std::time::Instant,
+    shown: bool,
+}
+
+impl Progress {
+    /// Starts `what`.
+    pub fn start(what: &'static str) -> Self {
+        use std::io::IsTerminal;
+        let shown = std::io::stderr().is_terminal();
+        if shown {
+            eprint!("{what} …");
+        }
+        Progress {
+            what,
+            start: std::time::Instant::now(),
+            shown,
+        }
+    }
+
+    /// Ends it.
+    pub fn done(self) {
+        if self.shown {
+            eprintln!(
+                "\r{} done in {:.1} s",
+                self.what,
+                self.start.elapsed().as_secs_f64()
+            );
+        }
+    }
 }
 
 /// Prints a refusal (stderr, or `{"refused": …}` with `--json`); the exit code is 3.
