@@ -3,6 +3,8 @@
 //!
 //! * The steering calibration refuses (steering never beyond a few degrees; estimator.md §2.2:
 //!   a fit there gives ≈ 27 against the car's 16.88).
+//! * `calibrate vehicle`, with comma's camera pose as the INS: the CAN speed reads 0.8 % low,
+//!   the camera sits 0.9° yawed on the windshield; the minute has too few turns for a lever arm.
 //! * Mode `raw` (u-blox fix + IMU + CAN bicycle model) beats the u-blox fix alone. The fixes are
 //!   stamped on receipt, about 0.1 s after the instant they describe (at 17 m/s that alone is
 //!   1.5 m RMS); the receiver's latency is a configuration value (`gnss_latency_s`). It is
@@ -323,10 +325,9 @@ fn raw_mode_beats_the_ublox_fix_on_a_real_car() {
 /// GNSS cut from `from` for `secs` s (the IMU kept, the CAN reports kept when `vehicle`): at
 /// the end of the cut, the error against the reference and how far the pose is from the same
 /// run's with GNSS kept (the drift the cut caused), and the distance driven in the cut, m.
-fn outage(drive: &Drive, dimensions: u8, from: f64, secs: f64, vehicle: bool) -> Outage {
+fn outage(drive: &Drive, cfg: &FusionConfig, from: f64, secs: f64, vehicle: bool) -> Outage {
     let to = from + secs;
     let cut = |t: f64| (from..to).contains(&t);
-    let cfg = config(drive, 0.1, dimensions);
     let pose_at_end = |keep: &dyn Fn(&Input, f64) -> bool| {
         let mut est = Estimator::new(cfg.clone());
         for input in est.replay_order(&drive.inputs) {
@@ -376,9 +377,10 @@ fn gnss_outages_on_a_real_car_drift_little_per_100_m() {
             let cuts: Vec<(Outage, Outage)> = (0..6)
                 .map(|k| {
                     let from = t0 + 10.0 + 7.0 * k as f64;
+                    let cfg = config(&drive, 0.1, dims);
                     (
-                        outage(&drive, dims, from, secs, true),
-                        outage(&drive, dims, from, secs, false),
+                        outage(&drive, &cfg, from, secs, true),
+                        outage(&drive, &cfg, from, secs, false),
                     )
                 })
                 .collect();
@@ -400,4 +402,125 @@ fn gnss_outages_on_a_real_car_drift_little_per_100_m() {
             assert!(with.is_finite() && with < 1.0, "{dims}D {secs} s: {cuts:?}");
         }
     }
+}
+
+/// comma's reference pose of the camera as INS solutions: velocity and heading of the camera
+/// (its forward axis), position, tracking with a fix.
+fn reference_ins(d: &Path) -> Vec<Input> {
+    use trolley_msgs::{InsSolution, ins_flags, ins_valid};
+    let (_, t) = npy(&d.join("global_pose/frame_times"));
+    let (_, p) = npy(&d.join("global_pose/frame_positions"));
+    let (_, v) = npy(&d.join("global_pose/frame_velocities"));
+    let (_, q) = npy(&d.join("global_pose/frame_orientations"));
+    (0..t.len())
+        .map(|i| {
+            let ecef = nalgebra::Vector3::new(p[3 * i], p[3 * i + 1], p[3 * i + 2]);
+            let (lat, lon, alt) = ecef_to_lla(&ecef);
+            let (sp, cp) = lat.to_radians().sin_cos();
+            let (sl, cl) = lon.to_radians().sin_cos();
+            let enu = |x: [f64; 3]| {
+                [
+                    -sl * x[0] + cl * x[1],
+                    -sp * cl * x[0] - sp * sl * x[1] + cp * x[2],
+                    cp * cl * x[0] + cp * sl * x[1] + sp * x[2],
+                ]
+            };
+            // Scalar first; the camera's forward axis in ECEF.
+            let rot = nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
+                q[4 * i],
+                q[4 * i + 1],
+                q[4 * i + 2],
+                q[4 * i + 3],
+            ));
+            let f = rot * nalgebra::Vector3::x();
+            let f = enu([f.x, f.y, f.z]);
+            let yaw = f[1].atan2(f[0]);
+            let mut m = InsSolution {
+                status_raw: 2 | (1 << 2),
+                mode: 2,
+                status_flags: ins_flags::GNSS_FIX,
+                ypr: [yaw, 0.0, 0.0],
+                lat_deg: lat,
+                lon_deg: lon,
+                alt_m: alt,
+                velocity_enu: enu([v[3 * i], v[3 * i + 1], v[3 * i + 2]]),
+                ..InsSolution::default()
+            };
+            m.header = stamp(t[i]);
+            m.header.valid = ins_valid::ATTITUDE | ins_valid::VELOCITY | ins_valid::POSITION;
+            Input::Ins(m)
+        })
+        .collect()
+}
+
+#[test]
+fn vehicle_calibration_on_a_real_car_tells_the_speed_report_and_refuses_the_lever_arms() {
+    // The RAV4's CAN speed against comma's reference velocity, the camera's heading against
+    // its velocity: the highway minute tells the speed report's scale and the camera's yaw on
+    // the windshield; it has too few turns for any lever arm and steering within a few degrees.
+    let d = dataset();
+    let drive = load_drive(&d);
+    let mut inputs = drive.inputs.clone();
+    inputs.extend(reference_ins(&d));
+    inputs.sort_by_key(|i| i.header().host_mono_ns);
+    let fit = trolley_calib::vehicle::fit(&trolley_calib::Series::from_inputs(&inputs)).unwrap();
+    eprintln!("{fit:#?}");
+    let scale = fit.speed_scale.clone().unwrap();
+    let yaw = fit.ins_yaw.clone().unwrap();
+    assert!(
+        (0.95..=1.05).contains(&scale.value) && scale.sigma < 0.002,
+        "{scale:?}"
+    );
+    // "The camera's forward axis stays within 5° of the velocity direction" (testdata README).
+    assert!(
+        yaw.value.abs() < 5f64.to_radians() && yaw.sigma < 0.002,
+        "{yaw:?}"
+    );
+    for arm in fit
+        .imu_point
+        .iter()
+        .chain(&fit.gnss_point)
+        .chain(&fit.ins_point)
+    {
+        let why = &arm.as_ref().unwrap_err().0;
+        assert!(why.contains("turns"), "{why}");
+    }
+
+    // What it changes: the speed report's scale and latency in mode `raw` (fix latency 0.1 s,
+    // the receiver's timing found above), and through 10 s without GNSS at six places.
+    let start = drive.reference[0].0 + 5.0;
+    let score = |cfg: &FusionConfig| {
+        let (err, _) = run(&drive, cfg.clone(), |_, _| true);
+        let err: Vec<f64> = err.iter().filter(|e| e.0 > start).map(|e| e.1).collect();
+        let drift: f64 = (0..6)
+            .map(|k| {
+                let o = outage(&drive, cfg, start + 5.0 + 7.0 * k as f64, 10.0, true);
+                100.0 * o.drift / o.driven
+            })
+            .sum::<f64>()
+            / 6.0;
+        (rms(&err), drift)
+    };
+    let guessed = config(&drive, 0.1, 2);
+    let mut calibrated = guessed.clone();
+    calibrated.vehicle.speed_scale = scale.value;
+    if let Ok(l) = &fit.speed_latency {
+        calibrated.latency.speed_s = l.value;
+    }
+    let ((rms_before, drift_before), (rms_after, drift_after)) =
+        (score(&guessed), score(&calibrated));
+    eprintln!(
+        "speed scale {:.4} ± {:.4}, camera yaw {:.2}° ± {:.2}°, speed latency {:?}: raw mode {rms_before:.3} → {rms_after:.3} m RMS; 10 s without GNSS: drift {drift_before:.2} → {drift_after:.2} m per 100 m",
+        scale.value,
+        scale.sigma,
+        yaw.value.to_degrees(),
+        yaw.sigma.to_degrees(),
+        fit.speed_latency
+    );
+    // The filter's wheel-scale state learns the 0.8 % from the fixes within seconds: starting it
+    // at the measured scale must not cost anything.
+    assert!(
+        rms_after <= rms_before * 1.02 + 0.005 && drift_after <= drift_before * 1.02 + 0.005,
+        "{rms_before} → {rms_after} m, {drift_before} → {drift_after} m per 100 m"
+    );
 }
