@@ -3,14 +3,18 @@
 //!
 //! The estimator replays the drive (the same [`Estimator`] as `trolley replay`, the replay order
 //! recomputed for every candidate's latencies) and a coordinate search fits a few `[estimator]`
-//! keys: the noise keys in log space (factors 2, √2, ⁴√2, within 1/20…20 of the configured
-//! value) by the sensors' innovations' log-likelihood ([`crate::kalman::Likelihood`], without the
-//! zero-motion pseudo-measurements, whose count follows the input rate), the latencies (steps of
-//! 40, 20, 10 ms) each by the least squares of its own signal's normalised innovations. A key is
-//! identified when a factor 2 (a latency: 20 ms) either way from the optimum costs more than
-//! [`IDENTIFIED_NATS`] (a likelihood-ratio test at ≈ 95 %); keys the drive cannot tell are left
-//! as configured and listed. The drive is refused when it has too little motion or no absolute
-//! measurements, or when no key is identified.
+//! keys: the noise keys in log space (factors 2, √2, ⁴√2, within [`NOISE_RANGE`] of the
+//! configured value) by the sensors' innovations' log-likelihood ([`crate::kalman::Likelihood`],
+//! without the zero-motion pseudo-measurements, whose count follows the input rate), the
+//! latencies (steps of 40, 20, 10 ms) each by the least squares of its own signal's normalised
+//! innovations. The candidates of a step are replayed on every core; a drive longer than
+//! [`Plan::sample_above_s`] runs the two coarse stages on a sample of it. The optimum is then placed
+//! between the fine grid's points by a parabola through its neighbours, so that the result
+//! follows the drive, not the grid. A key is identified when a factor 2 (a latency: 20 ms)
+//! either way from the optimum costs more than [`IDENTIFIED_NATS`] (a likelihood-ratio test at
+//! ≈ 95 %); keys the drive cannot tell, and keys still improving at the search's bound, are left
+//! as configured and listed with why. The drive is refused when it has too little motion or no
+//! absolute measurements, or when no key is identified.
 
 use crate::{Aid, AidStatus, Estimator, FusionConfig, Input, ModeSetting, Stats};
 
@@ -24,7 +28,7 @@ pub const MIN_DRIVING_S: f64 = 10.0;
 /// What a key is: how its value is searched and what it is fitted by.
 #[derive(Clone, Copy)]
 enum Kind {
-    /// A positive noise scale: factors 2, √2, ⁴√2, within 1/20 … 20 of the configured value,
+    /// A positive noise scale: factors 2, √2, ⁴√2, within [`NOISE_RANGE`] of the configured value,
     /// fitted by the sensors' innovations' log-likelihood ([`Eval::sensor_log_likelihood`]);
     /// identified when halving and doubling it from the optimum each cost more than
     /// [`IDENTIFIED_NATS`].
@@ -43,6 +47,14 @@ pub const MAX_LATENCY_S: f64 = 0.3;
 
 /// A latency is identified when moving it this far from the optimum either way is rejected, s.
 pub const LATENCY_RESOLUTION_S: f64 = 0.02;
+
+/// Stages of the search, coarse to fine ([`Key::step`]).
+const STAGES: usize = 3;
+
+/// A noise key is searched within this factor either way of its configured value: wide enough
+/// that no drive so far has reached it (`estimator.process_noise.yaw_accel` went from the
+/// configured 0.5 to 0.023, a factor 22).
+pub const NOISE_RANGE: f64 = 1000.0;
 
 /// One tunable key: its path in the key table ([`FusionConfig::key_table`]) and what it is.
 struct Key {
@@ -107,24 +119,105 @@ impl Key {
         c
     }
 
-    /// The candidate values one search step away from `v` (`stage` 0, 1, 2: coarse to fine),
-    /// within the key's range around `configured`.
-    fn steps(&self, v: f64, configured: f64, stage: usize) -> Vec<f64> {
+    /// The search's step at `stage` (0, 1, 2: coarse to fine): for a noise key the factor's
+    /// power of 2 (factors 2, √2, ⁴√2), for a latency seconds (40, 20, 10 ms).
+    fn step(&self, stage: usize) -> f64 {
+        let halvings = (1 << stage) as f64;
         match self.kind {
-            Kind::Noise => {
-                let f = 2f64.powf(1.0 / (1 << stage) as f64);
-                [v * f, v / f]
-                    .into_iter()
-                    .filter(|x| (configured / 20.0..=configured * 20.0).contains(x))
-                    .collect()
-            }
-            Kind::Latency(_) => {
-                let d = 0.04 / (1 << stage) as f64;
-                [v + d, v - d]
-                    .into_iter()
-                    .filter(|x| (0.0..=MAX_LATENCY_S).contains(x))
-                    .collect()
-            }
+            Kind::Noise => 1.0 / halvings,
+            Kind::Latency(_) => 0.04 / halvings,
+        }
+    }
+
+    /// `v` moved `by` steps of `step` (a noise key multiplicatively).
+    fn shift(&self, v: f64, step: f64, by: f64) -> f64 {
+        match self.kind {
+            Kind::Noise => v * 2f64.powf(by * step),
+            Kind::Latency(_) => v + by * step,
+        }
+    }
+
+    /// Whether `v` is within the key's search range around `configured`: a noise key within
+    /// a factor [`NOISE_RANGE`] of it, a latency within 0 … [`MAX_LATENCY_S`].
+    fn in_range(&self, v: f64, configured: f64) -> bool {
+        match self.kind {
+            Kind::Noise => (configured / NOISE_RANGE..=configured * NOISE_RANGE).contains(&v),
+            Kind::Latency(_) => (0.0..=MAX_LATENCY_S).contains(&v),
+        }
+    }
+
+    /// The candidate values one search step away from `v` (`stage` 0, 1, 2: coarse to fine),
+    /// up first, within the key's range around `configured`.
+    fn steps(&self, v: f64, configured: f64, stage: usize) -> Vec<f64> {
+        let step = self.step(stage);
+        [self.shift(v, step, 1.0), self.shift(v, step, -1.0)]
+            .into_iter()
+            .filter(|x| self.in_range(*x, configured))
+            .collect()
+    }
+
+    /// The fine stage's two neighbours of `v`, up and down; `None` when one is beyond the
+    /// search range (the optimum may lie past it).
+    fn neighbours(&self, v: f64, configured: f64) -> Option<[f64; 2]> {
+        let step = self.step(STAGES - 1);
+        let [up, down] = [1.0, -1.0].map(|by| self.shift(v, step, by));
+        (self.in_range(up, configured) && self.in_range(down, configured)).then_some([up, down])
+    }
+
+    /// The optimum between the fine stage's grid points: the vertex of the parabola through
+    /// the gains of the neighbours up and down against `v` (each ≤ 0, as `v` is the grid's
+    /// best), in the key's search coordinate (log for a noise key). Within half a step of `v`.
+    fn refine(&self, v: f64, up: f64, down: f64) -> f64 {
+        let curvature = up + down;
+        if curvature >= 0.0 {
+            return v;
+        }
+        let by = (0.5 * (down - up) / curvature).clamp(-0.5, 0.5);
+        self.shift(v, self.step(STAGES - 1), by)
+    }
+
+    /// Why the key is not identified: `cheapest` is what the cheaper probe cost, nats.
+    fn unidentified_why(&self, cheapest: f64) -> String {
+        if cheapest < 0.0 {
+            // A coordinate search of several objectives (the likelihood, each latency's
+            // residuals) can stop where one probe still gains: the residuals have more than
+            // one minimum as the other keys move.
+            return format!(
+                "a probe fits better than the search's optimum (by {:.2} nats): no single optimum",
+                -cheapest
+            );
+        }
+        match self.kind {
+            Kind::Noise => format!(
+                "a factor 2 either way costs only {cheapest:.2} nats (needs {IDENTIFIED_NATS})"
+            ),
+            Kind::Latency(_) => format!(
+                "{:.0} ms either way costs only {cheapest:.2} nats (needs {IDENTIFIED_NATS})",
+                LATENCY_RESOLUTION_S * 1e3
+            ),
+        }
+    }
+
+    /// Whether `v` is a latency at zero, the key's own bound (not the search's): the report
+    /// is no older than the IMU's sample.
+    fn at_zero_latency(&self, v: f64) -> bool {
+        matches!(self.kind, Kind::Latency(_)) && v - self.step(STAGES - 1) < 0.0
+    }
+
+    /// Why a key whose optimum `v` sits at the search's bound is not reported: the drive may
+    /// prefer a value beyond it.
+    fn at_bound_why(&self, v: f64, configured: f64) -> String {
+        match self.kind {
+            Kind::Noise => format!(
+                "the likelihood still rises at {}, the search's bound ({}{NOISE_RANGE} × the configured {})",
+                significant(v),
+                if v < configured { "1/" } else { "" },
+                significant(configured)
+            ),
+            Kind::Latency(_) => format!(
+                "the residuals still fall at {:.0} ms, the longest latency searched",
+                v * 1e3
+            ),
         }
     }
 
@@ -204,8 +297,8 @@ pub struct Tuned {
     pub mode: ModeSetting,
     /// The identified keys and their fitted values.
     pub keys: Vec<TunedKey>,
-    /// Keys the drive cannot tell (their flat names), left as configured.
-    pub unidentified: Vec<&'static str>,
+    /// Keys the drive cannot tell, left as configured, and why.
+    pub unidentified: Vec<Unidentified>,
     /// The configured values' score, and the fitted ones'.
     pub before: Score,
     /// The fitted configuration's score.
@@ -228,6 +321,7 @@ impl std::fmt::Display for Refused {
 impl std::error::Error for Refused {}
 
 /// One replay of the drive: what the search compares.
+#[derive(Clone)]
 struct Eval {
     /// The innovations' log-likelihood without the zero-motion (ZUPT/ZARU) and non-holonomic
     /// pseudo-measurements, nats: they are applied with every input while standing, so their
@@ -260,6 +354,19 @@ impl Eval {
         }
     }
 
+    /// Adds the score of another part of the drive (the same configuration).
+    fn add(&mut self, other: &Eval) {
+        self.sensor_log_likelihood += other.sensor_log_likelihood;
+        for (aid, o) in other.stats.aids.iter() {
+            let s = &mut self.stats.aids[aid];
+            s.applied += o.applied;
+            s.rejected += o.rejected;
+            s.singular += o.singular;
+            s.nis_sum += o.nis_sum;
+            s.log_likelihood += o.log_likelihood;
+        }
+    }
+
     /// The sum of squared normalised innovations of the update types `own` (gated-out ones at
     /// their gate) and how many there were.
     fn residuals(&self, own: &[Aid]) -> (f64, u64) {
@@ -273,6 +380,114 @@ impl Eval {
                 )
             })
     }
+}
+
+/// What the search replays: the whole drive, or for a long one windows spread over it (each
+/// replayed by a fresh estimator, their scores summed).
+struct Parts<'a>(Vec<&'a [Input]>);
+
+impl Parts<'_> {
+    /// Each of `configs` replayed over every part, on as many threads as the machine has cores;
+    /// the results in `configs`' order, the same as one after the other.
+    fn replay_all(&self, configs: &[FusionConfig]) -> Vec<Eval> {
+        let jobs: Vec<(usize, usize)> = (0..configs.len())
+            .flat_map(|c| (0..self.0.len()).map(move |p| (c, p)))
+            .collect();
+        let threads = std::thread::available_parallelism()
+            .map_or(1, |n| n.get())
+            .min(jobs.len());
+        let run = |&(c, p): &(usize, usize)| Eval::replay(self.0[p], &configs[c]);
+        let mut done: Vec<(usize, Eval)> = if threads <= 1 {
+            jobs.iter().map(|j| (j.0, run(j))).collect()
+        } else {
+            let next = std::sync::atomic::AtomicUsize::new(0);
+            std::thread::scope(|scope| {
+                let workers: Vec<_> = (0..threads)
+                    .map(|_| {
+                        scope.spawn(|| {
+                            let mut mine = Vec::new();
+                            loop {
+                                let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                                let Some(job) = jobs.get(i) else { break };
+                                mine.push((i, run(job)));
+                            }
+                            mine
+                        })
+                    })
+                    .collect();
+                let mut all: Vec<(usize, Eval)> = workers
+                    .into_iter()
+                    .flat_map(|w| w.join().expect("a replay panicked"))
+                    .collect();
+                all.sort_by_key(|(i, _)| *i);
+                all.into_iter().map(|(i, e)| (jobs[i].0, e)).collect()
+            })
+        };
+        // Jobs are in (config, part) order: fold each config's parts into one.
+        let mut out: Vec<Eval> = Vec::with_capacity(configs.len());
+        let mut last = usize::MAX;
+        for (c, e) in done.drain(..) {
+            if c == last {
+                out.last_mut().expect("a config's first part").add(&e);
+            } else {
+                out.push(e);
+                last = c;
+            }
+        }
+        out
+    }
+}
+
+/// How much of a long drive the coarse stages of the search (factors 2 and √2, steps of 40 and
+/// 20 ms) replay; the fine stage, the identification and the refinement always replay the
+/// whole.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Plan {
+    /// Drives longer than this run the coarse stages on the sample, s.
+    pub sample_above_s: f64,
+    /// How many windows the sample has, spread evenly over the drive.
+    pub windows: usize,
+    /// How long each window is, s.
+    pub window_s: f64,
+}
+
+impl Default for Plan {
+    /// Drives over 15 min: four windows of 150 s (an hour's coarse stages replay a sixth of it).
+    fn default() -> Self {
+        Plan {
+            sample_above_s: 900.0,
+            windows: 4,
+            window_s: 150.0,
+        }
+    }
+}
+
+/// The sample of a long drive (inputs in any order): `plan.windows` windows of
+/// `plan.window_s`, centred at equal spacings over it; `None` for a drive up to
+/// `plan.sample_above_s`.
+fn sample(est: &Estimator, inputs: &[Input], plan: &Plan) -> Option<Vec<Vec<Input>>> {
+    let times: Vec<crate::Nanos> = inputs.iter().map(|i| est.validity_time(i)).collect();
+    let (first, last) = (*times.iter().min()?, *times.iter().max()?);
+    let length = last.since(first).secs();
+    if length <= plan.sample_above_s {
+        return None;
+    }
+    let windows = (0..plan.windows)
+        .map(|w| {
+            let centre = (w as f64 + 0.5) * length / plan.windows as f64;
+            let from = centre - plan.window_s / 2.0;
+            inputs
+                .iter()
+                .zip(&times)
+                .filter(|(_, t)| {
+                    let s = t.since(first).secs();
+                    (from..from + plan.window_s).contains(&s)
+                })
+                .map(|(i, _)| *i)
+                .collect()
+        })
+        .collect();
+    Some(windows)
 }
 
 /// The sensor updates `Score::nis` lists and [`Kind::Latency`] fits by.
@@ -322,12 +537,167 @@ fn driving_seconds(est: &Estimator, order: &[Input]) -> f64 {
     total
 }
 
+/// Most rounds of the coordinate search per stage (a round tries every key once): the coarse
+/// stage can move a key by 2¹⁰ from where it starts.
+const MAX_ROUNDS: usize = 10;
+
+/// The coordinate search's replays, remembered by the keys' values (every other key is the
+/// start's) and whether they cover the whole drive or its sample.
+struct Search<'k, P> {
+    keys: &'k [Key],
+    memo: std::collections::HashMap<(bool, Vec<u64>), Eval>,
+    /// Replays run so far (remembered ones not counted again).
+    replays: usize,
+    progress: P,
+}
+
+impl<P: FnMut(&str)> Search<'_, P> {
+    fn id(&self, whole: bool, c: &FusionConfig) -> (bool, Vec<u64>) {
+        (
+            whole,
+            self.keys.iter().map(|k| k.get(c).to_bits()).collect(),
+        )
+    }
+
+    /// The coordinate search's `stage` from `cfg` over `parts` (`whole`: the whole drive): each
+    /// key in turn steps while it gains, for at most [`MAX_ROUNDS`] rounds.
+    fn descend(
+        &mut self,
+        parts: &Parts<'_>,
+        whole: bool,
+        stage: usize,
+        mut cfg: FusionConfig,
+        start: &FusionConfig,
+    ) -> FusionConfig {
+        let mut best = self.evaluate(parts, whole, std::slice::from_ref(&cfg))[0].clone();
+        for _round in 0..MAX_ROUNDS {
+            let mut improved = false;
+            for k in self.keys {
+                // Both steps of a key at once (one replay per core); then taken in order, as a
+                // sequential search would.
+                let candidates: Vec<FusionConfig> = k
+                    .steps(k.get(&cfg), k.get(start), stage)
+                    .into_iter()
+                    .map(|v| k.with(&cfg, v))
+                    .filter(|c| c.validate().is_ok())
+                    .collect();
+                let evals = self.evaluate(parts, whole, &candidates);
+                for (candidate, e) in candidates.into_iter().zip(evals) {
+                    if k.gain(&e, &best) > 1e-6 {
+                        (best, cfg, improved) = (e, candidate, true);
+                    }
+                }
+                let line = format!(
+                    "stage {} of {STAGES}{}, {} replays",
+                    stage + 1,
+                    if whole { "" } else { " (on a sample)" },
+                    self.replays
+                );
+                (self.progress)(&line);
+            }
+            if !improved {
+                break;
+            }
+        }
+        cfg
+    }
+
+    /// Each key's probes and fine neighbours around `cfg`, replayed over the whole drive.
+    fn around(
+        &mut self,
+        whole: &Parts<'_>,
+        cfg: &FusionConfig,
+        start: &FusionConfig,
+    ) -> Vec<Around> {
+        let values: Vec<(Vec<f64>, Option<[f64; 2]>)> = self
+            .keys
+            .iter()
+            .map(|k| {
+                let v = k.get(cfg);
+                (k.probes(v), k.neighbours(v, k.get(start)))
+            })
+            .collect();
+        let batch: Vec<FusionConfig> = self
+            .keys
+            .iter()
+            .zip(&values)
+            .flat_map(|(k, (probes, neighbours))| {
+                probes
+                    .iter()
+                    .chain(neighbours.iter().flatten())
+                    .map(|v| k.with(cfg, *v))
+                    .collect::<Vec<_>>()
+            })
+            .collect();
+        let mut evals = self.evaluate(whole, true, &batch).into_iter();
+        values
+            .into_iter()
+            .map(|(probes, neighbours)| Around {
+                probes: probes
+                    .into_iter()
+                    .map(|v| (v, evals.next().expect("a probe's replay")))
+                    .collect(),
+                neighbours: neighbours
+                    .map(|_| [(); 2].map(|_| evals.next().expect("a neighbour's replay"))),
+            })
+            .collect()
+    }
+
+    /// `configs` scored over `parts` (`whole`: the whole drive), replaying only the new ones.
+    fn evaluate(&mut self, parts: &Parts<'_>, whole: bool, configs: &[FusionConfig]) -> Vec<Eval> {
+        let mut missing: Vec<FusionConfig> = Vec::new();
+        for c in configs {
+            let id = self.id(whole, c);
+            if !self.memo.contains_key(&id) && !missing.iter().any(|m| self.id(whole, m) == id) {
+                missing.push(c.clone());
+            }
+        }
+        for (c, e) in missing.iter().zip(parts.replay_all(&missing)) {
+            self.memo.insert(self.id(whole, c), e);
+        }
+        self.replays += missing.len();
+        configs
+            .iter()
+            .map(|c| self.memo[&self.id(whole, c)].clone())
+            .collect()
+    }
+}
+
+/// A key's replays around the optimum.
+struct Around {
+    /// The identification probes (value, replay).
+    probes: Vec<(f64, Eval)>,
+    /// The fine neighbours up and down; `None` when one is beyond the search range.
+    neighbours: Option<[Eval; 2]>,
+}
+
+/// Why a key is left as configured.
+#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize)]
+pub struct Unidentified {
+    /// Its flat `[estimator]` name (`q_accel`).
+    pub name: &'static str,
+    /// Why, in a sentence.
+    pub why: String,
+}
+
 /// Fits the noise keys of `base`'s mode (resolved from the drive for `auto`) to the drive
 /// `inputs` (any order).
 pub fn tune(inputs: &[Input], base: &FusionConfig) -> Result<Tuned, Refused> {
+    tune_with(inputs, base, &Plan::default(), |_| {})
+}
+
+/// [`tune`] with the sample of a long drive as `plan` says, telling `progress` where the search
+/// is after each key's step (a line for a progress display; it does not change the result).
+pub fn tune_with(
+    inputs: &[Input],
+    base: &FusionConfig,
+    plan: &Plan,
+    progress: impl FnMut(&str),
+) -> Result<Tuned, Refused> {
     let est = Estimator::new(base.clone());
     let order = est.replay_order(inputs);
     let driving = driving_seconds(&est, &order);
+    drop(order);
     if driving < MIN_DRIVING_S {
         return Err(Refused(format!(
             "too little motion: {driving:.0} s of driving above 0.5 m/s, need ≥ {MIN_DRIVING_S:.0} s"
@@ -370,67 +740,80 @@ pub fn tune(inputs: &[Input], base: &FusionConfig) -> Result<Tuned, Refused> {
             mode.name()
         )));
     }
-    let eval = |c: &FusionConfig| Eval::replay(inputs, c);
-    let mut cfg = start.clone();
     let before_score = score(&before);
-    let mut best = before;
-    for stage in 0..3 {
-        for _round in 0..6 {
-            let mut improved = false;
-            for k in keys {
-                for v in k.steps(k.get(&cfg), k.get(&start), stage) {
-                    let candidate = k.with(&cfg, v);
-                    if candidate.validate().is_err() {
-                        continue;
-                    }
-                    let e = eval(&candidate);
-                    if k.gain(&e, &best) > 1e-6 {
-                        (best, cfg, improved) = (e, candidate, true);
-                    }
-                }
-            }
-            if !improved {
-                break;
-            }
-        }
+    let whole = Parts(vec![inputs]);
+    let windows = sample(&est, inputs, plan);
+    let sampled = windows
+        .as_ref()
+        .map(|w| Parts(w.iter().map(Vec::as_slice).collect()));
+    let mut search = Search {
+        keys,
+        memo: Default::default(),
+        replays: 0,
+        progress,
+    };
+    let start_id = search.id(true, &start);
+    search.memo.insert(start_id, before);
+    let mut cfg = start.clone();
+    for stage in 0..STAGES {
+        cfg = match &sampled {
+            Some(s) if stage + 1 < STAGES => search.descend(s, false, stage, cfg, &start),
+            _ => search.descend(&whole, true, stage, cfg, &start),
+        };
     }
-    // Identified: every probe around the optimum costs more than the threshold.
-    let identified: Vec<bool> = keys
-        .iter()
-        .map(|k| {
-            k.probes(k.get(&cfg))
-                .into_iter()
-                .map(|v| k.gain(&best, &eval(&k.with(&cfg, v))))
-                .fold(f64::INFINITY, f64::min)
-                > IDENTIFIED_NATS
-        })
-        .collect();
-    if !identified.contains(&true) {
-        return Err(Refused(format!(
-            "the drive cannot identify the noise parameters: none of {} changes the likelihood by {IDENTIFIED_NATS} nats for a factor 2 (or {:.0} ms)",
-            keys.iter()
-                .map(|k| k.flat_name())
-                .collect::<Vec<_>>()
-                .join(", "),
-            LATENCY_RESOLUTION_S * 1e3
-        )));
-    }
+    // Around the optimum, on the whole drive: the probes that identify each key and its
+    // neighbours one fine step either way (already replayed by the last round), which place
+    // its value between the grid's points.
+    let best = search.evaluate(&whole, true, std::slice::from_ref(&cfg))[0].clone();
+    let around = search.around(&whole, &cfg, &start);
+    (search.progress)(&format!("identification, {} replays", search.replays));
     let mut fitted = start.clone();
     let (mut keys_out, mut unidentified) = (Vec::new(), Vec::new());
-    for (k, known) in keys.iter().zip(&identified) {
-        if *known {
-            let v = k.get(&cfg);
+    for (k, a) in keys.iter().zip(&around) {
+        let cheapest = a
+            .probes
+            .iter()
+            .map(|(_, e)| k.gain(&best, e))
+            .fold(f64::INFINITY, f64::min);
+        let sides = a
+            .neighbours
+            .as_ref()
+            .map(|[up, down]| [k.gain(up, &best), k.gain(down, &best)]);
+        let v = k.get(&cfg);
+        let why = if cheapest <= IDENTIFIED_NATS {
+            Some(k.unidentified_why(cheapest))
+        } else if let Some([up, down]) = sides {
+            fitted = k.with(&fitted, k.refine(v, up, down));
+            None
+        } else if k.at_zero_latency(v) {
             fitted = k.with(&fitted, v);
-            keys_out.push(TunedKey {
+            None
+        } else {
+            Some(k.at_bound_why(v, k.get(&start)))
+        };
+        match why {
+            Some(why) => unidentified.push(Unidentified {
+                name: k.flat_name(),
+                why,
+            }),
+            None => keys_out.push(TunedKey {
                 path: k.path,
                 name: k.flat_name(),
-                value: v,
-            });
-        } else {
-            unidentified.push(k.flat_name());
+                value: k.get(&fitted),
+            }),
         }
     }
-    let after = score(&eval(&fitted));
+    if keys_out.is_empty() {
+        return Err(Refused(format!(
+            "the drive cannot identify the noise parameters: {}",
+            unidentified
+                .iter()
+                .map(|u| format!("{}: {}", u.name, u.why))
+                .collect::<Vec<_>>()
+                .join("; ")
+        )));
+    }
+    let after = score(&Eval::replay(inputs, &fitted));
     Ok(Tuned {
         mode,
         keys: keys_out,
@@ -466,11 +849,8 @@ impl Tuned {
             ));
         }
         out.push('\n');
-        if !self.unidentified.is_empty() {
-            out.push_str(&format!(
-                "# not identifiable from this drive, left as configured: {}\n",
-                self.unidentified.join(", ")
-            ));
+        for u in &self.unidentified {
+            out.push_str(&format!("# {} left as configured: {}\n", u.name, u.why));
         }
         let mut section = "";
         for k in &self.keys {
@@ -531,11 +911,36 @@ mod tests {
     }
 
     #[test]
-    fn noise_keys_are_searched_by_factors_within_twenty_of_the_configured() {
+    fn noise_keys_are_searched_by_factors_within_the_range_of_the_configured() {
         let k = Q_ACCEL;
         assert_eq!(k.steps(1.0, 1.0, 0), vec![2.0, 0.5]);
-        assert_eq!(k.steps(16.0, 1.0, 0), vec![8.0], "32 is beyond 20 × 1");
+        assert_eq!(
+            k.steps(768.0, 1.0, 0),
+            vec![384.0],
+            "1536 is beyond 1000 × 1"
+        );
         assert_eq!(k.probes(1.0), vec![2.0, 0.5]);
+    }
+
+    #[test]
+    fn the_optimum_is_placed_between_the_grid_points_by_its_neighbours() {
+        let (k, l) = (Q_ACCEL, STEERING_LATENCY);
+        // Symmetric costs: the grid point is the vertex.
+        assert_eq!(k.refine(1.0, -2.0, -2.0), 1.0);
+        // Up costs less than down: the vertex is above, within half a fine step (2^(1/8)).
+        let up = k.refine(1.0, -1.0, -3.0);
+        assert!(up > 1.0 && up < 2f64.powf(1.0 / 8.0) + 1e-12, "{up}");
+        // A parabola f(x) = -(x - 0.3)² at x = ±1 (steps of 10 ms): the vertex at +3 ms.
+        let (g_up, g_down) = (-(1.0f64 - 0.3).powi(2) + 0.09, -(1.3f64).powi(2) + 0.09);
+        assert!((l.refine(0.05, g_up, g_down) - 0.053).abs() < 1e-12);
+        // Flat: no information, the grid point stays.
+        assert_eq!(k.refine(1.0, 0.0, 0.0), 1.0);
+        // Neighbours beyond the range: none (the optimum may lie past the bound); a latency at
+        // zero is at its own bound.
+        assert!(k.neighbours(999.0, 1.0).is_none());
+        assert!(l.neighbours(0.0, 0.06).is_none());
+        assert!(l.at_zero_latency(0.0) && !l.at_zero_latency(0.05));
+        assert_eq!(l.neighbours(0.05, 0.06), Some([0.060000000000000005, 0.04]));
     }
 
     #[test]
@@ -577,6 +982,43 @@ mod tests {
         let parsed: FusionConfig =
             toml::from_str(&toml.replace("[estimator.", "[").replace("[estimator]", "")).unwrap();
         assert_eq!(parsed.process_noise.accel, 0.5);
+    }
+
+    #[test]
+    fn a_long_drive_is_sampled_in_windows_spread_over_it() {
+        // An IMU sample every second for 2000 s.
+        let inputs: Vec<Input> = (0..2000u64)
+            .map(|s| {
+                let mut m = trolley_msgs::ImuSample::default();
+                m.header.host_mono_ns = s * 1_000_000_000;
+                m.header.host_real_ns = m.header.host_mono_ns;
+                Input::Imu(m)
+            })
+            .collect();
+        let est = Estimator::new(FusionConfig::default());
+        let plan = Plan {
+            sample_above_s: 1000.0,
+            windows: 4,
+            window_s: 100.0,
+        };
+        let windows = sample(&est, &inputs, &plan).expect("2000 s is over 1000 s");
+        let t = |i: &Input| est.validity_time(i).secs();
+        let first = t(&inputs[0]);
+        for (w, window) in windows.iter().enumerate() {
+            assert_eq!(window.len(), 100, "window {w}");
+            // Centred at 250, 750, 1250, 1750 s of the 1999 s.
+            let centre = (w as f64 + 0.5) * 1999.0 / 4.0;
+            let (a, b) = (t(&window[0]) - first, t(window.last().unwrap()) - first);
+            assert!((a - (centre - 50.0)).abs() <= 1.0 && (b - (centre + 50.0)).abs() <= 1.0);
+        }
+        let short = Plan {
+            sample_above_s: 2000.0,
+            ..plan
+        };
+        assert!(
+            sample(&est, &inputs, &short).is_none(),
+            "1999 s is not over 2000 s"
+        );
     }
 
     #[test]

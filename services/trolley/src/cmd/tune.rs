@@ -6,7 +6,7 @@
 use crate::cmd::replay::load_inputs;
 use std::path::PathBuf;
 use trolley_fusion::FusionConfig;
-use trolley_fusion::tune::{Tuned, tune};
+use trolley_fusion::tune::{Plan, Tuned, tune_with};
 use trolley_pacmod_proto::vehicle::VehicleConfig;
 
 /// Arguments of `trolley tune`.
@@ -33,7 +33,7 @@ pub struct TuneArgs {
 }
 
 /// The JSON form: `{"keys": {…}, "log_likelihood": [before, after], "nis": {type: [before,
-/// after]}, "mode", "unidentified"}`.
+/// after]}, "mode", "unidentified": [name, …], "why": {name: reason}}`.
 fn json(t: &Tuned) -> serde_json::Value {
     let keys: serde_json::Map<String, serde_json::Value> = t
         .keys
@@ -54,7 +54,12 @@ fn json(t: &Tuned) -> serde_json::Value {
         "log_likelihood": [t.before.log_likelihood, t.after.log_likelihood],
         "nis": nis,
         "mode": t.mode.name(),
-        "unidentified": t.unidentified,
+        "unidentified": t.unidentified.iter().map(|u| u.name).collect::<Vec<_>>(),
+        "why": t
+            .unidentified
+            .iter()
+            .map(|u| (u.name.to_string(), serde_json::json!(u.why)))
+            .collect::<serde_json::Map<_, _>>(),
     })
 }
 
@@ -62,7 +67,12 @@ fn json(t: &Tuned) -> serde_json::Value {
 /// the drive cannot be tuned.
 pub fn run(args: &TuneArgs, fusion: FusionConfig, vehicle: VehicleConfig) -> anyhow::Result<i32> {
     let inputs = load_inputs(Some(&args.vn300), args.can.as_deref(), &args.read, vehicle)?;
-    match tune(&inputs, &fusion) {
+    let mut progress = crate::cmd::calibrate::Progress::start("tuning");
+    let tuned = tune_with(&inputs, &fusion, &Plan::default(), |line| {
+        progress.step(line)
+    });
+    progress.done();
+    match tuned {
         Ok(t) if args.json => println!("{}", json(&t)),
         Ok(t) => print!("{}", t.toml()),
         Err(refused) => {

@@ -54,6 +54,17 @@ impl Progress {
         }
     }
 
+    /// Shows where it is (`line`, after its name).
+    pub fn step(&mut self, line: &str) {
+        if self.shown {
+            eprint!(
+                "\r{} … {line}, {:.0} s\x1b[K",
+                self.what,
+                self.start.elapsed().as_secs_f64()
+            );
+        }
+    }
+
     /// Ends it.
     pub fn done(self) {
         if self.shown {
