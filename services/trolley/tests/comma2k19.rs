@@ -524,3 +524,50 @@ fn vehicle_calibration_on_a_real_car_tells_the_speed_report_and_refuses_the_leve
         "{rms_before} → {rms_after} m, {drift_before} → {drift_after} m per 100 m"
     );
 }
+
+/// `trolley tune` on the highway minute, mode `raw` from the configuration the other tests use
+/// (fix latency 0.10 s, the reference's best): the likelihood rises, the noise keys do not
+/// worsen the pose, and the fix latency the innovations choose is shorter than the reference's
+/// (the innovations tell the fixes' timing against the IMU and wheel dead reckoning, not
+/// against the world).
+#[test]
+fn tune_on_a_real_car_fits_the_noise_and_a_relative_fix_latency() {
+    let drive = load_drive(&dataset());
+    let base = config(&drive, 0.10, 2);
+    let start = drive.reference[0].0 + 5.0;
+    let rms_from_start = |cfg: &FusionConfig| {
+        let (err, _) = run(&drive, cfg.clone(), |_, _| true);
+        let err: Vec<f64> = err.iter().filter(|e| e.0 > start).map(|e| e.1).collect();
+        rms(&err)
+    };
+    let t = trolley_fusion::tune::tune(&drive.inputs, &base).expect("a minute of highway tunes");
+    eprintln!("{}", t.toml());
+    for (name, after) in &t.after.nis {
+        let before = t.before.nis.iter().find(|(n, _)| n == name).map(|x| x.1);
+        eprintln!("NIS {name}: {before:?} → {after:.3}");
+    }
+    assert_eq!(t.mode, ModeSetting::Raw);
+    assert!(t.after.log_likelihood > t.before.log_likelihood);
+    let mut noise_only = base.clone();
+    for k in t.keys.iter().filter(|k| !k.name.ends_with("latency_s")) {
+        *noise_only.number_mut(k.path).unwrap() = k.value;
+    }
+    let (before, noise, tuned) = (
+        rms_from_start(&base),
+        rms_from_start(&noise_only),
+        rms_from_start(&t.config),
+    );
+    let fix_latency = t.config.latency.gnss_s;
+    eprintln!(
+        "raw mode: horizontal RMS {before:.3} m configured, {noise:.3} m with the tuned noise keys, {tuned:.3} m with the fix latency too ({fix_latency:.3} s)"
+    );
+    assert!(noise <= before * 1.02, "{before:.3} → {noise:.3} m");
+    assert!(
+        (0.04..0.09).contains(&fix_latency),
+        "the fix latency from the innovations: {fix_latency} s"
+    );
+    // The gyro's NIS reaches its expectation; the GNSS's stays far below it (its σ floor,
+    // 1 m, is not identified on a minute).
+    let after = |name: &str| t.after.nis.iter().find(|(n, _)| *n == name).unwrap().1;
+    assert!((0.8..1.25).contains(&after("gyro")), "{}", after("gyro"));
+}
