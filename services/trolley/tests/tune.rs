@@ -59,16 +59,19 @@ fn error(dir: &Path, cfg: &FusionConfig) -> f64 {
 
 #[test]
 fn tune_recovers_the_ins_noise_and_is_no_worse_than_the_defaults() {
-    // (profile, the simulator's INS white noise per axis, its slow error's σ per axis).
+    // (profile, the simulator's INS white noise per axis, its slow error's σ per axis, the
+    // tuned pose's horizontal RMS as docs/estimator.md gives it, m). The drives are seeded: the
+    // figure is exact on one platform, the 5 % margin is for another's floating point.
     let cases = [
         (
             SensorProfile::Realistic,
             0.003,
             0.25 / std::f64::consts::SQRT_2,
+            0.311,
         ),
-        (SensorProfile::Harsh, 0.2, 0.3),
+        (SensorProfile::Harsh, 0.2, 0.3, 0.308),
     ];
-    for (profile, white, slow) in cases {
+    for (profile, white, slow, documented) in cases {
         let dir = simulate(profile.name(), 180.0, profile);
         let inputs = drive(&dir);
         // No steering latency configured: the simulator's is 60 ms.
@@ -110,6 +113,10 @@ fn tune_recovers_the_ins_noise_and_is_no_worse_than_the_defaults() {
         assert!(
             after <= before * 1.02,
             "{profile}: {before:.3} → {after:.3} m"
+        );
+        assert!(
+            after <= documented * 1.05,
+            "{profile}: {after:.3} m tuned, documented {documented} m"
         );
         let _ = std::fs::remove_dir_all(&dir);
     }
@@ -172,22 +179,21 @@ fn the_fit_follows_the_drive_and_a_sampled_search_ends_where_the_whole_one_does(
 
 #[test]
 fn a_short_drive_is_tuned_only_as_far_as_it_can_tell() {
-    // As long as the team's real drive: 4 s standing, 14 s of driving.
+    // As long as the team's real drive: 4 s standing, 14 s of driving. It tunes (the
+    // identification decides what it can tell), and the pose ends where docs/estimator.md says.
     let dir = simulate("18s", 18.0, SensorProfile::Realistic);
     let inputs = drive(&dir);
     let base = on_the_simulators_datum();
-    match tune(&inputs, &base) {
-        Ok(t) => {
-            eprintln!("18 s:\n{}", t.toml());
-            let (before, after) = (error(&dir, &base), error(&dir, &t.config));
-            eprintln!("18 s: horizontal RMS {before:.3} m with the defaults, {after:.3} m tuned");
-            assert!(after <= before * 1.05, "18 s: {before:.3} → {after:.3} m");
-        }
-        Err(refused) => {
-            eprintln!("18 s: refused: {refused}");
-            assert!(refused.0.contains("cannot identify"), "{refused}");
-        }
-    }
+    let t = tune(&inputs, &base).unwrap_or_else(|r| panic!("18 s refused: {r}"));
+    eprintln!("18 s:\n{}", t.toml());
+    assert!(!t.keys.is_empty());
+    let (before, after) = (error(&dir, &base), error(&dir, &t.config));
+    eprintln!("18 s: horizontal RMS {before:.3} m with the defaults, {after:.3} m tuned");
+    assert!(after <= before * 1.05, "18 s: {before:.3} → {after:.3} m");
+    assert!(
+        after <= 0.119 * 1.05,
+        "18 s: {after:.3} m tuned, documented 0.119 m"
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }
 
