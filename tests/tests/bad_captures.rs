@@ -505,6 +505,7 @@ proptest! {
         let (got, stats) = vn300_inputs(&d.file());
         let (want, clean) = vn300_inputs(&d.survivors());
         prop_assert_eq!(clean.skipped.total(), 0);
+        prop_assert!(!want.is_empty(), "the damaged capture keeps inputs");
         prop_assert_eq!(faults(&stats), d.expected_faults());
         prop_assert!(got == want, "inputs differ from the capture without its damaged lines");
 
@@ -609,6 +610,8 @@ proptest! {
         let cfg = FusionConfig::default();
         let got = replay_record(&String::from_utf8_lossy(&file), cfg.clone()).unwrap();
         let want = replay_record(&String::from_utf8_lossy(&survivors), cfg).unwrap();
+        // Poses, not only the header.
+        prop_assert!(want.lines().count() > 100, "{} rows", want.lines().count());
         prop_assert!(got == want, "poses differ from the record without its damaged lines");
     }
 }

@@ -621,10 +621,14 @@ fn realistic_profile_the_fused_pose_is_never_worse_than_the_ins() {
             sc.ins_rest_motion,
             sc.departure_jump
         );
-        // Measured: 0.228 (2D) / 0.237 (3D) against the INS's 0.241; 0.0000 at rest
-        // against 0.106.
+        // docs/estimator.md's figures: 0.201 (2D) / 0.224 (3D) m against the INS's 0.241 m;
+        // 0.0 mm at rest against 0.106 m; 9 / 10 mm driving off.
         assert!(sc.fused_moving <= sc.ins_moving, "{sc:?}");
         assert!(sc.fused_rest_motion < 0.01, "{sc:?}");
+        assert!(
+            sc.departure_jump < 0.03,
+            "the step when driving off: {sc:?}"
+        );
         assert!(
             sc.ins_rest_motion > 0.05,
             "the INS does move at rest: {sc:?}"
