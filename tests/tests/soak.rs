@@ -61,6 +61,7 @@ fn soak(dimensions: u8) {
     let (mut faults, mut poses, mut inputs) = (0u64, 0u64, 0u64);
     // Faults injected, by kind: hostile IMU and INS values, inputs stamped an hour ahead.
     let (mut imu_faults, mut ins_faults, mut ahead_inputs) = (0u64, 0u64, 0u64);
+    let mut behind_inputs = 0u64;
     let mut serial_bytes = 0u64;
     let (mut rss_10min, mut worst_err_end) = (0u64, 0.0f64);
     let mut states = Vec::new();
@@ -176,6 +177,7 @@ fn soak(dimensions: u8) {
                     est.push(&i);
                     inputs += 1;
                     ahead_inputs += (host > t_ns + 1_000_000_000) as u64;
+                    behind_inputs += (host < t_ns) as u64;
                 }
             }
         });
@@ -252,10 +254,20 @@ fn soak(dimensions: u8) {
         0,
         "stamps an hour ahead placed by their sensor time"
     );
-    assert!(
-        clock.outliers >= ahead_inputs && clock.relocks == 0,
-        "{clock:?}, {ahead_inputs} inputs an hour ahead"
+    // Every input stamped off the host clock, and only those, is an outlier of the sensor
+    // clock.
+    if minutes >= 20.0 {
+        assert!(
+            ahead_inputs > 0 && behind_inputs > 0,
+            "the clock faults were injected"
+        );
+    }
+    assert_eq!(
+        clock.outliers,
+        ahead_inputs + behind_inputs,
+        "{clock:?}, {ahead_inputs} inputs an hour ahead, {behind_inputs} a second behind"
     );
+    assert_eq!(clock.relocks, 0, "{clock:?}");
     assert_eq!(
         s.time_jumps, 0,
         "single stamps ahead are faults, not a jump of the stream"
@@ -274,9 +286,12 @@ fn soak(dimensions: u8) {
         "{c:?}"
     );
     assert!(c.decoded as f64 > 0.98 * c.frames as f64, "{c:?}");
+    // The default hour: measured 0.61 m with either filter (the drive is seeded), bounded at
+    // 1.5 × that; another length ends elsewhere in the loop.
+    let bound = if minutes == 60.0 { 0.92 } else { 5.0 };
     assert!(
-        worst_err_end < 5.0,
-        "the pose lost the truth: {worst_err_end:.2} m"
+        worst_err_end < bound,
+        "the pose lost the truth: {worst_err_end:.2} m (bound {bound} m)"
     );
     if minutes >= 20.0 {
         assert!(
