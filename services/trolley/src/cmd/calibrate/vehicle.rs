@@ -86,7 +86,10 @@ pub fn run_vehicle(
     caps.finish()?;
     let series = Series::from_inputs(&inputs);
     let v = config.vehicle();
+    let progress = crate::cmd::calibrate::Progress::start("fitting the mounts and the speed scale");
     let fit = trolley_calib::vehicle::fit(&series);
+    progress.done();
+    let progress = crate::cmd::calibrate::Progress::start("fitting the steering map");
     // The steering fit takes the INS speed as the reference point's: moved from the IMU's
     // point and axes when the drive told them.
     let steer = match &fit {
@@ -102,6 +105,7 @@ pub fn run_vehicle(
         ),
         _ => steering::calibrate(&series, v.wheelbase_m, v.steering_ratio),
     };
+    progress.done();
     let results = match &fit {
         Ok(f) => key_results(f, &steer, config),
         Err(refusal) => return Ok(super::refuse("vehicle", &refusal.0, args.json)),
