@@ -112,6 +112,19 @@ fn cases(dir: &Path) -> Vec<Case> {
                         dir,
                     ));
                 }
+                // What clap requires through a group or a condition, which `is_required_set`
+                // does not say: without it the command is refused before the swept flag.
+                match path.first().map(String::as_str) {
+                    Some("record") => {
+                        args.extend(["--out".into(), dir.join("sweep.rec").display().to_string()])
+                    }
+                    Some("sim") => args.extend([
+                        "--fast".into(),
+                        "--out".into(),
+                        dir.join("sim").display().to_string(),
+                    ]),
+                    _ => {}
+                }
                 // `--flag=value`: `-1` as its own word would be taken for a flag by clap.
                 args.push(format!("--{}={v}", arg.get_long().unwrap()));
                 out.push(Case { bin, args });
@@ -164,8 +177,20 @@ fn run(case: &Case, dir: &Path) -> Result<String, String> {
     if let Some(mut e) = child.stderr.take() {
         let _ = e.read_to_string(&mut stderr);
     }
+    let flag = case
+        .args
+        .last()
+        .and_then(|a| a.split('=').next())
+        .unwrap_or_default();
+    // Refused before the swept flag was looked at: the case tested nothing.
+    if stderr.contains("required arguments were not provided") {
+        return Err(format!("the case misses a required argument: {stderr}"));
+    }
     match status.code() {
-        Some(2) => Ok("refused".into()),
+        Some(2) if stderr.contains(flag) && stderr.trim().lines().count() == 1 => {
+            Ok("refused".into())
+        }
+        Some(2) => Err(format!("exit 2 without one line naming {flag}: {stderr}")),
         Some(0 | 1 | 3) => Ok(format!("exit {}", status.code().unwrap())),
         Some(101) => Err(format!("panicked: {stderr}")),
         other => Err(format!("exit {other:?}: {stderr}")),
@@ -235,6 +260,12 @@ fn every_numeric_flag_refuses_hostile_values_or_runs_sanely() {
         .filter_map(|(c, r)| r.as_ref().err().map(|e| format!("{c}: {e}")))
         .collect();
     assert!(bad.is_empty(), "{}", bad.join("\n"));
+    // README: 120 runs, 116 refused with one line naming the flag, 4 valid values that ran.
+    assert!(
+        refused as f64 >= 0.95 * results.len() as f64,
+        "{refused} of {} refused",
+        results.len()
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }
 

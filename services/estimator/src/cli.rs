@@ -85,7 +85,7 @@ pub fn command() -> clap::Command {
 
 /// Runs the process with `args` (argv, program name first); exits with the contract's codes.
 pub fn main(args: impl IntoIterator<Item = String>) -> i32 {
-    let args = Args::parse_from(args);
+    let args: Args = process::parse_args("trolley-estimator", args);
     process::init_logging();
     match start(&args) {
         Ok(()) => 0,

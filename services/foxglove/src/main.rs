@@ -105,7 +105,7 @@ impl Sink for View {
 }
 
 fn main() {
-    let args = Args::parse();
+    let args: Args = process::parse_args("trolley-foxglove", std::env::args_os());
     process::init_logging();
     let code = match run(&args) {
         Ok(()) => 0,

@@ -150,7 +150,7 @@ pub fn main(argv: Vec<String>) -> i32 {
         };
         return code;
     }
-    let cli = Cli::parse_from(argv);
+    let cli: Cli = process::parse_args("trolley", argv);
     process::init_logging();
     let config = match TrolleyConfig::load(cli.config.as_deref()) {
         Ok(c) => c,

@@ -70,6 +70,35 @@ pub fn exit_usage(program: &str, message: impl std::fmt::Display) -> ! {
     std::process::exit(EXIT_USAGE)
 }
 
+#[cfg(feature = "process")]
+/// Parses the command line `args` (the program's name first): `--help` and `--version` print as
+/// clap renders them (exit 0); a bad flag or value is one line, `<program>: <what clap says>`
+/// (the flag named), and exit [`EXIT_USAGE`].
+pub fn parse_args<T: clap::Parser>(
+    program: &str,
+    args: impl IntoIterator<Item = impl Into<std::ffi::OsString> + Clone>,
+) -> T {
+    match T::try_parse_from(args) {
+        Ok(t) => t,
+        Err(e) if !e.use_stderr() => e.exit(),
+        Err(e) => exit_usage(program, one_line(&e.render().to_string())),
+    }
+}
+
+#[cfg(feature = "process")]
+/// A clap error as one line: its lines up to the usage, trimmed and joined, without the
+/// `error: ` prefix.
+fn one_line(rendered: &str) -> String {
+    let line = rendered
+        .lines()
+        .take_while(|l| !l.starts_with("Usage:") && !l.starts_with("For more information"))
+        .map(str::trim)
+        .filter(|l| !l.is_empty())
+        .collect::<Vec<_>>()
+        .join(" ");
+    line.strip_prefix("error: ").unwrap_or(&line).to_string()
+}
+
 /// Marks an error as bad usage or bad configuration (the flag, key or file at fault): the
 /// process exits with [`EXIT_USAGE`] instead of [`EXIT_RUNTIME`]. Its causes are kept.
 #[cfg(feature = "process")]
@@ -273,6 +302,21 @@ mod error_path_tests {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[cfg(feature = "process")]
+    #[test]
+    fn a_clap_error_is_one_line_naming_the_flag() {
+        let missing = "error: the following required arguments were not provided:\n  --out <DIR>\n\nUsage: trolley record --out <DIR>\n\nFor more information, try '--help'.\n";
+        assert_eq!(
+            one_line(missing),
+            "the following required arguments were not provided: --out <DIR>"
+        );
+        let invalid = "error: invalid value 'nan' for '--count <COUNT>': invalid digit found in string\n\nFor more information, try '--help'.\n";
+        assert_eq!(
+            one_line(invalid),
+            "invalid value 'nan' for '--count <COUNT>': invalid digit found in string"
+        );
+    }
 
     #[test]
     fn manual_request_is_seen_by_clones() {

@@ -85,7 +85,15 @@ pub fn run(config: &TrolleyConfig, args: &RunArgs) -> anyhow::Result<()> {
     if let Some(ms) = args.poll_ms {
         section.poll_ms = ms;
     }
-    section.validate().map_err(usage)?;
+    section.validate().map_err(|e| {
+        // The flag's value, named as the flag.
+        match args.poll_ms {
+            Some(ms) if !(1..=1000).contains(&ms) => {
+                usage(anyhow::anyhow!("--poll-ms {ms}: not in 1 … 1000"))
+            }
+            _ => usage(e),
+        }
+    })?;
     let (zenoh_config, key) = match &args.zenoh_config {
         Some(path) => (path.clone(), "--zenoh-config"),
         None if !section.zenoh_config.is_empty() => {
