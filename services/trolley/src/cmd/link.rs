@@ -88,9 +88,9 @@ pub fn run(config: &TrolleyConfig, args: &RunArgs) -> anyhow::Result<()> {
     section.validate().map_err(|e| {
         // The flag's value, named as the flag.
         match args.poll_ms {
-            Some(ms) if !(1..=1000).contains(&ms) => {
-                usage(anyhow::anyhow!("--poll-ms {ms}: not in 1 … 1000"))
-            }
+            Some(ms) if !(1..=1000).contains(&ms) => usage(anyhow::anyhow!(
+                "--poll-ms {ms} (link.poll_ms): not in 1 … 1000"
+            )),
             _ => usage(e),
         }
     })?;
