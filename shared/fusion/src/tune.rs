@@ -159,9 +159,10 @@ impl Key {
     /// The fine stage's two neighbours of `v`, up and down; `None` when one is beyond the
     /// search range (the optimum may lie past it).
     fn neighbours(&self, v: f64, configured: f64) -> Option<[f64; 2]> {
-        let step = self.step(STAGES - 1);
-        let [up, down] = [1.0, -1.0].map(|by| self.shift(v, step, by));
-        (self.in_range(up, configured) && self.in_range(down, configured)).then_some([up, down])
+        match self.steps(v, configured, STAGES - 1)[..] {
+            [up, down] => Some([up, down]),
+            _ => None,
+        }
     }
 
     /// The optimum between the fine stage's grid points: the vertex of the parabola through
@@ -396,42 +397,33 @@ impl Parts<'_> {
         let threads = std::thread::available_parallelism()
             .map_or(1, |n| n.get())
             .min(jobs.len());
-        let run = |&(c, p): &(usize, usize)| Eval::replay(self.0[p], &configs[c]);
-        let mut done: Vec<(usize, Eval)> = if threads <= 1 {
-            jobs.iter().map(|j| (j.0, run(j))).collect()
-        } else {
-            let next = std::sync::atomic::AtomicUsize::new(0);
-            std::thread::scope(|scope| {
-                let workers: Vec<_> = (0..threads)
-                    .map(|_| {
-                        scope.spawn(|| {
-                            let mut mine = Vec::new();
-                            loop {
-                                let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-                                let Some(job) = jobs.get(i) else { break };
-                                mine.push((i, run(job)));
-                            }
-                            mine
-                        })
+        let next = std::sync::atomic::AtomicUsize::new(0);
+        let mut done: Vec<(usize, Eval)> = std::thread::scope(|scope| {
+            let workers: Vec<_> = (0..threads)
+                .map(|_| {
+                    scope.spawn(|| {
+                        let mut mine = Vec::new();
+                        loop {
+                            let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                            let Some(&(c, p)) = jobs.get(i) else { break };
+                            mine.push((i, Eval::replay(self.0[p], &configs[c])));
+                        }
+                        mine
                     })
-                    .collect();
-                let mut all: Vec<(usize, Eval)> = workers
-                    .into_iter()
-                    .flat_map(|w| w.join().expect("a replay panicked"))
-                    .collect();
-                all.sort_by_key(|(i, _)| *i);
-                all.into_iter().map(|(i, e)| (jobs[i].0, e)).collect()
-            })
-        };
-        // Jobs are in (config, part) order: fold each config's parts into one.
+                })
+                .collect();
+            workers
+                .into_iter()
+                .flat_map(|w| w.join().expect("a replay panicked"))
+                .collect()
+        });
+        // In (config, part) order: each config's first part, then its others added to it.
+        done.sort_by_key(|(i, _)| *i);
         let mut out: Vec<Eval> = Vec::with_capacity(configs.len());
-        let mut last = usize::MAX;
-        for (c, e) in done.drain(..) {
-            if c == last {
-                out.last_mut().expect("a config's first part").add(&e);
-            } else {
-                out.push(e);
-                last = c;
+        for (i, e) in done {
+            match jobs[i] {
+                (_, 0) => out.push(e),
+                (c, _) => out[c].add(&e),
             }
         }
         out
@@ -645,21 +637,19 @@ impl<P: FnMut(&str)> Search<'_, P> {
 
     /// `configs` scored over `parts` (`whole`: the whole drive), replaying only the new ones.
     fn evaluate(&mut self, parts: &Parts<'_>, whole: bool, configs: &[FusionConfig]) -> Vec<Eval> {
-        let mut missing: Vec<FusionConfig> = Vec::new();
-        for c in configs {
-            let id = self.id(whole, c);
-            if !self.memo.contains_key(&id) && !missing.iter().any(|m| self.id(whole, m) == id) {
-                missing.push(c.clone());
+        let ids: Vec<(bool, Vec<u64>)> = configs.iter().map(|c| self.id(whole, c)).collect();
+        let (mut new_ids, mut new): (Vec<&(bool, Vec<u64>)>, Vec<FusionConfig>) = (vec![], vec![]);
+        for (id, c) in ids.iter().zip(configs) {
+            if !self.memo.contains_key(id) && !new_ids.contains(&id) {
+                new_ids.push(id);
+                new.push(c.clone());
             }
         }
-        for (c, e) in missing.iter().zip(parts.replay_all(&missing)) {
-            self.memo.insert(self.id(whole, c), e);
+        for (id, e) in new_ids.into_iter().zip(parts.replay_all(&new)) {
+            self.memo.insert(id.clone(), e);
         }
-        self.replays += missing.len();
-        configs
-            .iter()
-            .map(|c| self.memo[&self.id(whole, c)].clone())
-            .collect()
+        self.replays += new.len();
+        ids.iter().map(|id| self.memo[id].clone()).collect()
     }
 }
 
@@ -695,9 +685,7 @@ pub fn tune_with(
     progress: impl FnMut(&str),
 ) -> Result<Tuned, Refused> {
     let est = Estimator::new(base.clone());
-    let order = est.replay_order(inputs);
-    let driving = driving_seconds(&est, &order);
-    drop(order);
+    let driving = driving_seconds(&est, &est.replay_order(inputs));
     if driving < MIN_DRIVING_S {
         return Err(Refused(format!(
             "too little motion: {driving:.0} s of driving above 0.5 m/s, need ≥ {MIN_DRIVING_S:.0} s"
@@ -813,7 +801,7 @@ pub fn tune_with(
                 .join("; ")
         )));
     }
-    let after = score(&Eval::replay(inputs, &fitted));
+    let after = score(&search.evaluate(&whole, true, std::slice::from_ref(&fitted))[0]);
     Ok(Tuned {
         mode,
         keys: keys_out,

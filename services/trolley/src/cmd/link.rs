@@ -86,13 +86,10 @@ pub fn run(config: &TrolleyConfig, args: &RunArgs) -> anyhow::Result<()> {
         section.poll_ms = ms;
     }
     section.validate().map_err(|e| {
-        // The flag's value, named as the flag.
-        match args.poll_ms {
-            Some(ms) if !(1..=1000).contains(&ms) => usage(anyhow::anyhow!(
-                "--poll-ms {ms} (link.poll_ms): not in 1 … 1000"
-            )),
-            _ => usage(e),
-        }
+        // A value the flag gave is named as the flag too.
+        let from_flag = args.poll_ms.is_some() && e.key() == Some("link.poll_ms");
+        let e = anyhow::Error::from(e);
+        usage(if from_flag { e.context("--poll-ms") } else { e })
     })?;
     let (zenoh_config, key) = match &args.zenoh_config {
         Some(path) => (path.clone(), "--zenoh-config"),
