@@ -513,3 +513,93 @@ fn vehicle_calibration_refuses_what_a_drive_cannot_tell() {
     assert!(!written.exists());
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// The mounting the estimator ends the drive in `dir` with, under `cfg` (`dimensions`, mode
+/// auto).
+fn final_mounting(
+    dir: &Path,
+    cfg: &TrolleyConfig,
+    dimensions: Dimensions,
+) -> trolley_fusion::Mounting {
+    let inputs = trolley::cmd::replay::load_inputs(
+        Some(&dir.join("vn300.cap")),
+        Some(&dir.join("pacmod.log")),
+        &Default::default(),
+        cfg.vehicle_config(),
+    )
+    .unwrap();
+    let fusion = FusionConfig {
+        datum: DatumSection::at(WorldConfig::default().datum),
+        dimensions,
+        ..cfg.estimator.clone()
+    };
+    let mut est = trolley_fusion::Estimator::new(fusion);
+    for i in est.replay_order(&inputs) {
+        est.push(&i);
+    }
+    for c in est.calibration() {
+        eprintln!(
+            "  {} {} = {:.4} ± {:.4} {}",
+            c.name, c.axis, c.value, c.sigma, c.unit
+        );
+    }
+    est.mounting()
+}
+
+/// `cfg` with the online geometry on.
+fn with_online_geometry(mut cfg: TrolleyConfig) -> TrolleyConfig {
+    cfg.estimator.geometry.online = true;
+    cfg
+}
+
+#[test]
+fn online_geometry_moves_a_wrong_description_to_the_cart_and_leaves_a_right_one() {
+    for (name, profile) in [
+        ("harsh", SensorConfig::harsh()),
+        ("realistic", SensorConfig::realistic()),
+    ] {
+        let dir = simulate(&format!("online-{name}"), 300.0, miscalibrated(profile), 21);
+        let truth: TrolleyConfig = trolley_config::parse(TRUE_DESCRIPTION).unwrap();
+        let guessed = TrolleyConfig::default();
+        let online = with_online_geometry(guessed.clone());
+        let truth_online = with_online_geometry(truth.clone());
+        for dimensions in [Dimensions::Planar, Dimensions::Spatial] {
+            let [g, o, t, to] = [&guessed, &online, &truth, &truth_online]
+                .map(|cfg| replay_error(&dir, cfg, dimensions, ModeSetting::Auto));
+            eprintln!(
+                "{name} {dimensions}D auto: horizontal RMS guessed {g:.3} m, online {o:.3} m; true {t:.3} m, true + online {to:.3} m"
+            );
+            // From the guessed description, the drive halves the error (the RMS counts the
+            // minutes it takes).
+            assert!(o < 0.6 * g, "{name} {dimensions}D: {g:.3} → {o:.3} m");
+            // From the true one, it stays where it was.
+            assert!(
+                to < t * 1.05 + 0.005,
+                "{name} {dimensions}D: {t:.3} → {to:.3} m"
+            );
+            let m = final_mounting(&dir, &online, dimensions);
+            eprintln!("{name} {dimensions}D: the drive ends with {m:?}");
+            let close = |got: f64, truth: f64, tol: f64| (got - truth).abs() <= tol;
+            assert!(
+                close(m.imu_m[0], TRUE_IMU[0], 0.05) && close(m.imu_m[1], TRUE_IMU[1], 0.05),
+                "{name} {dimensions}D: {m:?}"
+            );
+            assert!(
+                close(m.ins_yaw_rad, TRUE_INS_YAW, 0.001),
+                "{name} {dimensions}D: {m:?}"
+            );
+            // The harsh INS position (0.2 m white noise per solution) does not tell its own
+            // point in five minutes (σ 0.2 m): it stays as configured, 1 m ahead of the IMU.
+            let offset = [m.ins_m[0] - m.imu_m[0], m.ins_m[1] - m.imu_m[1]];
+            if name == "harsh" {
+                assert_eq!(offset, [1.0, 0.0], "{name} {dimensions}D: {m:?}");
+            } else {
+                assert!(
+                    close(m.ins_m[0], TRUE_INS[0], 0.05) && close(m.ins_m[1], TRUE_INS[1], 0.05),
+                    "{name} {dimensions}D: {m:?}"
+                );
+            }
+        }
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+}

@@ -447,7 +447,8 @@ fn reference_ins(d: &Path) -> Vec<Input> {
                 ..InsSolution::default()
             };
             m.header = stamp(t[i]);
-            m.header.valid = ins_valid::ATTITUDE | ins_valid::VELOCITY | ins_valid::POSITION;
+            m.header.valid =
+                ins_valid::STATUS | ins_valid::ATTITUDE | ins_valid::VELOCITY | ins_valid::POSITION;
             Input::Ins(m)
         })
         .collect()
@@ -570,4 +571,63 @@ fn tune_on_a_real_car_fits_the_noise_and_a_relative_fix_latency() {
     // 1 m, is not identified on a minute).
     let after = |name: &str| t.after.nis.iter().find(|(n, _)| *n == name).unwrap().1;
     assert!((0.8..1.25).contains(&after("gyro")), "{}", after("gyro"));
+}
+
+#[test]
+fn online_geometry_on_a_real_car_finds_the_camera_yaw_and_leaves_the_lever_arms() {
+    // Mode `ins` with comma's camera pose as the INS and `estimator.geometry.online`: the
+    // highway minute tells the camera's yaw on the windshield as the offline fit does, and too
+    // few turns for any lever arm, which stay as configured.
+    let d = dataset();
+    let drive = load_drive(&d);
+    let mut inputs = drive.inputs.clone();
+    inputs.extend(reference_ins(&d));
+    inputs.sort_by_key(|i| i.header().host_mono_ns);
+    let offline = trolley_calib::vehicle::fit(&trolley_calib::Series::from_inputs(&inputs))
+        .unwrap()
+        .ins_yaw
+        .unwrap();
+    let mut cfg = FusionConfig {
+        mode: ModeSetting::Ins,
+        ..config(&drive, 0.1, 2)
+    };
+    cfg.geometry.online = true;
+    let configured = cfg.vehicle.mounts.clone();
+    let mut est = Estimator::new(cfg);
+    for i in est.replay_order(&inputs) {
+        est.push(&i);
+    }
+    let states: Vec<_> = est
+        .calibration()
+        .filter(|c| c.name.starts_with("mount_"))
+        .collect();
+    for c in &states {
+        eprintln!(
+            "{} {} = {:.4} ± {:.4} {}",
+            c.name, c.axis, c.value, c.sigma, c.unit
+        );
+    }
+    let yaw = states.iter().find(|c| c.name == "mount_yaw").unwrap();
+    let m = est.mounting();
+    eprintln!(
+        "online mounting yaw {:.2}° ± {:.2}° (offline {:.2}° ± {:.2}°); {m:?}",
+        yaw.value.to_degrees(),
+        yaw.sigma.to_degrees(),
+        offline.value.to_degrees(),
+        offline.sigma.to_degrees()
+    );
+    // Measured: 0.90° ± 0.03° online, 0.90° ± 0.02° offline.
+    let both = 3.0 * yaw.sigma.hypot(offline.sigma);
+    assert!(
+        yaw.sigma < 0.001
+            && (yaw.value - offline.value).abs() <= both
+            && m.ins_yaw_rad == yaw.value,
+        "online {yaw:?}, offline {offline:?}"
+    );
+    let arm = states
+        .iter()
+        .find(|c| c.name == "mount_imu" && c.axis == 0)
+        .unwrap();
+    assert!(arm.sigma > 0.1, "no turns, yet {arm:?}");
+    assert_eq!((m.imu_m, m.ins_m), (configured.imu_m, configured.ins_m));
 }

@@ -62,10 +62,10 @@ const MOVING_MPS: f64 = 1.0;
 /// Turning: the yaw rate's spread over the moving samples must reach this for the lever arm
 /// along and across the axis, rad/s.
 const MIN_TURNING_RAD_S: f64 = 0.05;
-/// Largest σ of a lever arm that is reported, m.
-const MAX_ARM_SIGMA_M: f64 = 0.1;
+/// Largest σ of a lever arm that is reported, m (the online geometry's too).
+const MAX_ARM_SIGMA_M: f64 = trolley_fusion::geometry::DETERMINED_ARM_SIGMA_M;
 /// Largest σ of the mounting yaw that is reported, rad (0.3°).
-const MAX_YAW_SIGMA_RAD: f64 = 0.005;
+const MAX_YAW_SIGMA_RAD: f64 = trolley_fusion::geometry::DETERMINED_YAW_SIGMA_RAD;
 /// Largest σ of the speed scale that is reported.
 const MAX_SCALE_SIGMA: f64 = 0.005;
 /// Latencies searched, s, and the step.

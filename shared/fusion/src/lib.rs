@@ -20,6 +20,7 @@ pub mod strapdown;
 pub mod tune;
 
 pub use config::{Dimensions, FusionConfig, InvalidSetting, ModeSetting};
+pub use estimator::geometry::{self, Mounting};
 pub use estimator::{
     AIDS, Aid, AidStatus, Arrival, Calibration, Estimator, InputStatus, LastUpdate, PerAid, Stats,
     Verdict,

@@ -854,3 +854,55 @@ fn an_outage_while_reversing_ends_within_the_error_of_one_driving_forward() {
         }
     }
 }
+
+/// With `estimator.geometry.online` the health carries the VN-300's mounting and its σ, and
+/// two minutes of the campus loop determine it where the simulated cart has it (mounted as
+/// configured).
+#[test]
+fn the_online_geometry_is_in_the_health_and_finds_the_configured_mounting() {
+    for dims in DIMENSIONS {
+        let mut cfg = FusionConfig {
+            dimensions: Dimensions::from_number(dims).unwrap(),
+            mode: ModeSetting::Ins,
+            ..Default::default()
+        };
+        cfg.geometry.online = true;
+        let configured = trolley_fusion::Mounting::configured(&cfg.vehicle.mounts);
+        let r = run(
+            Scenario::campus_loop(),
+            120.0,
+            cfg,
+            SensorConfig::realistic(),
+            |_, i| Some(i),
+        );
+        let status = r.est.status(Nanos(0));
+        let records: Vec<(String, f64, f64)> = status
+            .calibration()
+            .filter(|(name, _)| name.starts_with("mount_"))
+            .map(|(name, c)| (name.to_string(), c.value, c.sigma))
+            .collect();
+        eprintln!("{dims}D: {records:?}");
+        let names: Vec<&str> = records.iter().map(|r| r.0.as_str()).collect();
+        assert_eq!(
+            names,
+            [
+                "mount_imu_x",
+                "mount_imu_y",
+                "mount_yaw",
+                "mount_position_offset_x",
+                "mount_position_offset_y"
+            ],
+            "{dims}D"
+        );
+        let yaw = &records[2];
+        assert!(
+            yaw.2 < 0.005 && yaw.1.abs() < 3.0 * yaw.2 + 1e-4,
+            "{dims}D: {yaw:?}"
+        );
+        let x = &records[0];
+        assert!(
+            x.2 < 0.1 && (x.1 - configured.imu_m[0]).abs() < 0.05,
+            "{dims}D: {x:?}"
+        );
+    }
+}

@@ -11,9 +11,9 @@ pub mod keys;
 mod sections;
 
 pub use sections::{
-    DatumSection, GatingSection, GnssSection, ImuSection, InsSection, LatencySection, Mounts,
-    ProcessNoiseSection, StationarySection, SteeringMapKind, TimingSection, VehicleModelSection,
-    VehicleSection,
+    DatumSection, GatingSection, GeometrySection, GnssSection, ImuSection, InsSection,
+    LatencySection, Mounts, ProcessNoiseSection, StationarySection, SteeringMapKind, TimingSection,
+    VehicleModelSection, VehicleSection,
 };
 
 use crate::section;
@@ -230,6 +230,8 @@ section! {
         ins: InsSection,
         /// `[estimator.stationary]`.
         stationary: StationarySection,
+        /// `[estimator.geometry]`.
+        geometry: GeometrySection,
     }
     also {
         /// The vehicle (`[vehicle]` and `[vehicle.mounts]`, tables of their own in the file).
@@ -375,28 +377,27 @@ impl FusionConfig {
     /// from the VN-300's frame into the vehicle's when it is mounted yawed
     /// (`vehicle.mounts.ins_yaw_rad`), body FLU.
     pub fn correct_imu(&self, accel: [f64; 3], gyro: [f64; 3]) -> ([f64; 3], [f64; 3]) {
+        self.correct_imu_turned(accel, gyro, self.vehicle.mounts.ins_yaw_rad)
+    }
+
+    /// [`FusionConfig::correct_imu`] with the VN-300 mounted yawed by `yaw` (rad).
+    pub fn correct_imu_turned(
+        &self,
+        accel: [f64; 3],
+        gyro: [f64; 3],
+        yaw: f64,
+    ) -> ([f64; 3], [f64; 3]) {
         let imu = &self.imu;
         let a = &imu.accel_matrix;
         let d: [f64; 3] = std::array::from_fn(|k| accel[k] - imu.accel_bias_mps2[k]);
         let f = std::array::from_fn(|r| a[r][0] * d[0] + a[r][1] * d[1] + a[r][2] * d[2]);
         let w = std::array::from_fn(|k| gyro[k] - imu.gyro_bias_rad_s[k]);
-        let yaw = self.vehicle.mounts.ins_yaw_rad;
         if yaw == 0.0 {
             return (f, w);
         }
         let (s, c) = yaw.sin_cos();
         let turn = |v: [f64; 3]| [c * v[0] - s * v[1], s * v[0] + c * v[1], v[2]];
         (turn(f), turn(w))
-    }
-
-    /// The VN-300's yaw (rad) as the vehicle's: its own minus its mounting yaw.
-    pub fn vehicle_yaw_of_ins(&self, ins_yaw: f64) -> f64 {
-        let mount = self.vehicle.mounts.ins_yaw_rad;
-        if mount == 0.0 {
-            ins_yaw
-        } else {
-            trolley_geo::wrap(ins_yaw - mount)
-        }
     }
 
     /// Reads a flat `[estimator]` key of before the sub-tables into the key that replaces it,

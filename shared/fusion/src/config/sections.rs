@@ -149,6 +149,22 @@ section! {
 }
 
 section! {
+    /// The VN-300's mounting as slowly varying states while driving: its IMU's x and y, its yaw, its position point's offset (docs/estimator.md, "Online geometry").
+    pub struct GeometrySection = "estimator.geometry" {
+        /// Estimate the VN-300's lever arms and mounting yaw while driving, starting from `vehicle.mounts`.
+        online: bool = false, "", Range::Any;
+        /// σ of the configured lever arms (`vehicle.mounts.imu_m`, `ins_m`) when the estimator starts.
+        arm_sigma_m: f64 = 0.5, "m", Range::Within(1e-4, 10.0);
+        /// σ of the configured mounting yaw (`vehicle.mounts.ins_yaw_rad`) when the estimator starts.
+        yaw_sigma_rad: f64 = 0.02, "rad", Range::Within(1e-5, 0.5);
+        /// Random walk of the lever arms.
+        arm_walk: f64 = 1e-4, "m/√s", Range::Within(0.0, 0.1);
+        /// Random walk of the mounting yaw.
+        yaw_walk: f64 = 1e-6, "rad/√s", Range::Within(0.0, 0.01);
+    }
+}
+
+section! {
     /// The VN-300's INS solution (mode `ins`), with its slowly varying error as filter states.
     pub struct InsSection = "estimator.ins" {
         /// The INS position's white noise per axis, once its slowly varying error is modelled as states.

@@ -4,6 +4,7 @@
 
 use super::adapt::{InsErrorBound, NoiseScale};
 use super::filter::{Filter, FilterModel, Fix, Fusion, ImuUse, Start};
+use super::geometry::{self, Aiding, Geometry, GeometryNoise, InsSample, Mounting};
 use super::params::{Ctx, Params};
 use super::status::{Aid, Counts, LastUpdate, Observed};
 use super::timeline::Replay;
@@ -64,6 +65,10 @@ pub(super) struct Core {
     pub mode: PoseMode,
     /// The update counters (re-counted when a roll-back re-applies inputs).
     pub counts: Counts,
+    /// The VN-300's mounting estimated while driving (`estimator.geometry.online`).
+    pub geometry: Option<Geometry>,
+    /// The newest gyro z rate for the geometry: (time, rad/s, configured bias removed).
+    pub yaw_rate: Option<(Nanos, f64)>,
 }
 
 /// The parameters, the state the inputs change, and what was observed of them.
@@ -152,6 +157,17 @@ impl Engine {
             last_imu_t: None,
             mode: PoseMode::Initializing,
             counts: Counts::default(),
+            geometry: cfg.geometry.online.then(|| {
+                let g = &cfg.geometry;
+                let noise = GeometryNoise {
+                    arm_sigma: g.arm_sigma_m,
+                    yaw_sigma: g.yaw_sigma_rad,
+                    arm_walk: g.arm_walk,
+                    yaw_walk: g.yaw_walk,
+                };
+                Geometry::new(&Mounting::configured(&cfg.vehicle.mounts), noise)
+            }),
+            yaw_rate: None,
         };
         Engine {
             params,
@@ -179,6 +195,27 @@ impl Engine {
     /// The update context at `t`.
     pub fn ctx(&self, t: Nanos) -> Ctx<'_> {
         ctx_at(&self.params, &self.core, t)
+    }
+
+    /// The VN-300's mounting in use: the online estimate, or the configured one.
+    pub fn mounting(&self) -> Mounting {
+        match &self.core.geometry {
+            Some(g) => g.mounting(),
+            None => Mounting::configured(&self.params.cfg.vehicle.mounts),
+        }
+    }
+
+    /// The running filter's estimate of its calibration state `name`'s last axis (the gyro's
+    /// z bias, the wheel-speed scale), when it has one.
+    fn calibration_state(&self, name: &str) -> Option<f64> {
+        let f = self.core.filter.as_ref()?.model();
+        let block = f
+            .layout()
+            .calibration
+            .iter()
+            .find(|n| n.name == name)?
+            .block;
+        Some(f.kalman().estimate(block.end() - 1).0)
     }
 
     /// Offers the filter (when initialised) one measurement of kind `aid` at the filter's
@@ -260,8 +297,12 @@ impl Engine {
     }
 
     fn on_imu(&mut self, t: Nanos, m: &ImuSample) {
-        let (accel, gyro) = self.params.cfg.correct_imu(m.accel, m.gyro);
+        let yaw = self.mounting().ins_yaw_rad;
+        let (accel, gyro) = self.params.cfg.correct_imu_turned(m.accel, m.gyro, yaw);
         self.core.stationary.imu(t, accel, gyro);
+        if self.core.geometry.is_some() && m.header.has(imu_valid::GYRO) {
+            self.core.yaw_rate = Some((t, gyro[2]));
+        }
         let last = self.core.last_imu_t.replace(t);
         if !self.initialized()
             && m.header.has(imu_valid::GYRO)
@@ -294,7 +335,7 @@ impl Engine {
             .as_ref()
             .map_or([0.0; 3], |f| f.model().imu_gyro_bias());
         let w = Vector3::from(gyro) - Vector3::from(bias);
-        let r = Vector3::from(self.params.cfg.vehicle.mounts.imu_m);
+        let r = Vector3::from(self.mounting().imu_m);
         let f = Vector3::from(accel) - w.cross(&w.cross(&r));
         self.core.imu = Some((t, [f[0], f[1], f[2]], gyro));
     }
@@ -485,11 +526,13 @@ impl Engine {
     }
 
     fn on_ins(&mut self, t: Nanos, m: &InsSolution) {
-        let cfg = &self.params.cfg;
-        // The VN-300's yaw as the vehicle's (mounted yawed by `vehicle.mounts.ins_yaw_rad`).
+        // The VN-300's yaw as the vehicle's (mounted yawed by `vehicle.mounts.ins_yaw_rad`, or
+        // as the online geometry says).
+        let mounting = self.mounting();
         let mut mounted = *m;
-        mounted.ypr[0] = cfg.vehicle_yaw_of_ins(m.ypr[0]);
-        let m = &mounted;
+        mounted.ypr[0] = mounting.vehicle_yaw(m.ypr[0]);
+        let (ins, m) = (m, &mounted);
+        let cfg = &self.params.cfg;
         let has_att = m.header.has(ins_valid::ATTITUDE);
         if has_att && m.header.has(ins_valid::VELOCITY) {
             let (s, c) = m.ypr[0].sin_cos();
@@ -513,7 +556,7 @@ impl Engine {
             if tracking && has_att && m.header.has(ins_valid::POSITION) && mode != ModeSetting::Raw
             {
                 let sigma = m.position_std.max(cfg.ins.pos_sigma_floor);
-                let arm = cfg.vehicle.mounts.ins_m;
+                let arm = mounting.ins_m;
                 let datum = self.ensure_datum(m.lat_deg, m.lon_deg, m.alt_m);
                 let enu = datum.to_enu(m.lat_deg, m.lon_deg, m.alt_m);
                 let start = Start {
@@ -556,7 +599,11 @@ impl Engine {
             let enu = datum.to_enu(m.lat_deg, m.lon_deg, m.alt_m);
             let cfg = &self.params.cfg;
             let sp = cfg.ins.white_sigma_m * cfg.ins.inflation * self.core.ins_noise.factor();
-            let arm = cfg.vehicle.mounts.ins_m;
+            if has_att && m.header.has(ins_valid::VELOCITY) {
+                self.observe_geometry(t, ins, enu, sp);
+            }
+            let mounting = self.mounting();
+            let arm = mounting.ins_m;
             if self.core.stationary.is_stationary() {
                 // The pose is held; the INS's motion is its own error.
                 let out = self.fuse(Aid::InsAtRest, |f, ctx| {
@@ -587,7 +634,7 @@ impl Engine {
                         INS_VELOCITY_SIGMA_DEFAULT
                     };
                     // The VN-300's velocity is that of its IMU.
-                    let imu_arm = cfg.vehicle.mounts.imu_m;
+                    let imu_arm = mounting.imu_m;
                     self.fuse(Aid::InsVelocity, |f, ctx| {
                         f.velocity(ctx, m.velocity_enu, sv, imu_arm, true)
                     });
@@ -601,6 +648,60 @@ impl Engine {
             self.fuse(Aid::Compass, |f, ctx| {
                 f.compass(ctx, m.ypr[0], yaw_sigma * yaw_sigma)
             });
+        }
+    }
+
+    /// Offers the online geometry (when on) the aided INS sample `m` at `t` (its position
+    /// `enu`, its white noise `position_sigma`, m).
+    fn observe_geometry(&mut self, t: Nanos, m: &InsSolution, enu: [f64; 3], position_sigma: f64) {
+        if self.core.geometry.is_none() {
+            return;
+        }
+        let cfg = &self.params.cfg;
+        let timeout = Nanos::from_secs(cfg.timing.input_timeout_s);
+        let bias = self.calibration_state("gyro_bias").unwrap_or(0.0);
+        let yaw_rate = self
+            .core
+            .yaw_rate
+            .filter(|(ti, _)| t.since(*ti) <= timeout)
+            .map(|(_, w)| w - bias);
+        let scale = self
+            .calibration_state("wheel_scale")
+            .unwrap_or(cfg.vehicle.speed_scale);
+        let model = &cfg.vehicle_model;
+        let wheel_speed = self
+            .core
+            .last_speed
+            .filter(|(ts, _)| t.since(*ts).secs() <= geometry::WHEEL_MAX_AGE_S && *ts <= t)
+            .map(|(_, v)| {
+                let sigma = model.speed_sigma + model.speed_sigma_scale * v.abs();
+                (v / scale, sigma / scale)
+            });
+        let (e, tau) = (self.core.ins_error_sigma, cfg.ins.error_tau_s);
+        let wander = (2.0 * e * e * (1.0 - (-geometry::SPAN_S / tau).exp())).sqrt();
+        let velocity_sigma = if m.header.has(ins_valid::VELOCITY_STD) {
+            m.velocity_std.max(cfg.ins.vel_sigma_floor)
+        } else {
+            INS_VELOCITY_SIGMA_DEFAULT
+        };
+        let sample = InsSample {
+            t,
+            position: [enu[0], enu[1]],
+            velocity: [m.velocity_enu[0], m.velocity_enu[1]],
+            velocity_sigma,
+            position_sigma,
+            yaw: m.ypr[0],
+            aided: true,
+        };
+        let aid = Aiding {
+            yaw_rate,
+            yaw_rate_sigma: cfg.imu.gyro_sigma,
+            wheel_speed,
+            span_wander_sigma: wander,
+            gates: [0.0, self.params.gates[1], self.params.gates[2]],
+        };
+        if let Some(g) = self.core.geometry.as_mut() {
+            g.observe(&sample, &aid);
         }
     }
 

@@ -15,6 +15,7 @@
 //!   chosen once by `dimensions`;
 //! * `policy`: the mode, standstill and re-anchoring rules;
 //! * `adapt`: what the INS's innovations and PosU say about its noise;
+//! * [`geometry`]: the VN-300's mounting estimated while driving (`estimator.geometry.online`);
 //! * `output`: the pose, its flags and input times;
 //! * `status`: per input stream and per kind of update, counts and the last record;
 //! * `timeline`: the roll-back history, generic over what it snapshots.
@@ -22,6 +23,7 @@
 mod adapt;
 mod engine;
 mod filter;
+pub mod geometry;
 mod output;
 mod params;
 mod planar_updates;
@@ -156,11 +158,18 @@ impl Estimator {
     }
 
     /// The slowly varying states the running filter calibrates (IMU biases, wheel-speed
-    /// scale, steering offset), each axis with its σ; none before initialisation.
+    /// scale, steering offset), each axis with its σ, none before initialisation; then, with
+    /// `estimator.geometry.online`, the VN-300's mounting ([`geometry::NAMED`]).
     pub fn calibration(&self) -> impl Iterator<Item = Calibration> + '_ {
         let filter = self.engine.core.filter.as_ref().map(Filter::model);
         let blocks = filter.map_or(&[][..], |f| f.layout().calibration);
-        blocks.iter().zip(std::iter::repeat(filter)).flat_map(
+        let mounting = self
+            .engine
+            .core
+            .geometry
+            .iter()
+            .flat_map(|g| g.calibration());
+        let states = blocks.iter().zip(std::iter::repeat(filter)).flat_map(
             |(&Named { name, block, unit }, f)| {
                 let k = f.map(|f| f.kalman());
                 block.range().enumerate().filter_map(move |(axis, i)| {
@@ -175,7 +184,14 @@ impl Estimator {
                     })
                 })
             },
-        )
+        );
+        states.chain(mounting)
+    }
+
+    /// The VN-300's mounting the estimator uses now: the online estimate with
+    /// `estimator.geometry.online`, else the configured one.
+    pub fn mounting(&self) -> geometry::Mounting {
+        self.engine.mounting()
     }
 
     /// The status message of now (`now`: its stamp, CLOCK_MONOTONIC): per input stream what
