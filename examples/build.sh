@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
-# Builds every example against the client SDK, as a user would (contract: interfaces.md,
-# "Consumers"): installs the SDK into target/sdk with deploy/install.sh --sdk, then
+# Builds every example against the client SDK, as a user would (contract:
+# docs/interfaces.md#6-consumers): installs the SDK into target/sdk with
+# deploy/install.sh --sdk, then
 #   target/examples/pose_listener_rs   cargo example of trolley-client
 #   target/examples/pose_listener_c    cc ... $(pkg-config --cflags --libs trolley)
 #   target/examples/pose_listener_cpp  CMake, find_package(trolley)   (+ path_follower_cpp)

@@ -1,4 +1,4 @@
-// Prints every fused pose as one JSON line (contract: interfaces.md, "Consumers"), through
+// Prints every fused pose as one JSON line (contract: docs/interfaces.md#6-consumers), through
 // the C++ wrapper trolley.hpp.
 //
 //     pose_listener [--count N] [--timeout S] [--stale S]

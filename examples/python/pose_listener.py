@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Prints every fused pose as one JSON line (contract: interfaces.md, "Consumers").
+"""Prints every fused pose as one JSON line (contract: docs/interfaces.md#6-consumers).
 
     pose_listener.py [--count N] [--timeout S] [--stale S]
 

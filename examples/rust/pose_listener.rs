@@ -1,4 +1,4 @@
-//! Prints every fused pose as one JSON line (contract: `interfaces.md`, "Consumers").
+//! Prints every fused pose as one JSON line (contract: `docs/interfaces.md#6-consumers`).
 //!
 //!     pose_listener [--count N] [--timeout S] [--stale S]
 //!

@@ -1,4 +1,4 @@
-//! A fake VN-300 on the master side of a pty: answers configuration commands as the spec says
+//! A fake VN-300 on the master side of a pty: answers configuration commands as `docs/protocols.md#54-the-golf-cart-configuration` says
 //! (with a `$VNERR` for the per-port ASCII-off write, as older firmware does) and, after
 //! `$VNASY,1`, streams the golf-cart packets with known values at 100/50/5 Hz.
 

@@ -59,7 +59,8 @@ fn imu_calibration_recovers_the_design_misalignment_and_biases() {
     let dir = simulate("imu", 240.0, cfg, 11);
     let fit = imu::fit(&load(&dir), 1.0).unwrap();
     eprintln!("{fit:#?}");
-    // The correction's first two columns are the design table's (estimator.md §2.1).
+    // The correction's first two columns are the design table's
+    // (`docs/calibration.md#imu-bias-and-misalignment`, "Measured").
     let design = [[0.9107, 0.084], [-0.0356, 0.900], [0.0265, -0.0435]];
     for (r, row) in design.iter().enumerate() {
         for (c, want) in row.iter().enumerate() {

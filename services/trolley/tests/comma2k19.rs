@@ -1,8 +1,8 @@
 //! Real data: the comma2k19 highway minute (a Toyota RAV4: CAN speed and steering, a phone
 //! IMU, the u-blox fix, and comma's post-processed camera pose as the reference).
 //!
-//! * The steering calibration refuses (steering never beyond a few degrees; estimator.md §2.2:
-//!   a fit there gives ≈ 27 against the car's 16.88).
+//! * The steering calibration refuses (steering never beyond a few degrees; a fit there gives
+//!   ≈ 27 against the car's 16.88: `docs/calibration.md#steering-ratio-offset-and-latency`).
 //! * `calibrate vehicle`, with comma's camera pose as the INS: the CAN speed reads 0.8 % low,
 //!   the camera sits 0.9° yawed on the windshield; the minute has too few turns for a lever arm.
 //! * Mode `raw` (u-blox fix + IMU + CAN bicycle model) beats the u-blox fix alone. The fixes are

@@ -1,4 +1,4 @@
-//! The configuration dialogue with the sensor (spec §4.2, §6): pause asynchronous output, turn
+//! The configuration dialogue with the sensor (`docs/protocols.md#54-the-golf-cart-configuration`): pause asynchronous output, turn
 //! the ASCII outputs off on both ports, write the three binary outputs, check every reply,
 //! retry, report `$VNERR` with its meaning, resume.
 
@@ -172,7 +172,7 @@ pub struct ConfigureReport {
     pub ascii_off_both_ports: bool,
 }
 
-/// Runs the golf-cart configuration (spec §6).
+/// Runs the golf-cart configuration (`docs/protocols.md#54-the-golf-cart-configuration`).
 pub fn configure_sensor(
     d: &mut Dialogue<'_>,
     cfg: &SensorSection,

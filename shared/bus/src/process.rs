@@ -59,7 +59,7 @@ pub fn init_logging() {
     iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Warn);
 }
 
-/// Exit code for bad usage or bad configuration (contract: `interfaces.md`).
+/// Exit code for bad usage or bad configuration (contract: `docs/interfaces.md#2-exit-codes`).
 pub const EXIT_USAGE: i32 = 2;
 /// Exit code for a failure at run time.
 pub const EXIT_RUNTIME: i32 = 1;

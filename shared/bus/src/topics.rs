@@ -152,7 +152,7 @@ impl Topic {
         v
     }
 
-    /// The iceoryx2 service name (contract: `interfaces.md`).
+    /// The iceoryx2 service name (contract: `docs/interfaces.md#5-bus-topics`).
     pub fn service_name(self) -> String {
         match self {
             Topic::Imu => "trolley/vn300/imu".into(),

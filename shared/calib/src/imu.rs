@@ -1,6 +1,6 @@
 //! The IMU's errors from a recorded drive (`trolley calibrate imu`): gyro bias from the standstill
 //! segments, and the accelerometer's scale/misalignment matrix and bias by linear least
-//! squares on the velocity error (`estimator.md` §2.1).
+//! squares on the velocity error (`docs/calibration.md#imu-bias-and-misalignment`).
 //!
 //! Model (body FLU): f_true = A·(f_meas − b). Over each window of the drive (1 s by default)
 //! the IMU's specific force, rotated to ENU with the INS attitude and with gravity added,

@@ -1,4 +1,4 @@
-//! The calibration fits (`estimator.md` §2), I/O-free: what the vehicle model and the estimator
+//! The calibration fits (`docs/calibration.md`), I/O-free: what the vehicle model and the estimator
 //! need, from a recorded drive.
 //!
 //! * [`Series`]: the drive as the fits see it (IMU, INS, PacMOD reports on one time base),

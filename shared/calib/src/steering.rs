@@ -1,6 +1,7 @@
 //! The steering ratio, the steering-wheel offset and the steering-report latency from recorded
 //! drives (`trolley calibrate steering`), by least
-//! squares of the bicycle-model yaw rate against the gyro (estimator.md §2.2):
+//! squares of the bicycle-model yaw rate against the gyro
+//! (`docs/calibration.md#steering-ratio-offset-and-latency`):
 //! ω·L/v = (δ_sw − δ₀)/SR, the report shifted by the latency; the gyro bias is taken from the
 //! standstill segments first. The speed is the INS's forward speed when the capture has it
 //! (the wheel speed's scale error would bias the ratio), and the wheel-speed scale is reported
@@ -242,7 +243,8 @@ pub(crate) fn correlation_inflation(resid: &[f64]) -> f64 {
 
 /// The GEM-form steering map fitted with the ratio fit's offset, latency and gyro bias:
 /// hand-wheel° − offset = a1·δ° + a2·δ°·|δ°| (the quadratic mirrored for negative angles,
-/// `pacmod.md` §8.2), δ = atan(ω·L/v). `None` when the road-wheel angles stay within 5°.
+/// `docs/protocols.md#102-steering-map`), δ = atan(ω·L/v). `None` when the road-wheel angles
+/// stay within 5°.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
 pub struct SteeringMapFit {
     /// Linear coefficient (the ratio near centre).

@@ -102,7 +102,7 @@ impl SerialSection {
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct SensorSection {
-    /// Configure the binary outputs on start (spec §6).
+    /// Configure the binary outputs on start (`docs/protocols.md#54-the-golf-cart-configuration`).
     pub configure: bool,
     /// The sensor's ImuRate, Hz: 400 (VN-300), 800 (VN-310); 0 = decide from the model register.
     pub imu_rate_hz: u32,

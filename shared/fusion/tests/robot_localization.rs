@@ -2,7 +2,7 @@
 //! rotated, wheel odometry, an SBAS GPS; 395 s with a 10 s stop). Mode `raw` with the odometry
 //! speed, the IMU's gyro (rotated into base_link) and the GPS fixes: the pose must not move
 //! more than 1 cm during the stop; the end pose is reported next to robot_localization's
-//! expected value (its own regression output, not truth — `data/datasets/robot_localization`).
+//! expected value (its own regression output, not truth — `testdata/datasets/robot_localization`).
 //! The Husky has no steering angle and the fixes no velocity, so the heading comes from the GPS
 //! track (`track_heading_m`).
 

@@ -341,7 +341,7 @@ mod tests {
 
     #[test]
     fn quaternion_and_euler_paths_agree_on_real_vn310_attitude() {
-        // Attitude of the first INSTINCT VN-310 packet (data/vn300): both wire forms.
+        // Attitude of the first INSTINCT VN-310 packet (testdata/vn300): both wire forms.
         let ypr = [-145.661_51_f32, 86.864_49, -19.587_507];
         let q = [-0.610_821_6_f32, -0.318_009_3, 0.649_194_5, -0.322_976_35];
         let (a, qa) = attitude_enu(Some(q), None).unwrap();

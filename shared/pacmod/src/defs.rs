@@ -30,7 +30,8 @@ pub struct SignalDef {
     pub inv_scale: f64,
     /// Offset.
     pub offset: f64,
-    /// Unit as the DBC writes it (sometimes wrong, see pacmod.md §6.1).
+    /// Unit as the DBC writes it (sometimes wrong:
+    /// `docs/protocols.md#81-units-the-dbc-writes-wrongly`).
     pub unit: &'static str,
     /// Raw values that mean RESERVED / ERROR / NOT_AVAIL (DBC 14.x) or an error enumerator.
     pub sentinels: &'static [i64],
@@ -63,7 +64,8 @@ pub struct MessageDef {
     pub cycle_ms: u16,
     /// Report or command.
     pub kind: MessageKind,
-    /// Shortest frame accepted (pacmod.md §9; firmware may send short DLCs or pad).
+    /// Shortest frame accepted (firmware may send short DLCs or pad;
+    /// `docs/protocols.md#112-shortest-frames`).
     pub min_len: u8,
     /// The signals.
     pub signals: &'static [SignalDef],

@@ -1,5 +1,5 @@
 //! Telling PacMOD 2 from PacMOD 3, and the PacMOD 3 DBC generation, from the frames seen
-//! (pacmod.md §5, §7).
+//! (`docs/protocols.md#9-telling-pacmod-2-from-pacmod-3`).
 
 use crate::defs::Profile;
 

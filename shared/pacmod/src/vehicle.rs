@@ -39,8 +39,8 @@ pub enum SteeringMap {
         /// Hand-wheel angle that drives straight, rad.
         offset_rad: f64,
     },
-    /// The UIUC GEM form sw_deg = a2·δ_deg² + a1·δ_deg for δ ≥ 0, mirrored (pacmod.md §8.2),
-    /// inverted exactly; `max_road_deg` clips δ.
+    /// The UIUC GEM form sw_deg = a2·δ_deg² + a1·δ_deg for δ ≥ 0, mirrored
+    /// (`docs/protocols.md#102-steering-map`), inverted exactly; `max_road_deg` clips δ.
     Quadratic {
         /// Linear coefficient (≈ 21.775: the ratio near centre).
         a1: f64,
@@ -126,7 +126,7 @@ pub struct VehicleConfig {
     pub steering: SteeringMap,
     /// Wheel radius for wheel speeds in m/s, m.
     pub wheel_radius_m: f64,
-    /// Missed periods before a signal counts as stale (3 per pacmod.md §9).
+    /// Missed periods before a signal counts as stale (3: `docs/protocols.md#114-stale-signals`).
     pub stale_periods: f64,
     /// Report period when the DBC gives none, s (PacMOD sends at ≈ 30 Hz).
     pub default_period_s: f64,

@@ -35,7 +35,7 @@ MIN_LEN = {
 
 def key_of(name, gen):
     k = name.lower()
-    # The same name for the same meaning in both generations (interfaces.md).
+    # The same name for the same meaning in both generations (docs/interfaces.md#43-decoder-output).
     if gen == "2" and k == "steering_rpt_1":
         k = "steering_rpt"
     return k

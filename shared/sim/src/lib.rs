@@ -1,5 +1,5 @@
 //! A simulated golf cart for tests and `trolley demo`: a kinematic-bicycle world driven by a
-//! scenario, sensor models with the spec's noise figures, and encoders to the real wire formats
+//! scenario, sensor models with the noise figures of `docs/simulator.md`, and encoders to the real wire formats
 //! (VN-300 binary packets, PacMOD 3 frames). Deterministic for a given seed; no I/O, no clock.
 
 pub mod responder;

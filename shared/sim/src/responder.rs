@@ -1,4 +1,4 @@
-//! How the simulated VN-300 answers ASCII commands (spec §4): writes and `$VNASY` are echoed,
+//! How the simulated VN-300 answers ASCII commands (`docs/protocols.md#4-vn-300-ascii-protocol`): writes and `$VNASY` are echoed,
 //! register 1 reports a VN-300 model string, `$VNWNV`/`$VNRST` are acknowledged.
 
 use trolley_vn300_proto::ascii::{Checksum, build};

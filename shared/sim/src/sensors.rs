@@ -1,4 +1,4 @@
-//! Sensor models with the spec's noise figures (`estimator.md` §8): IMU, two GNSS receivers,
+//! Sensor models with the noise figures of `docs/simulator.md`: IMU, two GNSS receivers,
 //! the VN-300 INS, PacMOD reports. They produce trolley messages (ENU/FLU, as the drivers
 //! publish them); [`crate::wire`] turns them into the sensors' own wire formats.
 
@@ -230,7 +230,7 @@ impl SensorConfig {
     }
 
     /// The sensor errors that the baseline design's correction table removes
-    /// (`estimator.md` §2.1: f_true = A·f_meas + c): M = A⁻¹, bias = −A⁻¹·c.
+    /// (`docs/calibration.md#imu-bias-and-misalignment`: f_true = A·f_meas + c): M = A⁻¹, bias = −A⁻¹·c.
     pub fn design_imu_errors() -> ([[f64; 3]; 3], [f64; 3]) {
         let a = nalgebra::Matrix3::new(
             0.9107, 0.084, -0.0053, -0.0356, 0.900, -0.0016, 0.0265, -0.0435, 0.9818,

@@ -1,5 +1,6 @@
-//! The channel table of `interfaces.md` ("Foxglove"), in one Foxglove context: whatever sinks
-//! the context has — a WebSocket server, an MCAP writer, both — get the same topics.
+//! The channel table (`docs/interfaces.md#7-foxglove-channels`), in one Foxglove context:
+//! whatever sinks the context has — a WebSocket server, an MCAP writer, both — get the same
+//! topics.
 
 use crate::convert;
 use foxglove::messages::{FrameTransform, LocationFix, PoseInFrame, SceneUpdate};

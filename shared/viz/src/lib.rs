@@ -3,8 +3,9 @@
 //! * [`convert`]: one function per message → Foxglove schema (`foxglove.PoseInFrame`,
 //!   `foxglove.LocationFix` with covariance, `foxglove.FrameTransforms`, `foxglove.SceneUpdate`),
 //!   pure, unit-tested;
-//! * [`Channels`]: the channel table of `interfaces.md` ("Foxglove") in one Foxglove context, so
-//!   that a live WebSocket server and an MCAP writer see exactly the same topics and schemas;
+//! * [`Channels`]: the channel table (`docs/interfaces.md#7-foxglove-channels`) in one Foxglove
+//!   context, so that a live WebSocket server and an MCAP writer see exactly the same topics and
+//!   schemas;
 //! * [`raw`]: the raw inputs of a drive (serial chunks, CAN frames, record events) as MCAP
 //!   channels that a replay reads back;
 //! * [`read`]: MCAP files read back, topic by topic, chunk-damage isolated, the raw topics as

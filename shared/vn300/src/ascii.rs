@@ -1,4 +1,5 @@
-//! The ASCII command protocol: `$VN<CMD>[,params]*<checksum>\r\n` (spec §4–§6).
+//! The ASCII command protocol: `$VN<CMD>[,params]*<checksum>\r\n`
+//! (`docs/protocols.md#4-vn-300-ascii-protocol`).
 
 use crate::crc::{crc16, xor8};
 use crate::fields::Group;
@@ -302,7 +303,7 @@ impl BinaryOutput {
     }
 }
 
-/// The golf cart's configuration (spec §6): BO1 IMU at 100 Hz, BO2 attitude+INS at 50 Hz,
+/// The golf cart's configuration (`docs/protocols.md#54-the-golf-cart-configuration`): BO1 IMU at 100 Hz, BO2 attitude+INS at 50 Hz,
 /// BO3 both GNSS receivers at 5 Hz, on serial `port`, for a sensor at `imu_rate_hz`
 /// (400 on a VN-300, 800 on a VN-310). `imu_hz` may raise BO1 (≥ 50 Hz).
 pub fn golf_cart_outputs(port: u8, imu_rate_hz: u32, imu_hz: u32) -> [BinaryOutput; 3] {

@@ -70,7 +70,7 @@ pub fn xor8(data: &[u8]) -> u8 {
 mod tests {
     use super::*;
 
-    /// VectorNav's byte-at-a-time form (spec §2.4), as an independent reference.
+    /// VectorNav's byte-at-a-time form (`docs/protocols.md#25-crc`), as an independent reference.
     fn crc16_vectornav(data: &[u8]) -> u16 {
         let mut crc: u16 = 0;
         for &b in data {

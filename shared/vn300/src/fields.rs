@@ -1,4 +1,4 @@
-//! Groups and the field-size table (spec `vn300.md` §3).
+//! Groups and the field-size table (`docs/protocols.md#32-fields-per-group`).
 
 /// An output group, by its SDK index (bit position across the group bytes).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
@@ -239,7 +239,8 @@ pub fn field_size(group: Group, field: u8) -> Option<FieldSize> {
         .map(|(n, _)| FieldSize::Fixed(*n))
 }
 
-/// The field's name as in spec §3 (`TimeStartup`, `PosLla`, …).
+/// The field's name as VectorNav writes it (`TimeStartup`, `PosLla`, …;
+/// `docs/protocols.md#32-fields-per-group`).
 pub fn field_name(group: Group, field: u8) -> Option<&'static str> {
     if group.is_gnss() {
         match field {

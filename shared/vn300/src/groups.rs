@@ -1,4 +1,5 @@
-//! Typed groups and composite fields, in wire units and wire order (spec §3).
+//! Typed groups and composite fields, in wire units and wire order
+//! (`docs/protocols.md#3-vn-300-fields`).
 //!
 //! Each group struct has one `Option` per field, declared in ascending field number; the
 //! `group!` macro derives decoding, encoding and the field mask from that one list, so the three
@@ -398,7 +399,7 @@ group! {
 group! {
     /// Group 6, INS.
     Ins {
-        0 => /** InsStatus bits (spec §3.6). */ ins_status: u16,
+        0 => /** InsStatus bits (`docs/protocols.md#34-insstatus`). */ ins_status: u16,
         1 => /** lat deg, lon deg, alt m (ellipsoid). */ pos_lla: [f64; 3],
         2 => /** m, ECEF. */ pos_ecef: [f64; 3],
         3 => /** m/s, body FRD. */ vel_body: [f32; 3],

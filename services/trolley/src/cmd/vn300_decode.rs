@@ -1,5 +1,5 @@
 //! `trolley vn300 decode FILE`: one JSON object per valid binary packet (contract: JSON Lines,
-//! wire units, field names of the spec in snake_case), a summary line on stderr.
+//! wire units, VectorNav's field names in snake_case: `docs/interfaces.md#43-decoder-output`), a summary line on stderr.
 
 use super::captures::ReadArgs;
 use super::files::{finish_decode, open_input, stdout_line};
