@@ -1,5 +1,6 @@
 //! The shipped `deploy/config/*.toml` files parse and equal the built-in defaults
-//! (`interfaces.md`: every key optional, defaults that match the shipped files).
+//! (`docs/interfaces.md#3-configuration-file`: every key optional, defaults that match the
+//! shipped files).
 
 use std::path::PathBuf;
 use trolley_config::{TrolleyConfig, parse};
@@ -92,6 +93,10 @@ fn gem_e6_serves_every_process() {
     ));
     let mut estimator = c.estimator.clone();
     estimator.vehicle = Default::default();
+    // The GEM's one estimator setting: its mounts are guessed until the cart is calibrated, so
+    // the estimator corrects them while it drives.
+    assert!(estimator.geometry.online);
+    estimator.geometry.online = false;
     assert_eq!(estimator, trolley_fusion::FusionConfig::default());
     assert!(c.renamed().is_empty());
     // Every key of the per-process defaults appears in the vehicle file.

@@ -51,7 +51,7 @@ fn vn300_driver_survives_garbage_cut_packets_and_reopen_publishing_only_whole_pa
     let health = bus
         .subscriber::<Health>(Topic::Health(ProcessName::Vn300))
         .unwrap();
-    let mut pty = Pty::open(&link);
+    let mut pty = Pty::open(&link).unwrap();
     let mut driver = Proc::spawn(
         &workspace_bin("trolley-vn300"),
         &["--port", link.to_str().unwrap()],
@@ -108,7 +108,7 @@ fn vn300_driver_survives_garbage_cut_packets_and_reopen_publishing_only_whole_pa
     // 4. The port closed and reopened (the adapter unplugged and plugged back).
     drop(pty);
     std::thread::sleep(Duration::from_millis(300));
-    let mut pty = Pty::open(&link);
+    let mut pty = Pty::open(&link).unwrap();
     let end = Instant::now() + PATIENCE;
     let before = published.len();
     while published.len() == before {
@@ -270,7 +270,7 @@ fn vn300_health_reports_the_sensor_clock_its_jitter_and_a_reboot() {
     let health = bus
         .subscriber::<Health>(Topic::Health(ProcessName::Vn300))
         .unwrap();
-    let mut pty = Pty::open(&link);
+    let mut pty = Pty::open(&link).unwrap();
     let mut driver = Proc::spawn(
         &workspace_bin("trolley-vn300"),
         &["--port", link.to_str().unwrap()],

@@ -216,3 +216,85 @@ fn silent_input_is_flagged_and_fusion_resumes_quickly() {
     );
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// `--record` onto a full disk (/dev/full): the record stops, the estimator does not — poses
+/// keep coming, the health says the record failed and how much it lost, SIGTERM ends it cleanly.
+#[test]
+fn a_full_disk_under_the_record_costs_the_record_not_the_estimator() {
+    use trolley_msgs::Health;
+    let dir = std::env::temp_dir().join(format!("trolley-est-full-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let domain = BusConfig::isolated();
+    let bus = Bus::open("test_drivers_full", &domain).unwrap();
+    let mut imu = bus.publisher::<ImuSample>(Topic::Imu).unwrap();
+    let mut ins = bus.publisher::<InsSolution>(Topic::Ins).unwrap();
+    let mut veh = bus.publisher::<VehicleState>(Topic::Vehicle).unwrap();
+    let poses = bus.subscriber::<Pose>(Topic::Pose).unwrap();
+    let health = bus
+        .subscriber::<Health>(Topic::Health(trolley_bus::ProcessName::Estimator))
+        .unwrap();
+    let cfg = config(&dir);
+    let mut est = Proc::spawn(
+        &workspace_bin("trolley-estimator"),
+        &["--config", cfg.to_str().unwrap(), "--record", "/dev/full"],
+        &domain,
+    );
+    let w = WorldConfig::default();
+    let mut world = World::new(w, Scenario::campus_loop());
+    let mut sensors = Sensors::new(SensorConfig::realistic(), w, 7);
+    let (mut failed, mut poses_after) = (None::<Health>, 0u64);
+    let start = Instant::now();
+    for k in 0..1000u64 {
+        let due = start + Duration::from_secs_f64(k as f64 * TICK_S);
+        if let Some(wait) = due.checked_duration_since(Instant::now()) {
+            std::thread::sleep(wait);
+        }
+        world.step(TICK_S);
+        for ev in sensors.step(&world.truth()) {
+            let stamp = |h: &mut trolley_msgs::Header| {
+                h.host_mono_ns = now_monotonic_ns();
+                h.host_real_ns = now_realtime_ns();
+            };
+            match ev {
+                Event::Imu(mut m) => {
+                    stamp(&mut m.header);
+                    imu.publish(&m).unwrap();
+                }
+                Event::Ins(mut m) => {
+                    stamp(&mut m.header);
+                    ins.publish(&m).unwrap();
+                }
+                Event::Pacmod(p) => {
+                    let mut v = p.vehicle_state(21.5);
+                    stamp(&mut v.header);
+                    veh.publish(&v).unwrap();
+                }
+                _ => {}
+            }
+        }
+        health
+            .drain(|h| {
+                if h.get("record_lost_events").unwrap_or(0.0) > 0.0 {
+                    failed.get_or_insert(*h);
+                }
+            })
+            .unwrap();
+        let n = poses.drain(|_| {}).unwrap().samples;
+        if failed.is_some() {
+            poses_after += n as u64;
+        }
+        if poses_after > 200 {
+            break;
+        }
+    }
+    let h = failed.expect("the health never said the record failed");
+    assert!(
+        h.last_error_text().contains("--record /dev/full"),
+        "{}",
+        h.last_error_text()
+    );
+    assert!(poses_after > 200, "poses after the failure: {poses_after}");
+    est.signal(libc::SIGTERM);
+    assert!(est.wait_exit(PATIENCE).expect("exits on SIGTERM").success());
+    let _ = std::fs::remove_dir_all(&dir);
+}

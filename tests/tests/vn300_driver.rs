@@ -38,7 +38,7 @@ fn configures_publishes_converted_values_and_survives_unplug() {
         .subscriber::<Health>(Topic::Health(ProcessName::Vn300))
         .unwrap();
 
-    let pty = Pty::open(&link);
+    let pty = Pty::open(&link).unwrap();
     let sensor = FakeVn300::start(pty.master, false);
     let mut driver = Proc::spawn(
         &workspace_bin("trolley-vn300"),
@@ -52,7 +52,8 @@ fn configures_publishes_converted_values_and_survives_unplug() {
         &domain,
     );
 
-    // The configuration dialogue, as the spec lays it out, with the fallback after $VNERR.
+    // The configuration dialogue (`docs/protocols.md#54-the-golf-cart-configuration`), with
+    // the fallback after $VNERR.
     let s = wait_for("IMU samples", || imu.latest().unwrap());
     let cmds = sensor.commands.lock().unwrap().clone();
     for want in [
@@ -138,7 +139,7 @@ fn configures_publishes_converted_values_and_survives_unplug() {
         "nothing stale is published while unplugged"
     );
 
-    let pty2 = Pty::open(&link);
+    let pty2 = Pty::open(&link).unwrap();
     let sensor2 = FakeVn300::start(pty2.master, false);
     wait_for("IMU after reconnect", || imu.latest().unwrap());
     assert!(
@@ -204,5 +205,61 @@ fn bad_flags_and_config_exit_2_naming_them() {
         err.contains("sensor.imu_output_hz") && err.trim().lines().count() == 1,
         "{err}"
     );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// A full disk under `--capture` (here /dev/full) stops the capture, never the driver: the IMU
+/// keeps coming, the health says the capture failed, SIGTERM ends it cleanly.
+#[test]
+fn a_full_disk_under_the_capture_costs_the_capture_not_the_driver() {
+    let dir = std::env::temp_dir().join(format!("trolley-vn300-full-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let link = dir.join("vectornav");
+    let domain = BusConfig::isolated();
+    let bus = Bus::open("test_vn300_full", &domain).unwrap();
+    let imu = bus.subscriber::<ImuSample>(Topic::Imu).unwrap();
+    let health = bus
+        .subscriber::<Health>(Topic::Health(ProcessName::Vn300))
+        .unwrap();
+    let pty = Pty::open(&link).unwrap();
+    let sensor = FakeVn300::start(pty.master, true);
+    let mut driver = Proc::spawn(
+        &workspace_bin("trolley-vn300"),
+        &["--port", link.to_str().unwrap(), "--capture", "/dev/full"],
+        &domain,
+    );
+    wait_for("health: capture failed", || {
+        let mut failed = None;
+        health
+            .drain(|h| failed = Some(h.get("capture_lost_chunks").unwrap_or(0.0) > 0.0))
+            .unwrap();
+        failed.filter(|f| *f)
+    });
+    let before = wait_for("IMU", || imu.latest().unwrap()).header.seq;
+    let after = wait_for("IMU after the failure", || {
+        imu.latest().unwrap().filter(|s| s.header.seq > before + 50)
+    });
+    assert!(after.header.seq > before);
+    let h = wait_for("health", || {
+        let mut last = None;
+        health.drain(|h| last = Some(*h)).unwrap();
+        last
+    });
+    assert_eq!(h.get("port_open"), Some(1.0), "the port stayed open");
+    assert_eq!(h.get("connects"), Some(1.0), "no reconnect");
+    assert!(h.get("capture_lost_chunks").unwrap_or(0.0) > 0.0);
+    assert!(
+        h.last_error_text().contains("--capture /dev/full"),
+        "{}",
+        h.last_error_text()
+    );
+    driver.signal(libc::SIGTERM);
+    assert!(
+        driver
+            .wait_exit(PATIENCE)
+            .expect("exits on SIGTERM")
+            .success()
+    );
+    sensor.unplug();
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -5,9 +5,9 @@
 use crate::janitor::Janitor;
 use anyhow::Context;
 use clap::Parser;
-use std::io::Write;
 use std::path::PathBuf;
 use std::time::Duration;
+use trolley_bus::diagnostic::DiagnosticFile;
 use trolley_bus::health::{HealthReporter, RateMeter};
 use trolley_bus::process::{self, Shutdown, SystemdNotify, usage};
 use trolley_bus::timer::GridTimer;
@@ -42,26 +42,26 @@ struct Args {
     record: Option<PathBuf>,
 }
 
-/// Where the record goes (nothing without `--record`).
-struct Recorder(Option<std::io::BufWriter<std::fs::File>>);
+/// Where the record goes (nothing without `--record`): a diagnostic file, which stops on a
+/// write failure (a full disk) and never stops the estimator.
+struct Recorder(DiagnosticFile);
+
+/// The record's health metric: events lost after a write failure.
+const RECORD_LOST: &str = "record_lost_events";
 
 impl Recorder {
     fn create(path: &std::path::Path) -> std::io::Result<Self> {
-        let mut w = std::io::BufWriter::new(std::fs::File::create(path)?);
-        writeln!(w, "{RECORD_MAGIC}")?;
-        Ok(Recorder(Some(w)))
+        let mut f = DiagnosticFile::create("--record", path, RECORD_LOST)?;
+        f.line(|| RECORD_MAGIC.to_string());
+        Ok(Recorder(f))
     }
 
     fn event(&mut self, ev: impl FnOnce() -> Event) {
-        if let Some(w) = self.0.as_mut() {
-            let _ = writeln!(w, "{}", ev().to_line());
-        }
+        self.0.line(|| ev().to_line());
     }
 
     fn flush(&mut self) {
-        if let Some(w) = self.0.as_mut() {
-            let _ = w.flush();
-        }
+        self.0.flush();
     }
 }
 
@@ -99,7 +99,7 @@ fn start(args: &Args) -> anyhow::Result<()> {
         Some(path) => Recorder::create(path)
             .with_context(|| format!("--record {}", path.display()))
             .map_err(usage)?,
-        None => Recorder(None),
+        None => Recorder(DiagnosticFile::default()),
     };
     run(&cfg, recorder)
 }
@@ -214,6 +214,8 @@ impl Traces {
 fn run(cfg: &TrolleyConfig, rec: Recorder) -> anyhow::Result<()> {
     let shutdown = Shutdown::install().context("signal handlers")?;
     let bus = Bus::open("estimator", &cfg.bus.domain())?;
+    // One estimator per domain: a second is refused, naming the first.
+    let _instance = trolley_bus::instance::Instance::acquire(&cfg.bus.domain(), "estimator")?;
     let inputs = Inputs {
         imu: bus.subscriber(Topic::Imu)?,
         gnss: bus.subscriber(Topic::Gnss)?,
@@ -312,6 +314,9 @@ fn run(cfg: &TrolleyConfig, rec: Recorder) -> anyhow::Result<()> {
         }
         if health.due() {
             sink.rec.flush();
+            if let Some(e) = sink.rec.0.take_failure() {
+                health.error(e);
+            }
             let now = now_monotonic_ns();
             sd.status(&format!(
                 "mode {} | pose {:.0} Hz | imu {:.0}, gnss {:.0}, ins {:.0}, vehicle {:.0} Hz",
@@ -334,12 +339,13 @@ fn run(cfg: &TrolleyConfig, rec: Recorder) -> anyhow::Result<()> {
                 &mut pose_rate,
                 &missed,
                 &janitor,
+                &sink.rec.0,
                 lost,
             );
         }
         Flow::Continue
     })?;
-    sink.rec.flush();
+    sink.rec.0.finish();
     sink.trace.finish();
     sd.stopping();
     tracing::info!(stats = ?sink.est.stats(), "stopped");
@@ -354,6 +360,7 @@ fn publish_health(
     pose_rate: &mut RateMeter,
     missed: &PerSource<u64>,
     janitor: &Janitor,
+    record: &DiagnosticFile,
     lost: u64,
 ) {
     let now = now_monotonic_ns();
@@ -376,7 +383,6 @@ fn publish_health(
     let _ = health.publish(|h| {
         h.state = state as u32;
         h.set("mode", mode as u8 as f64);
-        h.set("dimensions", est.config().dimensions.number() as f64);
         h.set("pose_hz", pose_rate.rate_hz(now));
         for (src, [hz, age, late]) in PER_INPUT.iter() {
             h.set(hz, rates[src].rate_hz(now));
@@ -400,6 +406,9 @@ fn publish_health(
         h.set("dead_nodes", janitor.dead() as f64);
         h.set("cleanup_ms_max", janitor.slowest_ms());
         h.set("inputs_received", total(|i| i.received) as f64);
+        if let Some((k, v)) = record.metric() {
+            h.set(k, v);
+        }
         // The last metric: a full table (`MAX_METRICS`) would drop it silently.
         let room = h.set("lost_inputs", lost as f64);
         debug_assert!(room, "health metrics table full");

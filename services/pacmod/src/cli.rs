@@ -120,6 +120,8 @@ fn start(args: &Args) -> anyhow::Result<()> {
 fn run(cfg: &TrolleyConfig, spec: &SourceSpec) -> anyhow::Result<()> {
     let shutdown = Shutdown::install().context("signal handlers")?;
     let bus = Bus::open("pacmod", &cfg.bus.domain())?;
+    // One pacmod per domain: a second is refused, naming the first.
+    let _instance = trolley_bus::instance::Instance::acquire(&cfg.bus.domain(), "pacmod")?;
     let mut publisher = bus.publisher::<VehicleState>(Topic::Vehicle)?;
     let mut health = HealthReporter::new(&bus, ProcessName::Pacmod)?;
     let replay = matches!(spec, SourceSpec::Candump(_));

@@ -334,6 +334,9 @@ pub enum SourceSpec {
     Unix(PathBuf),
 }
 
+/// The longest unix socket path, bytes (`sun_path`, its NUL excluded).
+const MAX_SOCKET_PATH: usize = 107;
+
 impl SourceSpec {
     /// Parses `can0`, `candump:FILE`, `unix:PATH`.
     pub fn parse(s: &str) -> Result<Self, String> {
@@ -347,6 +350,11 @@ impl SourceSpec {
         if let Some(p) = s.strip_prefix("unix:") {
             return if p.is_empty() {
                 Err("unix: needs a socket path".into())
+            } else if p.len() > MAX_SOCKET_PATH {
+                Err(format!(
+                    "unix:{p}: {} bytes, over the {MAX_SOCKET_PATH} a unix socket path allows (choose a shorter path)",
+                    p.len()
+                ))
             } else {
                 Ok(SourceSpec::Unix(p.into()))
             };
@@ -379,6 +387,12 @@ mod tests {
             SourceSpec::Unix("/run/trolley/can.sock".into())
         );
         assert!(SourceSpec::parse("unix:").is_err());
+        let long = format!("unix:/tmp/{}", "s".repeat(110));
+        assert!(
+            SourceSpec::parse(&long)
+                .unwrap_err()
+                .contains("unix socket path")
+        );
         assert!(SourceSpec::parse("a/b").is_err());
     }
 

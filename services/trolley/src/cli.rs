@@ -130,7 +130,7 @@ pub fn main(argv: Vec<String>) -> i32 {
     // `trolley exec SERVICE ARGS…` hands the whole command line to the service (it parses its
     // own flags, logs and exit codes).
     if argv.get(1).map(String::as_str) == Some("exec") {
-        let rest = argv[3..].iter().cloned();
+        let rest = argv.iter().skip(3).cloned();
         let code = match argv.get(2).map(String::as_str) {
             Some(name @ "trolley-vn300") => {
                 trolley_vn300::cli::main(std::iter::once(name.to_string()).chain(rest))

@@ -70,10 +70,15 @@ pub struct Labels<'a> {
 
 type Res = Result<(), Box<dyn Error>>;
 
+/// The largest coordinate a figure's range takes in (m, s).
+const MAX_COORDINATE: f64 = 1e9;
+
 fn bounds(series: &[Series]) -> (f64, f64, f64, f64) {
     let (mut x0, mut x1, mut y0, mut y1) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
     for (x, y) in series.iter().flat_map(|s| s.points.iter()) {
-        if x.is_finite() && y.is_finite() {
+        // A point beyond any drive (a broken file's ±1.7e308) is not drawn: its span would
+        // overflow and the axis ticks never end.
+        if x.abs() <= MAX_COORDINATE && y.abs() <= MAX_COORDINATE {
             (x0, x1, y0, y1) = (x0.min(*x), x1.max(*x), y0.min(*y), y1.max(*y));
         }
     }

@@ -13,9 +13,43 @@ pub struct Pty {
     pub slave_path: PathBuf,
 }
 
+/// Why `link` cannot be made to point at a new pty's slave.
+#[derive(Debug)]
+pub enum LinkError {
+    /// Something that is not a symbolic link is there (a file, a directory): never replaced.
+    Occupied(PathBuf),
+    /// The pty or the link could not be made (a missing directory, no permission).
+    Io(PathBuf, std::io::Error),
+}
+
+impl std::fmt::Display for LinkError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            LinkError::Occupied(p) => write!(
+                f,
+                "{}: exists and is not a symbolic link (it would be replaced; name a new path)",
+                p.display()
+            ),
+            LinkError::Io(p, e) => write!(f, "{}: {e}", p.display()),
+        }
+    }
+}
+
+impl std::error::Error for LinkError {}
+
 impl Pty {
-    /// Opens a pty pair in raw mode and points `link` at its slave.
-    pub fn open(link: &Path) -> Pty {
+    /// Opens a pty pair in raw mode and points `link` at its slave; a symbolic link already
+    /// there (an earlier run's) is replaced, anything else is refused.
+    pub fn open(link: &Path) -> Result<Pty, LinkError> {
+        let io = |e: std::io::Error| LinkError::Io(link.to_path_buf(), e);
+        match std::fs::symlink_metadata(link) {
+            Ok(m) if !m.file_type().is_symlink() => {
+                return Err(LinkError::Occupied(link.to_path_buf()));
+            }
+            Ok(_) => std::fs::remove_file(link).map_err(io)?,
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+            Err(e) => return Err(io(e)),
+        }
         let (mut master, mut slave) = (-1, -1);
         let mut name = [0 as libc::c_char; 128];
         // SAFETY: openpty writes two fds and the slave name into the buffers we own.
@@ -28,7 +62,9 @@ impl Pty {
                 std::ptr::null(),
             )
         };
-        assert_eq!(rc, 0, "openpty: {}", std::io::Error::last_os_error());
+        if rc != 0 {
+            return Err(io(std::io::Error::last_os_error()));
+        }
         // openpty does not set close-on-exec: without it every child we spawn (the driver
         // under test!) inherits the master and the line never hangs up.
         for fd in [master, slave] {
@@ -45,8 +81,8 @@ impl Pty {
         // SAFETY: the name is NUL-terminated by openpty.
         let slave_path = PathBuf::from(
             unsafe { std::ffi::CStr::from_ptr(name.as_ptr()) }
-                .to_str()
-                .unwrap(),
+                .to_string_lossy()
+                .into_owned(),
         );
         // The driver opens the slave by path; our own slave fd is closed so that closing the
         // master really hangs the line up.
@@ -54,9 +90,34 @@ impl Pty {
         drop(unsafe { OwnedFd::from_raw_fd(slave) });
         // SAFETY: `master` is an open descriptor that nothing else owns.
         let master = unsafe { File::from_raw_fd(master) };
+        std::os::unix::fs::symlink(&slave_path, link).map_err(io)?;
+        Ok(Pty { master, slave_path })
+    }
+}
+
+impl Pty {
+    /// Makes writes to the master return at once: with nobody reading the slave, what does
+    /// not fit is dropped (as a serial port with no listener drops it) instead of blocking
+    /// the writer — and with it the signal that should stop it.
+    pub fn dropping_unread(&self) -> std::io::Result<()> {
+        use std::os::fd::AsRawFd;
+        let fd = self.master.as_raw_fd();
+        // SAFETY: fcntl on a descriptor we own.
+        let rc = unsafe {
+            let flags = libc::fcntl(fd, libc::F_GETFL);
+            libc::fcntl(fd, libc::F_SETFL, flags | libc::O_NONBLOCK)
+        };
+        if rc < 0 {
+            return Err(std::io::Error::last_os_error());
+        }
+        Ok(())
+    }
+}
+
+/// Removes `link` if it is still the symbolic link to `slave` (never a file that replaced it).
+pub fn remove_link(link: &Path, slave: &Path) {
+    if std::fs::read_link(link).is_ok_and(|t| t == slave) {
         let _ = std::fs::remove_file(link);
-        std::os::unix::fs::symlink(&slave_path, link).unwrap();
-        Pty { master, slave_path }
     }
 }
 

@@ -11,28 +11,68 @@ use trolley_msgs::Health;
 /// A (t, east, north) track.
 type Track = Vec<(f64, f64, f64)>;
 
-fn read_csv(path: &Path) -> anyhow::Result<(Vec<String>, Vec<Vec<String>>)> {
-    let text = std::fs::read_to_string(path).with_context(|| format!("{}", path.display()))?;
-    let mut lines = text.lines();
-    let head = lines
-        .next()
-        .ok_or_else(|| anyhow::anyhow!("{}: empty", path.display()))?
-        .split(',')
-        .map(str::to_string)
-        .collect();
-    Ok((
-        head,
-        lines
-            .map(|l| l.split(',').map(str::to_string).collect())
-            .collect(),
-    ))
+/// Longest line read, bytes (a longer one is skipped: no CSV of ours has one).
+const MAX_LINE: usize = 64 * 1024;
+
+/// Reads the CSV at `path` line by line, never whole: `row` gets the header and each row's
+/// fields (so a poses file costs its parsed values, not its text). A line longer than
+/// [`MAX_LINE`] is skipped.
+fn each_row(path: &Path, mut row: impl FnMut(&[String], &[&str])) -> anyhow::Result<()> {
+    use std::io::{BufRead, Read};
+    let what = || path.display().to_string();
+    let mut r = std::io::BufReader::new(std::fs::File::open(path).with_context(what)?);
+    let mut head: Option<Vec<String>> = None;
+    let mut buf = Vec::new();
+    loop {
+        buf.clear();
+        let n = r
+            .by_ref()
+            .take(MAX_LINE as u64 + 1)
+            .read_until(b'\n', &mut buf)
+            .with_context(what)?;
+        if n == 0 {
+            break;
+        }
+        if buf.len() > MAX_LINE && buf.last() != Some(&b'\n') {
+            // Skip the rest of the long line.
+            loop {
+                let (skip, done) = {
+                    let avail = r.fill_buf().with_context(what)?;
+                    match avail.iter().position(|&b| b == b'\n') {
+                        Some(i) => (i + 1, true),
+                        None => (avail.len(), avail.is_empty()),
+                    }
+                };
+                r.consume(skip);
+                if done {
+                    break;
+                }
+            }
+            continue;
+        }
+        let line = String::from_utf8_lossy(&buf);
+        let line = line.trim_end_matches(['\n', '\r']);
+        match &head {
+            None => head = Some(line.split(',').map(str::to_string).collect()),
+            Some(h) => row(h, &line.split(',').collect::<Vec<_>>()),
+        }
+    }
+    if head.is_none() {
+        anyhow::bail!("{}: empty", path.display());
+    }
+    Ok(())
+}
+
+/// The columns `names` of a header (`usize::MAX` for one it lacks).
+fn cols<const K: usize>(head: &[String], names: [&str; K]) -> [usize; K] {
+    names.map(|n| col(head, n))
 }
 
 fn col(head: &[String], name: &str) -> usize {
     head.iter().position(|h| h == name).unwrap_or(usize::MAX)
 }
 
-fn num(row: &[String], i: usize) -> f64 {
+fn num(row: &[&str], i: usize) -> f64 {
     row.get(i).and_then(|v| v.parse().ok()).unwrap_or(f64::NAN)
 }
 
@@ -54,22 +94,17 @@ fn truth_at(truth: &[TruthRow], t: f64) -> Option<(f64, f64)> {
 }
 
 fn load_truth(path: &Path) -> anyhow::Result<Vec<TruthRow>> {
-    let (h, rows) = read_csv(path)?;
-    let (t, e, n, sp) = (
-        col(&h, "t"),
-        col(&h, "east"),
-        col(&h, "north"),
-        col(&h, "speed"),
-    );
-    Ok(rows
-        .iter()
-        .map(|r| TruthRow {
+    let mut rows = Vec::new();
+    each_row(path, |h, r| {
+        let [t, e, n, sp] = cols(h, ["t", "east", "north", "speed"]);
+        rows.push(TruthRow {
             t: num(r, t),
             e: num(r, e),
             n: num(r, n),
             speed: num(r, sp),
-        })
-        .collect())
+        });
+    })?;
+    Ok(rows)
 }
 
 /// Horizontal error (RMS, max; m) of a `poses.csv` against a `truth.csv` (same time base and
@@ -86,19 +121,32 @@ pub fn horizontal_error(poses_csv: &Path, truth_csv: &Path) -> anyhow::Result<(f
 }
 
 fn poses(path: &Path) -> anyhow::Result<Track> {
-    let (h, rows) = read_csv(path)?;
-    let (t, e, n, m) = (
-        col(&h, "t"),
-        col(&h, "east"),
-        col(&h, "north"),
-        col(&h, "mode"),
-    );
-    Ok(rows
-        .iter()
-        .filter(|r| r.get(m).is_some_and(|m| m != "initializing"))
-        .map(|r| (num(r, t), num(r, e), num(r, n)))
-        .filter(|x| x.0.is_finite())
-        .collect())
+    let mut track = Track::new();
+    each_row(path, |h, r| {
+        let [t, e, n, m] = cols(h, ["t", "east", "north", "mode"]);
+        if r.get(m).is_some_and(|m| *m != "initializing") {
+            let p = (num(r, t), num(r, e), num(r, n));
+            if p.0.is_finite() {
+                track.push(p);
+            }
+        }
+    })?;
+    Ok(track)
+}
+
+/// The sensors' tracks of a `sensors.csv`: per source (`gnss`, `ins`), (t, east, north, error).
+fn sensor_tracks(path: &Path) -> anyhow::Result<[Vec<[f64; 4]>; 2]> {
+    let mut out = [Vec::new(), Vec::new()];
+    each_row(path, |h, r| {
+        let [t, src, e, n, err] = cols(h, ["t", "source", "east", "north", "error"]);
+        let k = match r.get(src) {
+            Some(&"gnss") => 0,
+            Some(&"ins") => 1,
+            _ => return,
+        };
+        out[k].push([num(r, t), num(r, e), num(r, n), num(r, err)]);
+    })?;
+    Ok(out)
 }
 
 fn stats(errors: &[f64]) -> (f64, f64) {
@@ -175,28 +223,16 @@ pub fn report(out: &Path, seconds: f64, est_health: Option<&Health>) -> anyhow::
     let t_start = truth.first().map_or(0.0, |r| r.t) + 3.0;
     let rests = rests(&truth, t_start);
 
-    let (sh, srows) = read_csv(&out.join("sensors.csv"))?;
-    let (st, ssrc, se, sn, serr) = (
-        col(&sh, "t"),
-        col(&sh, "source"),
-        col(&sh, "east"),
-        col(&sh, "north"),
-        col(&sh, "error"),
-    );
-    let sensor = |name: &str| -> (Vec<(f64, f64)>, Track) {
-        let sel: Vec<&Vec<String>> = srows
-            .iter()
-            .filter(|r| r.get(ssrc).is_some_and(|s| s == name) && num(r, st) >= t_start)
-            .collect();
+    let [gnss_rows, ins_rows] = sensor_tracks(&out.join("sensors.csv"))?;
+    let sensor = |rows: &[[f64; 4]]| -> (Vec<(f64, f64)>, Track) {
+        let sel = rows.iter().filter(|r| r[0] >= t_start);
         (
-            sel.iter().map(|r| (num(r, st), num(r, serr))).collect(),
-            sel.iter()
-                .map(|r| (num(r, st), num(r, se), num(r, sn)))
-                .collect(),
+            sel.clone().map(|r| (r[0], r[3])).collect(),
+            sel.map(|r| (r[0], r[1], r[2])).collect(),
         )
     };
-    let (gnss_err_t, gnss_track) = sensor("gnss");
-    let (ins_err_t, ins_track) = sensor("ins");
+    let (gnss_err_t, gnss_track) = sensor(&gnss_rows);
+    let (ins_err_t, ins_track) = sensor(&ins_rows);
     let values = |v: &[(f64, f64)]| -> Vec<f64> { v.iter().map(|p| p.1).collect() };
     let (gnss_err, ins_err) = (values(&gnss_err_t), values(&ins_err_t));
     let fused = poses(&out.join("poses.csv"))?;
@@ -379,31 +415,25 @@ pub fn plot_files(
     sensors_csv: Option<&Path>,
     out: &Path,
 ) -> anyhow::Result<()> {
-    let fused = poses(poses_csv)?;
+    let inputs: Vec<&Path> = [Some(poses_csv), truth_csv, sensors_csv]
+        .into_iter()
+        .flatten()
+        .collect();
+    let (guard, file) = crate::outputs::OutFile::create("--out", out, &inputs)?;
+    drop(file);
+    let fused = poses(poses_csv).context("--poses")?;
     if fused.is_empty() {
         anyhow::bail!("--poses {}: no poses", poses_csv.display());
     }
     let truth = match truth_csv {
-        Some(p) => load_truth(p)?,
+        Some(p) => load_truth(p).context("--truth")?,
         None => Vec::new(),
     };
     let (mut gnss, mut ins) = (Track::new(), Track::new());
     if let Some(p) = sensors_csv {
-        let (h, rows) = read_csv(p)?;
-        let (t, src, e, n) = (
-            col(&h, "t"),
-            col(&h, "source"),
-            col(&h, "east"),
-            col(&h, "north"),
-        );
-        for r in &rows {
-            let point = (num(r, t), num(r, e), num(r, n));
-            match r.get(src).map(String::as_str) {
-                Some("gnss") => gnss.push(point),
-                Some("ins") => ins.push(point),
-                _ => {}
-            }
-        }
+        let [g, i] = sensor_tracks(p).context("--sensors")?;
+        gnss = g.iter().map(|r| (r[0], r[1], r[2])).collect();
+        ins = i.iter().map(|r| (r[0], r[1], r[2])).collect();
     }
     let t0 = fused.first().map_or(0.0, |p| p.0);
     let err: Vec<(f64, f64)> = fused
@@ -411,6 +441,8 @@ pub fn plot_files(
         .filter_map(|p| truth_at(&truth, p.0).map(|(e, n)| (p.0 - t0, (p.1 - e).hypot(p.2 - n))))
         .collect();
     let errors = [Series::line("fused", colors::FUSED, 2, err)];
-    figures::trajectory(out, &map_series(&truth, &gnss, &ins, &fused), &errors)
-        .map_err(|e| anyhow::anyhow!("--out {}: {e}", out.display()))
+    let map = map_series(&truth, &gnss, &ins, &fused);
+    figures::trajectory(guard.writing_path(), &map, &errors)
+        .map_err(|e| anyhow::anyhow!("--out {}: {e}", out.display()))?;
+    guard.commit(None)
 }

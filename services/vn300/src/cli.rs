@@ -5,10 +5,9 @@ use crate::configure::{Dialogue, configure_sensor};
 use crate::link::{Link, SerialLink};
 use anyhow::Context;
 use clap::Parser;
-use std::fs::File;
-use std::io::{BufWriter, Write};
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
+use trolley_bus::diagnostic::DiagnosticFile;
 use trolley_bus::health::{HealthReporter, RateMeter};
 use trolley_bus::process::{self, Shutdown, SystemdNotify, usage};
 use trolley_bus::trace::StageTrace;
@@ -158,20 +157,27 @@ impl Outputs {
     }
 }
 
-/// A link that writes every chunk it reads into the capture file.
+/// A link that writes every chunk it reads into the capture (which never fails the read).
 struct Capturing<L: Link> {
     inner: L,
-    capture: Option<BufWriter<File>>,
+    capture: Capture,
 }
+
+/// The capture, shared by the loop and the link that feeds it.
+type Capture = std::rc::Rc<std::cell::RefCell<DiagnosticFile>>;
+
+/// The capture's health metric: chunks lost after a write failure.
+const CAPTURE_LOST: &str = "capture_lost_chunks";
 
 impl<L: Link> Link for Capturing<L> {
     fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
         let n = self.inner.read(buf)?;
-        if n > 0
-            && let Some(c) = &mut self.capture
-        {
+        if n > 0 {
             let t = Micros::from_nanos(now_realtime_ns() as i128);
-            writeln!(c, "{}", serial::format_line(t, "vn300", &buf[..n]))?;
+            let chunk = &buf[..n];
+            self.capture
+                .borrow_mut()
+                .line(|| serial::format_line(t, "vn300", chunk));
         }
         Ok(n)
     }
@@ -198,19 +204,19 @@ pub fn main(args: impl IntoIterator<Item = String>) -> i32 {
 fn start(args: &Args) -> anyhow::Result<()> {
     let cfg = load(args)?;
     let capture = match &args.capture {
-        Some(path) => Some(BufWriter::new(
-            File::create(path)
-                .with_context(|| format!("--capture {}", path.display()))
-                .map_err(usage)?,
-        )),
-        None => None,
+        Some(path) => DiagnosticFile::create("--capture", path, CAPTURE_LOST)
+            .with_context(|| format!("--capture {}", path.display()))
+            .map_err(usage)?,
+        None => DiagnosticFile::default(),
     };
-    run(&cfg, capture)
+    run(&cfg, std::rc::Rc::new(std::cell::RefCell::new(capture)))
 }
 
-fn run(cfg: &TrolleyConfig, mut capture: Option<BufWriter<File>>) -> anyhow::Result<()> {
+fn run(cfg: &TrolleyConfig, capture: Capture) -> anyhow::Result<()> {
     let shutdown = Shutdown::install().context("signal handlers")?;
     let bus = Bus::open("vn300", &cfg.bus.domain())?;
+    // One vn300 per domain: a second is refused, naming the first.
+    let _instance = trolley_bus::instance::Instance::acquire(&cfg.bus.domain(), "vn300")?;
     let mut out = Outputs {
         imu: bus.publisher(Topic::Imu)?,
         gnss: bus.publisher(Topic::Gnss)?,
@@ -253,7 +259,7 @@ fn run(cfg: &TrolleyConfig, mut capture: Option<BufWriter<File>>) -> anyhow::Res
                     reconnects += 1;
                     let mut l = Capturing {
                         inner: l,
-                        capture: capture.take(),
+                        capture: capture.clone(),
                     };
                     if cfg.sensor.configure {
                         let mut d = Dialogue::new(
@@ -277,6 +283,7 @@ fn run(cfg: &TrolleyConfig, mut capture: Option<BufWriter<File>>) -> anyhow::Res
                         &mut health,
                         &mut out,
                         &framer,
+                        &capture.borrow(),
                         true,
                         reconnects,
                         cfg.health.silence_timeout_s,
@@ -303,14 +310,14 @@ fn run(cfg: &TrolleyConfig, mut capture: Option<BufWriter<File>>) -> anyhow::Res
                 Err(e) => {
                     tracing::warn!(port = %cfg.serial.port, error = %e, "serial port lost; reconnecting");
                     health.error(format!("read {}: {e}", cfg.serial.port));
-                    let mut lost = link.take().expect("link present");
-                    capture = lost.capture.take();
+                    link = None;
                     framer.flush(|f| out.on_frame(f, host_now()));
                     next_attempt = Instant::now() + backoff_min;
                     publish_health(
                         &mut health,
                         &mut out,
                         &framer,
+                        &capture.borrow(),
                         false,
                         reconnects,
                         cfg.health.silence_timeout_s,
@@ -334,30 +341,22 @@ fn run(cfg: &TrolleyConfig, mut capture: Option<BufWriter<File>>) -> anyhow::Res
                 r.gnss2.rate_hz(now),
                 framer.stats().crc_failures
             ));
-            if let Some(c) = link
-                .as_mut()
-                .and_then(|l| l.capture.as_mut())
-                .or(capture.as_mut())
-            {
-                let _ = c.flush();
+            capture.borrow_mut().flush();
+            if let Some(e) = capture.borrow_mut().take_failure() {
+                health.error(e);
             }
             publish_health(
                 &mut health,
                 &mut out,
                 &framer,
+                &capture.borrow(),
                 connected,
                 reconnects,
                 cfg.health.silence_timeout_s,
             );
         }
     }
-    if let Some(c) = link
-        .as_mut()
-        .and_then(|l| l.capture.as_mut())
-        .or(capture.as_mut())
-    {
-        c.flush().context("--capture")?;
-    }
+    capture.borrow_mut().finish();
     if let Err(e) = out.imu_trace.finish() {
         tracing::warn!(error = %e, "stage trace not written");
     }
@@ -377,6 +376,7 @@ fn publish_health(
     health: &mut HealthReporter,
     out: &mut Outputs,
     framer: &Framer,
+    capture: &DiagnosticFile,
     connected: bool,
     reconnects: u64,
     silence_s: f64,
@@ -425,7 +425,7 @@ fn publish_health(
     let offset = out.clock.offset_ns();
     let _ = health.publish(|h| {
         h.state = state as u32;
-        for (k, v) in metrics {
+        for (k, v) in metrics.into_iter().chain(capture.metric()) {
             h.set(k, v);
         }
         if let Some(o) = offset {

@@ -121,12 +121,22 @@ impl BusConfig {
             .flatten()
     }
 
+    /// Checks the prefix, the root and the namespace before iceoryx2 sees them: `Err((what,
+    /// why))` says which and what to change.
+    pub fn check(&self) -> Result<(), (&'static str, String)> {
+        check_prefix(&self.prefix).map_err(|why| ("bus prefix", why))?;
+        check_root(&self.root_path(), &self.prefix).map_err(|why| ("bus root", why))?;
+        if let Some(ns) = &self.namespace {
+            check_namespace(ns).map_err(|why| ("bus namespace", why))?;
+        }
+        Ok(())
+    }
+
     /// The iceoryx2 configuration of this domain (built-in defaults plus prefix and root; no
     /// config file is read, so the working directory never changes behaviour).
     pub fn iceoryx2(&self) -> Result<Config, BusError> {
-        if let Some(ns) = &self.namespace {
-            check_namespace(ns).map_err(|why| BusError::refused("bus namespace", why))?;
-        }
+        self.check()
+            .map_err(|(what, why)| BusError::refused(what, why))?;
         let mut c = Config::default();
         // Dead nodes are not removed on the way to a new node or service: iceoryx2 does it by
         // default when a node is created and when a service is opened (blocking, in 25 ms
@@ -214,6 +224,15 @@ impl BusConfig {
                     ));
                 }
                 let mode = m.permissions().mode() & 0o7777;
+                // SAFETY: access(2) with a NUL-terminated path; only checks.
+                let writable = std::ffi::CString::new(dir).is_ok_and(
+                    |c| unsafe { libc::access(c.as_ptr(), libc::W_OK | libc::X_OK) } == 0,
+                );
+                if !writable {
+                    return Err(refuse(format!(
+                        "mode {mode:o}: this process cannot create files in it (read-only: chmod u+wx, or set another root)"
+                    )));
+                }
                 if mode & 0o022 != 0 {
                     return Err(refuse(format!(
                         "mode {mode:o} lets group or others write it: chmod go-w, or set another root"
@@ -250,6 +269,56 @@ impl BusConfig {
         out.sort();
         out
     }
+}
+
+/// The longest bus prefix, characters.
+pub const MAX_PREFIX: usize = 48;
+/// The longest unix socket path, bytes (`sun_path`, its NUL excluded).
+const MAX_SOCKET_PATH: usize = 107;
+/// What iceoryx2 adds to the root and the prefix for an event socket: up to 39 digits and
+/// `.event`.
+const SOCKET_NAME_TAIL: usize = 45;
+
+/// Checks a bus prefix: 1 to [`MAX_PREFIX`] ASCII letters, digits, `_`, `-` or `.` (it
+/// begins every file name of the domain; iceoryx2 fails deep inside on longer ones).
+pub fn check_prefix(prefix: &str) -> Result<(), String> {
+    let ok = !prefix.is_empty()
+        && prefix.len() <= MAX_PREFIX
+        && prefix
+            .bytes()
+            .all(|b| b.is_ascii_alphanumeric() || matches!(b, b'_' | b'-' | b'.'));
+    if ok {
+        Ok(())
+    } else {
+        Err(format!(
+            "{prefix:?} is not a bus prefix: 1 to {MAX_PREFIX} ASCII letters, digits, '_', '-' or '.'"
+        ))
+    }
+}
+
+/// Checks a bus root with `prefix`: absolute (a relative root would make the domain depend on
+/// the working directory), ASCII without control characters, and short enough that the
+/// domain's event sockets fit a unix socket path (108 bytes).
+pub fn check_root(root: &str, prefix: &str) -> Result<(), String> {
+    if !root.starts_with('/') {
+        return Err(format!(
+            "{root:?} is not an absolute path (the domain would depend on the working directory)"
+        ));
+    }
+    if !root.bytes().all(|b| b.is_ascii_graphic()) {
+        return Err(format!(
+            "{root:?}: only printable ASCII without spaces is accepted"
+        ));
+    }
+    let dir = root.len() + usize::from(!root.ends_with('/'));
+    let longest = dir + prefix.len() + SOCKET_NAME_TAIL;
+    if longest > MAX_SOCKET_PATH {
+        return Err(format!(
+            "{root:?} is too long: with the prefix {prefix:?} an event socket's path would be {longest} bytes, over the {MAX_SOCKET_PATH} a unix socket allows (keep root and prefix within {} bytes together)",
+            MAX_SOCKET_PATH - SOCKET_NAME_TAIL
+        ));
+    }
+    Ok(())
 }
 
 /// Checks a vehicle namespace: 1 to 32 ASCII letters, digits, `_` or `-` (one segment of a
@@ -350,7 +419,28 @@ mod tests {
             ..BusConfig::default()
         };
         let e = cfg.iceoryx2().unwrap_err();
-        assert!(e.context.contains("has/slash"), "{e}");
+        assert!(
+            e.to_string().contains("has/slash") && e.context == "bus prefix",
+            "{e}"
+        );
+        // Long, non-ASCII, relative, or too long for a socket with the prefix: refused before
+        // iceoryx2 sees them.
+        assert!(check_prefix(&"p".repeat(MAX_PREFIX)).is_ok());
+        assert!(check_prefix(&"p".repeat(MAX_PREFIX + 1)).is_err());
+        assert!(check_prefix("ü_").is_err() && check_prefix("").is_err());
+        assert!(
+            check_root("rel/", "trolley_")
+                .unwrap_err()
+                .contains("absolute")
+        );
+        let root = format!("/{}/", "r".repeat(107 - 45 - 8 - 2));
+        assert!(check_root(&root, "trolley_").is_ok(), "{root}");
+        let longer = format!("/{}/", "r".repeat(107 - 45 - 8 - 1));
+        assert!(
+            check_root(&longer, "trolley_")
+                .unwrap_err()
+                .contains("unix socket")
+        );
     }
 
     #[test]

@@ -10,11 +10,15 @@
 //! * [`BusConfig`]: the iceoryx2 domain (prefix, root path, vehicle namespace), with per-test
 //!   isolation;
 //! * [`trace`]: per-sample stage instants for the bench's latency breakdown;
-//! * [`link`]: what iceoryx2's Zenoh link needs to carry a domain's topics to other hosts.
+//! * [`link`]: what iceoryx2's Zenoh link needs to carry a domain's topics to other hosts;
+//! * [`instance`]: one process of each kind per domain;
+//! * [`diagnostic`]: a service's diagnostic file (capture, record) that stops, never the service.
 
 mod config;
+pub mod diagnostic;
 mod error;
 pub mod health;
+pub mod instance;
 pub mod link;
 mod node;
 pub mod process;

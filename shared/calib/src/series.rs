@@ -60,6 +60,13 @@ pub struct Series {
     pub vehicle: Vec<(f64, f64, f64)>,
     /// GNSS fixes of receiver A.
     pub gnss: Vec<GnssRow>,
+    /// Messages left out because a value they carry is NaN or infinite.
+    pub non_finite: usize,
+}
+
+/// Every value finite.
+fn finite(v: &[f64]) -> bool {
+    v.iter().all(|x| x.is_finite())
 }
 
 impl Series {
@@ -81,6 +88,20 @@ impl Series {
             _ => None,
         });
         for i in inputs {
+            let ok = match i {
+                Input::Imu(m) => finite(&m.accel) && finite(&m.gyro),
+                Input::Ins(m) => {
+                    finite(&m.velocity_enu)
+                        && finite(&m.ypr)
+                        && finite(&[m.lat_deg, m.lon_deg, m.alt_m])
+                }
+                Input::Gnss(m) => finite(&m.velocity_enu),
+                Input::Vehicle(m) => finite(&[m.speed_mps, m.steering_wheel_manual_rad]),
+            };
+            if !ok {
+                s.non_finite += 1;
+                continue;
+            }
             match i {
                 Input::Imu(m)
                     if m.header.valid & (imu_valid::ACCEL | imu_valid::GYRO)
@@ -193,6 +214,7 @@ impl Series {
             ins,
             vehicle: self.vehicle.clone(),
             gnss: self.gnss.clone(),
+            non_finite: self.non_finite,
         }
     }
 

@@ -27,7 +27,7 @@ mod load;
 mod sections;
 
 pub use error::ConfigError;
-pub use load::{load, parse};
+pub use load::{MAX_TEXT_BYTES, load, parse, read_bounded};
 pub use sections::{
     BAUD_RATES, CanSection, FoxgloveSection, HealthSection, LinkSection, OutputSection,
     OutputTiming, PacmodSection, ProcessSection, ProtocolSetting, SensorSection, SerialSection,
@@ -119,6 +119,7 @@ impl TrolleyConfig {
     /// sub-tables is read and logged as a warning naming the key that replaces it.
     pub fn load(path: Option<&std::path::Path>) -> Result<Self, ConfigError> {
         let cfg: TrolleyConfig = load(path)?;
+        cfg.validate_bus()?;
         for r in cfg.renamed() {
             tracing::warn!(
                 "{}: {} is now {} (the flat key still works)",
@@ -128,6 +129,24 @@ impl TrolleyConfig {
             );
         }
         Ok(cfg)
+    }
+
+    /// Checks the bus domain every process joins (`[bus]`, with `TROLLEY_BUS_PREFIX` and
+    /// `TROLLEY_BUS_ROOT` over it): the error names the key and the variable.
+    pub fn validate_bus(&self) -> Result<(), ConfigError> {
+        self.bus.domain().check().map_err(|(what, why)| {
+            let (key, var) = match what {
+                "bus prefix" => ("bus.prefix", trolley_bus::ENV_PREFIX),
+                "bus root" => ("bus.root", trolley_bus::ENV_ROOT),
+                _ => ("bus.namespace", ""),
+            };
+            let via = if var.is_empty() {
+                String::new()
+            } else {
+                format!(" (or {var})")
+            };
+            ConfigError::invalid(key, format!("{key}{via}: {why}"))
+        })
     }
 
     /// The flat `[estimator]` keys of before the sub-tables that the file used.

@@ -11,11 +11,38 @@ pub fn load<T: serde::de::DeserializeOwned + Default>(
     let Some(path) = path else {
         return Ok(T::default());
     };
-    let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+    let text = read_bounded(path, MAX_TEXT_BYTES).map_err(|source| ConfigError::Read {
         path: path.to_path_buf(),
         source,
     })?;
     parse(&text).map_err(|e| e.in_file(path))
+}
+
+/// The most a configuration or scenario file may hold, bytes (ours are a few KiB).
+pub const MAX_TEXT_BYTES: u64 = 4 << 20;
+
+/// The text of the file at `path`, read once (a FIFO or a process substitution too) and at
+/// most `limit` bytes: a larger file (`/dev/zero`, a capture given by mistake) or one that is
+/// not UTF-8 is an error that says so, before it fills the memory.
+pub fn read_bounded(path: &Path, limit: u64) -> std::io::Result<String> {
+    use std::io::Read;
+    let f = std::fs::File::open(path)?;
+    if f.metadata()?.is_dir() {
+        return Err(std::io::Error::other("a directory, not a file"));
+    }
+    let mut bytes = Vec::new();
+    f.take(limit + 1).read_to_end(&mut bytes)?;
+    if bytes.len() as u64 > limit {
+        return Err(std::io::Error::new(
+            std::io::ErrorKind::FileTooLarge,
+            format!(
+                "larger than {} KiB: not a text file of settings",
+                limit >> 10
+            ),
+        ));
+    }
+    String::from_utf8(bytes)
+        .map_err(|_| std::io::Error::new(std::io::ErrorKind::InvalidData, "not UTF-8 text"))
 }
 
 /// Parses TOML text into `T`, with a one-line error naming the offending key

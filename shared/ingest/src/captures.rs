@@ -25,11 +25,19 @@ pub const CAPTURE_BURST_GAP_US: i64 = 5_000;
 /// with two neighbours that agree with each other.
 pub const OUTLIER_US: i64 = 10_000_000;
 
-/// Refuses time stamps far outside their neighbours' — a stamp of 0, hours ahead, or the integer
-/// limit amid a drive — while a real gap or a clock step (after which the stamps agree again)
-/// passes. Decides each item once it has seen the two after it: the item is an outlier when it
-/// is farther than [`OUTLIER_US`] from each of its neighbours (the last two accepted before it,
-/// the next two) while two of them agree with each other within that.
+/// The longest run of stamps far off that is refused as a burst of faults, items: after it, a
+/// stream that has not come back has stepped (a clock step, a gap) and is followed.
+pub const BURST_MAX: usize = 4096;
+
+/// Refuses time stamps far outside their stream's own — a stamp of 0, hours ahead, or the
+/// integer limit amid a drive, and a burst of them (two lines an hour ahead, a second of CAN
+/// frames a day late) — while a real gap or a clock step (after which the stamps agree again)
+/// passes. An item is refused when it is farther than [`OUTLIER_US`] from each of its
+/// neighbours (the last two accepted before it, the next two) while two of them agree; or when
+/// it is far from the last accepted stamp and, within the next [`BURST_MAX`] items, the stream
+/// comes back to agree with that stamp (everything far in between was a burst of faults).
+/// Decides each item once it has seen the two after it — and, for one far from the stream,
+/// once the stream came back or [`BURST_MAX`] items passed.
 #[derive(Debug)]
 pub struct TimeGuard<T> {
     pending: VecDeque<(i64, T)>,
@@ -55,13 +63,18 @@ impl<T> Default for TimeGuard<T> {
     }
 }
 
+/// Two stamps that disagree.
+fn far(a: i64, b: i64) -> bool {
+    a.abs_diff(b) > OUTLIER_US as u64
+}
+
 impl<T> TimeGuard<T> {
     /// Takes an item stamped `t_us`; returns the items decided by it (accepted: `Ok`, refused:
     /// `Err`), in order.
     pub fn push(&mut self, t_us: i64, item: T) -> impl Iterator<Item = Decided<T>> {
         self.pending.push_back((t_us, item));
         let mut out = Vec::new();
-        while self.pending.len() >= 3 {
+        while self.ready() {
             out.push(self.decide_front());
         }
         out.into_iter()
@@ -76,6 +89,30 @@ impl<T> TimeGuard<T> {
         out.into_iter()
     }
 
+    /// Whether the front item can be decided: two items after it, and for one far from the
+    /// stream, its return or [`BURST_MAX`] items.
+    fn ready(&self) -> bool {
+        let Some(&(t, _)) = self.pending.front() else {
+            return false;
+        };
+        self.pending.len() >= 3
+            && match self.last[0] {
+                Some(l) if far(t, l) => {
+                    self.pending.len() > BURST_MAX || self.returns_to(l).is_some()
+                }
+                _ => true,
+            }
+    }
+
+    /// The first pending item after the front that agrees with `stamp`.
+    fn returns_to(&self, stamp: i64) -> Option<usize> {
+        self.pending
+            .iter()
+            .skip(1)
+            .take(BURST_MAX)
+            .position(|p| !far(p.0, stamp))
+    }
+
     fn decide_front(&mut self) -> Decided<T> {
         let t = self.pending[0].0;
         let witnesses: Vec<i64> = self
@@ -84,15 +121,16 @@ impl<T> TimeGuard<T> {
             .flatten()
             .chain(self.pending.iter().skip(1).take(2).map(|p| p.0))
             .collect();
-        let far = |a: i64, b: i64| a.abs_diff(b) > OUTLIER_US as u64;
         // Far from every neighbour, while two of them agree with each other.
         let agreeing = witnesses
             .iter()
             .enumerate()
             .any(|(i, &a)| witnesses[i + 1..].iter().any(|&b| !far(a, b)));
-        let outlier = agreeing && witnesses.iter().all(|&w| far(t, w));
+        let isolated = agreeing && witnesses.iter().all(|&w| far(t, w));
+        // Far from the stream, which comes back: a burst.
+        let burst = self.last[0].is_some_and(|l| far(t, l) && self.returns_to(l).is_some());
         let item = self.pending.pop_front().expect("an item to decide");
-        if outlier {
+        if isolated || burst {
             self.refused += 1;
             Err(item)
         } else {
@@ -562,6 +600,39 @@ mod tests {
         assert_eq!(guard(&gap), ((0..10).collect(), 0));
         // Too little evidence to call either wrong: two lines, an hour apart.
         assert_eq!(guard(&[base, base + 3_600 * s]).1, 0);
+    }
+
+    #[test]
+    fn a_burst_of_far_stamps_is_refused_and_the_rest_of_the_drive_kept() {
+        let s = 1_000_000i64;
+        let base = 1_700_000_000 * s;
+        let drive: Vec<i64> = (0..2000).map(|k| base + k * 10_000).collect();
+        // Two lines an hour ahead; a second of lines a day late; 1970 amid the drive.
+        for (from, n, off) in [
+            (500, 2, 3_600 * s),
+            (700, 100, 86_400 * s),
+            (1000, 50, -base),
+        ] {
+            let mut st = drive.clone();
+            for t in &mut st[from..from + n] {
+                *t += off;
+            }
+            let (kept, refused) = guard(&st);
+            assert_eq!(refused, n as u64, "{from} {n}");
+            assert_eq!(kept.len(), 2000 - n);
+            assert!(kept.iter().all(|k| !(from..from + n).contains(k)));
+        }
+        // A stream that steps and stays (a clock step): followed, every stamp kept.
+        let mut step = drive.clone();
+        for t in step.iter_mut().skip(1000) {
+            *t += 3_600 * s;
+        }
+        assert_eq!(guard(&step).1, 0);
+        // A step longer than a burst can be: followed too, even if the old time comes back.
+        let mut long: Vec<i64> = drive.clone();
+        long.extend((0..BURST_MAX as i64 + 10).map(|k| base + 3_600 * s + k * 10_000));
+        long.push(base + 20 * s);
+        assert_eq!(guard(&long).1, 1, "only the stray stamp at the end");
     }
 
     #[test]

@@ -4,6 +4,7 @@ use serde::Deserialize;
 
 /// One segment of a drive.
 #[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Segment {
     /// Duration, s.
     pub seconds: f64,
@@ -18,6 +19,7 @@ pub struct Segment {
 
 /// A drive: segments in order, repeated when `looped`.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Scenario {
     /// Name.
     pub name: String,

@@ -8,9 +8,8 @@
 //! domain: the single-hop iceoryx2 event latency, the floor (the pipeline has two hops: driver →
 //! estimator → consumer). CPU time and peak RSS per process come from `/proc`.
 
-use crate::cmd::demo::{
-    Proc, RunDir, estimator_toml_for_sim, spawn, spawn_pacmod, spawn_with_env, stop,
-};
+use crate::children::{Proc, RunDir, spawn, spawn_with_env, stop};
+use crate::cmd::demo::{estimator_toml_for_sim, spawn_pacmod};
 use crate::pty::Pty;
 use std::io::Write;
 use std::os::unix::net::UnixDatagram;
@@ -146,6 +145,7 @@ impl ExternalConsumer {
             .stdout(std::process::Stdio::piped())
             .stderr(std::process::Stdio::null());
         domain.apply_to(&mut cmd);
+        crate::children::dies_with_parent(&mut cmd, libc::SIGTERM);
         let mut child = cmd
             .spawn()
             .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
@@ -385,8 +385,7 @@ pub fn run_pipeline(args: &PipelineArgs) -> anyhow::Result<PipelineReport> {
         .map_err(trolley_bus::process::usage)?;
     }
     let shutdown = Shutdown::install()?;
-    let pid = std::process::id();
-    let mut run = RunDir::create(PathBuf::from(format!("/tmp/tbench{pid}")))?;
+    let mut run = RunDir::create("bench")?;
     let (domain, hop_domain) = (run.domain("bench"), run.domain("hop"));
     let run_dir = &run.0;
     let logs = run_dir.join("logs");
@@ -399,7 +398,7 @@ pub fn run_pipeline(args: &PipelineArgs) -> anyhow::Result<PipelineReport> {
 
     let bus = Bus::open("bench_consumer", &domain)?;
     let poses = bus.subscriber::<Pose>(Topic::Pose)?;
-    let pty = Pty::open(&link);
+    let pty = Pty::open(&link)?;
     let traces = run_dir.join("trace");
     std::fs::create_dir_all(&traces)?;
     let trace_env = stage_trace_env(&traces, args);

@@ -101,7 +101,10 @@ mod tests {
         assert_eq!(back, c);
         assert!(back.renamed().is_empty());
         assert!(text.contains("accel = 0.3\n"), "{text}");
-        assert!(text.contains("(m/s²/√Hz; > 0; default 1.0)"), "{text}");
+        assert!(
+            text.contains("(m/s²/√Hz; 0.0001 … 1000; default 1.0)"),
+            "{text}"
+        );
         assert!(
             text.contains("# alt_m =\n"),
             "an unset key is written commented out"

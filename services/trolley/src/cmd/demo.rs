@@ -2,12 +2,12 @@
 //! simulator, `trolley-vn300`, `trolley-pacmod`, `trolley-estimator` and a pose consumer — with a
 //! live status line, then a summary against the truth.
 
+use crate::children::{Proc, RunDir, spawn, stop};
 use crate::cmd::replay::{POSES_HEADER, load_inputs, pose_row, replay};
 use anyhow::Context;
 use std::collections::VecDeque;
 use std::io::Write;
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 use trolley_bus::process::Shutdown;
 use trolley_bus::wait::{self, Input as WaitInput};
@@ -97,85 +97,6 @@ pub fn consume(args: &ConsumerArgs, bus_cfg: &BusConfig) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// A child process of the demo or the benchmark. Dropping it stops it (SIGTERM, then SIGKILL
-/// after 3 s), so no exit path — an error, a panic — leaves a child running.
-pub(crate) struct Proc {
-    pub(crate) name: &'static str,
-    pub(crate) child: Child,
-}
-
-impl Drop for Proc {
-    fn drop(&mut self) {
-        if let Ok(None) = self.child.try_wait() {
-            stop(self);
-        }
-    }
-}
-
-/// The private run directory of the demo or the benchmark (bus root, pty, sockets) and its
-/// private bus domains, removed when dropped — after the children, which are declared after
-/// it: the directory, and what the domains leave in /dev/shm.
-pub(crate) struct RunDir(pub(crate) PathBuf, Vec<BusConfig>);
-
-impl RunDir {
-    /// Creates `path`.
-    pub(crate) fn create(path: PathBuf) -> anyhow::Result<Self> {
-        std::fs::create_dir_all(&path).with_context(|| path.display().to_string())?;
-        Ok(RunDir(path, Vec::new()))
-    }
-
-    /// A private domain rooted here, prefix `<name><pid>_`, removed with the directory.
-    pub(crate) fn domain(&mut self, name: &str) -> BusConfig {
-        let d = BusConfig {
-            prefix: format!("{name}{}_", std::process::id()),
-            root: Some(format!("{}/", self.0.display())),
-            namespace: None,
-        };
-        self.1.push(d.clone());
-        d
-    }
-}
-
-impl Drop for RunDir {
-    fn drop(&mut self) {
-        for d in &self.1 {
-            d.remove_files();
-        }
-        let _ = std::fs::remove_dir_all(&self.0);
-    }
-}
-
-/// Spawns this binary with `args` in `domain`, stderr to `logs/<name>.log`.
-pub(crate) fn spawn(
-    name: &'static str,
-    args: &[String],
-    domain: &BusConfig,
-    logs: &Path,
-) -> anyhow::Result<Proc> {
-    spawn_with_env(name, args, domain, logs, &[])
-}
-
-/// [`spawn`] with extra environment variables.
-pub(crate) fn spawn_with_env(
-    name: &'static str,
-    args: &[String],
-    domain: &BusConfig,
-    logs: &Path,
-    env: &[(String, String)],
-) -> anyhow::Result<Proc> {
-    let exe = std::env::current_exe()?;
-    let log = std::fs::File::create(logs.join(format!("{name}.log")))?;
-    let mut cmd = Command::new(exe);
-    cmd.args(args)
-        .stdin(Stdio::null())
-        .stdout(Stdio::null())
-        .stderr(log)
-        .envs(env.iter().map(|(k, v)| (k, v)));
-    domain.apply_to(&mut cmd);
-    let child = cmd.spawn().with_context(|| format!("spawn {name}"))?;
-    Ok(Proc { name, child })
-}
-
 /// `trolley-pacmod` on the unix CAN socket `sock`, once the socket exists (at most 10 s).
 pub(crate) fn spawn_pacmod(sock: &Path, domain: &BusConfig, logs: &Path) -> anyhow::Result<Proc> {
     let p = spawn(
@@ -211,22 +132,6 @@ pub fn estimator_toml_for_sim(mode: &str) -> String {
         w.datum[1],
         w.datum[2],
     )
-}
-
-/// SIGTERM, then SIGKILL after 3 s.
-pub(crate) fn stop(p: &mut Proc) {
-    // SAFETY: kill(2) on our own child.
-    unsafe { libc::kill(p.child.id() as i32, libc::SIGTERM) };
-    let end = Instant::now() + Duration::from_secs(3);
-    while Instant::now() < end {
-        if let Ok(Some(_)) = p.child.try_wait() {
-            return;
-        }
-        std::thread::sleep(Duration::from_millis(20));
-    }
-    eprintln!("demo: {} did not stop on SIGTERM; killing it", p.name);
-    let _ = p.child.kill();
-    let _ = p.child.wait();
 }
 
 fn s(v: impl ToString) -> String {
@@ -277,8 +182,7 @@ pub fn run(args: &DemoArgs) -> anyhow::Result<()> {
     let out = &args.out;
     let logs = out.join("logs");
     std::fs::create_dir_all(&logs).with_context(|| format!("--out {}", out.display()))?;
-    let pid = std::process::id();
-    let mut run = RunDir::create(PathBuf::from(format!("/tmp/tdemo{pid}")))?;
+    let mut run = RunDir::create("demo")?;
     let domain = run.domain("demo");
     let run_dir = &run.0;
     announce_domain(&domain, out)?;

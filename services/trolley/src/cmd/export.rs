@@ -50,16 +50,27 @@ pub fn run(args: &ExportArgs, cfg: FusionConfig, vehicle: VehicleConfig) -> anyh
         return Err(usage(anyhow::anyhow!("give --vn300 and/or --can")));
     }
     // The inputs are checked before the output is created: a bad flag leaves no file behind.
+    // They are read in three passes: a FIFO or a process substitution is read once, into a
+    // temporary file.
     args.read.format()?;
-    for (flag, path) in [("--vn300", vn300), ("--can", can)] {
-        if let Some(p) = path {
-            super::files::open_input(flag, p)?;
-        }
-    }
+    let open = |flag, path: Option<&Path>| {
+        path.map(|p| super::files::Rereadable::open(flag, p))
+            .transpose()
+    };
+    let (vn300_in, can_in) = (open("--vn300", vn300)?, open("--can", can)?);
     let inputs: Vec<&Path> = vn300.into_iter().chain(can).collect();
     let out = McapOut::create("--mcap", &args.mcap, &inputs, args.profile)?;
+    let (vn300, can) = (
+        vn300_in.as_ref().map(|r| r.path()),
+        can_in.as_ref().map(|r| r.path()),
+    );
     export(vn300, can, &args.read, args.profile, cfg, vehicle, &out)?;
     out.finish()?;
+    if !std::fs::metadata(&args.mcap).is_ok_and(|m| m.is_file()) {
+        // A device or a pipe: nothing to read back.
+        eprintln!("wrote {}", args.mcap.display());
+        return Ok(());
+    }
     let summary = super::mcap_in::summary("--mcap", &args.mcap)?;
     eprintln!(
         "wrote {}: {} messages on {} topics",
@@ -93,7 +104,12 @@ pub fn export(
     };
     // The sensors' messages as they arrived (vehicle reports whole, not split for the filter).
     let mut caps = Captures::open(vn300, can, read, vehicle.clone())?;
-    for input in caps.ordered(Order::Arrival)? {
+    out.check()?;
+    for (k, input) in caps.ordered(Order::Arrival)?.enumerate() {
+        // A full disk stops the export at once (its first error, reported once).
+        if k % 4096 == 0 {
+            out.check()?;
+        }
         match &input {
             Input::Imu(m) => sink.imu(m),
             Input::Gnss(m) => sink.gnss(m),
@@ -109,7 +125,7 @@ pub fn export(
         p.header.host_mono_ns = t;
         p.header.host_real_ns = t;
         sink.pose(&p);
-        Ok(())
+        out.check()
     })?;
     caps.finish_quietly()?;
     Ok(())

@@ -1,12 +1,11 @@
-//! What every command that reads captures or writes a file needs: inputs opened with the flag
-//! named in every error, a directory or a missing file refused as bad usage, an output that is
-//! one of the inputs refused, write errors that say how far the command got, and the summary of
-//! what a reader skipped.
+//! What every command that reads captures needs: inputs opened with the flag named in every
+//! error, a directory or a missing file refused as bad usage, whole files read within a bound,
+//! standard output that may close early, and the summary of what a reader skipped. (What it
+//! writes: [`crate::outputs`].)
 
 use anyhow::Context;
 use std::fs::File;
-use std::io::{BufWriter, Write};
-use std::os::unix::fs::MetadataExt;
+use std::io::Write;
 use std::path::Path;
 use trolley_bus::process::usage;
 use trolley_capture::{LineError, Skipped};
@@ -38,109 +37,61 @@ pub fn open_input(flag: &str, path: &Path) -> anyhow::Result<File> {
     Ok(f)
 }
 
-/// The same file (device and inode) as `b`.
-fn same_file(a: &Path, b: &Path) -> bool {
-    match (std::fs::metadata(a), std::fs::metadata(b)) {
-        (Ok(x), Ok(y)) => x.dev() == y.dev() && x.ino() == y.ino(),
-        _ => false,
-    }
-}
-
-/// Refuses (bad usage) an output `path` of `flag` that is one of `inputs`.
-pub fn refuse_input(flag: &str, path: &Path, inputs: &[&Path]) -> anyhow::Result<()> {
-    match inputs.iter().find(|i| same_file(path, i)) {
-        Some(i) => Err(usage(anyhow::anyhow!(
-            "{flag} {}: is the input {} (it would be overwritten)",
-            path.display(),
-            i.display()
-        ))),
-        None => Ok(()),
-    }
-}
-
-/// The text of the file of `flag` (bad usage when it cannot be read or is not UTF-8).
+/// The text of the file of `flag`, read once and at most
+/// [`trolley_config::MAX_TEXT_BYTES`] (bad usage when it cannot be read, is larger or is not
+/// UTF-8).
 pub fn read_text(flag: &str, path: &Path) -> anyhow::Result<String> {
-    let mut f = open_input(flag, path)?;
-    let mut text = String::new();
-    std::io::Read::read_to_string(&mut f, &mut text)
+    trolley_config::read_bounded(path, trolley_config::MAX_TEXT_BYTES)
         .with_context(|| label(flag, path))
-        .map_err(usage)?;
-    Ok(text)
+        .map_err(usage)
 }
 
-/// Writes `bytes` to `path` as a whole or not at all: into a temporary file beside it, synced,
-/// then renamed over it (a failure leaves no half-written file and the old one intact).
-pub fn write_atomically(flag: &str, path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
-    let dir = path
-        .parent()
-        .filter(|d| !d.as_os_str().is_empty())
-        .unwrap_or(Path::new("."));
-    let name = path
-        .file_name()
-        .map_or("out".into(), |n| n.to_string_lossy().into_owned());
-    let tmp = dir.join(format!(".{name}.{}.tmp", std::process::id()));
-    let written = (|| -> std::io::Result<()> {
-        let mut f = File::create(&tmp)?;
-        f.write_all(bytes)?;
-        f.sync_all()?;
-        std::fs::rename(&tmp, path)
-    })();
-    if let Err(e) = written {
-        let _ = std::fs::remove_file(&tmp);
-        return Err(anyhow::Error::from(e).context(label(flag, path)));
-    }
-    Ok(())
-}
-
-/// A file a command writes: buffered, and its write errors say what had been written.
-pub struct Output {
-    flag: &'static str,
+/// An input a command reads more than once (`export` reads its captures in three passes): a
+/// regular file as it is; anything else (a FIFO, a process substitution) copied once into a
+/// temporary file, removed when this is dropped.
+pub struct Rereadable {
     path: std::path::PathBuf,
-    w: BufWriter<File>,
-    /// Lines (rows, records) written so far.
-    pub lines: u64,
+    spooled: bool,
 }
 
-impl Output {
-    /// Creates the output of `flag` at `path`, refusing (bad usage) a path that is one of
-    /// `inputs`.
-    pub fn create(flag: &'static str, path: &Path, inputs: &[&Path]) -> anyhow::Result<Self> {
-        refuse_input(flag, path, inputs)?;
-        let f = File::create(path)
-            .with_context(|| format!("{flag} {}", path.display()))
-            .map_err(usage)?;
-        Ok(Output {
-            flag,
-            path: path.to_path_buf(),
-            w: BufWriter::new(f),
-            lines: 0,
+impl Rereadable {
+    /// The input of `flag` at `path`, ready to be read again.
+    pub fn open(flag: &str, path: &Path) -> anyhow::Result<Self> {
+        let mut f = open_input(flag, path)?;
+        if f.metadata().is_ok_and(|m| m.is_file()) {
+            return Ok(Rereadable {
+                path: path.to_path_buf(),
+                spooled: false,
+            });
+        }
+        let name = format!(
+            "trolley-{}-{}",
+            std::process::id(),
+            flag.trim_start_matches('-')
+        );
+        let spool = std::env::temp_dir().join(name);
+        let copied = File::create(&spool).and_then(|mut out| std::io::copy(&mut f, &mut out));
+        if let Err(e) = copied {
+            let _ = std::fs::remove_file(&spool);
+            return Err(anyhow::Error::from(e).context(label(flag, path)));
+        }
+        Ok(Rereadable {
+            path: spool,
+            spooled: true,
         })
     }
 
-    /// Writes `line` and a newline.
-    pub fn line(&mut self, line: &str) -> anyhow::Result<()> {
-        self.w
-            .write_all(line.as_bytes())
-            .and_then(|_| self.w.write_all(b"\n"))
-            .with_context(|| self.failed())?;
-        self.lines += 1;
-        Ok(())
+    /// Where to read it.
+    pub fn path(&self) -> &Path {
+        &self.path
     }
+}
 
-    /// Flushes and syncs what was written; an error (a full disk) says how far it got.
-    pub fn finish(mut self) -> anyhow::Result<u64> {
-        self.w.flush().with_context(|| self.failed())?;
-        self.w.get_ref().sync_all().with_context(|| self.failed())?;
-        Ok(self.lines)
-    }
-
-    fn failed(&self) -> String {
-        format!(
-            "{} {}: writing failed after {} lines",
-            self.flag,
-            self.path.display(),
-            self.lines
-        )
+impl Drop for Rereadable {
+    fn drop(&mut self) {
+        if self.spooled {
+            let _ = std::fs::remove_file(&self.path);
+        }
     }
 }
 
@@ -223,37 +174,12 @@ mod tests {
     use super::*;
 
     #[test]
-    fn an_output_that_is_an_input_is_refused_and_directories_are_not_inputs() {
+    fn directories_are_not_inputs() {
         let dir = std::env::temp_dir().join(format!("trolley-files-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
-        let input = dir.join("in.log");
-        std::fs::write(&input, "x\n").unwrap();
-        let e = Output::create("--out", &dir.join("./in.log"), &[&input])
-            .err()
-            .unwrap();
-        assert_eq!(trolley_bus::process::exit_code(&e), 2);
-        assert!(format!("{e:#}").contains("would be overwritten"));
-        assert_eq!(std::fs::read_to_string(&input).unwrap(), "x\n", "untouched");
         let e = open_input("--can", &dir).unwrap_err();
         assert!(format!("{e:#}").contains("directory"), "{e:#}");
         assert_eq!(trolley_bus::process::exit_code(&e), 2);
         let _ = std::fs::remove_dir_all(&dir);
-    }
-
-    #[test]
-    fn a_full_disk_says_how_far_it_got() {
-        let Ok(mut out) = Output::create("--out", Path::new("/dev/full"), &[]) else {
-            return; // no /dev/full on this system
-        };
-        for _ in 0..100_000 {
-            if out.line("0123456789").is_err() {
-                break;
-            }
-        }
-        let e = match out.line("x") {
-            Err(e) => e,
-            Ok(()) => out.finish().unwrap_err(),
-        };
-        assert!(format!("{e:#}").contains("writing failed after"), "{e:#}");
     }
 }

@@ -147,15 +147,8 @@ pub fn run(config: &TrolleyConfig, args: &RunArgs) -> anyhow::Result<()> {
     let shutdown = Shutdown::install()?;
     let bus = Bus::open("link_probe", &domain)?;
     tracing::info!(bin = %bin.display(), workdir = %workdir.display(), ?topics, "starting the Zenoh link");
-    // SAFETY: prctl(2) in the child between fork and exec only sets a flag of the calling
-    // process (no allocation, no lock): the link gets SIGKILL if this process dies.
-    unsafe {
-        use std::os::unix::process::CommandExt;
-        cmd.pre_exec(|| {
-            libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGKILL);
-            Ok(())
-        });
-    }
+    // The link gets SIGKILL if this process dies.
+    crate::children::dies_with_parent(&mut cmd, libc::SIGKILL);
     let child = cmd
         .spawn()
         .with_context(|| format!("start {}", bin.display()))?;

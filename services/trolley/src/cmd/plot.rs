@@ -19,7 +19,17 @@ pub struct PlotArgs {
     pub out: std::path::PathBuf,
 }
 
-/// Runs the command.
+/// Runs the command: the inputs are checked first (bad usage, naming the flag), and the figure
+/// is written whole or not at all, never over an input.
 pub fn run(a: &PlotArgs) -> anyhow::Result<()> {
+    let inputs = [("--poses", Some(&a.poses)), ("--truth", a.truth.as_ref())];
+    for (flag, path) in inputs
+        .into_iter()
+        .chain([("--sensors", a.sensors.as_ref())])
+    {
+        if let Some(p) = path {
+            super::files::open_input(flag, p)?;
+        }
+    }
     crate::report::plot_files(&a.poses, a.truth.as_deref(), a.sensors.as_deref(), &a.out)
 }

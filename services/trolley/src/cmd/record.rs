@@ -11,8 +11,8 @@
 //! match the live ones closely but not bit for bit, because this process and the estimator see
 //! the inputs interleave differently (the estimator's own `--record` is the exact one).
 
-use super::files::Output;
 use super::mcap_out::{McapOut, Profile};
+use crate::outputs::{Output, Placement};
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 use trolley_bus::process::{Shutdown, usage};
@@ -135,14 +135,20 @@ pub fn run(args: &RecordArgs, config: &TrolleyConfig) -> anyhow::Result<()> {
     let tap = Tap::open(&bus, true, None)?;
     let out = match &args.out {
         Some(p) => {
-            let mut w = Output::create("--out", p, &[])?;
+            let mut w = Output::create_as("--out", p, &[], Placement::InPlace)?;
             w.line(RECORD_MAGIC)?;
             Some(w)
         }
         None => None,
     };
-    let mcap = match &args.mcap {
-        Some(p) => Some(McapOut::create("--mcap", p, &[], Profile::Foxglove)?),
+    let mut mcap = match &args.mcap {
+        Some(p) => Some(McapOut::create_as(
+            "--mcap",
+            p,
+            &[],
+            Profile::Foxglove,
+            Placement::InPlace,
+        )?),
         None => None,
     };
     let mut rec = Recorder {
@@ -160,6 +166,17 @@ pub fn run(args: &RecordArgs, config: &TrolleyConfig) -> anyhow::Result<()> {
     let waits = tap.wait_inputs();
     wait::run(&waits, Some(Duration::from_millis(100)), &shutdown, |_| {
         tap.drain(&mut rec);
+        // A kill loses at most the last second; a full disk stops the recording at once.
+        if let Some(m) = mcap.as_mut()
+            && let Err(e) = m.flush_due()
+        {
+            rec.failed.get_or_insert(e);
+        }
+        if let Some(w) = rec.out.as_mut()
+            && let Err(e) = w.flush_due()
+        {
+            rec.failed.get_or_insert(e);
+        }
         if rec.failed.is_some() || end.is_some_and(|e| Instant::now() >= e) {
             Flow::Stop
         } else {

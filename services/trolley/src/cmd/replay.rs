@@ -5,7 +5,8 @@
 //! stream (memory bounded for any size); bad lines are skipped and counted.
 
 use super::captures::{Captures, Order, ReadArgs};
-use super::files::{Output, open_input, report_skipped};
+use super::files::{open_input, report_skipped};
+use crate::outputs::Output;
 use std::fmt::Write as _;
 use std::io::BufReader;
 use std::path::{Path, PathBuf};
@@ -259,10 +260,11 @@ fn replay_record_file(
     if args.read.strict {
         super::files::check_strict(flag, path, &skipped)?;
     }
-    let rows = out.finish()?;
     if events == 0 {
+        // Dropped unfinished: an existing --out keeps what it had.
         anyhow::bail!("{flag} {}: nothing valid was read", path.display());
     }
+    let rows = out.finish()?;
     eprintln!(
         "replayed {events} record events, {} poses",
         rows.saturating_sub(1)

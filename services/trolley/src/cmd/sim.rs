@@ -113,6 +113,8 @@ fn spawn_responder(
 
 /// Where a tick's VN-300 bytes and CAN frames go, and the CSV logs every mode writes.
 struct Logs {
+    /// Where they go (`--out`).
+    dir: PathBuf,
     /// The PacMOD DBC the frames are encoded in.
     pacmod: Profile,
     truth: BufWriter<File>,
@@ -131,9 +133,10 @@ impl Logs {
         let create = |name: &str| {
             File::create(dir.join(name))
                 .map(BufWriter::new)
-                .with_context(|| name.to_string())
+                .with_context(|| format!("--out {}", dir.join(name).display()))
         };
         let mut logs = Logs {
+            dir: dir.to_path_buf(),
             pacmod: Profile::Pacmod3V12_3_0,
             truth: create("truth.csv")?,
             sensors: create("sensors.csv")?,
@@ -147,8 +150,9 @@ impl Logs {
             last_gnss_err: 0.0,
             frames: 0,
         };
-        writeln!(logs.truth, "t,lat,lon,alt,east,north,up,yaw,speed")?;
-        writeln!(logs.sensors, "t,source,east,north,error")?;
+        let headers = writeln!(logs.truth, "t,lat,lon,alt,east,north,up,yaw,speed")
+            .and_then(|_| writeln!(logs.sensors, "t,source,east,north,error"));
+        headers.with_context(|| format!("--out {}", dir.display()))?;
         Ok(logs)
     }
 
@@ -225,12 +229,18 @@ impl Logs {
         let _ = writeln!(self.can, "{}", candump::format_line(t, "can0", f));
     }
 
+    /// Writes out every file; an error (a full disk) names the file.
     fn finish(mut self) -> anyhow::Result<()> {
-        for f in [&mut self.truth, &mut self.sensors, &mut self.can]
-            .into_iter()
-            .chain(self.vn300.as_mut())
-        {
-            f.flush()?;
+        let files = [
+            ("truth.csv", &mut self.truth),
+            ("sensors.csv", &mut self.sensors),
+            ("pacmod.log", &mut self.can),
+        ];
+        let vn300 = self.vn300.as_mut().map(|f| ("vn300.cap", f));
+        for (name, f) in files.into_iter().chain(vn300) {
+            let path = self.dir.join(name);
+            f.flush()
+                .with_context(|| format!("--out {}: writing failed", path.display()))?;
         }
         Ok(())
     }
@@ -251,8 +261,7 @@ fn world_with(scenario: Scenario, seed: u64, profile: SensorProfile) -> (World, 
 
 /// A scenario from a TOML file; the error names the file and the problem.
 pub fn load_scenario(path: &Path) -> anyhow::Result<Scenario> {
-    let text =
-        std::fs::read_to_string(path).with_context(|| format!("--scenario {}", path.display()))?;
+    let text = super::files::read_text("--scenario", path)?;
     let s: Scenario =
         toml::from_str(&text).with_context(|| format!("--scenario {}", path.display()))?;
     if s.segments.is_empty()
@@ -339,7 +348,11 @@ fn write_offline_until(
             let received = Micros(t.0 + (sensors.transport_delay_s() * 1e6).round() as i64);
             line.clear();
             line.push_str(&serial::format_line(received, "vn300", &bytes));
-            writeln!(cap, "{line}")?;
+            if let Err(e) = writeln!(cap, "{line}") {
+                let path = logs.dir.join("vn300.cap");
+                return Err(anyhow::Error::from(e)
+                    .context(format!("--out {}: writing failed", path.display())));
+            }
         }
     }
     logs.finish()
@@ -377,7 +390,10 @@ fn run_live(
 ) -> anyhow::Result<()> {
     let mut logs = Logs::create(&args.out, false)?;
     logs.pacmod = profile_of(args.pacmod);
-    let pty = Pty::open(vn300);
+    let pty = Pty::open(vn300)
+        .map_err(|e| trolley_bus::process::usage(anyhow::anyhow!("--vn300 {e}")))?;
+    pty.dropping_unread()?;
+    let slave = pty.slave_path.clone();
     let writer = Arc::new(Mutex::new(pty.master.try_clone()?));
     let streaming = Arc::new(AtomicBool::new(true));
     let stop = Arc::new(AtomicBool::new(false));
@@ -428,6 +444,6 @@ fn run_live(
     }
     stop.store(true, Ordering::Relaxed);
     let _ = responder.join();
-    let _ = std::fs::remove_file(vn300);
+    crate::pty::remove_link(vn300, &slave);
     logs.finish()
 }

@@ -38,13 +38,13 @@ section! {
         /// Place the VN-300's messages at their sensor instants (TimeStartup mapped to the host clock) instead of their receipt.
         sensor_clock: bool = true, "", Range::Any, legacy "sensor_clock";
         /// Late inputs within this window of the newest are merged by rolling back; older ones are refused.
-        history_s: f64 = 0.5, "s", Range::Positive, legacy "history_s";
+        history_s: f64 = 0.5, "s", Range::Above(0.0, 10.0), legacy "history_s";
         /// An input counts as timed out after this silence.
-        input_timeout_s: f64 = 0.5, "s", Range::Positive, legacy "input_timeout_s";
+        input_timeout_s: f64 = 0.5, "s", Range::Above(0.0, 60.0), legacy "input_timeout_s";
         /// Longest single prediction step (longer gaps are clamped and counted).
-        max_dt_s: f64 = 1.0, "s", Range::Positive, legacy "max_dt_s";
+        max_dt_s: f64 = 1.0, "s", Range::Within(1e-3, 10.0), legacy "max_dt_s";
         /// Inputs further ahead of the filter are refused as stamp faults, unless the whole stream stays ahead for 0.5 s.
-        max_lead_s: f64 = 2.0, "s", Range::Positive, legacy "max_lead_s";
+        max_lead_s: f64 = 2.0, "s", Range::Above(0.0, 3600.0), legacy "max_lead_s";
     }
 }
 
@@ -66,7 +66,7 @@ section! {
         /// χ² gate tail probability of every update.
         gate_p: f64 = 1e-3, "1", Range::Between(0.0, 0.5), legacy "gate_p";
         /// Re-anchor to the absolute source after rejecting it this long while moving.
-        reanchor_after_s: f64 = 5.0, "s", Range::Positive, legacy "reanchor_after_s";
+        reanchor_after_s: f64 = 5.0, "s", Range::Above(0.0, 3600.0), legacy "reanchor_after_s";
     }
 }
 
@@ -74,25 +74,25 @@ section! {
     /// The motion models' process noise and the covariance's bound.
     pub struct ProcessNoiseSection = "estimator.process_noise" {
         /// Longitudinal acceleration noise (planar filter).
-        accel: f64 = 1.0, "m/s²/√Hz", Range::Positive, legacy "q_accel";
+        accel: f64 = 1.0, "m/s²/√Hz", Range::Within(1e-4, 1e3), legacy "q_accel";
         /// Yaw acceleration noise (planar filter).
-        yaw_accel: f64 = 0.5, "rad/s²/√Hz", Range::Positive, legacy "q_yaw_accel";
+        yaw_accel: f64 = 0.5, "rad/s²/√Hz", Range::Within(1e-5, 1e3), legacy "q_yaw_accel";
         /// Gyro bias random walk.
-        gyro_bias: f64 = 5e-5, "rad/s/√s", Range::Positive, legacy "q_gyro_bias";
+        gyro_bias: f64 = 5e-5, "rad/s/√s", Range::Within(1e-9, 0.1), legacy "q_gyro_bias";
         /// Position random walk (unmodelled motion).
-        position: f64 = 0.1, "m/√s", Range::Positive, legacy "q_position";
+        position: f64 = 0.1, "m/√s", Range::Within(1e-6, 1e3), legacy "q_position";
         /// Wheel-speed scale random walk.
-        speed_scale: f64 = 1e-4, "1/√s", Range::Positive, legacy "q_speed_scale";
+        speed_scale: f64 = 1e-4, "1/√s", Range::Within(1e-9, 0.1), legacy "q_speed_scale";
         /// Road-wheel angle offset random walk.
-        steer_offset: f64 = 1e-5, "rad/√s", Range::Positive, legacy "q_steer_offset";
+        steer_offset: f64 = 1e-5, "rad/√s", Range::Within(1e-9, 0.1), legacy "q_steer_offset";
         /// Accelerometer bias random walk (3D filter).
-        accel_bias: f64 = 1e-4, "m/s²/√s", Range::Positive, legacy "q_accel_bias";
+        accel_bias: f64 = 1e-4, "m/s²/√s", Range::Within(1e-9, 1.0), legacy "q_accel_bias";
         /// Accelerometer white noise and unmodelled acceleration (3D filter).
-        imu_accel: f64 = 0.05, "m/s²/√Hz", Range::Positive, legacy "imu_accel_noise";
+        imu_accel: f64 = 0.05, "m/s²/√Hz", Range::Within(1e-5, 1e2), legacy "imu_accel_noise";
         /// Gyro white noise (3D filter).
-        imu_gyro: f64 = 3e-4, "rad/s/√Hz", Range::Positive, legacy "imu_gyro_noise";
+        imu_gyro: f64 = 3e-4, "rad/s/√Hz", Range::Within(1e-7, 1.0), legacy "imu_gyro_noise";
         /// Largest variance of any state (in the state's unit squared).
-        max_variance: f64 = 1e8, "", Range::Positive, legacy "max_variance";
+        max_variance: f64 = 1e8, "", Range::Within(1.0, 1e12), legacy "max_variance";
     }
 }
 
@@ -100,7 +100,7 @@ section! {
     /// The IMU: its noise per sample and its calibration (`trolley calibrate imu`): f = A·(f_meas − b), ω = ω_meas − b_g.
     pub struct ImuSection = "estimator.imu" {
         /// Gyro white noise per sample (VN-300 density × √rate, ×5 for vibration).
-        gyro_sigma: f64 = 2e-3, "rad/s", Range::Positive, legacy "gyro_sigma";
+        gyro_sigma: f64 = 2e-3, "rad/s", Range::Within(1e-6, 1.0), legacy "gyro_sigma";
         /// Gyro bias b_g removed from every sample, body FLU (Earth's rotation excluded).
         gyro_bias_rad_s: [f64; 3] = [0.0; 3], "rad/s", Range::Within(-0.1, 0.1), legacy "imu_gyro_bias_rad_s";
         /// Accelerometer bias b, body FLU.
@@ -114,17 +114,17 @@ section! {
     /// The vehicle model: wheel speed, the kinematic bicycle model, the non-holonomic constraint.
     pub struct VehicleModelSection = "estimator.vehicle_model" {
         /// Wheel-speed noise, plus `speed_sigma_scale` × |v|.
-        speed_sigma: f64 = 0.05, "m/s", Range::Positive, legacy "speed_sigma";
+        speed_sigma: f64 = 0.05, "m/s", Range::Within(1e-4, 10.0), legacy "speed_sigma";
         /// Wheel-speed noise relative to the speed.
         speed_sigma_scale: f64 = 0.02, "1", Range::Within(0.0, 10.0), legacy "speed_sigma_scale";
         /// Bicycle-model yaw-rate noise.
-        bicycle_yaw_rate_sigma: f64 = 0.02, "rad/s", Range::Positive, legacy "bicycle_yaw_rate_sigma";
+        bicycle_yaw_rate_sigma: f64 = 0.02, "rad/s", Range::Within(1e-5, 10.0), legacy "bicycle_yaw_rate_sigma";
         /// Road-wheel angle noise (offset, map error).
-        road_wheel_sigma: f64 = 0.01, "rad", Range::Positive, legacy "road_wheel_sigma";
+        road_wheel_sigma: f64 = 0.01, "rad", Range::Within(1e-5, 1.0), legacy "road_wheel_sigma";
         /// The bicycle model constrains the yaw rate above this forward speed.
-        bicycle_min_speed_mps: f64 = 0.3, "m/s", Range::Positive;
+        bicycle_min_speed_mps: f64 = 0.3, "m/s", Range::Above(0.0, 10.0);
         /// Non-holonomic constraint σ: lateral and vertical body speed (3D filter).
-        nhc_sigma: f64 = 0.1, "m/s", Range::Positive, legacy "nhc_sigma";
+        nhc_sigma: f64 = 0.1, "m/s", Range::Within(1e-4, 10.0), legacy "nhc_sigma";
     }
 }
 
@@ -132,19 +132,19 @@ section! {
     /// Raw GNSS (mode `raw`, and `auto` without the INS).
     pub struct GnssSection = "estimator.gnss" {
         /// Floor of the GNSS position σ.
-        pos_sigma_floor: f64 = 0.5, "m", Range::Positive, legacy "gnss_pos_sigma_floor";
+        pos_sigma_floor: f64 = 0.5, "m", Range::Within(1e-3, 100.0), legacy "gnss_pos_sigma_floor";
         /// Floor of the GNSS velocity σ.
-        vel_sigma_floor: f64 = 0.05, "m/s", Range::Positive, legacy "gnss_vel_sigma_floor";
+        vel_sigma_floor: f64 = 0.05, "m/s", Range::Within(1e-4, 10.0), legacy "gnss_vel_sigma_floor";
         /// Minimum GNSS fix type (3 = 3D).
         min_fix: u8 = 3, "", Range::Within(0.0, 255.0), legacy "gnss_min_fix";
         /// 3D filter: fuse the GNSS vertical velocity (false for receivers that report only ground speed and course).
         velocity_up: bool = true, "", Range::Any, legacy "gnss_velocity_up";
         /// The GNSS course starts the heading above this ground speed.
-        course_min_speed_mps: f64 = 1.5, "m/s", Range::Positive;
+        course_min_speed_mps: f64 = 1.5, "m/s", Range::Above(0.0, 50.0);
         /// No compass, no course: the heading from this much straight GNSS track.
-        track_heading_m: f64 = 10.0, "m", Range::Positive, legacy "track_heading_m";
+        track_heading_m: f64 = 10.0, "m", Range::Above(0.0, 1000.0), legacy "track_heading_m";
         /// The GNSS track counts only above this wheel speed.
-        track_min_speed_mps: f64 = 0.2, "m/s", Range::Positive;
+        track_min_speed_mps: f64 = 0.2, "m/s", Range::Above(0.0, 50.0);
     }
 }
 
@@ -168,23 +168,23 @@ section! {
     /// The VN-300's INS solution (mode `ins`), with its slowly varying error as filter states.
     pub struct InsSection = "estimator.ins" {
         /// The INS position's white noise per axis, once its slowly varying error is modelled as states.
-        white_sigma_m: f64 = 0.02, "m", Range::Positive, legacy "ins_white_sigma_m";
+        white_sigma_m: f64 = 0.02, "m", Range::Within(1e-4, 100.0), legacy "ins_white_sigma_m";
         /// The INS position error's stationary σ per axis (a Gauss–Markov state of the filter).
-        error_sigma_m: f64 = 0.25, "m", Range::Positive, legacy "ins_error_sigma_m";
+        error_sigma_m: f64 = 0.25, "m", Range::Within(1e-3, 100.0), legacy "ins_error_sigma_m";
         /// The INS position error's correlation time.
-        error_tau_s: f64 = 20.0, "s", Range::Positive, legacy "ins_error_tau_s";
+        error_tau_s: f64 = 20.0, "s", Range::Within(0.1, 1e5), legacy "ins_error_tau_s";
         /// Inflation of the INS white position noise and of its yaw σ.
-        inflation: f64 = 1.0, "1", Range::Positive, legacy "ins_inflation";
+        inflation: f64 = 1.0, "1", Range::Within(0.01, 100.0), legacy "ins_inflation";
         /// Floor of the INS position σ the filter starts from.
-        pos_sigma_floor: f64 = 0.3, "m", Range::Positive, legacy "ins_pos_sigma_floor";
+        pos_sigma_floor: f64 = 0.3, "m", Range::Within(1e-3, 100.0), legacy "ins_pos_sigma_floor";
         /// Fuse the INS velocity with every INS position.
         velocity: bool = true, "", Range::Any, legacy "ins_velocity";
         /// Floor of the INS velocity σ.
-        vel_sigma_floor: f64 = 0.05, "m/s", Range::Positive, legacy "ins_vel_sigma_floor";
+        vel_sigma_floor: f64 = 0.05, "m/s", Range::Within(1e-4, 10.0), legacy "ins_vel_sigma_floor";
         /// Floor of the INS and compass yaw σ (0.3°).
-        yaw_sigma_floor: f64 = 0.005235987755982988, "rad", Range::Positive, legacy "yaw_sigma_floor";
+        yaw_sigma_floor: f64 = 0.005235987755982988, "rad", Range::Within(1e-5, 1.0), legacy "yaw_sigma_floor";
         /// INS updates at most at this rate.
-        rate_hz: f64 = 100.0, "Hz", Range::Positive, legacy "ins_rate_hz";
+        rate_hz: f64 = 100.0, "Hz", Range::Within(0.1, 1000.0), legacy "ins_rate_hz";
     }
 }
 
@@ -202,19 +202,19 @@ section! {
     /// Standstill: detection (wheel speed and IMU together, dwell, hysteresis) and the zero-motion updates.
     pub struct StationarySection = "estimator.stationary" {
         /// Stationary below this wheel speed.
-        speed: f64 = 0.05, "m/s", Range::Positive, legacy "stationary_speed";
+        speed: f64 = 0.05, "m/s", Range::Above(0.0, 10.0), legacy "stationary_speed";
         /// … and this norm of the mean gyro vector over 0.5 s.
-        gyro: f64 = 0.01, "rad/s", Range::Positive, legacy "stationary_gyro";
+        gyro: f64 = 0.01, "rad/s", Range::Above(0.0, 1.0), legacy "stationary_gyro";
         /// … and this std of the accelerometer norm.
-        accel_std: f64 = 0.1, "m/s²", Range::Positive, legacy "stationary_accel_std";
+        accel_std: f64 = 0.1, "m/s²", Range::Above(0.0, 10.0), legacy "stationary_accel_std";
         /// … for this long.
         dwell_s: f64 = 0.5, "s", Range::Within(0.0, 10.0), legacy "stationary_dwell_s";
         /// Leave standstill above this wheel speed.
-        moving_speed: f64 = 0.1, "m/s", Range::Positive, legacy "moving_speed";
+        moving_speed: f64 = 0.1, "m/s", Range::Above(0.0, 10.0), legacy "moving_speed";
         /// Zero-velocity update σ.
-        zupt_sigma: f64 = 0.01, "m/s", Range::Positive, legacy "zupt_sigma";
+        zupt_sigma: f64 = 0.01, "m/s", Range::Within(1e-5, 10.0), legacy "zupt_sigma";
         /// Zero-angular-rate update σ.
-        zaru_sigma: f64 = 1e-3, "rad/s", Range::Positive, legacy "zaru_sigma";
+        zaru_sigma: f64 = 1e-3, "rad/s", Range::Within(1e-6, 1.0), legacy "zaru_sigma";
     }
 }
 

@@ -28,7 +28,15 @@ pub fn load_series(
     vehicle: VehicleConfig,
 ) -> anyhow::Result<Series> {
     let inputs = load_inputs(Some(vn300), can, read, vehicle)?;
-    Ok(Series::from_inputs(&inputs))
+    let series = Series::from_inputs(&inputs);
+    if series.non_finite > 0 {
+        eprintln!(
+            "--vn300 {}: {} messages with NaN or infinite values left out",
+            vn300.display(),
+            series.non_finite
+        );
+    }
+    Ok(series)
 }
 
 /// A step's progress on a terminal (stderr): its name, then how long it took. Silent when

@@ -8,7 +8,7 @@
 //! defaults, with the calibrated keys replaced). Exit 3 when nothing is identified.
 
 use crate::cmd::captures::{Captures, Order, ReadArgs};
-use crate::cmd::files::write_atomically;
+use crate::outputs::write_atomically;
 use std::path::PathBuf;
 use trolley_bus::process::usage;
 use trolley_calib::vehicle::{Estimate, VehicleFit};
@@ -75,7 +75,7 @@ pub fn run_vehicle(
         )?,
     };
     if let Some(out) = &args.out {
-        crate::cmd::files::refuse_input("--out", out, &caps.paths())?;
+        crate::outputs::refuse_input("--out", out, &caps.paths())?;
     }
     let inputs: Vec<trolley_fusion::Input> = {
         let progress = crate::cmd::calibrate::Progress::start("reading the drive");
