@@ -255,3 +255,63 @@ fn plot_draws_a_png_of_poses_truth_and_sensors() {
     assert!(!bad.status.success());
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// A recording killed with SIGKILL keeps all but its last second: the MCAP recorder finishes
+/// its chunk every second (a 1 MiB chunk held minutes of a quiet bus), and what it wrote
+/// replays.
+#[test]
+fn a_killed_mcap_recording_loses_at_most_its_last_second() {
+    let dir = tmp("record-kill");
+    let file = dir.join("bus.mcap");
+    let domain = BusConfig::isolated();
+    let mut rec = Proc::spawn(
+        &workspace_bin("trolley"),
+        &[
+            "record",
+            "--mcap",
+            file.to_str().unwrap(),
+            "--seconds",
+            "60",
+        ],
+        &domain,
+    );
+    let bus = Bus::open("record_kill_test", &domain).unwrap();
+    let mut imu = bus.publisher::<ImuSample>(Topic::Imu).unwrap();
+    std::thread::sleep(Duration::from_millis(500)); // the recorder subscribes
+    let rate_hz = 100u64;
+    let seconds = 4u64;
+    let t0 = Instant::now();
+    for k in 0..rate_hz * seconds {
+        imu.publish_with(|m| m.accel = [k as f64, 0.0, 9.8])
+            .unwrap();
+        let due = t0 + Duration::from_millis(1000 * (k + 1) / rate_hz);
+        if let Some(w) = due.checked_duration_since(Instant::now()) {
+            std::thread::sleep(w);
+        }
+    }
+    rec.signal(libc::SIGKILL);
+    let _ = rec.wait_exit(PATIENCE);
+    let out = Command::new(workspace_bin("trolley"))
+        .args(["replay", "--mcap", file.to_str().unwrap(), "--out"])
+        .arg(dir.join("p.csv"))
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    let events: u64 = stderr
+        .split("replayed ")
+        .nth(1)
+        .and_then(|r| r.split_whitespace().next())
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("{stderr}"));
+    eprintln!(
+        "{events} of {} IMU samples in the killed recording",
+        rate_hz * seconds
+    );
+    // The last second (and the chunk being made when the kill came) may be lost.
+    assert!(
+        events + rate_hz * 3 / 2 >= rate_hz * seconds,
+        "{events} of {}: {stderr}",
+        rate_hz * seconds
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}

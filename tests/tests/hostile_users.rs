@@ -667,6 +667,28 @@ fn a_burst_of_far_stamps_is_skipped_and_counted_never_the_rest_of_the_drive() {
             "{flag}: {n} rows ending at {end} s, the clean drive {clean_rows} ending at {clean_end} s"
         );
     }
+    // A recorder booted before NTP: the first 200 lines of both files stamped 1970.
+    let (vn, can) = (d.join("boot.cap"), d.join("boot.log"));
+    restamp(&cap(), 1..=200, -1_699_999_000, &vn);
+    restamp(&log(), 1..=200, -1_699_999_000, &can);
+    let out = d.join("boot.csv");
+    let r = trolley(&[
+        "replay",
+        "--vn300",
+        s(&vn),
+        "--can",
+        s(&can),
+        "--out",
+        s(&out),
+    ]);
+    assert_eq!(r.code, Some(0), "{}", r.stderr);
+    assert!(
+        r.stderr.contains("(1000."),
+        "the 1970 lines are reported: {}",
+        r.stderr
+    );
+    let (_, end) = rows(&out);
+    assert!((end - clean_end).abs() < 0.5, "{end} vs {clean_end}");
     let _ = std::fs::remove_dir_all(&d);
 }
 

@@ -5,8 +5,9 @@
 //! Capture timestamps (CLOCK_REALTIME µs of the recording host) serve as both host times of the
 //! inputs; a raw binary VN-300 file has none, and its packets are timed by the sensor's own
 //! TimeStartup. A bad line is skipped and counted (its reason kept); a stamp far outside its
-//! neighbours' is refused and counted ([`TimeGuard`]); CAN stamps going backwards are kept and
-//! counted.
+//! stream's own — alone, in a burst the stream comes back from, or from before the recording
+//! host's clock was set — is refused and counted ([`TimeGuard`]); CAN stamps going backwards
+//! are kept and counted.
 
 use crate::pacmod::{Core, Received};
 use crate::vn300::{HostTime, convert};
@@ -36,16 +37,23 @@ pub const BURST_MAX: usize = 4096;
 /// neighbours (the last two accepted before it, the next two) while two of them agree; or when
 /// it is far from the last accepted stamp and, within the next [`BURST_MAX`] items, the stream
 /// comes back to agree with that stamp (everything far in between was a burst of faults).
-/// Decides each item once it has seen the two after it — and, for one far from the stream,
-/// once the stream came back or [`BURST_MAX`] items passed.
+/// On a host's clock, stamps before [`CLOCK_SET_US`] while later ones are after it were made
+/// before the clock was set (a host booted without NTP): refused too.
+/// Decides each item once it has seen the two after it — and, for one far from the stream or
+/// from before the clock was set, once the stream came back or [`BURST_MAX`] items passed.
 #[derive(Debug)]
 pub struct TimeGuard<T> {
     pending: VecDeque<(i64, T)>,
     /// The last two accepted stamps (newest first).
     last: [Option<i64>; 2],
+    /// Stamps on a host's clock (not a sensor's time since its start).
+    host_clock: bool,
     /// Items refused.
     pub refused: u64,
 }
+
+/// A host clock reads at least this once it is set: 2000-01-01, µs since the Unix epoch.
+pub const CLOCK_SET_US: i64 = 946_684_800_000_000;
 
 /// An item as the guard decided it: accepted (`Ok`) or refused (`Err`), with its stamp, µs.
 pub type Decided<T> = Result<(i64, T), (i64, T)>;
@@ -54,10 +62,12 @@ pub type Decided<T> = Result<(i64, T), (i64, T)>;
 type Numbered<T> = (usize, T);
 
 impl<T> Default for TimeGuard<T> {
+    /// A guard of stamps on a host's clock.
     fn default() -> Self {
         TimeGuard {
             pending: VecDeque::new(),
             last: [None; 2],
+            host_clock: true,
             refused: 0,
         }
     }
@@ -69,6 +79,15 @@ fn far(a: i64, b: i64) -> bool {
 }
 
 impl<T> TimeGuard<T> {
+    /// A guard of a sensor's time since its start (a raw VN-300 file): small stamps are
+    /// normal there.
+    pub fn sensor_time() -> Self {
+        TimeGuard {
+            host_clock: false,
+            ..TimeGuard::default()
+        }
+    }
+
     /// Takes an item stamped `t_us`; returns the items decided by it (accepted: `Ok`, refused:
     /// `Err`), in order.
     pub fn push(&mut self, t_us: i64, item: T) -> impl Iterator<Item = Decided<T>> {
@@ -95,13 +114,29 @@ impl<T> TimeGuard<T> {
         let Some(&(t, _)) = self.pending.front() else {
             return false;
         };
+        let waited = self.pending.len() > BURST_MAX;
+        if self.before_clock_set(t) {
+            return waited || self.clock_set_later();
+        }
         self.pending.len() >= 3
             && match self.last[0] {
-                Some(l) if far(t, l) => {
-                    self.pending.len() > BURST_MAX || self.returns_to(l).is_some()
-                }
+                Some(l) if far(t, l) => waited || self.returns_to(l).is_some(),
                 _ => true,
             }
+    }
+
+    /// A stamp from before a host's clock was set.
+    fn before_clock_set(&self, t: i64) -> bool {
+        self.host_clock && t < CLOCK_SET_US
+    }
+
+    /// A pending stamp after the front's on a set clock.
+    fn clock_set_later(&self) -> bool {
+        self.pending
+            .iter()
+            .skip(1)
+            .take(BURST_MAX)
+            .any(|p| p.0 >= CLOCK_SET_US)
     }
 
     /// The first pending item after the front that agrees with `stamp`.
@@ -129,8 +164,9 @@ impl<T> TimeGuard<T> {
         let isolated = agreeing && witnesses.iter().all(|&w| far(t, w));
         // Far from the stream, which comes back: a burst.
         let burst = self.last[0].is_some_and(|l| far(t, l) && self.returns_to(l).is_some());
+        let unset = self.before_clock_set(t) && self.clock_set_later();
         let item = self.pending.pop_front().expect("an item to decide");
-        if isolated || burst {
+        if isolated || burst || unset {
             self.refused += 1;
             Err(item)
         } else {
@@ -208,7 +244,7 @@ impl<R: BufRead> Vn300Inputs<R> {
             reader,
             framer: Framer::new(),
             guard: TimeGuard::default(),
-            raw_guard: TimeGuard::default(),
+            raw_guard: TimeGuard::sensor_time(),
             out: VecDeque::new(),
             last_t: None,
             done: false,
@@ -633,6 +669,16 @@ mod tests {
         long.extend((0..BURST_MAX as i64 + 10).map(|k| base + 3_600 * s + k * 10_000));
         long.push(base + 20 * s);
         assert_eq!(guard(&long).1, 1, "only the stray stamp at the end");
+        // A host booted without NTP: its first 300 lines stamped 1970, then set.
+        let mut boot = drive.clone();
+        for (k, t) in boot.iter_mut().take(300).enumerate() {
+            *t = 5 * s + k as i64 * 10_000;
+        }
+        let (kept, refused) = guard(&boot);
+        assert_eq!((refused, kept.first()), (300, Some(&300)));
+        // A host whose clock was never set: all of it kept.
+        let never: Vec<i64> = (0..2000).map(|k| 5 * s + k * 10_000).collect();
+        assert_eq!(guard(&never).1, 0);
     }
 
     #[test]
