@@ -410,7 +410,7 @@ class InputRecord(ctypes.Structure):
     ``from_future``: Refused: stamped too far ahead.
     ``last_ns``: The last input's time of validity, CLOCK_MONOTONIC ns (0: none yet).
     ``last_arrival``: The last input's `Arrival` as u32 (0: none yet).
-    ``_reserved``: Padding (zero).
+    ``publishers``: Distinct publishers the stream came from since the last status (more than 1: a second driver or a replay on this domain; 0: none reported).
     """
 
     _fields_ = [
@@ -420,7 +420,7 @@ class InputRecord(ctypes.Structure):
         ("from_future", ctypes.c_uint64),
         ("last_ns", ctypes.c_uint64),
         ("last_arrival", ctypes.c_uint32),
-        ("_reserved", ctypes.c_uint32),
+        ("publishers", ctypes.c_uint32),
     ]
 
 
@@ -728,7 +728,7 @@ class EstimatorStatus(ctypes.Structure):
 LAYOUTS = {
     "Header": (40, {"seq": 0, "sensor_time_ns": 8, "host_mono_ns": 16, "host_real_ns": 24, "valid": 32, "source": 36}),
     "Metric": (32, {"name": 0, "value": 24}),
-    "InputRecord": (48, {"received": 0, "invalid": 8, "too_old": 16, "from_future": 24, "last_ns": 32, "last_arrival": 40, "_reserved": 44}),
+    "InputRecord": (48, {"received": 0, "invalid": 8, "too_old": 16, "from_future": 24, "last_ns": 32, "last_arrival": 40, "publishers": 44}),
     "AidRecord": (120, {"name": 0, "applied": 16, "rejected": 24, "singular": 32, "nis_mean": 40, "last_ns": 48, "innovation": 56, "innovation_variance": 80, "test_ratio": 104, "dim": 112, "last_verdict": 116}),
     "CalibrationRecord": (40, {"name": 0, "value": 24, "sigma": 32}),
     "ImuSample": (168, {"header": 0, "accel": 40, "gyro": 64, "delta_theta": 88, "delta_velocity": 112, "delta_time_s": 136, "temperature_c": 144, "pressure_pa": 152, "time_gps_ns": 160}),

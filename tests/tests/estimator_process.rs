@@ -298,3 +298,62 @@ fn a_full_disk_under_the_record_costs_the_record_not_the_estimator() {
     assert!(est.wait_exit(PATIENCE).expect("exits on SIGTERM").success());
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// Two publishers on the IMU topic (a second driver, or a replay onto a live domain): the
+/// status counts them per input stream and the health names it.
+#[test]
+fn a_second_publisher_on_an_input_is_reported() {
+    use trolley_msgs::Health;
+    let dir = std::env::temp_dir().join(format!("trolley-est-dup-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let domain = BusConfig::isolated();
+    let (bus_a, bus_b) = (
+        Bus::open("test_driver_a", &domain).unwrap(),
+        Bus::open("test_driver_b", &domain).unwrap(),
+    );
+    let mut a = bus_a.publisher::<ImuSample>(Topic::Imu).unwrap();
+    let mut b = bus_b.publisher::<ImuSample>(Topic::Imu).unwrap();
+    let status = bus_a.subscriber::<EstimatorStatus>(Topic::Status).unwrap();
+    let health = bus_a
+        .subscriber::<Health>(Topic::Health(trolley_bus::ProcessName::Estimator))
+        .unwrap();
+    let cfg = config(&dir);
+    let mut est = Proc::spawn(
+        &workspace_bin("trolley-estimator"),
+        &["--config", cfg.to_str().unwrap()],
+        &domain,
+    );
+    let (mut counted, mut named) = (None, false);
+    let end = Instant::now() + PATIENCE;
+    while (counted.is_none() || !named) && Instant::now() < end {
+        for p in [&mut a, &mut b] {
+            p.publish_with(|m| {
+                m.header.host_mono_ns = now_monotonic_ns();
+                m.header.valid = trolley_msgs::imu_valid::GYRO | trolley_msgs::imu_valid::ACCEL;
+                m.accel = [0.0, 0.0, 9.81];
+            })
+            .unwrap();
+        }
+        status
+            .drain(|s| {
+                let n = s.input(Source::Imu).publishers;
+                if n > 0 {
+                    counted = Some(n);
+                }
+            })
+            .unwrap();
+        health
+            .drain(|h| {
+                named |= h
+                    .last_error_text()
+                    .contains("2 publishers on the Imu input")
+            })
+            .unwrap();
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    assert_eq!(counted, Some(2), "the status's IMU publishers");
+    assert!(named, "the health's error text names it");
+    est.signal(libc::SIGTERM);
+    assert!(est.wait_exit(PATIENCE).expect("exits on SIGTERM").success());
+    let _ = std::fs::remove_dir_all(&dir);
+}

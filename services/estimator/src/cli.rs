@@ -327,7 +327,25 @@ fn run(cfg: &TrolleyConfig, rec: Recorder) -> anyhow::Result<()> {
                 sink.rates[Source::Ins].rate_hz(now),
                 sink.rates[Source::Vehicle].rate_hz(now)
             ));
-            if let Err(e) = status.publish(&sink.est.status(Nanos(now))) {
+            let mut st = sink.est.status(Nanos(now));
+            let publishers = PerSource([
+                inputs.imu.publishers(),
+                inputs.gnss.publishers(),
+                inputs.ins.publishers(),
+                inputs.vehicle.publishers(),
+            ]);
+            for (src, &n) in publishers.iter() {
+                st.inputs[src.index()].publishers = n as u32;
+                if n > 1 {
+                    // Named in the error text too: a second driver or a replay beside the one.
+                    let e = format!(
+                        "{n} publishers on the {src:?} input this second: a second driver or a replay on this bus domain"
+                    );
+                    tracing::warn!("{e}");
+                    health.error(e);
+                }
+            }
+            if let Err(e) = status.publish(&st) {
                 tracing::debug!(error = %e, "status not published");
             }
             let lost =

@@ -1,11 +1,16 @@
 //! Typed subscriber: drain copies of the payloads, learn about publishers coming and going.
 
 use crate::{BusError, Topic};
+use iceoryx2::identifiers::UniquePublisherId;
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::subscriber::Subscriber as IoxSubscriber;
 use iceoryx2::prelude::*;
-use std::cell::Cell;
+use std::cell::{Cell, RefCell};
 use trolley_msgs::Message;
+
+/// Most distinct publishers a subscriber tells apart between two [`Subscriber::publishers`]
+/// (room reserved up front: the receive path never allocates).
+const MAX_ORIGINS: usize = 8;
 
 /// What one [`Subscriber::drain`] found.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
@@ -29,6 +34,8 @@ pub struct Subscriber<T: Message> {
     received: Cell<u64>,
     lost: Cell<u64>,
     last_seq: Cell<Option<u64>>,
+    /// The publishers samples came from since [`Subscriber::publishers`] was last asked.
+    origins: RefCell<Vec<UniquePublisherId>>,
 }
 
 impl<T: Message> Subscriber<T> {
@@ -44,7 +51,18 @@ impl<T: Message> Subscriber<T> {
             received: Cell::new(0),
             lost: Cell::new(0),
             last_seq: Cell::new(None),
+            origins: RefCell::new(Vec::with_capacity(MAX_ORIGINS)),
         }
+    }
+
+    /// The distinct publishers samples came from since the last call (at most
+    /// [`MAX_ORIGINS`]): more than one on a driver's topic is a second driver, a replay or a
+    /// test publishing beside it.
+    pub fn publishers(&self) -> usize {
+        let mut o = self.origins.borrow_mut();
+        let n = o.len();
+        o.clear();
+        n
     }
 
     /// The topic.
@@ -107,6 +125,13 @@ impl<T: Message> Subscriber<T> {
                 .receive()
                 .map_err(|e| BusError::new(format!("receive on {}", self.topic), e))?;
             let Some(sample) = sample else { break };
+            let origin = sample.origin();
+            {
+                let mut o = self.origins.borrow_mut();
+                if o.len() < MAX_ORIGINS && !o.contains(&origin) {
+                    o.push(origin);
+                }
+            }
             let msg: &T = sample.payload();
             let seq = msg.header().seq;
             match self.last_seq.get() {

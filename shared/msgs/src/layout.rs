@@ -112,7 +112,7 @@ pub const HEALTH: Layout = layout!(Health, Health::TYPE_NAME, {
 /// [`InputRecord`].
 pub const INPUT_RECORD: Layout = layout!(InputRecord, "", {
     received: u64, invalid: u64, too_old: u64, from_future: u64, last_ns: u64,
-    last_arrival: u32, _reserved: u32,
+    last_arrival: u32, publishers: u32,
 });
 
 /// [`AidRecord`].

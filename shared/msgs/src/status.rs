@@ -106,8 +106,9 @@ pub struct InputRecord {
     pub last_ns: u64,
     /// The last input's [`Arrival`] as u32 (0: none yet).
     pub last_arrival: u32,
-    /// Padding (zero).
-    pub _reserved: u32,
+    /// Distinct publishers the stream came from since the last status (more than 1: a second
+    /// driver or a replay on this domain; 0: none reported).
+    pub publishers: u32,
 }
 
 /// One kind of measurement update. 120 bytes.

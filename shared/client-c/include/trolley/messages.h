@@ -292,8 +292,8 @@ typedef struct trolley_InputRecord {
     uint64_t last_ns;
     /** The last input's `Arrival` as u32 (0: none yet). */
     uint32_t last_arrival;
-    /** Padding (zero). */
-    uint32_t _reserved;
+    /** Distinct publishers the stream came from since the last status (more than 1: a second driver or a replay on this domain; 0: none reported). */
+    uint32_t publishers;
 } trolley_InputRecord;
 TROLLEY_STATIC_ASSERT(sizeof(trolley_InputRecord) == 48, "trolley_InputRecord: size differs from the Rust struct");
 TROLLEY_STATIC_ASSERT(offsetof(trolley_InputRecord, received) == 0, "trolley_InputRecord.received: offset differs from the Rust struct");
@@ -302,7 +302,7 @@ TROLLEY_STATIC_ASSERT(offsetof(trolley_InputRecord, too_old) == 16, "trolley_Inp
 TROLLEY_STATIC_ASSERT(offsetof(trolley_InputRecord, from_future) == 24, "trolley_InputRecord.from_future: offset differs from the Rust struct");
 TROLLEY_STATIC_ASSERT(offsetof(trolley_InputRecord, last_ns) == 32, "trolley_InputRecord.last_ns: offset differs from the Rust struct");
 TROLLEY_STATIC_ASSERT(offsetof(trolley_InputRecord, last_arrival) == 40, "trolley_InputRecord.last_arrival: offset differs from the Rust struct");
-TROLLEY_STATIC_ASSERT(offsetof(trolley_InputRecord, _reserved) == 44, "trolley_InputRecord._reserved: offset differs from the Rust struct");
+TROLLEY_STATIC_ASSERT(offsetof(trolley_InputRecord, publishers) == 44, "trolley_InputRecord.publishers: offset differs from the Rust struct");
 
 /** One kind of measurement update. 120 bytes. */
 typedef struct trolley_AidRecord {
