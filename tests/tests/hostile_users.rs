@@ -710,3 +710,80 @@ fn a_unix_socket_path_too_long_is_refused_at_start() {
     );
     assert!(stderr.contains("unix socket path"), "{stderr}");
 }
+
+/// A small tmpfs, unmounted when dropped; `None` where mounting is not permitted (never under
+/// CI, where this machine's image allows it).
+struct TinyDisk(PathBuf);
+
+impl TinyDisk {
+    fn mount(name: &str, kib: u32) -> Option<TinyDisk> {
+        let d = dir(name);
+        let ok = Command::new("mount")
+            .args(["-t", "tmpfs", "-o", &format!("size={kib}k"), "tmpfs"])
+            .arg(&d)
+            .status()
+            .is_ok_and(|s| s.success());
+        if !ok {
+            assert!(
+                std::env::var_os("CI").is_none(),
+                "mounting a tmpfs failed under CI"
+            );
+            eprintln!("skipped: mounting a tmpfs is not permitted here");
+            return None;
+        }
+        Some(TinyDisk(d))
+    }
+}
+
+impl Drop for TinyDisk {
+    fn drop(&mut self) {
+        let _ = Command::new("umount").arg(&self.0).status();
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+#[test]
+fn a_full_disk_is_an_error_naming_the_file_and_leaves_the_old_output() {
+    let Some(disk) = TinyDisk::mount("tiny", 64) else {
+        return;
+    };
+    // The simulator's files fill 64 KiB within seconds of driving.
+    let out = disk.0.join("drive");
+    let r = trolley(&["sim", "--fast", "--seconds", "60", "--out", s(&out)]);
+    r.no_panic();
+    assert_eq!(r.code, Some(1), "{}", r.stderr);
+    assert!(
+        r.stderr.contains(&format!("--out {}/", out.display()))
+            && r.stderr.contains("No space left"),
+        "{}",
+        r.stderr
+    );
+    // A replay onto the full disk fails and leaves the old file as it was.
+    let _ = std::fs::remove_dir_all(&out);
+    let old = disk.0.join("poses.csv");
+    std::fs::write(&old, "old poses\n").unwrap();
+    let filler = disk.0.join("filler");
+    let _ = std::fs::write(&filler, vec![0u8; 60 * 1024]);
+    let r = trolley(&[
+        "replay",
+        "--vn300",
+        s(&cap()),
+        "--can",
+        s(&log()),
+        "--out",
+        s(&old),
+    ]);
+    r.no_panic();
+    assert_eq!(r.code, Some(1), "{}", r.stderr);
+    assert!(
+        r.stderr.contains("--out") && r.stderr.contains("writing failed"),
+        "{}",
+        r.stderr
+    );
+    assert_eq!(std::fs::read_to_string(&old).unwrap(), "old poses\n");
+    assert_eq!(
+        entries(&disk.0),
+        ["filler", "poses.csv"],
+        "no temporary file left"
+    );
+}

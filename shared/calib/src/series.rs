@@ -229,3 +229,29 @@ impl Series {
         })
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use trolley_msgs::{ImuSample, imu_valid};
+
+    #[test]
+    fn messages_with_nan_or_infinite_values_are_left_out_and_counted() {
+        let imu = |k: u64, a: f64| {
+            let mut m = ImuSample::default();
+            m.header.host_mono_ns = k * 10_000_000;
+            m.header.valid = imu_valid::ACCEL | imu_valid::GYRO;
+            m.accel = [a, 0.0, 9.81];
+            Input::Imu(m)
+        };
+        let inputs = [
+            imu(0, 0.1),
+            imu(1, f64::NAN),
+            imu(2, f64::INFINITY),
+            imu(3, 0.2),
+        ];
+        let s = Series::from_inputs(&inputs);
+        assert_eq!((s.imu.len(), s.non_finite), (2, 2));
+        assert!(s.imu.iter().all(|r| r.accel.iter().all(|a| a.is_finite())));
+    }
+}
