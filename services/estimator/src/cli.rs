@@ -3,6 +3,7 @@
 //! the publish time) and after each batch of fused inputs, and health once a second.
 
 use crate::janitor::Janitor;
+use crate::schedule::{Action, Schedule};
 use anyhow::Context;
 use clap::Parser;
 use std::path::PathBuf;
@@ -14,7 +15,7 @@ use trolley_bus::timer::GridTimer;
 use trolley_bus::trace::StageTrace;
 use trolley_bus::wait::{self, Input as WaitInput};
 use trolley_bus::{Bus, Flow, ProcessName, Publisher, Subscriber, Topic, Wake};
-use trolley_config::{OutputTiming, TrolleyConfig};
+use trolley_config::TrolleyConfig;
 use trolley_fusion::{Aid, Estimator, Input, Nanos, PerSource, Source};
 use trolley_ingest::record::{Event, RECORD_MAGIC};
 use trolley_msgs::{
@@ -237,13 +238,9 @@ fn run(cfg: &TrolleyConfig, rec: Recorder) -> anyhow::Result<()> {
         fused: 0,
     };
     let mut pose_rate = RateMeter::default();
-    let period = Duration::from_secs_f64(1.0 / cfg.output.rate_hz);
-    let period_ns = period.as_nanos() as u64;
-    // CLOCK_MONOTONIC of the last pose sent, ns.
-    let mut last_publish = now_monotonic_ns();
-    // The tick: the output grid in fixed timing; in event timing moved to one period after the
-    // last pose, so that with an input missing (a driver restarting) a pose still goes out one
-    // period after the previous one.
+    let mut schedule = Schedule::new(&cfg.output, now_monotonic_ns());
+    let period = Duration::from_nanos(schedule.period_ns());
+    // The output timer: the grid in fixed timing; moved by the schedule in event timing.
     let tick = GridTimer::new(period)?;
     let mut missed = PerSource::<u64>::default();
     tracing::info!(mode = ?cfg.estimator.mode, rate_hz = cfg.output.rate_hz, timing = ?cfg.output.timing, "starting");
@@ -276,10 +273,10 @@ fn run(cfg: &TrolleyConfig, rec: Recorder) -> anyhow::Result<()> {
             Wake::Data(k) => {
                 inputs.consume_notifications(k);
                 if inputs.drain_samples(&mut sink, wake_ns) > 0
-                    && cfg.output.publishes_on_input()
+                    && schedule.on_input() == Action::Publish
                     && publish(&mut sink, &mut publisher, &mut pose_rate)
                 {
-                    last_publish = now_monotonic_ns();
+                    schedule.published(now_monotonic_ns());
                 }
             }
             Wake::Deadline(i) => missed[Source::ALL[i]] += 1,
@@ -288,27 +285,19 @@ fn run(cfg: &TrolleyConfig, rec: Recorder) -> anyhow::Result<()> {
                 // (the history a new subscriber gets comes without one). Pending notifications
                 // are left to their own wake-up, which is already due.
                 inputs.drain_samples(&mut sink, wake_ns);
-                // Fixed timing publishes on the grid's ticks only. Event timing publishes when a
-                // period passed without a pose; a tick that comes earlier (poses went out on
-                // input since) moves the grid to one period after the last pose instead, so the
-                // gap between poses never exceeds one period plus the wake-up.
-                let since = now_monotonic_ns().saturating_sub(last_publish);
-                let due = match cfg.output.timing {
-                    OutputTiming::Fixed => wake == Wake::Tick,
-                    OutputTiming::Event => since >= period_ns,
-                };
-                if due {
-                    // Nothing to publish yet (initialising) keeps the grid as it is.
-                    if publish(&mut sink, &mut publisher, &mut pose_rate) {
-                        last_publish = now_monotonic_ns();
+                match schedule.on_wake(now_monotonic_ns(), wake == Wake::Tick) {
+                    // Nothing to publish yet (initialising) keeps the schedule as it is.
+                    Action::Publish => {
+                        if publish(&mut sink, &mut publisher, &mut pose_rate) {
+                            schedule.published(now_monotonic_ns());
+                        }
                     }
-                } else if cfg.output.timing == OutputTiming::Event
-                    && wake == Wake::Tick
-                    && let Err(e) = tick.restart_from(last_publish)
-                {
-                    // Not due: the last pose is less than a period old, so the new expiry is
-                    // ahead (an expiry in the past would fire at once, again and again).
-                    tracing::debug!(error = %e, "output timer not moved");
+                    Action::MoveTimer(from) => {
+                        if let Err(e) = tick.restart_from(from) {
+                            tracing::debug!(error = %e, "output timer not moved");
+                        }
+                    }
+                    Action::Wait => {}
                 }
             }
         }
