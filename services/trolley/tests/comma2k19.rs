@@ -21,7 +21,7 @@ use trolley_fusion::config::DatumSection;
 use trolley_fusion::{Estimator, FusionConfig, Input, ModeSetting};
 use trolley_geo::{Datum, ecef_to_lla};
 use trolley_msgs::{
-    GnssFix, Header, ImuSample, VehicleState, gnss_valid, imu_valid, vehicle_flags, vehicle_signal,
+    GnssFix, Header, ImuSample, Signal, VehicleState, gnss_valid, imu_valid, vehicle_flags,
 };
 
 fn npy(path: &Path) -> (Vec<usize>, Vec<f64>) {
@@ -142,7 +142,7 @@ fn load_drive(d: &Path) -> Drive {
             ..VehicleState::default()
         };
         v.header = stamp(st[i]);
-        v.header.valid = (1 << vehicle_signal::STEERING) | (1 << vehicle_signal::SPEED);
+        v.header.valid = Signal::set(&[Signal::Steering, Signal::Speed]);
         timed.push((st[i], 1, Input::Vehicle(v)));
     }
     let (_, ft) = npy(&pl.join("GNSS/live_gnss_ublox/t"));

@@ -11,7 +11,7 @@ use trolley_fusion::strapdown::rotation_of;
 use trolley_fusion::{Estimator, FusionConfig, Input, ModeSetting, Nanos};
 use trolley_geo::{Datum, GRAVITY};
 use trolley_msgs::{
-    GnssFix, Header, ImuSample, VehicleState, gnss_valid, imu_valid, vehicle_flags, vehicle_signal,
+    GnssFix, Header, ImuSample, Signal, VehicleState, gnss_valid, imu_valid, vehicle_flags,
 };
 use trolley_sim::rng::Rng;
 
@@ -103,7 +103,7 @@ fn drive(seconds: f64, datum: Datum) -> (Vec<Truth>, Vec<Input>) {
                 ..VehicleState::default()
             };
             v.header = header(t);
-            v.header.valid = (1 << vehicle_signal::STEERING) | (1 << vehicle_signal::SPEED);
+            v.header.valid = Signal::set(&[Signal::Steering, Signal::Speed]);
             inputs.push(Input::Vehicle(v));
         }
         if k % 200 == 0 {

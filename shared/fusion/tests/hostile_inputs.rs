@@ -6,8 +6,8 @@ use proptest::prelude::*;
 use trolley_fusion::Dimensions;
 use trolley_fusion::{Arrival, Estimator, FusionConfig, Input, Nanos, Source, Stats};
 use trolley_msgs::{
-    GnssFix, Header, ImuSample, InsSolution, VehicleState, gnss_valid, imu_valid, ins_flags,
-    ins_valid, vehicle_flags, vehicle_signal,
+    GnssFix, Header, ImuSample, InsSolution, Signal, VehicleState, gnss_valid, imu_valid,
+    ins_flags, ins_valid, vehicle_flags,
 };
 
 fn weird() -> impl Strategy<Value = f64> {
@@ -61,7 +61,7 @@ fn build(kind: u8, v: [f64; 6], t: u64) -> Input {
                 ..VehicleState::default()
             };
             m.header = header(t);
-            m.header.valid = (1 << vehicle_signal::STEERING) | (1 << vehicle_signal::SPEED);
+            m.header.valid = Signal::set(&[Signal::Steering, Signal::Speed]);
             Input::Vehicle(m)
         }
         2 => {

@@ -11,7 +11,7 @@ use std::path::PathBuf;
 use trolley_fusion::Dimensions;
 use trolley_fusion::{Estimator, FusionConfig, Input, ModeSetting, Nanos};
 use trolley_msgs::{
-    GnssFix, Header, ImuSample, VehicleState, gnss_valid, imu_valid, vehicle_flags, vehicle_signal,
+    GnssFix, Header, ImuSample, Signal, VehicleState, gnss_valid, imu_valid, vehicle_flags,
 };
 
 /// Little-endian reader of ROS 1 serialised messages.
@@ -120,7 +120,7 @@ fn load() -> Bag {
                                 ..VehicleState::default()
                             };
                             v.header = stamp(t);
-                            v.header.valid = 1 << vehicle_signal::SPEED;
+                            v.header.valid = Signal::Speed.bit();
                             inputs.push((t, 1, Input::Vehicle(v)));
                         }
                         Some("/fix") => {

@@ -41,7 +41,7 @@ pub use status::{
 };
 pub use text::{text_from_bytes, text_to_bytes};
 pub use time::Nanos;
-pub use vehicle::{Gear, VehicleState, vehicle_flags, vehicle_signal};
+pub use vehicle::{Gear, Signal, VehicleState, vehicle_flags, vehicle_signal};
 
 #[cfg(test)]
 mod layout_tests {

@@ -28,6 +28,64 @@ pub mod vehicle_signal {
     pub const COUNT: usize = 8;
 }
 
+/// One of the [`vehicle_signal`]s, typed: its index and its bit are read from here, not by
+/// hand (`1 << vehicle_signal::SPEED`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[repr(u8)]
+pub enum Signal {
+    /// Steering report.
+    Steering = vehicle_signal::STEERING as u8,
+    /// Vehicle speed report.
+    Speed = vehicle_signal::SPEED as u8,
+    /// Wheel speed report.
+    WheelSpeed = vehicle_signal::WHEEL_SPEED as u8,
+    /// Brake report.
+    Brake = vehicle_signal::BRAKE as u8,
+    /// Accelerator report.
+    Accel = vehicle_signal::ACCEL as u8,
+    /// Shift (gear) report.
+    Shift = vehicle_signal::SHIFT as u8,
+    /// Global report.
+    Global = vehicle_signal::GLOBAL as u8,
+    /// Yaw-rate report.
+    YawRate = vehicle_signal::YAW_RATE as u8,
+}
+
+impl Signal {
+    /// Every signal, in index order.
+    pub const ALL: [Signal; vehicle_signal::COUNT] = [
+        Signal::Steering,
+        Signal::Speed,
+        Signal::WheelSpeed,
+        Signal::Brake,
+        Signal::Accel,
+        Signal::Shift,
+        Signal::Global,
+        Signal::YawRate,
+    ];
+
+    /// Its index in [`VehicleState::signal_time_ns`].
+    pub const fn index(self) -> usize {
+        self as usize
+    }
+
+    /// Its bit in `header.valid` and `stale`.
+    pub const fn bit(self) -> u32 {
+        1 << self as u32
+    }
+
+    /// The set of `signals`.
+    pub const fn set(signals: &[Signal]) -> u32 {
+        let mut bits = 0;
+        let mut k = 0;
+        while k < signals.len() {
+            bits |= signals[k].bit();
+            k += 1;
+        }
+        bits
+    }
+}
+
 /// Bits of [`VehicleState::flags`].
 pub mod vehicle_flags {
     /// PacMOD enabled (by-wire control active).
@@ -132,6 +190,18 @@ pub struct VehicleState {
 }
 impl_message!(VehicleState, "trolley::VehicleState/v1");
 
+impl VehicleState {
+    /// The report carries `s` (its bit in `header.valid`).
+    pub fn reports(&self, s: Signal) -> bool {
+        self.header.valid & s.bit() != 0
+    }
+
+    /// The report carries `s` and it is not stale.
+    pub fn fresh(&self, s: Signal) -> bool {
+        self.reports(s) && self.stale & s.bit() == 0
+    }
+}
+
 impl Default for VehicleState {
     fn default() -> Self {
         VehicleState {
@@ -158,6 +228,19 @@ impl Default for VehicleState {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn signals_are_the_contract_indices_and_bits() {
+        for (k, s) in Signal::ALL.iter().enumerate() {
+            assert_eq!((s.index(), s.bit()), (k, 1 << k));
+        }
+        let mut v = VehicleState::default();
+        v.header.valid = Signal::set(&[Signal::Speed, Signal::Steering]);
+        v.stale = Signal::Steering.bit();
+        assert!(v.reports(Signal::Speed) && v.fresh(Signal::Speed));
+        assert!(v.reports(Signal::Steering) && !v.fresh(Signal::Steering));
+        assert!(!v.reports(Signal::Shift));
+    }
 
     #[test]
     fn the_gear_signs_an_unsigned_speed_and_a_negative_one_keeps_its_sign() {

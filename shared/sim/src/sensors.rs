@@ -260,7 +260,7 @@ impl PacmodSample {
     /// The `VehicleState` the PacMOD driver would publish for these reports with a constant
     /// steering ratio `ratio` (header times left for the caller to stamp).
     pub fn vehicle_state(&self, ratio: f64) -> trolley_msgs::VehicleState {
-        use trolley_msgs::{vehicle_flags, vehicle_signal};
+        use trolley_msgs::{Signal, vehicle_flags};
         let mut v = trolley_msgs::VehicleState {
             steering_wheel_manual_rad: self.steering_wheel,
             road_wheel_angle_rad: self.steering_wheel / ratio,
@@ -270,7 +270,7 @@ impl PacmodSample {
             protocol: 3,
             ..trolley_msgs::VehicleState::default()
         };
-        v.header.valid = (1 << vehicle_signal::STEERING) | (1 << vehicle_signal::SPEED);
+        v.header.valid = Signal::set(&[Signal::Steering, Signal::Speed]);
         if self.shift_report {
             // As the driver does: the gear signs an unsigned speed.
             let gear = trolley_msgs::Gear::from_code(self.gear);
@@ -280,7 +280,7 @@ impl PacmodSample {
             if from_gear {
                 v.flags |= vehicle_flags::SPEED_SIGN_FROM_GEAR;
             }
-            v.header.valid |= 1 << vehicle_signal::SHIFT;
+            v.header.valid |= Signal::Shift.bit();
         }
         v
     }

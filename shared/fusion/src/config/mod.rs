@@ -337,11 +337,9 @@ impl FusionConfig {
     /// The input's time of validity: host receive time minus the configured latency of its
     /// sensor (the speed and steering parts of a vehicle report each their own).
     pub fn validity_time(&self, input: &trolley_msgs::Input) -> trolley_msgs::Nanos {
-        use trolley_msgs::{Input, Nanos, vehicle_signal};
+        use trolley_msgs::{Input, Nanos, Signal};
         let latency = match input {
-            Input::Vehicle(m) if m.header.valid & (1 << vehicle_signal::SPEED) != 0 => {
-                self.latency.speed_s
-            }
+            Input::Vehicle(m) if m.reports(Signal::Speed) => self.latency.speed_s,
             Input::Vehicle(_) => self.latency.steering_s,
             Input::Gnss(_) => self.latency.gnss_s,
             _ => 0.0,
@@ -356,8 +354,8 @@ impl FusionConfig {
         &self,
         input: &trolley_msgs::Input,
     ) -> (trolley_msgs::Input, Option<trolley_msgs::Input>) {
-        use trolley_msgs::{Input, vehicle_signal};
-        let (speed, steering) = (1 << vehicle_signal::SPEED, 1 << vehicle_signal::STEERING);
+        use trolley_msgs::{Input, Signal};
+        let (speed, steering) = (Signal::Speed.bit(), Signal::Steering.bit());
         match input {
             Input::Vehicle(m)
                 if m.header.valid & speed != 0

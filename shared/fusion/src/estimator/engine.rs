@@ -15,8 +15,7 @@ use nalgebra::Vector3;
 use trolley_geo::Datum;
 use trolley_msgs::{
     Gear, GnssFix, GnssFixType, ImuSample, Input, InsMode, InsSolution, Nanos, PerSource, PoseMode,
-    SpeedSign, VehicleState, gnss_valid, imu_valid, ins_flags, ins_valid, vehicle_flags,
-    vehicle_signal,
+    Signal, SpeedSign, VehicleState, gnss_valid, imu_valid, ins_flags, ins_valid, vehicle_flags,
 };
 
 /// Everything a measurement can change (snapshotted for roll-back).
@@ -344,9 +343,7 @@ impl Engine {
     /// and, when the report carries the steering, the bicycle model's yaw rate while moving;
     /// [`super::Estimator::split`] may have separated the two.
     fn on_vehicle(&mut self, t: Nanos, m: &VehicleState) {
-        let speed_ok = m.header.valid & (1 << vehicle_signal::SPEED) != 0
-            && m.stale & (1 << vehicle_signal::SPEED) == 0
-            && m.flags & vehicle_flags::SPEED_VALID != 0;
+        let speed_ok = m.fresh(Signal::Speed) && m.flags & vehicle_flags::SPEED_VALID != 0;
         let speed = if speed_ok {
             self.signed_speed(t, m)
         } else {
@@ -356,8 +353,7 @@ impl Engine {
             self.core.stationary.speed(t, speed);
             self.core.last_speed = Some((t, speed));
         }
-        let steering_ok = m.header.valid & (1 << vehicle_signal::STEERING) != 0
-            && m.stale & (1 << vehicle_signal::STEERING) == 0;
+        let steering_ok = m.fresh(Signal::Steering);
         let stationary = self.core.stationary.is_stationary();
         if speed_ok {
             self.fuse(Aid::Speed, |f, ctx| f.wheel_speed(ctx, speed));
@@ -385,9 +381,7 @@ impl Engine {
     /// of both as last decided.
     fn signed_speed(&mut self, t: Nanos, m: &VehicleState) -> f64 {
         let c = &mut self.core;
-        let gear_known = m.header.valid & (1 << vehicle_signal::SHIFT) != 0
-            && m.stale & (1 << vehicle_signal::SHIFT) == 0
-            && m.gear != Gear::Unknown as u8;
+        let gear_known = m.fresh(Signal::Shift) && m.gear != Gear::Unknown as u8;
         if m.speed_mps < 0.0 || gear_known {
             c.reversing = m.speed_mps < 0.0;
             c.speed_sign = Some(if m.flags & vehicle_flags::SPEED_SIGN_FROM_GEAR != 0 {
