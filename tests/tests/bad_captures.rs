@@ -12,7 +12,7 @@ use proptest::prelude::*;
 use std::io::Cursor;
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
-use trolley::cmd::captures::{Captures, Order, ReadArgs};
+use trolley::captures::{Captures, Order, ReadArgs};
 use trolley::cmd::replay::{replay_record, replay_rows};
 use trolley_capture::serial::{self, Format};
 use trolley_capture::{Fault, Micros};

@@ -4,9 +4,10 @@ use crate::cmd::{
     bench, calibrate, config, demo, echo, export, hz, link, pacmod_decode, plot, record, replay,
     sim, topics, tune, vn300_decode,
 };
+use crate::context::Context;
 use clap::{Parser, Subcommand};
 use std::path::PathBuf;
-use trolley_bus::process::{self, Shutdown};
+use trolley_bus::process;
 use trolley_config::TrolleyConfig;
 
 /// trolley — localization for a drive-by-wire golf cart (VN-300 + PacMOD over iceoryx2).
@@ -156,87 +157,36 @@ pub fn main(argv: Vec<String>) -> i32 {
         Ok(c) => c,
         Err(e) => process::exit_usage("trolley", format_args!("--config {e}")),
     };
-    let result = match cli.command {
-        Command::Echo(a) => echo::run(&config, a),
-        Command::Hz(a) => hz::run(&config, a),
-        Command::Topics(a) => topics::run(&config, a),
-        Command::Link(LinkCommand::Config(a)) => link::config(&config, &a),
-        Command::Link(LinkCommand::Run(a)) => link::run(&config, &a),
-        Command::Vn300(Vn300Command::Decode(a)) => vn300_decode::run(a),
-        Command::Pacmod(PacmodCommand::Decode(a)) => pacmod_decode::run(a),
-        Command::Demo(a) => demo::run(&a),
-        Command::Sim(a) => Shutdown::install()
-            .map_err(anyhow::Error::from)
-            .and_then(|s| sim::run(&a, &config.bus.domain(), &s)),
-        Command::Replay(a) => replay(&config, &a),
-        Command::Export(a) => export(&config, &a),
-        Command::Tune(a) => match tune(&config, &a) {
-            Ok(code) => return code,
-            Err(e) => Err(e),
-        },
-        Command::Calibrate(CalibrateCommand::Steering(a)) => {
-            match calibrate::run_steering(&a, &config) {
-                Ok(code) => return code,
-                Err(e) => Err(e),
-            }
-        }
-        Command::Calibrate(CalibrateCommand::Vehicle(a)) => {
-            match calibrate::run_vehicle(&a, &config, cli.config.as_deref()) {
-                Ok(code) => return code,
-                Err(e) => Err(e),
-            }
-        }
-        Command::Calibrate(CalibrateCommand::Imu(a)) => match calibrate::run_imu(&a, &config) {
-            Ok(code) => return code,
-            Err(e) => Err(e),
-        },
-        Command::Bench(BenchCommand::Pipeline(a)) => bench::run_pipeline(&a).map(|r| {
-            if a.json {
-                println!("{}", serde_json::to_string(&r).unwrap());
-            } else {
-                bench::print(&r);
-            }
-        }),
-        Command::Record(a) => record::run(&a, &config),
-        Command::Plot(a) => plot::run(&a),
-        Command::Config(ConfigCommand::Keys(a)) => config::run_keys(&config, &a),
-        Command::BenchHop(a) => bench::hop_publisher(&a, &config.bus.domain()),
-        Command::DemoConsumer(a) => demo::consume(&a, &config.bus.domain()),
+    let ctx = &Context {
+        config,
+        config_path: cli.config.clone(),
+    };
+    let result = match &cli.command {
+        Command::Echo(a) => echo::run(ctx, a),
+        Command::Hz(a) => hz::run(ctx, a),
+        Command::Topics(a) => topics::run(ctx, a),
+        Command::Link(LinkCommand::Config(a)) => link::config(ctx, a),
+        Command::Link(LinkCommand::Run(a)) => link::run(ctx, a),
+        Command::Vn300(Vn300Command::Decode(a)) => vn300_decode::run(ctx, a),
+        Command::Pacmod(PacmodCommand::Decode(a)) => pacmod_decode::run(ctx, a),
+        Command::Demo(a) => demo::run(ctx, a),
+        Command::Sim(a) => sim::run(ctx, a),
+        Command::Replay(a) => replay::run(ctx, a),
+        Command::Export(a) => export::run(ctx, a),
+        Command::Tune(a) => tune::run(ctx, a),
+        Command::Calibrate(CalibrateCommand::Steering(a)) => calibrate::steering(ctx, a),
+        Command::Calibrate(CalibrateCommand::Vehicle(a)) => calibrate::vehicle(ctx, a),
+        Command::Calibrate(CalibrateCommand::Imu(a)) => calibrate::imu(ctx, a),
+        Command::Bench(BenchCommand::Pipeline(a)) => bench::pipeline(ctx, a),
+        Command::Record(a) => record::run(ctx, a),
+        Command::Plot(a) => plot::run(ctx, a),
+        Command::Config(ConfigCommand::Keys(a)) => config::keys(ctx, a),
+        Command::BenchHop(a) => bench::hop_publisher(ctx, a),
+        Command::DemoConsumer(a) => demo::consume(ctx, a),
         Command::Exec { .. } => unreachable!("handled before parsing"),
     };
     match result {
-        Ok(()) => 0,
+        Ok(code) => code,
         Err(e) => process::report_failure("trolley", &e),
     }
-}
-
-/// The estimator's configuration with the `--mode` and `--dimensions` flags applied, checked
-/// with the vehicle (errors name the flag or the key, as written).
-fn fusion(
-    config: &TrolleyConfig,
-    mode: Option<&str>,
-    dimensions: Option<u8>,
-) -> anyhow::Result<trolley_fusion::FusionConfig> {
-    let mut config = config.clone();
-    config
-        .estimator
-        .apply_flags(mode, dimensions)
-        .map_err(process::usage)?;
-    config.validate_estimator().map_err(process::usage)?;
-    Ok(config.estimator)
-}
-
-fn replay(config: &TrolleyConfig, a: &replay::ReplayArgs) -> anyhow::Result<()> {
-    let fusion = fusion(config, a.mode.as_deref(), a.dimensions)?;
-    replay::run(a, fusion, config.vehicle_config(), &config.bus.domain())
-}
-
-fn export(config: &TrolleyConfig, a: &export::ExportArgs) -> anyhow::Result<()> {
-    let fusion = fusion(config, a.mode.as_deref(), None)?;
-    export::run(a, fusion, config.vehicle_config())
-}
-
-fn tune(config: &TrolleyConfig, a: &tune::TuneArgs) -> anyhow::Result<i32> {
-    let fusion = fusion(config, a.mode.as_deref(), a.dimensions)?;
-    tune::run(a, fusion, config.vehicle_config())
 }

@@ -4,10 +4,15 @@
 //! pseudo-terminal the simulator's VN-300 talks through; [`outputs`] the files a command writes,
 //! whole or not at all; [`children`] the processes `demo` and `bench` start.
 
+pub mod captures;
 pub mod children;
 pub mod cli;
 pub mod cmd;
+pub mod context;
 pub mod figures;
+pub mod flags;
+pub mod inputs;
+pub mod mcap;
 pub mod outputs;
 pub mod pty;
 pub mod report;

@@ -21,7 +21,7 @@ use trolley_bus::process::usage;
 
 /// `flag path`, or the path alone for a positional argument (`flag` empty).
 fn label(flag: &str, path: &Path) -> String {
-    crate::cmd::files::label(flag, path)
+    crate::inputs::label(flag, path)
 }
 
 /// The same file (device and inode) as `b`.

@@ -10,6 +10,7 @@
 
 use crate::children::{Proc, RunDir, spawn, spawn_with_env, stop};
 use crate::cmd::demo::{estimator_toml_for_sim, spawn_pacmod};
+use crate::context::{Context, ExitCode, SUCCESS};
 use crate::pty::Pty;
 use std::io::Write;
 use std::os::unix::net::UnixDatagram;
@@ -187,8 +188,10 @@ pub struct HopArgs {
 
 /// The child of the floor measurement: publishes `ImuSample`s stamped with CLOCK_MONOTONIC at
 /// the publish call, at `rate`, until SIGTERM.
-pub fn hop_publisher(args: &HopArgs, bus_cfg: &BusConfig) -> anyhow::Result<()> {
-    super::checks::within("--rate", args.rate, 10.0, 5000.0, "Hz")?;
+pub fn hop_publisher(ctx: &Context, args: &HopArgs) -> anyhow::Result<ExitCode> {
+    let bus_cfg = &ctx.bus();
+
+    crate::flags::within("--rate", args.rate, 10.0, 5000.0, "Hz")?;
     let shutdown = Shutdown::install()?;
     let bus = Bus::open("bench_hop", bus_cfg)?;
     let mut publisher = bus.publisher::<ImuSample>(Topic::Imu)?;
@@ -202,7 +205,7 @@ pub fn hop_publisher(args: &HopArgs, bus_cfg: &BusConfig) -> anyhow::Result<()> 
         }
         let _ = publisher.publish_with(|m| m.header.host_mono_ns = now_monotonic_ns());
     }
-    Ok(())
+    Ok(SUCCESS)
 }
 
 /// Latency statistics, µs.
@@ -365,11 +368,23 @@ impl Drop for StopOnDrop {
 }
 
 /// Runs the benchmark.
+/// `trolley bench pipeline`: runs it, prints the report (JSON with `--json`).
+pub fn pipeline(_: &Context, args: &PipelineArgs) -> anyhow::Result<ExitCode> {
+    let r = run_pipeline(args)?;
+    if args.json {
+        println!("{}", serde_json::to_string(&r)?);
+    } else {
+        print(&r);
+    }
+    Ok(SUCCESS)
+}
+
+/// Runs the pipeline benchmark.
 pub fn run_pipeline(args: &PipelineArgs) -> anyhow::Result<PipelineReport> {
-    super::checks::within("--rate", args.rate, 10.0, 5000.0, "Hz")?;
-    super::checks::count("--samples", args.samples as u64, 100, 100_000_000)?;
-    let max = super::checks::seconds("--max-seconds", args.max_seconds, super::checks::DAY_S)?;
-    super::checks::count("--load", args.load as u64, 0, 256)?;
+    crate::flags::within("--rate", args.rate, 10.0, 5000.0, "Hz")?;
+    crate::flags::count("--samples", args.samples as u64, 100, 100_000_000)?;
+    let max = crate::flags::seconds("--max-seconds", args.max_seconds, crate::flags::DAY_S)?;
+    crate::flags::count("--load", args.load as u64, 0, 256)?;
     // The load first (its threads stay SCHED_OTHER), then this thread's policy, which every
     // thread and process started from here inherits.
     let stop_load = Arc::new(AtomicBool::new(false));

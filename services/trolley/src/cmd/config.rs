@@ -4,6 +4,7 @@
 //! the shipped `deploy/config/*.toml` list them (`.ci/generated-check` keeps those, and the table
 //! of `docs/cli.md`, equal to this output).
 
+use crate::context::{Context, ExitCode, SUCCESS};
 use trolley_config::TrolleyConfig;
 use trolley_fusion::config::keys::{self, Row};
 
@@ -79,9 +80,11 @@ pub fn render(rows: &[Row], format: Format) -> String {
 }
 
 /// Prints the table.
-pub fn run_keys(config: &TrolleyConfig, a: &KeysArgs) -> anyhow::Result<()> {
+pub fn keys(ctx: &Context, a: &KeysArgs) -> anyhow::Result<ExitCode> {
+    let config = &ctx.config;
+
     print!("{}", render(&rows(config, a.tables), a.format));
-    Ok(())
+    Ok(SUCCESS)
 }
 
 #[cfg(test)]

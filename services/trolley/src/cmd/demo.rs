@@ -4,7 +4,8 @@
 
 use crate::children::{Proc, RunDir, spawn, stop};
 use crate::cmd::replay::{POSES_HEADER, load_inputs, pose_row, replay};
-use anyhow::Context;
+use crate::context::{Context, ExitCode, SUCCESS};
+use anyhow::Context as _;
 use std::collections::VecDeque;
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -54,7 +55,9 @@ pub struct ConsumerArgs {
 
 /// The pose consumer: writes every pose and the end-to-end latency of each newly included input
 /// (driver receipt of the packet → this process holding the pose).
-pub fn consume(args: &ConsumerArgs, bus_cfg: &BusConfig) -> anyhow::Result<()> {
+pub fn consume(ctx: &Context, args: &ConsumerArgs) -> anyhow::Result<ExitCode> {
+    let bus_cfg = &ctx.bus();
+
     let shutdown = Shutdown::install()?;
     let bus = Bus::open("pose_consumer", bus_cfg)?;
     let sub = bus.subscriber::<Pose>(Topic::Pose)?;
@@ -94,7 +97,7 @@ pub fn consume(args: &ConsumerArgs, bus_cfg: &BusConfig) -> anyhow::Result<()> {
     })?;
     csv.flush()?;
     lat.flush()?;
-    Ok(())
+    Ok(SUCCESS)
 }
 
 /// `trolley-pacmod` on the unix CAN socket `sock`, once the socket exists (at most 10 s).
@@ -160,13 +163,13 @@ fn announce_domain(domain: &BusConfig, out: &Path) -> anyhow::Result<()> {
 /// `DIR/demo.mcap`: the run's captures exported (raw inputs, sensors, the replay's poses with
 /// the demo's estimator configuration), to open in Foxglove.
 fn write_mcap(out: &Path, fusion: &FusionConfig) -> anyhow::Result<()> {
-    use super::mcap_out::{McapOut, Profile};
+    use crate::mcap::write::{McapOut, Profile};
     let (vn300, can) = (out.join("vn300.cap"), out.join("pacmod.log"));
     let mcap = McapOut::create("--out", &out.join("demo.mcap"), &[], Profile::Foxglove)?;
     super::export::export(
         Some(&vn300),
         Some(&can),
-        &super::captures::ReadArgs::default(),
+        &crate::captures::ReadArgs::default(),
         Profile::Foxglove,
         fusion.clone(),
         VehicleConfig::default(),
@@ -176,8 +179,8 @@ fn write_mcap(out: &Path, fusion: &FusionConfig) -> anyhow::Result<()> {
 }
 
 /// Runs the demo.
-pub fn run(args: &DemoArgs) -> anyhow::Result<()> {
-    super::checks::seconds("--seconds", args.seconds, super::checks::DAY_S)?;
+pub fn run(_: &Context, args: &DemoArgs) -> anyhow::Result<ExitCode> {
+    crate::flags::seconds("--seconds", args.seconds, crate::flags::DAY_S)?;
     let shutdown = Shutdown::install()?;
     let out = &args.out;
     let logs = out.join("logs");
@@ -347,7 +350,7 @@ pub fn run(args: &DemoArgs) -> anyhow::Result<()> {
     let inputs = load_inputs(
         Some(&out.join("vn300.cap")),
         Some(&out.join("pacmod.log")),
-        &super::captures::ReadArgs::default(),
+        &crate::captures::ReadArgs::default(),
         VehicleConfig::default(),
     )?;
     // The raw mode, offline, with the planar and with the 3D filter.
@@ -366,5 +369,6 @@ pub fn run(args: &DemoArgs) -> anyhow::Result<()> {
         std::fs::write(out.join(file), &raw)?;
     }
     write_mcap(out, &fusion)?;
-    crate::report::report(out, args.seconds, est_health.as_ref())
+    crate::report::report(out, args.seconds, est_health.as_ref())?;
+    Ok(SUCCESS)
 }

@@ -1,11 +1,11 @@
 //! `trolley echo <topic>`: each sample as one JSON line on stdout.
 
+use crate::context::{Context, ExitCode, SUCCESS};
 use std::io::Write;
 use std::time::{Duration, Instant};
 use trolley_bus::process::Shutdown;
 use trolley_bus::wait::{self, Input};
 use trolley_bus::{Bus, Flow, Topic, TopicVisitor, Wake};
-use trolley_config::TrolleyConfig;
 use trolley_msgs::Message;
 
 /// Arguments of `trolley echo`.
@@ -22,19 +22,22 @@ pub struct Args {
 }
 
 /// Runs the command.
-pub fn run(config: &TrolleyConfig, args: Args) -> anyhow::Result<()> {
+pub fn run(ctx: &Context, args: &Args) -> anyhow::Result<ExitCode> {
+    let config = &ctx.config;
+
     let duration = args
         .seconds
-        .map(|s| super::checks::seconds("--seconds", s, super::checks::YEAR_S))
+        .map(|s| crate::flags::seconds("--seconds", s, crate::flags::YEAR_S))
         .transpose()?;
     let bus = Bus::open("trolley_echo", &config.bus.domain())?;
     let shutdown = Shutdown::install()?;
     args.topic.visit(Echo {
         bus: &bus,
-        args: &args,
+        args,
         duration,
         shutdown: &shutdown,
-    })
+    })?;
+    Ok(SUCCESS)
 }
 
 struct Echo<'a> {

@@ -4,9 +4,10 @@
 //! sensors' messages, and the replay's fused poses on the live view's channels (or, with
 //! `--profile ros2`, as ROS 2 messages in CDR).
 
-use super::captures::{Captures, Order, ReadArgs};
-use super::mcap_out::{McapOut, Profile};
 use super::replay::replay_poses;
+use crate::captures::{Captures, Order, ReadArgs};
+use crate::context::{Context, ExitCode, SUCCESS};
+use crate::mcap::write::{McapOut, Profile};
 use std::io::BufReader;
 use std::path::{Path, PathBuf};
 use trolley_bus::process::usage;
@@ -44,7 +45,10 @@ pub struct ExportArgs {
 }
 
 /// Runs the command; prints what was written.
-pub fn run(args: &ExportArgs, cfg: FusionConfig, vehicle: VehicleConfig) -> anyhow::Result<()> {
+pub fn run(ctx: &Context, args: &ExportArgs) -> anyhow::Result<ExitCode> {
+    let cfg = ctx.fusion(args.mode.as_deref(), None)?;
+    let vehicle = ctx.vehicle();
+
     let (vn300, can) = (args.vn300.as_deref(), args.can.as_deref());
     if vn300.is_none() && can.is_none() {
         return Err(usage(anyhow::anyhow!("give --vn300 and/or --can")));
@@ -54,7 +58,7 @@ pub fn run(args: &ExportArgs, cfg: FusionConfig, vehicle: VehicleConfig) -> anyh
     // temporary file.
     args.read.format()?;
     let open = |flag, path: Option<&Path>| {
-        path.map(|p| super::files::Rereadable::open(flag, p))
+        path.map(|p| crate::inputs::Rereadable::open(flag, p))
             .transpose()
     };
     let (vn300_in, can_in) = (open("--vn300", vn300)?, open("--can", can)?);
@@ -69,9 +73,9 @@ pub fn run(args: &ExportArgs, cfg: FusionConfig, vehicle: VehicleConfig) -> anyh
     if !std::fs::metadata(&args.mcap).is_ok_and(|m| m.is_file()) {
         // A device or a pipe: nothing to read back.
         eprintln!("wrote {}", args.mcap.display());
-        return Ok(());
+        return Ok(SUCCESS);
     }
-    let summary = super::mcap_in::summary("--mcap", &args.mcap)?;
+    let summary = crate::mcap::read::summary("--mcap", &args.mcap)?;
     eprintln!(
         "wrote {}: {} messages on {} topics",
         args.mcap.display(),
@@ -79,7 +83,7 @@ pub fn run(args: &ExportArgs, cfg: FusionConfig, vehicle: VehicleConfig) -> anyh
         summary.len()
     );
     println!("{}", serde_json::json!({ "messages": summary }));
-    Ok(())
+    Ok(SUCCESS)
 }
 
 /// Writes a drive's captures into `out`: the raw capture lines (profile `foxglove`), the
@@ -141,7 +145,7 @@ fn raw_lines(
 ) -> anyhow::Result<()> {
     let chunks: Box<dyn Iterator<Item = SerialChunk>> = match vn300 {
         Some(p) => {
-            let f = super::files::open_input("--vn300", p)?;
+            let f = crate::inputs::open_input("--vn300", p)?;
             let reader = serial::Reader::open(f, read.format()?).map_err(|e| {
                 usage(anyhow::Error::from(e).context(format!("--vn300 {}", p.display())))
             })?;
@@ -158,7 +162,7 @@ fn raw_lines(
     };
     let frames: Box<dyn Iterator<Item = CanFrame>> = match can {
         Some(p) => {
-            let f = super::files::open_input("--can", p)?;
+            let f = crate::inputs::open_input("--can", p)?;
             let reader = candump::Reader::new(BufReader::with_capacity(1 << 16, f));
             Box::new(reader.filter_map(|r| r.ok().map(|(_, rec)| CanFrame::from_record(&rec))))
         }

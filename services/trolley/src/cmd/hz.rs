@@ -1,11 +1,11 @@
 //! `trolley hz <topic>`: rate, period statistics and sample age, refreshed once a second.
 
+use crate::context::{Context, ExitCode, SUCCESS};
 use std::collections::VecDeque;
 use std::time::{Duration, Instant};
 use trolley_bus::process::Shutdown;
 use trolley_bus::wait::{self, Input};
 use trolley_bus::{Bus, Flow, Topic, TopicVisitor, Wake};
-use trolley_config::TrolleyConfig;
 use trolley_msgs::{Message, now_monotonic_ns};
 
 /// Arguments of `trolley hz`.
@@ -106,15 +106,18 @@ impl RateWindow {
 }
 
 /// Runs the command.
-pub fn run(config: &TrolleyConfig, args: Args) -> anyhow::Result<()> {
-    super::checks::count("--window", args.window as u64, 2, 1_000_000)?;
+pub fn run(ctx: &Context, args: &Args) -> anyhow::Result<ExitCode> {
+    let config = &ctx.config;
+
+    crate::flags::count("--window", args.window as u64, 2, 1_000_000)?;
     let bus = Bus::open("trolley_hz", &config.bus.domain())?;
     let shutdown = Shutdown::install()?;
     args.topic.visit(Hz {
         bus: &bus,
-        args: &args,
+        args,
         shutdown: &shutdown,
-    })
+    })?;
+    Ok(SUCCESS)
 }
 
 struct Hz<'a> {

@@ -13,7 +13,8 @@
 //! `--listener` on the event service of every carried stream — the one each trolley publisher
 //! notifies, named like its topic.
 
-use anyhow::Context;
+use crate::context::{Context, ExitCode, SUCCESS};
+use anyhow::Context as _;
 use std::path::{Path, PathBuf};
 use std::process::Child;
 use std::time::{Duration, Instant};
@@ -22,7 +23,6 @@ use trolley_bus::link::{LinkTopics, link_iceoryx2_toml, wake_services};
 use trolley_bus::process::usage;
 use trolley_bus::process::{Shutdown, SystemdNotify};
 use trolley_bus::{Bus, Topic};
-use trolley_config::TrolleyConfig;
 
 /// The upstream binary's name (crate `iceoryx2-integrations-zenoh-link-tunnel-cli` 0.10.0).
 pub const LINK_BIN: &str = "iox2-link-tunnel-zenoh";
@@ -67,7 +67,9 @@ pub struct RunArgs {
 }
 
 /// Runs `trolley link config`.
-pub fn config(config: &TrolleyConfig, args: &ConfigArgs) -> anyhow::Result<()> {
+pub fn config(ctx: &Context, args: &ConfigArgs) -> anyhow::Result<ExitCode> {
+    let config = &ctx.config;
+
     let text = link_iceoryx2_toml(&config.bus.domain())?;
     match &args.out {
         Some(path) => {
@@ -75,11 +77,13 @@ pub fn config(config: &TrolleyConfig, args: &ConfigArgs) -> anyhow::Result<()> {
         }
         None => print!("{text}"),
     }
-    Ok(())
+    Ok(SUCCESS)
 }
 
 /// Runs `trolley link run`: until the link ends or SIGINT/SIGTERM (or after `--dry-run`).
-pub fn run(config: &TrolleyConfig, args: &RunArgs) -> anyhow::Result<()> {
+pub fn run(ctx: &Context, args: &RunArgs) -> anyhow::Result<ExitCode> {
+    let config = &ctx.config;
+
     let domain = config.bus.domain();
     let mut section = config.link.clone();
     if let Some(ms) = args.poll_ms {
@@ -137,7 +141,7 @@ pub fn run(config: &TrolleyConfig, args: &RunArgs) -> anyhow::Result<()> {
     }
     if args.dry_run {
         println!("cd {} && {cmd:?}", workdir.display());
-        return Ok(());
+        return Ok(SUCCESS);
     }
     let file = workdir.join("config/iceoryx2.toml");
     std::fs::create_dir_all(workdir.join("config"))
@@ -152,7 +156,8 @@ pub fn run(config: &TrolleyConfig, args: &RunArgs) -> anyhow::Result<()> {
     let child = cmd
         .spawn()
         .with_context(|| format!("start {}", bin.display()))?;
-    watch(child, &bus, &shutdown)
+    watch(child, &bus, &shutdown)?;
+    Ok(SUCCESS)
 }
 
 /// How often the link is looked at.

@@ -2,14 +2,15 @@
 //! (contract: `t`, `id`, `msg`, then the DBC signal names in snake_case with physical values,
 //! flags as booleans); malformed frames reported on stderr; a summary line at the end.
 
-use super::files::{finish_decode, open_input, stdout_line};
+use crate::context::{Context, ExitCode, SUCCESS};
+use crate::inputs::{finish_decode, open_input, stdout_line};
 use serde_json::{Map, Value};
 use std::path::PathBuf;
 use trolley_bus::process::usage;
 use trolley_capture::candump;
 use trolley_pacmod_proto::{DecodeError, Detection, Detector, Profile, Protocol, decode};
 
-pub use super::captures::ProtocolArg;
+pub use crate::captures::ProtocolArg;
 
 /// Arguments of `trolley pacmod decode`.
 #[derive(clap::Args, Debug)]
@@ -72,7 +73,7 @@ pub fn choose_profile(
 const DETECT_FRAMES: usize = 100_000;
 
 /// Runs the command: streams the log, skipping and counting bad lines.
-pub fn run(args: Args) -> anyhow::Result<()> {
+pub fn run(_: &Context, args: &Args) -> anyhow::Result<ExitCode> {
     let f = open_input("", &args.file)?;
     let mut reader = candump::Reader::new(std::io::BufReader::with_capacity(1 << 16, f));
     let mut strict_error = None;
@@ -149,7 +150,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 line.clear();
                 serde_json::to_writer(&mut line, &m).expect("values serialise");
                 if !stdout_line(&mut out, &line, &mut written)? {
-                    return Ok(()); // the reader went away
+                    return Ok(SUCCESS); // the reader went away
                 }
                 decoded += 1;
             }
@@ -182,5 +183,5 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     if frames == 0 {
         anyhow::bail!("{}: no valid frame", args.file.display());
     }
-    Ok(())
+    Ok(SUCCESS)
 }

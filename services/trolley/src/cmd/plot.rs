@@ -2,6 +2,7 @@
 //! map and error plot for any `poses.csv` — SVG with title, axes and legend, or PNG without
 //! text.
 
+use crate::context::{Context, ExitCode, SUCCESS};
 /// Arguments of `trolley plot`.
 #[derive(clap::Args, Debug, Clone)]
 pub struct PlotArgs {
@@ -21,15 +22,16 @@ pub struct PlotArgs {
 
 /// Runs the command: the inputs are checked first (bad usage, naming the flag), and the figure
 /// is written whole or not at all, never over an input.
-pub fn run(a: &PlotArgs) -> anyhow::Result<()> {
+pub fn run(_: &Context, a: &PlotArgs) -> anyhow::Result<ExitCode> {
     let inputs = [("--poses", Some(&a.poses)), ("--truth", a.truth.as_ref())];
     for (flag, path) in inputs
         .into_iter()
         .chain([("--sensors", a.sensors.as_ref())])
     {
         if let Some(p) = path {
-            super::files::open_input(flag, p)?;
+            crate::inputs::open_input(flag, p)?;
         }
     }
-    crate::report::plot_files(&a.poses, a.truth.as_deref(), a.sensors.as_deref(), &a.out)
+    crate::report::plot_files(&a.poses, a.truth.as_deref(), a.sensors.as_deref(), &a.out)?;
+    Ok(SUCCESS)
 }

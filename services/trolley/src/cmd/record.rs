@@ -11,14 +11,14 @@
 //! match the live ones closely but not bit for bit, because this process and the estimator see
 //! the inputs interleave differently (the estimator's own `--record` is the exact one).
 
-use super::mcap_out::{McapOut, Profile};
+use crate::context::{Context, ExitCode, SUCCESS};
+use crate::mcap::write::{McapOut, Profile};
 use crate::outputs::{Output, Placement};
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 use trolley_bus::process::{Shutdown, usage};
 use trolley_bus::wait;
 use trolley_bus::{Bus, Flow};
-use trolley_config::TrolleyConfig;
 use trolley_ingest::record::{Event, RECORD_MAGIC};
 use trolley_msgs::{GnssFix, Health, ImuSample, InsSolution, Pose, VehicleState};
 use trolley_viz::live::Tap;
@@ -120,10 +120,12 @@ impl Sink for Recorder {
 }
 
 /// Records until `--seconds` or SIGINT/SIGTERM; prints what it wrote.
-pub fn run(args: &RecordArgs, config: &TrolleyConfig) -> anyhow::Result<()> {
+pub fn run(ctx: &Context, args: &RecordArgs) -> anyhow::Result<ExitCode> {
+    let config = &ctx.config;
+
     let duration = args
         .seconds
-        .map(|s| super::checks::seconds("--seconds", s, super::checks::YEAR_S))
+        .map(|s| crate::flags::seconds("--seconds", s, crate::flags::YEAR_S))
         .transpose()?;
     if args.out.is_some() && args.out == args.mcap {
         return Err(usage(anyhow::anyhow!(
@@ -208,5 +210,5 @@ pub fn run(args: &RecordArgs, config: &TrolleyConfig) -> anyhow::Result<()> {
         c[4],
         to.join(" and ")
     );
-    Ok(())
+    Ok(SUCCESS)
 }

@@ -4,8 +4,9 @@
 //! written every 10 ms of data time; the same input gives byte-identical `poses.csv`. The files
 //! stream (memory bounded for any size); bad lines are skipped and counted.
 
-use super::captures::{Captures, Order, ReadArgs};
-use super::files::{open_input, report_skipped};
+use crate::captures::{Captures, Order, ReadArgs};
+use crate::context::{Context, ExitCode, SUCCESS};
+use crate::inputs::{open_input, report_skipped};
 use crate::outputs::Output;
 use std::fmt::Write as _;
 use std::io::BufReader;
@@ -258,7 +259,7 @@ fn replay_record_file(
     }
     report_skipped(flag, path, &skipped);
     if args.read.strict {
-        super::files::check_strict(flag, path, &skipped)?;
+        crate::inputs::check_strict(flag, path, &skipped)?;
     }
     if events == 0 {
         // Dropped unfinished: an existing --out keeps what it had.
@@ -273,21 +274,20 @@ fn replay_record_file(
 }
 
 /// Runs the command (`bus`: where `--realtime` publishes).
-pub fn run(
-    args: &ReplayArgs,
-    cfg: FusionConfig,
-    vehicle: VehicleConfig,
-    bus: &trolley_bus::BusConfig,
-) -> anyhow::Result<()> {
+pub fn run(ctx: &Context, args: &ReplayArgs) -> anyhow::Result<ExitCode> {
+    let cfg = ctx.fusion(args.mode.as_deref(), args.dimensions)?;
+    let vehicle = ctx.vehicle();
+    let bus = &ctx.bus();
+
     if let Some(path) = &args.record {
         let f = open_input("--record", path)?;
-        return replay_record_file(args, cfg, "--record", path, f);
+        return replay_record_file(args, cfg, "--record", path, f).map(|()| SUCCESS);
     }
     if let Some(path) = &args.mcap
-        && super::mcap_in::contents("--mcap", path)? == super::mcap_in::Contents::Record
+        && crate::mcap::read::contents("--mcap", path)? == crate::mcap::read::Contents::Record
     {
-        let text = super::mcap_in::record_text("--mcap", path)?;
-        return replay_record_file(args, cfg, "--mcap", path, text);
+        let text = crate::mcap::read::record_text("--mcap", path)?;
+        return replay_record_file(args, cfg, "--mcap", path, text).map(|()| SUCCESS);
     }
     let mut caps = open_captures(args, vehicle.clone())?;
     let mut out = Output::create("--out", &args.out, &caps.paths())?;
@@ -310,7 +310,7 @@ pub fn run(
         let sent = publish_realtime(caps.ordered(Order::Arrival)?, bus, &shutdown)?;
         eprintln!("published {sent} inputs in real time");
     }
-    Ok(())
+    Ok(SUCCESS)
 }
 
 /// Publishes `inputs` (time-ordered) on the drivers' topics at their recorded pace: each keeps

@@ -3,8 +3,9 @@
 //! `struct can_frame` datagrams on a Unix socket — plus the truth and what each sensor said, as
 //! CSV, and the CAN capture (`candump -L`).
 
+use crate::context::{Context, ExitCode, SUCCESS};
 use crate::pty::{Pty, readable};
-use anyhow::Context;
+use anyhow::Context as _;
 use std::fs::File;
 use std::io::{BufWriter, Read, Write};
 use std::os::unix::net::UnixDatagram;
@@ -261,7 +262,7 @@ fn world_with(scenario: Scenario, seed: u64, profile: SensorProfile) -> (World, 
 
 /// A scenario from a TOML file; the error names the file and the problem.
 pub fn load_scenario(path: &Path) -> anyhow::Result<Scenario> {
-    let text = super::files::read_text("--scenario", path)?;
+    let text = crate::inputs::read_text("--scenario", path)?;
     let s: Scenario =
         toml::from_str(&text).with_context(|| format!("--scenario {}", path.display()))?;
     if s.segments.is_empty()
@@ -359,8 +360,11 @@ fn write_offline_until(
 }
 
 /// Runs the simulator until `seconds` have passed or shutdown (or, with `--fast`, offline).
-pub fn run(args: &SimArgs, bus_cfg: &BusConfig, shutdown: &Shutdown) -> anyhow::Result<()> {
-    super::checks::seconds("--seconds", args.seconds, super::checks::DAY_S)?;
+pub fn run(ctx: &Context, args: &SimArgs) -> anyhow::Result<ExitCode> {
+    let shutdown = &Shutdown::install()?;
+    let bus_cfg = &ctx.bus();
+
+    crate::flags::seconds("--seconds", args.seconds, crate::flags::DAY_S)?;
     let scenario = match &args.scenario {
         Some(p) => load_scenario(p)?,
         None => Scenario::campus_loop(),
@@ -374,9 +378,11 @@ pub fn run(args: &SimArgs, bus_cfg: &BusConfig, shutdown: &Shutdown) -> anyhow::
             sensors,
             profile_of(args.pacmod),
             Some(shutdown),
-        );
+        )
+        .map(|()| SUCCESS);
     };
-    run_live(args, vn300, can_path, bus_cfg, shutdown, world, sensors)
+    run_live(args, vn300, can_path, bus_cfg, shutdown, world, sensors)?;
+    Ok(SUCCESS)
 }
 
 fn run_live(

@@ -1,7 +1,7 @@
 //! `trolley topics`: the services that exist, with publisher and subscriber counts.
 
+use crate::context::{Context, ExitCode, SUCCESS};
 use trolley_bus::{Bus, Topic};
-use trolley_config::TrolleyConfig;
 
 /// Arguments of `trolley topics`.
 #[derive(clap::Args, Debug)]
@@ -15,7 +15,9 @@ pub struct Args {
 }
 
 /// Runs the command.
-pub fn run(config: &TrolleyConfig, args: Args) -> anyhow::Result<()> {
+pub fn run(ctx: &Context, args: &Args) -> anyhow::Result<ExitCode> {
+    let config = &ctx.config;
+
     let domain = config.bus.domain();
     let bus = Bus::open("trolley_topics", &domain)?;
     let existing = bus.list_services()?;
@@ -58,5 +60,5 @@ pub fn run(config: &TrolleyConfig, args: Args) -> anyhow::Result<()> {
             }
         }
     }
-    Ok(())
+    Ok(SUCCESS)
 }

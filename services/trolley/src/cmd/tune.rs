@@ -4,10 +4,9 @@
 //! refused (exit 3, `{"refused": …}`) when the drive cannot identify them.
 
 use crate::cmd::replay::load_inputs;
+use crate::context::{Context, ExitCode};
 use std::path::PathBuf;
-use trolley_fusion::FusionConfig;
 use trolley_fusion::tune::{Plan, Tuned, tune_with};
-use trolley_pacmod_proto::vehicle::VehicleConfig;
 
 /// Arguments of `trolley tune`.
 #[derive(clap::Args, Debug, Clone)]
@@ -29,7 +28,7 @@ pub struct TuneArgs {
     pub json: bool,
     /// How to read the captures.
     #[command(flatten)]
-    pub read: crate::cmd::captures::ReadArgs,
+    pub read: crate::captures::ReadArgs,
 }
 
 /// The JSON form: `{"keys": {…}, "log_likelihood": [before, after], "nis": {type: [before,
@@ -65,7 +64,10 @@ fn json(t: &Tuned) -> serde_json::Value {
 
 /// Runs the command with the configuration's estimator and vehicle settings; exit code 3 when
 /// the drive cannot be tuned.
-pub fn run(args: &TuneArgs, fusion: FusionConfig, vehicle: VehicleConfig) -> anyhow::Result<i32> {
+pub fn run(ctx: &Context, args: &TuneArgs) -> anyhow::Result<ExitCode> {
+    let fusion = ctx.fusion(args.mode.as_deref(), args.dimensions)?;
+    let vehicle = ctx.vehicle();
+
     let inputs = load_inputs(Some(&args.vn300), args.can.as_deref(), &args.read, vehicle)?;
     let mut progress = crate::cmd::calibrate::Progress::start("tuning");
     let tuned = tune_with(&inputs, &fusion, &Plan::default(), |line| {

@@ -1,9 +1,10 @@
 //! `trolley vn300 decode FILE`: one JSON object per valid binary packet (contract: JSON Lines,
 //! wire units, VectorNav's field names in snake_case: `docs/interfaces.md#43-decoder-output`), a summary line on stderr.
 
-use super::captures::ReadArgs;
-use super::files::{finish_decode, open_input, stdout_line};
-use anyhow::Context;
+use crate::captures::ReadArgs;
+use crate::context::{Context, ExitCode, SUCCESS};
+use crate::inputs::{finish_decode, open_input, stdout_line};
+use anyhow::Context as _;
 use serde::Serialize;
 use std::path::PathBuf;
 use trolley_capture::serial;
@@ -30,7 +31,7 @@ struct Line<'a> {
 
 /// Runs the command: streams the file (memory bounded for any size), skips and counts bad
 /// capture lines.
-pub fn run(args: Args) -> anyhow::Result<()> {
+pub fn run(_: &Context, args: &Args) -> anyhow::Result<ExitCode> {
     let f = open_input("", &args.file)?;
     let reader = serial::Reader::open(f, args.read.format()?)
         .with_context(|| args.file.display().to_string())?;
@@ -120,5 +121,5 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             s.bytes
         );
     }
-    Ok(())
+    Ok(SUCCESS)
 }

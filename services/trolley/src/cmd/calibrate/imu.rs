@@ -2,6 +2,7 @@
 //! scale/misalignment ([`trolley_calib::imu`]), printed as a table and a TOML snippet or JSON.
 
 use super::{load_series, plot, refuse};
+use crate::context::{Context, ExitCode};
 use trolley_calib::{ImuFit, imu};
 
 /// Arguments of `trolley calibrate imu`.
@@ -24,7 +25,7 @@ pub struct ImuArgs {
     pub plot: Option<std::path::PathBuf>,
     /// How to read the captures.
     #[command(flatten)]
-    pub read: crate::cmd::captures::ReadArgs,
+    pub read: crate::captures::ReadArgs,
 }
 
 fn print_table(f: &ImuFit, window_s: f64) {
@@ -63,8 +64,10 @@ fn print_table(f: &ImuFit, window_s: f64) {
 
 /// Runs the command with the configuration's vehicle; exit code 3 when the data cannot
 /// support the estimate.
-pub fn run_imu(args: &ImuArgs, config: &trolley_config::TrolleyConfig) -> anyhow::Result<i32> {
-    crate::cmd::checks::within("--window", args.window, 0.1, 30.0, "s")?;
+pub fn run(ctx: &Context, args: &ImuArgs) -> anyhow::Result<ExitCode> {
+    let config = &ctx.config;
+
+    crate::flags::within("--window", args.window, 0.1, 30.0, "s")?;
     let s = load_series(
         &args.vn300,
         args.can.as_deref(),

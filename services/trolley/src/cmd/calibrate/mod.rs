@@ -9,11 +9,28 @@ mod plot;
 mod steering;
 mod vehicle;
 
-pub use imu::{ImuArgs, run_imu};
-pub use steering::{SteeringArgs, run_steering};
-pub use vehicle::{VehicleArgs, run_vehicle};
+pub use imu::ImuArgs;
+pub use steering::SteeringArgs;
+pub use vehicle::VehicleArgs;
 
-use crate::cmd::captures::ReadArgs;
+use crate::context::{Context, ExitCode};
+
+/// `trolley calibrate steering`.
+pub fn steering(ctx: &Context, args: &SteeringArgs) -> anyhow::Result<ExitCode> {
+    steering::run(ctx, args)
+}
+
+/// `trolley calibrate vehicle`.
+pub fn vehicle(ctx: &Context, args: &VehicleArgs) -> anyhow::Result<ExitCode> {
+    vehicle::run(ctx, args)
+}
+
+/// `trolley calibrate imu`.
+pub fn imu(ctx: &Context, args: &ImuArgs) -> anyhow::Result<ExitCode> {
+    imu::run(ctx, args)
+}
+
+use crate::captures::ReadArgs;
 use crate::cmd::replay::load_inputs;
 use std::path::Path;
 use trolley_calib::Series;

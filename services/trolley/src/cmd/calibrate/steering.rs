@@ -2,8 +2,8 @@
 //! and map ([`trolley_calib::steering`]), printed as a table and TOML snippets or JSON.
 
 use super::{load_series, plot, refuse};
+use crate::context::{Context, ExitCode};
 use trolley_calib::steering;
-use trolley_config::TrolleyConfig;
 
 /// Arguments of `trolley calibrate steering`.
 #[derive(clap::Args, Debug, Clone)]
@@ -28,13 +28,15 @@ pub struct SteeringArgs {
     pub prior_ratio: f64,
     /// How to read the captures.
     #[command(flatten)]
-    pub read: crate::cmd::captures::ReadArgs,
+    pub read: crate::captures::ReadArgs,
 }
 
 /// Runs the command with the configuration's vehicle; exit code 3 when the data cannot
 /// support the estimate.
-pub fn run_steering(args: &SteeringArgs, config: &TrolleyConfig) -> anyhow::Result<i32> {
-    use crate::cmd::checks::within;
+pub fn run(ctx: &Context, args: &SteeringArgs) -> anyhow::Result<ExitCode> {
+    let config = &ctx.config;
+
+    use crate::flags::within;
     let wheelbase = args.wheelbase.unwrap_or(config.vehicle().wheelbase_m);
     within("--wheelbase", wheelbase, 0.5, 10.0, "m")?;
     within("--prior-ratio", args.prior_ratio, 1.0, 100.0, "")?;

@@ -7,7 +7,8 @@
 //! `--json` one object; `--out FILE` writes the whole configuration (the `--config` file, or the
 //! defaults, with the calibrated keys replaced). Exit 3 when nothing is identified.
 
-use crate::cmd::captures::{Captures, Order, ReadArgs};
+use crate::captures::{Captures, Order, ReadArgs};
+use crate::context::{Context, ExitCode};
 use crate::outputs::write_atomically;
 use std::path::PathBuf;
 use trolley_bus::process::usage;
@@ -59,11 +60,9 @@ fn toml_value(v: &[f64]) -> String {
 }
 
 /// Runs the command; exit code 3 when the drive identifies nothing.
-pub fn run_vehicle(
-    args: &VehicleArgs,
-    config: &TrolleyConfig,
-    config_path: Option<&std::path::Path>,
-) -> anyhow::Result<i32> {
+pub fn run(ctx: &Context, args: &VehicleArgs) -> anyhow::Result<ExitCode> {
+    let (config, config_path) = (&ctx.config, ctx.config_path.as_deref());
+
     let vehicle = config.vehicle_config();
     let mut caps = match &args.mcap {
         Some(p) => Captures::open_mcap(p, &args.read, vehicle)?,
@@ -299,7 +298,7 @@ fn toml_fragment(results: &[KeyResult], samples: usize) -> String {
 /// sub-tables that a calibrated key replaces is removed (it would win over the new one).
 fn whole_config(path: Option<&std::path::Path>, results: &[KeyResult]) -> anyhow::Result<String> {
     let text = match path {
-        Some(p) => crate::cmd::files::read_text("--config", p)?,
+        Some(p) => crate::inputs::read_text("--config", p)?,
         None => crate::cmd::config::render(
             &crate::cmd::config::rows(&TrolleyConfig::default(), crate::cmd::config::Tables::All),
             crate::cmd::config::Format::Toml,

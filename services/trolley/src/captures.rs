@@ -3,7 +3,7 @@
 //! `trolley-ingest`'s readers, and the two are merged by time with a reorder window. Used by
 //! `trolley replay`, `trolley calibrate` and the demo.
 
-use super::files::{check_strict, open_input, report_skipped};
+use crate::inputs::{check_strict, open_input, report_skipped};
 use std::io::{BufReader, Chain, Cursor, Read};
 use std::path::{Path, PathBuf};
 use trolley_bus::process::usage;
@@ -135,22 +135,22 @@ impl Captures {
     /// Opens the capture lines of an MCAP recording written by `trolley export` (its raw
     /// VN-300 and CAN topics): the same inputs as the capture files it was made from.
     pub fn open_mcap(path: &Path, read: &ReadArgs, vehicle: VehicleConfig) -> anyhow::Result<Self> {
-        use super::mcap_in::{self, Contents};
+        use crate::mcap::read::{self as mcap, Contents};
         let vehicle = read.vehicle(vehicle)?;
-        let Contents::Captures { vn300, can } = mcap_in::contents("--mcap", path)? else {
+        let Contents::Captures { vn300, can } = mcap::contents("--mcap", path)? else {
             return Err(usage(anyhow::anyhow!(
                 "--mcap {}: a record of the live bus, not captures",
                 path.display()
             )));
         };
-        let raw = vn300 && mcap_in::vn300_is_raw("--mcap", path)?;
+        let raw = vn300 && mcap::vn300_is_raw("--mcap", path)?;
         let vn300: Option<Source> = match (vn300, raw) {
             (false, _) => None,
-            (true, false) => Some(Box::new(mcap_in::vn300_text("--mcap", path)?)),
-            (true, true) => Some(Box::new(mcap_in::vn300_bytes("--mcap", path)?)),
+            (true, false) => Some(Box::new(mcap::vn300_text("--mcap", path)?)),
+            (true, true) => Some(Box::new(mcap::vn300_bytes("--mcap", path)?)),
         };
         let can: Option<Source> = match can {
-            true => Some(Box::new(mcap_in::can_text("--mcap", path)?)),
+            true => Some(Box::new(mcap::can_text("--mcap", path)?)),
             false => None,
         };
         let format = if raw { Format::Raw } else { Format::Capture };

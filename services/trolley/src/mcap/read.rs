@@ -2,7 +2,7 @@
 //! its raw topics as the text of the capture files they came from (`trolley_viz::read`), with
 //! every warning naming the flag and the file.
 
-use super::files::open_input;
+use crate::inputs::open_input;
 use anyhow::Context as _;
 use std::collections::{BTreeMap, BTreeSet};
 use std::fs::File;
