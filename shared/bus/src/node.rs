@@ -1,5 +1,6 @@
 //! A process's presence on the bus: one iceoryx2 node, and the services it opens.
 
+use crate::error::Permission;
 use crate::topics::{
     EVENT_ID_MAX, EVENT_PUBLISHER_CREATED, EVENT_PUBLISHER_DEAD, EVENT_PUBLISHER_DROPPED,
     SAFE_OVERFLOW, Topic, TopicVisitor,
@@ -51,7 +52,7 @@ impl Bus {
             .config(&iox_config)
             .signal_handling_mode(SignalHandlingMode::Disabled)
             .create::<ipc::Service>()
-            .map_err(|e| BusError::new(format!("create node {name:?}"), e))?;
+            .map_err(|e| BusError::of(format!("create node {name:?}"), e))?;
         Ok(Bus {
             node,
             config: config.clone(),
@@ -208,7 +209,7 @@ impl Bus {
 
     /// Runs `f` until it succeeds, cleaning up dead nodes between tries: right after a crash a
     /// dead port may still hold a slot, or a service may be half-created by a racing process.
-    fn retry<R, E: std::error::Error + Send + Sync + 'static>(
+    fn retry<R, E: Permission + std::error::Error + Send + Sync + 'static>(
         &self,
         what: &str,
         mut f: impl FnMut() -> Result<R, E>,
@@ -225,7 +226,7 @@ impl Bus {
                 }
             }
         }
-        Err(BusError::new(what, last.expect("at least one attempt")))
+        Err(BusError::of(what, last.expect("at least one attempt")))
     }
 }
 
