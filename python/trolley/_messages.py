@@ -345,6 +345,34 @@ class SpeedSign(enum.IntEnum):
     """The PacMOD reports it unsigned and no gear: from the INS (or GNSS) velocity along the heading."""
 
 
+class Signal(enum.IntEnum):
+    """One vehicle signal, typed: its index in `signal_time_ns` (the `vehicle_signal` constants) and its bit, `1 << index`, in `header.valid` and `stale`."""
+
+    STEERING = 0
+    """Steering report."""
+
+    SPEED = 1
+    """Vehicle speed report."""
+
+    WHEEL_SPEED = 2
+    """Wheel speed report."""
+
+    BRAKE = 3
+    """Brake report."""
+
+    ACCEL = 4
+    """Accelerator report."""
+
+    SHIFT = 5
+    """Shift (gear) report."""
+
+    GLOBAL = 6
+    """Global report."""
+
+    YAW_RATE = 7
+    """Yaw-rate report."""
+
+
 class Gear(enum.IntEnum):
     """Gear as reported by the shift report."""
 

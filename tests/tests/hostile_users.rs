@@ -84,6 +84,19 @@ fn drive() -> &'static Path {
     })
 }
 
+/// `trolley replay --vn300 VN300 --can CAN --out OUT`.
+fn replay(vn300: &Path, can: &Path, out: &Path) -> Ran {
+    trolley(&[
+        "replay",
+        "--vn300",
+        s(vn300),
+        "--can",
+        s(can),
+        "--out",
+        s(out),
+    ])
+}
+
 fn cap() -> PathBuf {
     drive().join("vn300.cap")
 }
@@ -206,15 +219,7 @@ fn a_closed_stdout_ends_a_command_quietly() {
 fn outputs_are_whole_or_absent_and_devices_and_pipes_are_accepted() {
     let d = dir("outputs");
     // /dev/null takes a replay, an export, a record's worth (fsync would fail on it).
-    let r = trolley(&[
-        "replay",
-        "--vn300",
-        s(&cap()),
-        "--can",
-        s(&log()),
-        "--out",
-        "/dev/null",
-    ]);
+    let r = replay(&cap(), &log(), Path::new("/dev/null"));
     assert_eq!(r.code, Some(0), "{}", r.stderr);
     let r = trolley(&[
         "export",
@@ -278,15 +283,7 @@ fn outputs_are_whole_or_absent_and_devices_and_pipes_are_accepted() {
 fn plot_never_writes_over_its_input_and_ends_on_absurd_coordinates() {
     let d = dir("plot");
     let poses = d.join("poses.csv");
-    let r = trolley(&[
-        "replay",
-        "--vn300",
-        s(&cap()),
-        "--can",
-        s(&log()),
-        "--out",
-        s(&poses),
-    ]);
+    let r = replay(&cap(), &log(), &poses);
     assert_eq!(r.code, Some(0), "{}", r.stderr);
     let before = std::fs::read(&poses).unwrap();
     let r = trolley(&["plot", "--poses", s(&poses), "--out", s(&poses)]);
@@ -637,15 +634,7 @@ fn rows(poses: &Path) -> (usize, f64) {
 fn a_burst_of_far_stamps_is_skipped_and_counted_never_the_rest_of_the_drive() {
     let d = dir("far");
     let clean = d.join("clean.csv");
-    let r = trolley(&[
-        "replay",
-        "--vn300",
-        s(&cap()),
-        "--can",
-        s(&log()),
-        "--out",
-        s(&clean),
-    ]);
+    let r = replay(&cap(), &log(), &clean);
     assert_eq!(r.code, Some(0), "{}", r.stderr);
     let (clean_rows, clean_end) = rows(&clean);
     // Two adjacent VN-300 lines an hour ahead; a block of CAN frames an hour ahead.
@@ -654,7 +643,7 @@ fn a_burst_of_far_stamps_is_skipped_and_counted_never_the_rest_of_the_drive() {
     restamp(&log(), 1000..=1100, 3600, &can);
     for (v, c, flag) in [(&vn, &log(), "--vn300"), (&cap(), &can, "--can")] {
         let out = d.join("poses.csv");
-        let r = trolley(&["replay", "--vn300", s(v), "--can", s(c), "--out", s(&out)]);
+        let r = replay(v, c, &out);
         assert_eq!(r.code, Some(0), "{}", r.stderr);
         assert!(
             r.stderr.contains(flag) && r.stderr.contains("far from its neighbours"),
@@ -672,15 +661,7 @@ fn a_burst_of_far_stamps_is_skipped_and_counted_never_the_rest_of_the_drive() {
     restamp(&cap(), 1..=200, -1_699_999_000, &vn);
     restamp(&log(), 1..=200, -1_699_999_000, &can);
     let out = d.join("boot.csv");
-    let r = trolley(&[
-        "replay",
-        "--vn300",
-        s(&vn),
-        "--can",
-        s(&can),
-        "--out",
-        s(&out),
-    ]);
+    let r = replay(&vn, &can, &out);
     assert_eq!(r.code, Some(0), "{}", r.stderr);
     assert!(
         r.stderr.contains("(1000."),
@@ -764,15 +745,7 @@ fn a_full_disk_is_an_error_naming_the_file_and_leaves_the_old_output() {
     std::fs::write(&old, "old poses\n").unwrap();
     let filler = disk.0.join("filler");
     let _ = std::fs::write(&filler, vec![0u8; 60 * 1024]);
-    let r = trolley(&[
-        "replay",
-        "--vn300",
-        s(&cap()),
-        "--can",
-        s(&log()),
-        "--out",
-        s(&old),
-    ]);
+    let r = replay(&cap(), &log(), &old);
     r.no_panic();
     assert_eq!(r.code, Some(1), "{}", r.stderr);
     assert!(

@@ -101,25 +101,11 @@ impl OutFile {
                     .truncate(m.is_file())
                     .open(path)
                     .map_err(bad)?;
-                let guard = OutFile {
-                    flag,
-                    path: path.to_path_buf(),
-                    writing: path.to_path_buf(),
-                    target: None,
-                    committed: false,
-                };
-                return Ok((guard, file));
+                return Ok((OutFile::in_place(flag, path), file));
             }
             Err(_) if how == Placement::InPlace => {
                 let file = File::create(path).map_err(bad)?;
-                let guard = OutFile {
-                    flag,
-                    path: path.to_path_buf(),
-                    writing: path.to_path_buf(),
-                    target: None,
-                    committed: false,
-                };
-                return Ok((guard, file));
+                return Ok((OutFile::in_place(flag, path), file));
             }
             _ => {}
         }
@@ -148,6 +134,17 @@ impl OutFile {
             committed: false,
         };
         Ok((guard, file))
+    }
+
+    /// The guard of a file written at its path.
+    fn in_place(flag: &'static str, path: &Path) -> OutFile {
+        OutFile {
+            flag,
+            path: path.to_path_buf(),
+            writing: path.to_path_buf(),
+            target: None,
+            committed: false,
+        }
     }
 
     /// The path being written (the temporary file), for writers that open it by name.

@@ -293,9 +293,14 @@ fn calibrate_vehicle(
     (code, serde_json::from_str(&stdout).unwrap())
 }
 
-/// The horizontal RMS error of a replay of the drive in `dir` with the configuration `cfg`
-/// in `dimensions` and `mode`, m.
-fn replay_error(dir: &Path, cfg: &TrolleyConfig, dimensions: Dimensions, mode: ModeSetting) -> f64 {
+/// The simulated drive in `dir` as inputs, and `cfg`'s estimator in `dimensions` and `mode`
+/// on the simulator's datum.
+fn drive_with(
+    dir: &Path,
+    cfg: &TrolleyConfig,
+    dimensions: Dimensions,
+    mode: ModeSetting,
+) -> (Vec<trolley_fusion::Input>, FusionConfig) {
     let inputs = trolley::cmd::replay::load_inputs(
         Some(&dir.join("vn300.cap")),
         Some(&dir.join("pacmod.log")),
@@ -309,6 +314,13 @@ fn replay_error(dir: &Path, cfg: &TrolleyConfig, dimensions: Dimensions, mode: M
         mode,
         ..cfg.estimator.clone()
     };
+    (inputs, fusion)
+}
+
+/// The horizontal RMS error of a replay of the drive in `dir` with the configuration `cfg`
+/// in `dimensions` and `mode`, m.
+fn replay_error(dir: &Path, cfg: &TrolleyConfig, dimensions: Dimensions, mode: ModeSetting) -> f64 {
+    let (inputs, fusion) = drive_with(dir, cfg, dimensions, mode);
     let poses = dir.join(format!("poses-{dimensions}-{mode:?}.csv"));
     std::fs::write(&poses, trolley::cmd::replay::replay(&inputs, fusion)).unwrap();
     trolley::report::horizontal_error(&poses, &dir.join("truth.csv"))
@@ -522,18 +534,7 @@ fn final_mounting(
     cfg: &TrolleyConfig,
     dimensions: Dimensions,
 ) -> trolley_fusion::Mounting {
-    let inputs = trolley::cmd::replay::load_inputs(
-        Some(&dir.join("vn300.cap")),
-        Some(&dir.join("pacmod.log")),
-        &Default::default(),
-        cfg.vehicle_config(),
-    )
-    .unwrap();
-    let fusion = FusionConfig {
-        datum: DatumSection::at(WorldConfig::default().datum),
-        dimensions,
-        ..cfg.estimator.clone()
-    };
+    let (inputs, fusion) = drive_with(dir, cfg, dimensions, ModeSetting::Auto);
     let mut est = trolley_fusion::Estimator::new(fusion);
     for i in est.replay_order(&inputs) {
         est.push(&i);

@@ -28,8 +28,8 @@ pub mod vehicle_signal {
     pub const COUNT: usize = 8;
 }
 
-/// One of the [`vehicle_signal`]s, typed: its index and its bit are read from here, not by
-/// hand (`1 << vehicle_signal::SPEED`).
+/// One vehicle signal, typed: its index in `signal_time_ns` (the [`vehicle_signal`] constants)
+/// and its bit, `1 << index`, in `header.valid` and `stale`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 #[repr(u8)]
 pub enum Signal {

@@ -230,6 +230,24 @@
 /** The PacMOD reports it unsigned and no gear: from the INS (or GNSS) velocity along the heading. */
 #define TROLLEY_SPEED_SIGN_VELOCITY 3
 
+/** One vehicle signal, typed: its index in `signal_time_ns` (the `vehicle_signal` constants) and its bit, `1 << index`, in `header.valid` and `stale`. */
+/** Steering report. */
+#define TROLLEY_SIGNAL_STEERING 0
+/** Vehicle speed report. */
+#define TROLLEY_SIGNAL_SPEED 1
+/** Wheel speed report. */
+#define TROLLEY_SIGNAL_WHEEL_SPEED 2
+/** Brake report. */
+#define TROLLEY_SIGNAL_BRAKE 3
+/** Accelerator report. */
+#define TROLLEY_SIGNAL_ACCEL 4
+/** Shift (gear) report. */
+#define TROLLEY_SIGNAL_SHIFT 5
+/** Global report. */
+#define TROLLEY_SIGNAL_GLOBAL 6
+/** Yaw-rate report. */
+#define TROLLEY_SIGNAL_YAW_RATE 7
+
 /** Gear as reported by the shift report. */
 /** Park. */
 #define TROLLEY_GEAR_PARK 0

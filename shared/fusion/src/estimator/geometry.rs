@@ -420,19 +420,7 @@ impl Geometry {
 
     /// The states as health reports them, each axis with its σ.
     pub fn calibration(&self) -> impl Iterator<Item = super::Calibration> + '_ {
-        NAMED.iter().flat_map(move |&Named { name, block, unit }| {
-            block.range().enumerate().map(move |(axis, i)| {
-                let (value, sigma) = self.estimate(i);
-                super::Calibration {
-                    name,
-                    axis,
-                    dof: block.dof,
-                    value,
-                    sigma,
-                    unit,
-                }
-            })
-        })
+        super::Calibration::of(&NAMED, move |i| self.estimate(i))
     }
 }
 

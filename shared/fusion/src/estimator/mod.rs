@@ -86,6 +86,28 @@ pub struct Calibration {
     pub unit: &'static str,
 }
 
+impl Calibration {
+    /// Each axis of the `blocks` with its estimate and σ (`estimate` of a state index).
+    pub(crate) fn of<'a>(
+        blocks: &'static [Named],
+        estimate: impl Fn(usize) -> (f64, f64) + Copy + 'a,
+    ) -> impl Iterator<Item = Calibration> + 'a {
+        blocks.iter().flat_map(move |&Named { name, block, unit }| {
+            block.range().enumerate().map(move |(axis, i)| {
+                let (value, sigma) = estimate(i);
+                Calibration {
+                    name,
+                    axis,
+                    dof: block.dof,
+                    value,
+                    sigma,
+                    unit,
+                }
+            })
+        })
+    }
+}
+
 impl Estimator {
     /// An estimator with `cfg` (validate it first).
     pub fn new(cfg: FusionConfig) -> Self {
@@ -161,30 +183,22 @@ impl Estimator {
     /// scale, steering offset), each axis with its σ, none before initialisation; then, with
     /// `estimator.geometry.online`, the VN-300's mounting ([`geometry::NAMED`]).
     pub fn calibration(&self) -> impl Iterator<Item = Calibration> + '_ {
-        let filter = self.engine.core.filter.as_ref().map(Filter::model);
-        let blocks = filter.map_or(&[][..], |f| f.layout().calibration);
+        let filter = self.engine.core.filter.as_ref().map(|f| f.model().kalman());
+        let blocks = self
+            .engine
+            .core
+            .filter
+            .as_ref()
+            .map_or(&[][..], |f| f.model().layout().calibration);
+        let states = filter
+            .into_iter()
+            .flat_map(move |k| Calibration::of(blocks, move |i| k.estimate(i)));
         let mounting = self
             .engine
             .core
             .geometry
             .iter()
             .flat_map(|g| g.calibration());
-        let states = blocks.iter().zip(std::iter::repeat(filter)).flat_map(
-            |(&Named { name, block, unit }, f)| {
-                let k = f.map(|f| f.kalman());
-                block.range().enumerate().filter_map(move |(axis, i)| {
-                    let (value, sigma) = k?.estimate(i);
-                    Some(Calibration {
-                        name,
-                        axis,
-                        dof: block.dof,
-                        value,
-                        sigma,
-                        unit,
-                    })
-                })
-            },
-        );
         states.chain(mounting)
     }
 
