@@ -82,10 +82,16 @@ fn stalled_subscriber_never_blocks_the_publisher() {
     }
     sub.signal(libc::SIGSTOP); // alive, holding its port, reading nothing
     let n = 50 * Topic::Pose.settings().buffer;
+    let before = pub_.published();
+    let t0 = Instant::now();
     for _ in 0..n {
         pub_.publish(&Pose::default()).unwrap(); // would hang here without safe overflow
     }
-    assert!(pub_.published() >= n as u64);
+    assert_eq!(pub_.published(), before + n as u64, "every send went out");
+    assert!(
+        t0.elapsed() < PATIENCE,
+        "the sends did not wait for the stalled subscriber"
+    );
     sub.signal(libc::SIGCONT);
     sub.line(PATIENCE).expect("the stalled subscriber resumes");
 }

@@ -60,7 +60,10 @@ fn hz_measures_the_rate() {
     while let Some(l) = hz.line(PATIENCE) {
         let v = json(&l);
         assert_eq!(v["topic"], "trolley/estimator/pose");
-        assert!(v["age_s"].as_f64().unwrap() >= 0.0);
+        // The newest pose's age: the publisher sends every few ms, so well under a second
+        // (a stamp mix-up — seconds since boot or since 1970 — would be far off).
+        let age = v["age_s"].as_f64().unwrap();
+        assert!((0.0..5.0).contains(&age), "age_s {age}");
         if let Some(r) = v["stats"]["rate_hz"].as_f64() {
             rates.push(r);
         }

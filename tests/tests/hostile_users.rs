@@ -532,7 +532,6 @@ fn a_second_estimator_on_a_domain_is_refused_naming_the_first() {
     first.kill().unwrap();
     first.wait().unwrap();
     let mut third = spawn();
-    std::thread::sleep(Duration::from_millis(300));
     let t0 = Instant::now();
     while !std::fs::read_to_string(&lock).is_ok_and(|t| t.trim() == third.id().to_string()) {
         assert!(

@@ -331,10 +331,12 @@ fn a_cut_or_corrupt_recording_replays_what_is_readable() {
     assert_ne!(o.status.code(), Some(101), "a panic");
     let said = String::from_utf8_lossy(&o.stderr);
     assert!(said.contains(s(&damaged)), "{said}");
-    if o.status.success() {
-        let rows = std::fs::read_to_string(&out).unwrap().lines().count();
-        assert!(rows > 1, "nothing replayed around the damage: {said}");
-    }
+    assert!(
+        o.status.success(),
+        "the chunks around the damage replay: {said}"
+    );
+    let rows = std::fs::read_to_string(&out).unwrap().lines().count();
+    assert!(rows > 1, "nothing replayed around the damage: {said}");
 
     // An export whose input is missing fails naming it, and writes nothing.
     let nothing = dir.join("nothing.mcap");

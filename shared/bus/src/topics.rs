@@ -313,6 +313,7 @@ mod tests {
             );
             assert!(s.buffer >= s.history);
         }
-        const { assert!(SAFE_OVERFLOW) };
+        // That a stalled subscriber never blocks a publisher (`SAFE_OVERFLOW`) is shown by
+        // `tests/tests/bus_processes.rs`, with a SIGSTOPped subscriber.
     }
 }

@@ -143,7 +143,7 @@ proptest! {
                 prop_assert!(p.lat_deg.is_finite() && p.lon_deg.is_finite());
             }
         }
-        prop_assert!(checked > 0 || !est.initialized(), "poses were checked while it ran");
+        prop_assert!(checked > 0, "poses were checked while it ran");
         // And it recovers: clean inputs after the storm give a finite pose again (the stream
         // may have jumped ahead, so they continue from the newest time it accepted).
         let mut t = est.time().ns().max(t as u64);

@@ -250,5 +250,10 @@ fn empty_extension_group_bytes_and_field_words_are_refused() {
             }
         }
     });
-    assert!(framer.stats().bad_headers > 0 || binary > 0);
+    // Its header announces an extension byte of 0: refused, never delivered.
+    assert!(
+        framer.stats().bad_headers > 0 && binary == 0,
+        "{:?}, {binary} binary",
+        framer.stats()
+    );
 }
