@@ -292,7 +292,7 @@ impl Output {
 
 /// A writer that keeps its first error and swallows what follows (reporting `Ok`), so that a
 /// library writing through it (the MCAP writer) does not warn once per message on a full disk:
-/// the command asks [`Latched::failure`] and stops.
+/// the command asks [`LatchedError::failure`] and stops.
 pub struct Latched<W> {
     inner: W,
     failed: Arc<Mutex<Option<String>>>,

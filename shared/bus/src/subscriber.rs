@@ -56,7 +56,7 @@ impl<T: Message> Subscriber<T> {
     }
 
     /// The distinct publishers samples came from since the last call (at most
-    /// [`MAX_ORIGINS`]): more than one on a driver's topic is a second driver, a replay or a
+    /// 8): more than one on a driver's topic is a second driver, a replay or a
     /// test publishing beside it.
     pub fn publishers(&self) -> usize {
         let mut o = self.origins.borrow_mut();

@@ -1,5 +1,5 @@
 //! MCAP files of `trolley`: [`read`] (`replay --mcap`, the summary `export` prints) and
-//! [`write`] (`export`, `record --mcap`, the demo's `demo.mcap`).
+//! [`mod@write`] (`export`, `record --mcap`, the demo's `demo.mcap`).
 
 pub mod read;
 pub mod write;

@@ -279,7 +279,7 @@ impl Geometry {
         }
     }
 
-    /// Takes one INS sample: the velocity (at most every [`VELOCITY_PERIOD_S`], while moving)
+    /// Takes one INS sample: the velocity (at most every 0.1 s, while moving)
     /// and, every [`SPAN_S`] while aided, the span since the last.
     pub fn observe(&mut self, s: &InsSample, aid: &Aiding) {
         let gap = self
