@@ -759,3 +759,52 @@ fn a_full_disk_is_an_error_naming_the_file_and_leaves_the_old_output() {
         "no temporary file left"
     );
 }
+
+/// Peak resident memory of `trolley args`, KiB (wait4's rusage of that child alone).
+fn peak_kib(args: &[&str]) -> (i32, i64) {
+    // Reaped by wait4 below, which also gives the rusage `Child::wait` does not.
+    #[allow(clippy::zombie_processes)]
+    let child = Command::new(workspace_bin("trolley"))
+        .args(args)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let mut status = 0;
+    // SAFETY: rusage is plain data; all-zero is a valid value.
+    let mut usage = unsafe { std::mem::zeroed::<libc::rusage>() };
+    // SAFETY: wait4(2) on our own child with valid out-pointers.
+    let pid = unsafe { libc::wait4(child.id() as i32, &mut status, 0, &mut usage) };
+    assert_eq!(pid, child.id() as i32);
+    (libc::WEXITSTATUS(status), usage.ru_maxrss)
+}
+
+#[test]
+fn plot_reads_a_large_poses_file_in_bounded_memory() {
+    let d = dir("plot-large");
+    // 400,000 rows (an hour at 100 Hz and more): 56 MB of text.
+    let poses = d.join("poses.csv");
+    let mut w = std::io::BufWriter::new(std::fs::File::create(&poses).unwrap());
+    writeln!(w, "t,east,north,mode,pad").unwrap();
+    for k in 0..400_000u32 {
+        let t = f64::from(k) * 0.01;
+        writeln!(
+            w,
+            "{t:.2},{:.4},{:.4},ins,{}",
+            (t * 0.1).cos() * 50.0,
+            (t * 0.1).sin() * 50.0,
+            "x".repeat(100)
+        )
+        .unwrap();
+    }
+    drop(w);
+    let size_mb = std::fs::metadata(&poses).unwrap().len() >> 20;
+    let (code, kib) = peak_kib(&["plot", "--poses", s(&poses), "--out", s(&d.join("p.png"))]);
+    eprintln!("plot of a {size_mb} MB poses.csv: peak {} MiB", kib >> 10);
+    assert_eq!(code, 0);
+    // The rows' numbers (400,000 points, a few copies for the figure's series) and the
+    // bitmap, never the text, which it held before (1.48 GB for an 81 MB file). Measured 56 MiB
+    // for this 49 MB file; bound 1.6× that.
+    assert!(kib < 90 << 10, "{kib} KiB for a {size_mb} MB file");
+    let _ = std::fs::remove_dir_all(&d);
+}
