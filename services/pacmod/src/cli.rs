@@ -8,11 +8,12 @@ use clap::Parser;
 use std::path::PathBuf;
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 use trolley_bus::health::{HealthReporter, RateMeter};
-use trolley_bus::process::{self, Shutdown, SystemdNotify, usage};
+use trolley_bus::process::{self, Shutdown, usage};
 use trolley_bus::{Bus, ProcessName, Topic};
 use trolley_config::{ProtocolSetting, TrolleyConfig};
 use trolley_ingest::pacmod::Core;
 use trolley_msgs::{HealthState, VehicleState, now_monotonic_ns};
+use trolley_service::{Backoff, Failure, Step};
 
 /// PacMOD CAN driver: publishes trolley/pacmod/vehicle and trolley/pacmod/health.
 #[derive(Parser, Debug)]
@@ -122,155 +123,164 @@ fn run(cfg: &TrolleyConfig, spec: &SourceSpec) -> anyhow::Result<()> {
     let bus = Bus::open("pacmod", &cfg.bus.domain())?;
     // One pacmod per domain: a second is refused, naming the first.
     let _instance = trolley_bus::instance::Instance::acquire(&cfg.bus.domain(), "pacmod")?;
-    let mut publisher = bus.publisher::<VehicleState>(Topic::Vehicle)?;
     let mut health = HealthReporter::new(&bus, ProcessName::Pacmod)?;
     let replay = matches!(spec, SourceSpec::Candump(_));
-    let mut core = Core::new(
-        cfg.fixed_profile(),
-        cfg.vehicle_config(),
-        (cfg.can.burst_gap_s * 1e6) as i64,
-    );
-    let mut source: Option<Box<dyn FrameSource>> = None;
-    let mut next_open = Instant::now();
-    let mut open_failed_logged = false;
-    let mut out = Vec::new();
-    let mut meters = Meters {
-        replay,
-        ..Meters::default()
+    let mut driver = Driver {
+        spec,
+        cfg,
+        publisher: bus.publisher::<VehicleState>(Topic::Vehicle)?,
+        core: Core::new(
+            cfg.fixed_profile(),
+            cfg.vehicle_config(),
+            (cfg.can.burst_gap_s * 1e6) as i64,
+        ),
+        out: Vec::new(),
+        meters: Meters {
+            replay,
+            ..Meters::default()
+        },
     };
-
     tracing::info!(source = ?spec, protocol = cfg.pacmod.protocol.name(), "starting");
+    let reconnect = Duration::from_secs_f64(cfg.can.reconnect_s);
+    trolley_service::supervise(
+        &mut driver,
+        Backoff::new(reconnect, reconnect),
+        Duration::from_secs_f64(cfg.can.read_timeout_s),
+        &mut health,
+        &|| shutdown.requested(),
+    )?;
+    tracing::info!(counters = ?driver.core.counters(), "stopped");
+    Ok(())
+}
 
-    let mut sd = SystemdNotify::from_env();
-    while !shutdown.requested() {
-        sd.watchdog();
-        if meters.updates.total() > 0 {
-            sd.ready(); // after the first VehicleState
-        }
-        if source.is_none() && Instant::now() >= next_open {
-            match open(spec, cfg) {
-                Ok(s) => {
-                    tracing::info!(source = %s.describe(), "frame source open");
-                    sd.status(&format!("frame source {} open", s.describe()));
-                    open_failed_logged = false;
-                    core.set_bus_error(false);
-                    source = Some(s);
-                    meters.report(&mut health, &core, true);
-                    if let (Some(p), Some(s)) = (core.profile(), source.as_mut()) {
-                        narrow(s.as_mut(), p);
-                    }
-                }
-                Err(e) if matches!(spec, SourceSpec::Candump(_)) => {
-                    // A file is read once: it cannot be opened, so there is nothing to retry.
-                    return Err(anyhow::Error::from(e).context(format!("{spec:?}")));
-                }
-                Err(e) => {
-                    if !open_failed_logged {
-                        tracing::warn!(source = ?spec, error = %e, "cannot open the frame source; retrying");
-                        open_failed_logged = true;
-                    }
-                    health.error(format!("open {spec:?}: {e}"));
-                    core.set_bus_error(true);
-                    next_open = Instant::now() + Duration::from_secs_f64(cfg.can.reconnect_s);
-                }
+/// The PacMOD driver: the frame source, the core that turns frames into vehicle states, and
+/// what it publishes.
+struct Driver<'a> {
+    spec: &'a SourceSpec,
+    cfg: &'a TrolleyConfig,
+    publisher: trolley_bus::Publisher<VehicleState>,
+    core: Core,
+    out: Vec<VehicleState>,
+    meters: Meters,
+}
+
+impl Driver<'_> {
+    fn publish(&mut self) {
+        let m = &mut self.meters;
+        publish_all(
+            &mut self.publisher,
+            &mut self.out,
+            &mut m.updates,
+            &mut m.publish_errors,
+        );
+    }
+}
+
+impl trolley_service::Device for Driver<'_> {
+    type Port = Box<dyn FrameSource>;
+
+    fn describe(&self) -> String {
+        format!("frame source {}", self.spec)
+    }
+
+    /// A log file that cannot be opened is fatal (it is read once); a socket or an interface
+    /// is retried.
+    fn open(&mut self) -> Result<Self::Port, Failure> {
+        open(self.spec, self.cfg).map_err(|e| {
+            self.core.set_bus_error(true);
+            if matches!(self.spec, SourceSpec::Candump(_)) {
+                Failure::fatal(e)
+            } else {
+                Failure::retry(e)
             }
+        })
+    }
+
+    fn opened(&mut self, port: &mut Self::Port, _: &mut HealthReporter) {
+        self.core.set_bus_error(false);
+        if let Some(p) = self.core.profile() {
+            narrow(port.as_mut(), p);
         }
-        let event = match source.as_mut() {
-            Some(s) => s.next(),
-            None => {
-                std::thread::sleep(
-                    Duration::from_secs_f64(cfg.can.read_timeout_s)
-                        .min(next_open.saturating_duration_since(Instant::now())),
-                );
-                Ok(Event::Idle)
-            }
-        };
-        match event {
+    }
+
+    fn read(&mut self, port: &mut Self::Port) -> Result<Step, Failure> {
+        let step = match port.next() {
             Ok(Event::Frame(rx)) => {
-                meters.frames.tick(now_monotonic_ns());
-                meters.last_frame_us = rx.t_us;
-                if core.on_frame(rx, &mut out)
-                    && let Some(p) = core.profile()
+                self.meters.frames.tick(now_monotonic_ns());
+                self.meters.last_frame_us = rx.t_us;
+                if self.core.on_frame(rx, &mut self.out)
+                    && let Some(p) = self.core.profile()
                 {
                     tracing::info!(protocol = ?p.protocol(), dbc = p.dbc(), "PacMOD protocol detected");
-                    if let Some(s) = source.as_mut() {
-                        narrow(s.as_mut(), p);
-                    }
+                    narrow(port.as_mut(), p);
                 }
+                Step::Data
             }
-            Ok(Event::Idle) => core.on_idle(
-                if replay {
-                    meters.last_frame_us + 1_000_000
+            Ok(Event::Idle) => {
+                let now = if self.meters.replay {
+                    self.meters.last_frame_us + 1_000_000
                 } else {
                     now_us()
-                },
-                &mut out,
-            ),
+                };
+                self.core.on_idle(now, &mut self.out);
+                Step::Idle
+            }
             Ok(Event::End) => {
-                if let Some(sk) = source.as_ref().and_then(|s| s.lines_skipped()) {
-                    meters.lines_skipped = sk.total();
+                if let Some(sk) = port.lines_skipped() {
+                    self.meters.lines_skipped = sk.total();
                     if sk.total() > 0 {
                         tracing::warn!(skipped = sk.total(), kinds = %sk.summary(), "lines of the log skipped");
                     }
                 }
-                core.flush(&mut out);
-                publish_all(
-                    &mut publisher,
-                    &mut out,
-                    &mut meters.updates,
-                    &mut meters.publish_errors,
-                );
-                tracing::info!(counters = ?core.counters(), "end of the candump replay");
-                sd.status(&format!(
-                    "end of the replay: {} frames, {} updates",
-                    core.counters().frames,
-                    core.counters().updates
+                self.core.flush(&mut self.out);
+                self.publish();
+                tracing::info!(counters = ?self.core.counters(), "end of the candump replay");
+                return Ok(Step::End);
+            }
+            Err(e) if port.is_file() => {
+                return Err(Failure::fatal(
+                    anyhow::Error::from(e).context("reading the candump log"),
                 ));
-                meters.report(&mut health, &core, source.is_some());
-                break;
             }
-            Err(e) if source.as_ref().is_some_and(|s| s.is_file()) => {
-                return Err(anyhow::Error::from(e).context("reading the candump log"));
-            }
-            Err(e) => {
-                tracing::warn!(error = %e, "frame source lost; reopening");
-                sd.status(&format!("frame source lost: {e}; reopening"));
-                health.error(format!("read: {e}"));
-                core.set_bus_error(true);
-                source = None;
-                next_open = Instant::now() + Duration::from_secs_f64(cfg.can.reconnect_s);
-                meters.report(&mut health, &core, false);
-            }
-        }
-        publish_all(
-            &mut publisher,
-            &mut out,
-            &mut meters.updates,
-            &mut meters.publish_errors,
-        );
-        if health.due() {
-            if let Some(sk) = source.as_ref().and_then(|s| s.lines_skipped()) {
-                meters.lines_skipped = sk.total();
-            }
-            let now = now_monotonic_ns();
-            sd.status(&format!(
-                "{} | {:.0} frames/s, {:.0} updates/s | malformed {}, bus errors {}",
-                if source.is_some() {
-                    "source open"
-                } else {
-                    "source closed"
-                },
-                meters.frames.rate_hz(now),
-                meters.updates.rate_hz(now),
-                core.counters().malformed,
-                core.counters().bus_errors
-            ));
-            meters.report(&mut health, &core, source.is_some());
+            Err(e) => return Err(Failure::retry(e)),
+        };
+        self.publish();
+        Ok(step)
+    }
+
+    fn lost(&mut self) {
+        self.core.set_bus_error(true);
+    }
+
+    fn report(&mut self, health: &mut HealthReporter, connected: bool) {
+        self.meters.report(health, &self.core, connected);
+    }
+
+    fn status(&mut self, connected: bool) -> String {
+        let now = now_monotonic_ns();
+        format!(
+            "{} | {:.0} frames/s, {:.0} updates/s | malformed {}, bus errors {}",
+            if connected {
+                "source open"
+            } else {
+                "source closed"
+            },
+            self.meters.frames.rate_hz(now),
+            self.meters.updates.rate_hz(now),
+            self.core.counters().malformed,
+            self.core.counters().bus_errors
+        )
+    }
+
+    fn producing(&self) -> bool {
+        self.meters.updates.total() > 0
+    }
+
+    fn periodic(&mut self, port: Option<&mut Self::Port>, _: &mut HealthReporter) {
+        if let Some(sk) = port.and_then(|s| s.lines_skipped()) {
+            self.meters.lines_skipped = sk.total();
         }
     }
-    sd.stopping();
-    tracing::info!(counters = ?core.counters(), "stopped");
-    Ok(())
 }
 
 fn narrow(source: &mut dyn FrameSource, p: trolley_pacmod_proto::Profile) {

@@ -334,6 +334,17 @@ pub enum SourceSpec {
     Unix(PathBuf),
 }
 
+impl std::fmt::Display for SourceSpec {
+    /// As the flag writes it: `can0`, `candump:FILE`, `unix:PATH`.
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            SourceSpec::Interface(i) => f.write_str(i),
+            SourceSpec::Candump(p) => write!(f, "candump:{}", p.display()),
+            SourceSpec::Unix(p) => write!(f, "unix:{}", p.display()),
+        }
+    }
+}
+
 /// The longest unix socket path, bytes (`sun_path`, its NUL excluded).
 const MAX_SOCKET_PATH: usize = 107;
 

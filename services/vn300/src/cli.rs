@@ -6,10 +6,10 @@ use crate::link::{Link, SerialLink};
 use anyhow::Context;
 use clap::Parser;
 use std::path::PathBuf;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 use trolley_bus::diagnostic::DiagnosticFile;
 use trolley_bus::health::{HealthReporter, RateMeter};
-use trolley_bus::process::{self, Shutdown, SystemdNotify, usage};
+use trolley_bus::process::{self, Shutdown, usage};
 use trolley_bus::trace::StageTrace;
 use trolley_bus::{Bus, ProcessName, Publisher, Topic};
 use trolley_capture::{Micros, serial};
@@ -19,6 +19,7 @@ use trolley_ingest::vn300::{Converted, HostTime, convert};
 use trolley_msgs::{
     GnssFix, HealthState, ImuSample, InsSolution, now_monotonic_ns, now_realtime_ns,
 };
+use trolley_service::{Backoff, Failure, Step};
 use trolley_vn300_proto::{Frame, FrameKind, Framer};
 
 /// VN-300 serial driver: publishes trolley/vn300/{imu,gnss,ins} and trolley/vn300/health.
@@ -217,152 +218,155 @@ fn run(cfg: &TrolleyConfig, capture: Capture) -> anyhow::Result<()> {
     let bus = Bus::open("vn300", &cfg.bus.domain())?;
     // One vn300 per domain: a second is refused, naming the first.
     let _instance = trolley_bus::instance::Instance::acquire(&cfg.bus.domain(), "vn300")?;
-    let mut out = Outputs {
-        imu: bus.publisher(Topic::Imu)?,
-        gnss: bus.publisher(Topic::Gnss)?,
-        ins: bus.publisher(Topic::Ins)?,
-        rates: Rates::default(),
-        undecodable: 0,
-        publish_errors: 0,
-        vn_errors: 0,
-        imu_trace: StageTrace::from_env("vn300-imu", IMU_TRACE_COLUMNS),
-        clock: SensorClock::default(),
-        clock_jitter_max_ns: 0,
-    };
     let mut health = HealthReporter::new(&bus, ProcessName::Vn300)?;
-    let mut framer = Framer::new();
     let timeout = Duration::from_secs_f64(cfg.serial.read_timeout_s);
-    let (backoff_min, backoff_max) = (
+    let mut driver = Driver {
+        cfg,
+        out: Outputs {
+            imu: bus.publisher(Topic::Imu)?,
+            gnss: bus.publisher(Topic::Gnss)?,
+            ins: bus.publisher(Topic::Ins)?,
+            rates: Rates::default(),
+            undecodable: 0,
+            publish_errors: 0,
+            vn_errors: 0,
+            imu_trace: StageTrace::from_env("vn300-imu", IMU_TRACE_COLUMNS),
+            clock: SensorClock::default(),
+            clock_jitter_max_ns: 0,
+        },
+        framer: Framer::new(),
+        capture,
+        timeout,
+        reconnects: 0,
+        buf: vec![0u8; 4096],
+    };
+    tracing::info!(port = %cfg.serial.port, baud = cfg.serial.baud, configure = cfg.sensor.configure, "starting");
+    let backoff = Backoff::new(
         Duration::from_secs_f64(cfg.serial.reconnect_min_s),
         Duration::from_secs_f64(cfg.serial.reconnect_max_s),
     );
-    let mut backoff = backoff_min;
-    let mut next_attempt = Instant::now();
-    let mut link: Option<Capturing<SerialLink>> = None;
-    let mut reconnects = 0u64;
-    let mut open_failed_logged = false;
-    let mut buf = vec![0u8; 4096];
-    tracing::info!(port = %cfg.serial.port, baud = cfg.serial.baud, configure = cfg.sensor.configure, "starting");
-
-    let mut sd = SystemdNotify::from_env();
-    while !shutdown.requested() {
-        sd.watchdog();
-        if out.rates.packets.total() > 0 {
-            sd.ready(); // after the first valid packet
-        }
-        if link.is_none() && Instant::now() >= next_attempt {
-            match SerialLink::open(&cfg.serial.port, cfg.serial.baud, timeout) {
-                Ok(l) => {
-                    tracing::info!(port = %cfg.serial.port, "serial port open");
-                    open_failed_logged = false;
-                    backoff = backoff_min;
-                    reconnects += 1;
-                    let mut l = Capturing {
-                        inner: l,
-                        capture: capture.clone(),
-                    };
-                    if cfg.sensor.configure {
-                        let mut d = Dialogue::new(
-                            &mut l,
-                            &mut framer,
-                            Duration::from_secs_f64(cfg.sensor.reply_timeout_s),
-                            cfg.sensor.retries,
-                        );
-                        match configure_sensor(&mut d, &cfg.sensor) {
-                            Ok(r) => {
-                                tracing::info!(model = ?r.model, imu_rate_hz = r.imu_rate_hz, ascii_off_both_ports = r.ascii_off_both_ports, "sensor configured")
-                            }
-                            Err(e) => {
-                                tracing::error!(error = %e, "configuration failed; reading the sensor's current output");
-                                health.error(format!("configure: {e}"));
-                            }
-                        }
-                    }
-                    link = Some(l);
-                    publish_health(
-                        &mut health,
-                        &mut out,
-                        &framer,
-                        &capture.borrow(),
-                        true,
-                        reconnects,
-                        cfg.health.silence_timeout_s,
-                    );
-                }
-                Err(e) => {
-                    if !open_failed_logged {
-                        tracing::warn!(port = %cfg.serial.port, error = %e, "cannot open the serial port; retrying");
-                        health.error(format!("open {}: {e}", cfg.serial.port));
-                        open_failed_logged = true;
-                    }
-                    next_attempt = Instant::now() + backoff;
-                    backoff = (backoff * 2).min(backoff_max);
-                }
-            }
-        }
-        match link.as_mut() {
-            Some(l) => match l.read(&mut buf) {
-                Ok(0) => framer.flush(|f| out.on_frame(f, host_now())),
-                Ok(n) => {
-                    let t = host_now();
-                    framer.push(&buf[..n], |f| out.on_frame(f, t));
-                }
-                Err(e) => {
-                    tracing::warn!(port = %cfg.serial.port, error = %e, "serial port lost; reconnecting");
-                    health.error(format!("read {}: {e}", cfg.serial.port));
-                    link = None;
-                    framer.flush(|f| out.on_frame(f, host_now()));
-                    next_attempt = Instant::now() + backoff_min;
-                    publish_health(
-                        &mut health,
-                        &mut out,
-                        &framer,
-                        &capture.borrow(),
-                        false,
-                        reconnects,
-                        cfg.health.silence_timeout_s,
-                    );
-                }
-            },
-            None => std::thread::sleep(
-                timeout.min(next_attempt.saturating_duration_since(Instant::now())),
-            ),
-        }
-        if health.due() {
-            let connected = link.is_some();
-            let now = now_monotonic_ns();
-            let r = &mut out.rates;
-            sd.status(&format!(
-                "port {} | imu {:.0} Hz, ins {:.0} Hz, gnss {:.0}/{:.0} Hz | crc failures {}",
-                if connected { "open" } else { "closed" },
-                r.imu.rate_hz(now),
-                r.ins.rate_hz(now),
-                r.gnss1.rate_hz(now),
-                r.gnss2.rate_hz(now),
-                framer.stats().crc_failures
-            ));
-            capture.borrow_mut().flush();
-            if let Some(e) = capture.borrow_mut().take_failure() {
-                health.error(e);
-            }
-            publish_health(
-                &mut health,
-                &mut out,
-                &framer,
-                &capture.borrow(),
-                connected,
-                reconnects,
-                cfg.health.silence_timeout_s,
-            );
-        }
-    }
-    capture.borrow_mut().finish();
-    if let Err(e) = out.imu_trace.finish() {
+    trolley_service::supervise(&mut driver, backoff, timeout, &mut health, &|| {
+        shutdown.requested()
+    })?;
+    driver.capture.borrow_mut().finish();
+    if let Err(e) = driver.out.imu_trace.finish() {
         tracing::warn!(error = %e, "stage trace not written");
     }
-    sd.stopping();
     tracing::info!("stopped");
     Ok(())
+}
+
+/// The VN-300 driver: the framer, the conversion and the publishers, the capture.
+struct Driver<'a> {
+    cfg: &'a TrolleyConfig,
+    out: Outputs,
+    framer: Framer,
+    capture: Capture,
+    timeout: Duration,
+    reconnects: u64,
+    buf: Vec<u8>,
+}
+
+impl trolley_service::Device for Driver<'_> {
+    type Port = Capturing<SerialLink>;
+
+    fn describe(&self) -> String {
+        format!("serial port {}", self.cfg.serial.port)
+    }
+
+    fn open(&mut self) -> Result<Self::Port, Failure> {
+        let s = &self.cfg.serial;
+        let link = SerialLink::open(&s.port, s.baud, self.timeout).map_err(Failure::retry)?;
+        Ok(Capturing {
+            inner: link,
+            capture: self.capture.clone(),
+        })
+    }
+
+    /// Counts the connect and, with `sensor.configure`, writes the golf-cart configuration
+    /// (a failure is reported; the sensor's current output is read).
+    fn opened(&mut self, port: &mut Self::Port, health: &mut HealthReporter) {
+        self.reconnects += 1;
+        let sensor = &self.cfg.sensor;
+        if sensor.configure {
+            let mut d = Dialogue::new(
+                port,
+                &mut self.framer,
+                Duration::from_secs_f64(sensor.reply_timeout_s),
+                sensor.retries,
+            );
+            match configure_sensor(&mut d, sensor) {
+                Ok(r) => {
+                    tracing::info!(model = ?r.model, imu_rate_hz = r.imu_rate_hz, ascii_off_both_ports = r.ascii_off_both_ports, "sensor configured")
+                }
+                Err(e) => {
+                    tracing::error!(error = %e, "configuration failed; reading the sensor's current output");
+                    health.error(format!("configure: {e}"));
+                }
+            }
+        }
+    }
+
+    fn read(&mut self, port: &mut Self::Port) -> Result<Step, Failure> {
+        let out = &mut self.out;
+        match port.read(&mut self.buf) {
+            Ok(0) => {
+                self.framer.flush(|f| out.on_frame(f, host_now()));
+                Ok(Step::Idle)
+            }
+            Ok(n) => {
+                let t = host_now();
+                self.framer.push(&self.buf[..n], |f| out.on_frame(f, t));
+                Ok(Step::Data)
+            }
+            Err(e) => Err(Failure::retry(e)),
+        }
+    }
+
+    /// What the framer held of the lost port's last packet goes out (or is counted).
+    fn lost(&mut self) {
+        let out = &mut self.out;
+        self.framer.flush(|f| out.on_frame(f, host_now()));
+    }
+
+    fn report(&mut self, health: &mut HealthReporter, connected: bool) {
+        publish_health(
+            health,
+            &mut self.out,
+            &self.framer,
+            &self.capture.borrow(),
+            connected,
+            self.reconnects,
+            self.cfg.health.silence_timeout_s,
+        );
+    }
+
+    fn status(&mut self, connected: bool) -> String {
+        let now = now_monotonic_ns();
+        let r = &mut self.out.rates;
+        format!(
+            "port {} | imu {:.0} Hz, ins {:.0} Hz, gnss {:.0}/{:.0} Hz | crc failures {}",
+            if connected { "open" } else { "closed" },
+            r.imu.rate_hz(now),
+            r.ins.rate_hz(now),
+            r.gnss1.rate_hz(now),
+            r.gnss2.rate_hz(now),
+            self.framer.stats().crc_failures
+        )
+    }
+
+    fn producing(&self) -> bool {
+        self.out.rates.packets.total() > 0
+    }
+
+    /// The capture's buffer goes out; a failure of it is the health's error text.
+    fn periodic(&mut self, _: Option<&mut Self::Port>, health: &mut HealthReporter) {
+        let mut c = self.capture.borrow_mut();
+        c.flush();
+        if let Some(e) = c.take_failure() {
+            health.error(e);
+        }
+    }
 }
 
 fn host_now() -> HostTime {
