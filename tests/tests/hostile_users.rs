@@ -97,6 +97,19 @@ fn replay(vn300: &Path, can: &Path, out: &Path) -> Ran {
     ])
 }
 
+/// `trolley export --vn300 VN300 --can CAN --mcap MCAP`.
+fn export(vn300: &Path, can: &Path, mcap: &Path) -> Ran {
+    trolley(&[
+        "export",
+        "--vn300",
+        s(vn300),
+        "--can",
+        s(can),
+        "--mcap",
+        s(mcap),
+    ])
+}
+
 fn cap() -> PathBuf {
     drive().join("vn300.cap")
 }
@@ -221,15 +234,7 @@ fn outputs_are_whole_or_absent_and_devices_and_pipes_are_accepted() {
     // /dev/null takes a replay, an export, a record's worth (fsync would fail on it).
     let r = replay(&cap(), &log(), Path::new("/dev/null"));
     assert_eq!(r.code, Some(0), "{}", r.stderr);
-    let r = trolley(&[
-        "export",
-        "--vn300",
-        s(&cap()),
-        "--can",
-        s(&log()),
-        "--mcap",
-        "/dev/null",
-    ]);
+    let r = export(&cap(), &log(), Path::new("/dev/null"));
     assert_eq!(r.code, Some(0), "{}", r.stderr);
     // A replay that finds nothing valid leaves an existing --out as it was, and nothing else.
     let out = d.join("poses.csv");
@@ -242,15 +247,7 @@ fn outputs_are_whole_or_absent_and_devices_and_pipes_are_accepted() {
     assert_eq!(std::fs::read_to_string(&out).unwrap(), "old poses\n");
     // An export that fails leaves no MCAP.
     let mcap = d.join("drive.mcap");
-    let r = trolley(&[
-        "export",
-        "--vn300",
-        s(&junk),
-        "--can",
-        s(&log()),
-        "--mcap",
-        s(&mcap),
-    ]);
+    let r = export(&junk, &log(), &mcap);
     r.no_panic();
     assert_ne!(r.code, Some(0), "{}", r.stderr);
     assert!(!mcap.exists(), "a failed export left {}", mcap.display());
@@ -260,15 +257,7 @@ fn outputs_are_whole_or_absent_and_devices_and_pipes_are_accepted() {
         "no temporary file left"
     );
     // A full disk: one error, not one per message.
-    let r = trolley(&[
-        "export",
-        "--vn300",
-        s(&cap()),
-        "--can",
-        s(&log()),
-        "--mcap",
-        "/dev/full",
-    ]);
+    let r = export(&cap(), &log(), Path::new("/dev/full"));
     r.no_panic();
     assert_eq!(r.code, Some(1), "{}", r.stderr);
     assert!(
@@ -431,32 +420,12 @@ fn export_reads_fifos_once() {
     };
     let (a, b) = (feed(vn.clone(), cap()), feed(can.clone(), log()));
     let mcap = d.join("drive.mcap");
-    let r = trolley_env(
-        &[
-            "export",
-            "--vn300",
-            s(&vn),
-            "--can",
-            s(&can),
-            "--mcap",
-            s(&mcap),
-        ],
-        &[],
-        Duration::from_secs(60),
-    );
+    let r = export(&vn, &can, &mcap);
     assert_eq!(r.code, Some(0), "{}", r.stderr);
     let _ = (a.join(), b.join());
     // As many messages as from the files themselves.
     let direct = d.join("direct.mcap");
-    let f = trolley(&[
-        "export",
-        "--vn300",
-        s(&cap()),
-        "--can",
-        s(&log()),
-        "--mcap",
-        s(&direct),
-    ]);
+    let f = export(&cap(), &log(), &direct);
     assert_eq!(f.code, Some(0), "{}", f.stderr);
     assert_eq!(r.stdout, f.stdout, "the message counts");
     let _ = std::fs::remove_dir_all(&d);
