@@ -149,6 +149,21 @@ pub fn fifo_permitted() -> bool {
     .unwrap_or(false)
 }
 
+/// Whether this test may do what only root may (`what`): true as root; otherwise skipped —
+/// except under CI (`CI` set), whose machine provides root: there it fails instead.
+pub fn root_or_skip(what: &str) -> bool {
+    // SAFETY: geteuid(2) cannot fail.
+    if unsafe { libc::geteuid() } == 0 {
+        return true;
+    }
+    assert!(
+        std::env::var_os("CI").is_none(),
+        "{what} needs root, which CI provides: run the suite as root"
+    );
+    eprintln!("skipped: {what} needs root");
+    false
+}
+
 /// Parses a JSON line.
 pub fn json(line: &str) -> serde_json::Value {
     serde_json::from_str(line).unwrap_or_else(|e| panic!("not JSON ({e}): {line}"))

@@ -72,9 +72,7 @@ fn bench_pipeline_reports_every_figure() {
 /// `/proc` while it runs), with N busy threads beside them.
 #[test]
 fn bench_pipeline_runs_under_sched_fifo_with_load() {
-    // SAFETY: geteuid(2) cannot fail.
-    if unsafe { libc::geteuid() } != 0 {
-        eprintln!("not root: SCHED_FIFO cannot be granted here");
+    if !trolley_tests::root_or_skip("SCHED_FIFO for the pipeline bench") {
         return;
     }
     let out = Command::new(workspace_bin("trolley"))

@@ -370,9 +370,7 @@ fn listeners_keep_the_exit_codes_of_the_contract() {
 
 #[test]
 fn a_consumer_running_as_another_user_gets_a_clear_error_not_a_hang() {
-    // SAFETY: geteuid(2) cannot fail.
-    if unsafe { libc::geteuid() } != 0 {
-        eprintln!("needs root to run a consumer as another user (CI runs as root); not run");
+    if !trolley_tests::root_or_skip("a consumer run as another user") {
         return;
     }
     // The services' domain, created by this (root) process.

@@ -33,8 +33,7 @@ fn sched_field(path: &std::path::Path, key: &str) -> Option<i64> {
 
 #[test]
 fn a_permitted_policy_is_applied_to_every_thread_but_housekeeping() {
-    if !is_root() {
-        eprintln!("not root: SCHED_FIFO cannot be granted here; the refusal test covers the rest");
+    if !trolley_tests::root_or_skip("a SCHED_FIFO policy") {
         return;
     }
     let cfg = config(
