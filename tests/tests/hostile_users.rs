@@ -777,3 +777,31 @@ fn plot_reads_a_large_poses_file_in_bounded_memory() {
     assert!(kib < 90 << 10, "{kib} KiB for a {size_mb} MB file");
     let _ = std::fs::remove_dir_all(&d);
 }
+
+#[test]
+fn a_far_burst_does_not_stall_a_realtime_replay() {
+    // Two lines an hour ahead: `replay --realtime` published all but a few inputs and then
+    // waited 11.6 days; it now ends with the drive (10 s).
+    let d = dir("far-realtime");
+    let vn = d.join("ahead.cap");
+    restamp(&cap(), 300..=301, 3600, &vn);
+    let t0 = Instant::now();
+    let r = trolley_env(
+        &[
+            "replay",
+            "--realtime",
+            "--vn300",
+            s(&vn),
+            "--can",
+            s(&log()),
+            "--out",
+            s(&d.join("p.csv")),
+        ],
+        &[],
+        Duration::from_secs(60),
+    );
+    assert_eq!(r.code, Some(0), "{}", r.stderr);
+    assert!(r.stderr.contains("published"), "{}", r.stderr);
+    assert!(t0.elapsed() < Duration::from_secs(40), "{:?}", t0.elapsed());
+    let _ = std::fs::remove_dir_all(&d);
+}
