@@ -666,9 +666,14 @@ struct TinyDisk(PathBuf);
 
 impl TinyDisk {
     fn mount(name: &str, kib: u32) -> Option<TinyDisk> {
+        Self::mount_with(name, &format!("size={kib}k"))
+    }
+
+    /// With the mount options `options` (`ro,size=64k`).
+    fn mount_with(name: &str, options: &str) -> Option<TinyDisk> {
         let d = dir(name);
         let ok = Command::new("mount")
-            .args(["-t", "tmpfs", "-o", &format!("size={kib}k"), "tmpfs"])
+            .args(["-t", "tmpfs", "-o", options, "tmpfs"])
             .arg(&d)
             .status()
             .is_ok_and(|s| s.success());
@@ -804,4 +809,27 @@ fn a_far_burst_does_not_stall_a_realtime_replay() {
     assert!(r.stderr.contains("published"), "{}", r.stderr);
     assert!(t0.elapsed() < Duration::from_secs(40), "{:?}", t0.elapsed());
     let _ = std::fs::remove_dir_all(&d);
+}
+
+#[test]
+fn a_read_only_bus_root_is_refused_saying_what_to_change() {
+    let Some(disk) = TinyDisk::mount_with("ro-root", "ro,size=64k") else {
+        return;
+    };
+    let root = format!("{}/", disk.0.display());
+    let r = trolley_env(
+        &["topics"],
+        &[("TROLLEY_BUS_ROOT", &root)],
+        Duration::from_secs(30),
+    );
+    r.no_panic();
+    assert_eq!(r.code, Some(1), "{}", r.stderr);
+    // Not iceoryx2's "NodeCreationFailure::InternalError": the root, the cause, the remedy.
+    assert!(
+        r.stderr.contains(&root)
+            && r.stderr.contains("Read-only file system")
+            && r.stderr.contains("set another root"),
+        "{}",
+        r.stderr
+    );
 }

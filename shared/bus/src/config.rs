@@ -229,8 +229,9 @@ impl BusConfig {
                     |c| unsafe { libc::access(c.as_ptr(), libc::W_OK | libc::X_OK) } == 0,
                 );
                 if !writable {
+                    let why = std::io::Error::last_os_error();
                     return Err(refuse(format!(
-                        "mode {mode:o}: this process cannot create files in it (read-only: chmod u+wx, or set another root)"
+                        "this process cannot create files in it ({why}; mode {mode:o}): make it writable (chmod u+wx, a writable mount) or set another root"
                     )));
                 }
                 if mode & 0o022 != 0 {
