@@ -104,6 +104,15 @@ const GNSS_VELOCITY_SIGMA_DEFAULT: f64 = 0.2;
 
 /// The INS velocity's σ when the INS reports none, m/s; its yaw's, rad.
 const INS_VELOCITY_SIGMA_DEFAULT: f64 = 0.2;
+
+/// The INS velocity's σ, m/s: as reported (above `ins.vel_sigma_floor`), or the default.
+fn ins_velocity_sigma(cfg: &crate::config::FusionConfig, m: &InsSolution) -> f64 {
+    if m.header.has(ins_valid::VELOCITY_STD) {
+        m.velocity_std.max(cfg.ins.vel_sigma_floor)
+    } else {
+        INS_VELOCITY_SIGMA_DEFAULT
+    }
+}
 const INS_YAW_SIGMA_DEFAULT_DEG: f64 = 2.0;
 
 /// Before initialisation, the gyro's yaw change is integrated over steps of at most this
@@ -622,11 +631,7 @@ impl Engine {
                 }
                 let cfg = &self.params.cfg;
                 if cfg.ins.velocity && m.header.has(ins_valid::VELOCITY) {
-                    let sv = if m.header.has(ins_valid::VELOCITY_STD) {
-                        m.velocity_std.max(cfg.ins.vel_sigma_floor)
-                    } else {
-                        INS_VELOCITY_SIGMA_DEFAULT
-                    };
+                    let sv = ins_velocity_sigma(cfg, m);
                     // The VN-300's velocity is that of its IMU.
                     let imu_arm = mounting.imu_m;
                     self.fuse(Aid::InsVelocity, |f, ctx| {
@@ -645,7 +650,7 @@ impl Engine {
         }
     }
 
-    /// Offers the online geometry (when on) the aided INS sample `m` at `t` (its position
+    /// Offers the online geometry (when on) the GNSS-aided INS sample `m` at `t` (its position
     /// `enu`, its white noise `position_sigma`, m).
     fn observe_geometry(&mut self, t: Nanos, m: &InsSolution, enu: [f64; 3], position_sigma: f64) {
         if self.core.geometry.is_none() {
@@ -673,26 +678,20 @@ impl Engine {
             });
         let (e, tau) = (self.core.ins_error_sigma, cfg.ins.error_tau_s);
         let wander = (2.0 * e * e * (1.0 - (-geometry::SPAN_S / tau).exp())).sqrt();
-        let velocity_sigma = if m.header.has(ins_valid::VELOCITY_STD) {
-            m.velocity_std.max(cfg.ins.vel_sigma_floor)
-        } else {
-            INS_VELOCITY_SIGMA_DEFAULT
-        };
         let sample = InsSample {
             t,
             position: [enu[0], enu[1]],
             velocity: [m.velocity_enu[0], m.velocity_enu[1]],
-            velocity_sigma,
+            velocity_sigma: ins_velocity_sigma(cfg, m),
             position_sigma,
             yaw: m.ypr[0],
-            aided: true,
         };
         let aid = Aiding {
             yaw_rate,
             yaw_rate_sigma: cfg.imu.gyro_sigma,
             wheel_speed,
             span_wander_sigma: wander,
-            gates: [0.0, self.params.gates[1], self.params.gates[2]],
+            gates: self.params.gates,
         };
         if let Some(g) = self.core.geometry.as_mut() {
             g.observe(&sample, &aid);

@@ -22,7 +22,7 @@
 //!
 //! Units: m, rad; body FLU from the rear axle; ENU world.
 
-use crate::kalman::{Kalman, Limits, Measurement, Update};
+use crate::kalman::{Kalman, Limits, Measurement};
 use crate::planar::point_velocity;
 use crate::state::Named;
 use nalgebra::{SMatrix, SVector};
@@ -145,8 +145,6 @@ pub struct InsSample {
     pub position_sigma: f64,
     /// The INS's own yaw (not yet turned to the vehicle's), rad.
     pub yaw: f64,
-    /// Whether the INS is aided by GNSS now.
-    pub aided: bool,
 }
 
 /// What the geometry knows besides the INS sample.
@@ -161,8 +159,8 @@ pub struct Aiding {
     pub wheel_speed: Option<(f64, f64)>,
     /// How far the INS position's slowly varying error may change over a span, σ per axis, m.
     pub span_wander_sigma: f64,
-    /// The χ² gates by dimension (index 1–2).
-    pub gates: [f64; 3],
+    /// The χ² gates by measurement dimension (index 1–3, as the pose filter's).
+    pub gates: [f64; 4],
 }
 
 /// The span's start: time, position less integrated velocity (m), the INS's yaw.
@@ -279,8 +277,9 @@ impl Geometry {
         }
     }
 
-    /// Takes one INS sample: the velocity (at most every 0.1 s, while moving)
-    /// and, every [`SPAN_S`] while aided, the span since the last.
+    /// Takes one GNSS-aided INS sample (the estimator offers no other: an unaided stretch is
+    /// a gap in the samples): the velocity (at most every 0.1 s, while moving) and, every
+    /// [`SPAN_S`], the span since the last.
     pub fn observe(&mut self, s: &InsSample, aid: &Aiding) {
         let gap = self
             .prev
@@ -297,8 +296,8 @@ impl Geometry {
         };
         self.prev = Some((s.t, s.velocity, integral));
         // A gap (an outage, a restart) is a new start of the aiding.
-        if gap || !s.aided {
-            self.aided_since = s.aided.then_some(s.t);
+        if gap {
+            self.aided_since = Some(s.t);
             self.span = None;
         }
         self.predict(s.t);
@@ -316,24 +315,19 @@ impl Geometry {
         let settled = self
             .aided_since
             .is_some_and(|a| s.t.since(a).secs() >= SETTLE_S);
+        let here = SpanStart {
+            t: s.t,
+            q,
+            yaw: s.yaw,
+        };
         match self.span {
             Some(start) if s.t.since(start.t).secs() >= SPAN_S => {
                 if settled {
-                    self.span_update(&start, s, q, aid);
+                    self.span_update(&start, &here, s, aid);
                 }
-                self.span = Some(SpanStart {
-                    t: s.t,
-                    q,
-                    yaw: s.yaw,
-                });
+                self.span = Some(here);
             }
-            None if settled && !gap => {
-                self.span = Some(SpanStart {
-                    t: s.t,
-                    q,
-                    yaw: s.yaw,
-                })
-            }
+            None if settled && !gap => self.span = Some(here),
             _ => {}
         }
     }
@@ -357,7 +351,9 @@ impl Geometry {
         hm[IMU_POINT.at(0)] = x_col;
         hm[YAW.idx] = -u;
         let h = x_col * px - psi * u;
-        self.fuse(Measurement::scalar(w, h, hm, sv2 + rate(px)), aid.gates[1]);
+        if self.fuse(Measurement::scalar(w, h, hm, sv2 + rate(px)), aid.gates[1]) {
+            self.counts.velocity += 1;
+        }
         // Forward: u = v − ω·y + ψₘ·w.
         if let Some((v, sigma_v)) = aid.wheel_speed {
             let y_col = point_velocity(0.0, omega, [0.0, 1.0])[0];
@@ -367,13 +363,15 @@ impl Geometry {
             let x = &self.k.x;
             let h = point_velocity(v, omega, [0.0, x[IMU_POINT.at(1)]])[0] + x[YAW.idx] * w;
             let r = sv2 + sigma_v.powi(2) + rate(py);
-            self.fuse(Measurement::scalar(u, h, hm, r), aid.gates[1]);
+            if self.fuse(Measurement::scalar(u, h, hm, r), aid.gates[1]) {
+                self.counts.velocity += 1;
+            }
         }
     }
 
-    /// The span from `start` to `s`: Δ(p − ∫v) = (R(θₛ) − R(θ₀))·d.
-    fn span_update(&mut self, start: &SpanStart, s: &InsSample, q: [f64; 2], aid: &Aiding) {
-        if wrap(s.yaw - start.yaw).abs() < SPAN_MIN_TURN_RAD {
+    /// The span from `start` to `end` (the sample `s`'s): Δ(p − ∫v) = (R(θ₁) − R(θ₀))·d.
+    fn span_update(&mut self, start: &SpanStart, end: &SpanStart, s: &InsSample, aid: &Aiding) {
+        if wrap(end.yaw - start.yaw).abs() < SPAN_MIN_TURN_RAD {
             return;
         }
         let psi = self.k.x[YAW.idx];
@@ -381,7 +379,7 @@ impl Geometry {
             let (sn, cs) = (yaw - psi).sin_cos();
             SMatrix::<f64, 2, 2>::new(cs, -sn, sn, cs)
         };
-        let jd = turn(s.yaw) - turn(start.yaw);
+        let jd = turn(end.yaw) - turn(start.yaw);
         let mut hm = SMatrix::<f64, 2, N>::zeros();
         for r in 0..2 {
             for c in 0..2 {
@@ -393,29 +391,24 @@ impl Geometry {
             self.k.x[POSITION_OFFSET.at(1)],
         ]);
         let h = jd * d;
-        let z = SVector::from([q[0] - start.q[0], q[1] - start.q[1]]);
+        let z = SVector::from([end.q[0] - start.q[0], end.q[1] - start.q[1]]);
         let r = 2.0 * s.position_sigma.powi(2) + aid.span_wander_sigma.powi(2);
         let m = Measurement::isotropic(z, h, hm, r);
-        if self.fuse(m, aid.gates[2]).is_some() {
+        if self.fuse(m, aid.gates[2]) {
             self.counts.span += 1;
         }
     }
 
-    /// The gated update; `Some` when applied.
-    fn fuse<const M: usize>(&mut self, m: Measurement<'_, N, M>, gate: f64) -> Option<Update> {
-        let u = self.k.fuse(m, gate, &LIMITS);
-        match u.outcome {
-            crate::kalman::UpdateOutcome::Applied(_) => {
-                if M == 1 {
-                    self.counts.velocity += 1;
-                }
-                Some(u)
-            }
-            _ => {
-                self.counts.rejected += 1;
-                None
-            }
+    /// The gated update; true when applied (a rejection is counted).
+    fn fuse<const M: usize>(&mut self, m: Measurement<'_, N, M>, gate: f64) -> bool {
+        let applied = matches!(
+            self.k.fuse(m, gate, &LIMITS).outcome,
+            crate::kalman::UpdateOutcome::Applied(_)
+        );
+        if !applied {
+            self.counts.rejected += 1;
         }
+        applied
     }
 
     /// The states as health reports them, each axis with its σ.
@@ -441,7 +434,7 @@ mod tests {
             yaw_rate_sigma: 2e-3,
             wheel_speed: Some((wheel, 0.05)),
             span_wander_sigma: 0.01,
-            gates: crate::chi2::gates(1e-3)[..3].try_into().unwrap(),
+            gates: crate::chi2::gates(1e-3),
         }
     }
 
@@ -471,7 +464,6 @@ mod tests {
                 velocity_sigma: 0.02,
                 position_sigma: 0.02,
                 yaw: wrap(th + yaw),
-                aided: true,
             };
             out.push((sample, aid(omega, v)));
             e += v * (th + 0.5 * omega * dt).cos() * dt;
