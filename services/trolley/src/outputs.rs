@@ -87,27 +87,24 @@ impl OutFile {
     ) -> anyhow::Result<(OutFile, File)> {
         refuse_input(flag, path, inputs)?;
         let bad = |e: std::io::Error| usage(anyhow::Error::from(e).context(label(flag, path)));
-        match std::fs::metadata(path) {
-            Ok(m) if m.is_dir() => {
-                return Err(usage(anyhow::anyhow!(
-                    "{}: a directory, not a file",
-                    label(flag, path)
-                )));
-            }
-            Ok(m) if !m.is_file() || how == Placement::InPlace => {
-                // A device or a pipe (or a recording): in place.
-                let file = std::fs::OpenOptions::new()
-                    .write(true)
-                    .truncate(m.is_file())
-                    .open(path)
-                    .map_err(bad)?;
-                return Ok((OutFile::in_place(flag, path), file));
-            }
-            Err(_) if how == Placement::InPlace => {
-                let file = File::create(path).map_err(bad)?;
-                return Ok((OutFile::in_place(flag, path), file));
-            }
-            _ => {}
+        let meta = std::fs::metadata(path).ok();
+        if meta.as_ref().is_some_and(|m| m.is_dir()) {
+            return Err(usage(anyhow::anyhow!(
+                "{}: a directory, not a file",
+                label(flag, path)
+            )));
+        }
+        // A device or a pipe (or a recording): in place — created and emptied only when it is
+        // (or will be) a regular file.
+        let special = meta.is_some_and(|m| !m.is_file());
+        if special || how == Placement::InPlace {
+            let file = std::fs::OpenOptions::new()
+                .write(true)
+                .create(!special)
+                .truncate(!special)
+                .open(path)
+                .map_err(bad)?;
+            return Ok((OutFile::in_place(flag, path), file));
         }
         // A link is replaced through: the file goes where it points.
         let target = std::fs::canonicalize(path).unwrap_or_else(|_| path.to_path_buf());
@@ -150,11 +147,6 @@ impl OutFile {
     /// The path being written (the temporary file), for writers that open it by name.
     pub fn writing_path(&self) -> &Path {
         &self.writing
-    }
-
-    /// The path as given.
-    pub fn path(&self) -> &Path {
-        &self.path
     }
 
     /// `flag path`: how errors name the output.

@@ -15,8 +15,8 @@ pub struct DiagnosticFile {
     what: Option<(&'static str, PathBuf)>,
     /// The health metric of the lines lost.
     lost_metric: &'static str,
-    /// The failure not yet handed to the health.
-    news: Option<String>,
+    /// The failure has been handed to the health.
+    told: bool,
     /// Lines written.
     pub lines: u64,
     /// Lines offered after the file stopped (not in it).
@@ -80,16 +80,18 @@ impl DiagnosticFile {
             .as_ref()
             .map_or(("", String::new()), |(f, p)| (*f, p.display().to_string()));
         tracing::error!(file = %path, error = %e, lines = self.lines, "{flag} stopped: the service goes on without it");
-        let failure = format!("{flag} {path}: {e}");
-        self.news = Some(failure.clone());
-        self.failed = Some(failure);
+        self.failed = Some(format!("{flag} {path}: {e}"));
         self.w = None;
         self.lost += 1;
     }
 
     /// The failure, once: for the health's error text.
     pub fn take_failure(&mut self) -> Option<String> {
-        self.news.take()
+        if self.told {
+            return None;
+        }
+        self.told = self.failed.is_some();
+        self.failed.clone()
     }
 
     /// The health's view: the lines lost (0 while it writes; none when no file was asked

@@ -4,31 +4,14 @@
 //! `{"refused": …}`) when the data cannot support the estimate; `--plot FILE.png` draws the
 //! fit before and after calibration.
 
-mod imu;
+pub mod imu;
 mod plot;
-mod steering;
-mod vehicle;
+pub mod steering;
+pub mod vehicle;
 
 pub use imu::ImuArgs;
 pub use steering::SteeringArgs;
 pub use vehicle::VehicleArgs;
-
-use crate::context::{Context, ExitCode};
-
-/// `trolley calibrate steering`.
-pub fn steering(ctx: &Context, args: &SteeringArgs) -> anyhow::Result<ExitCode> {
-    steering::run(ctx, args)
-}
-
-/// `trolley calibrate vehicle`.
-pub fn vehicle(ctx: &Context, args: &VehicleArgs) -> anyhow::Result<ExitCode> {
-    vehicle::run(ctx, args)
-}
-
-/// `trolley calibrate imu`.
-pub fn imu(ctx: &Context, args: &ImuArgs) -> anyhow::Result<ExitCode> {
-    imu::run(ctx, args)
-}
 
 use crate::captures::ReadArgs;
 use crate::cmd::replay::load_inputs;
