@@ -19,6 +19,30 @@ fn wait_for<T>(what: &str, mut f: impl FnMut() -> Option<T>) -> T {
     }
 }
 
+/// The newest health report that `ok` accepts, waiting for one.
+fn newest_health(
+    what: &str,
+    health: &trolley_bus::Subscriber<Health>,
+    ok: impl Fn(&Health) -> bool,
+) -> Health {
+    wait_for(what, || {
+        let mut last = None;
+        health.drain(|h| last = Some(*h)).unwrap();
+        last.filter(|h| ok(h))
+    })
+}
+
+/// SIGTERM ends the driver with success.
+fn stops_cleanly(driver: &mut Proc) {
+    driver.signal(libc::SIGTERM);
+    assert!(
+        driver
+            .wait_exit(PATIENCE)
+            .expect("exits on SIGTERM")
+            .success()
+    );
+}
+
 fn close(a: f64, b: f64, tol: f64) -> bool {
     (a - b).abs() <= tol
 }
@@ -151,10 +175,8 @@ fn configures_publishes_converted_values_and_survives_unplug() {
             .any(|c| c.starts_with("$VNASY,1")),
         "reconfigured"
     );
-    let h = wait_for("health after reconnect", || {
-        let mut last = None;
-        health.drain(|h| last = Some(*h)).unwrap();
-        last.filter(|h| h.get("port_open") == Some(1.0) && h.get("imu_hz").unwrap_or(0.0) > 0.0)
+    let h = newest_health("health after reconnect", &health, |h| {
+        h.get("port_open") == Some(1.0) && h.get("imu_hz").unwrap_or(0.0) > 0.0
     });
     assert!(h.get("connects").unwrap() >= 2.0);
     assert!(
@@ -163,13 +185,7 @@ fn configures_publishes_converted_values_and_survives_unplug() {
         h.last_error_text()
     );
 
-    driver.signal(libc::SIGTERM);
-    assert!(
-        driver
-            .wait_exit(PATIENCE)
-            .expect("exits on SIGTERM")
-            .success()
-    );
+    stops_cleanly(&mut driver);
     sensor2.unplug();
 
     // The capture reads back through the decoder: every chunk has a timestamp.
@@ -240,11 +256,7 @@ fn a_full_disk_under_the_capture_costs_the_capture_not_the_driver() {
         imu.latest().unwrap().filter(|s| s.header.seq > before + 50)
     });
     assert!(after.header.seq > before);
-    let h = wait_for("health", || {
-        let mut last = None;
-        health.drain(|h| last = Some(*h)).unwrap();
-        last
-    });
+    let h = newest_health("health", &health, |_| true);
     assert_eq!(h.get("port_open"), Some(1.0), "the port stayed open");
     assert_eq!(h.get("connects"), Some(1.0), "no reconnect");
     assert!(h.get("capture_lost_chunks").unwrap_or(0.0) > 0.0);
@@ -253,13 +265,7 @@ fn a_full_disk_under_the_capture_costs_the_capture_not_the_driver() {
         "{}",
         h.last_error_text()
     );
-    driver.signal(libc::SIGTERM);
-    assert!(
-        driver
-            .wait_exit(PATIENCE)
-            .expect("exits on SIGTERM")
-            .success()
-    );
+    stops_cleanly(&mut driver);
     sensor.unplug();
     let _ = std::fs::remove_dir_all(&dir);
 }
