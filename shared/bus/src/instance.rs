@@ -38,7 +38,7 @@ impl std::fmt::Display for InstanceError {
                 let who = pid.map_or("another process".to_string(), |p| format!("process {p}"));
                 write!(
                     f,
-                    "a trolley-{kind} already runs on this bus domain ({who}, lock {}): stop it, or give this one another domain (--bus-prefix, [bus] prefix, TROLLEY_BUS_PREFIX)",
+                    "a trolley-{kind} already runs on this bus domain ({who}, lock {}): stop it, or give this one another domain ([bus] prefix or TROLLEY_BUS_PREFIX)",
                     path.display()
                 )
             }
